@@ -1,0 +1,139 @@
+"""Clarabel formulations of the CCG queries (no cvxpy: importable by the runtime).
+
+Clarabel solves  min ½xᵀPx + qᵀx  s.t.  A x + s = b,  s ∈ K.  The unit blocks
+of ξ become rows of A:  an ℓ∞ block gives ξ_i + s = 1 and −ξ_i + s = 1 with
+s ≥ 0; an ℓ2 block of size d gives the second-order cone row (1, ξ_b).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+SOLVED = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
+INFEASIBLE = (clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible)
+
+
+def settings(**overrides: object) -> clarabel.DefaultSettings:
+    """Quiet Clarabel settings with presolve off (rows are never dropped)."""
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.presolve_enable = False
+    for key, value in overrides.items():
+        setattr(s, key, value)
+    return s
+
+
+def _block_rows(
+    cones: Sequence[tuple[str, int]], n_xi: int, t_col: int | None
+) -> tuple[list[sp.csc_matrix], list[np.ndarray], list[object]]:
+    """Rows expressing ‖ξ_b‖ ≤ 1 (t_col None) or ‖ξ_b‖ ≤ t (t the column t_col)."""
+    n_var = n_xi + (0 if t_col is None else 1)
+    rows, rhs, cone_list = [], [], []
+    linf = np.concatenate(
+        [np.arange(start, start + d) for start, (k, d) in _starts(cones) if k == "linf"] or [[]]
+    ).astype(int)
+    if linf.size:
+        sel = sp.csc_matrix(
+            (np.ones(linf.size), (np.arange(linf.size), linf)), shape=(linf.size, n_var)
+        )
+        block = sp.vstack([sel, -sel])
+        if t_col is None:
+            rhs.append(np.ones(2 * linf.size))
+        else:
+            tcol = sp.csc_matrix(
+                (-np.ones(2 * linf.size), (np.arange(2 * linf.size), np.full(2 * linf.size, t_col))),
+                shape=(2 * linf.size, n_var),
+            )
+            block = block + tcol
+            rhs.append(np.zeros(2 * linf.size))
+        rows.append(block)
+        cone_list.append(clarabel.NonnegativeConeT(2 * linf.size))
+    for start, (kind, d) in _starts(cones):
+        if kind != "l2":
+            continue
+        data = -np.ones(d)
+        r = np.arange(1, d + 1)
+        c = np.arange(start, start + d)
+        head = np.zeros(d + 1)
+        if t_col is None:
+            head[0] = 1.0
+        else:
+            data, r, c = np.append(data, -1.0), np.append(r, 0), np.append(c, t_col)
+        rows.append(sp.csc_matrix((data, (r, c)), shape=(d + 1, n_var)))
+        rhs.append(head)
+        cone_list.append(clarabel.SecondOrderConeT(d + 1))
+    return rows, rhs, cone_list
+
+
+def _starts(cones: Sequence[tuple[str, int]]) -> list[tuple[int, tuple[str, int]]]:
+    out, start = [], 0
+    for kind, d in cones:
+        out.append((start, (kind, d)))
+        start += d
+    return out
+
+
+class SupportProblem:
+    """max gᵀξ s.t. A ξ = b, ξ ∈ C, reusing one factorisation pattern across objectives."""
+
+    def __init__(self, A: np.ndarray, b: np.ndarray, cones: Sequence[tuple[str, int]]) -> None:
+        n_xi = A.shape[1]
+        rows, rhs, cone_list = _block_rows(cones, n_xi, None)
+        self._A = sp.vstack([sp.csc_matrix(A), *rows]).tocsc()
+        self._b = np.concatenate([b, *rhs])
+        self._cones = [clarabel.ZeroConeT(A.shape[0]), *cone_list]
+        self._P = sp.csc_matrix((n_xi, n_xi))
+        self._n = n_xi
+        self._solver: clarabel.DefaultSolver | None = None
+
+    def maximise(self, g: np.ndarray) -> tuple[bool, np.ndarray]:
+        """(feasible, ξ*) for max gᵀξ; ξ* is zeros when infeasible."""
+        q = -np.asarray(g, dtype=float)
+        if self._solver is None:
+            self._solver = clarabel.DefaultSolver(
+                self._P, q, self._A, self._b, self._cones, settings()
+            )
+        else:
+            self._solver.update(q=q)
+        sol = self._solver.solve()
+        if sol.status in SOLVED:
+            return True, np.asarray(sol.x)
+        if sol.status in INFEASIBLE:
+            return False, np.zeros(self._n)
+        raise RuntimeError(f"Clarabel could not evaluate a support function: {sol.status}")
+
+
+def min_block_norm(
+    A: np.ndarray, b: np.ndarray, cones: Sequence[tuple[str, int]]
+) -> tuple[float, np.ndarray]:
+    """min_ξ max_b ‖ξ_b‖ s.t. A ξ = b (ℓ∞ or ℓ2 per block); ``inf`` if A ξ = b has no solution."""
+    n_xi = A.shape[1]
+    if n_xi == 0:
+        ok = np.linalg.norm(b) <= 1e-9 * max(1.0, np.abs(b).max(initial=0.0))
+        return (0.0 if ok else np.inf), np.zeros(0)
+    rows, rhs, cone_list = _block_rows(cones, n_xi, n_xi)
+    t_row = sp.csc_matrix(([-1.0], ([0], [n_xi])), shape=(1, n_xi + 1))
+    Aeq = sp.hstack([sp.csc_matrix(A), sp.csc_matrix((A.shape[0], 1))])
+    M = sp.vstack([Aeq, t_row, *rows]).tocsc()
+    rhs_all = np.concatenate([b, [0.0], *rhs])
+    q = np.zeros(n_xi + 1)
+    q[-1] = 1.0
+    solver = clarabel.DefaultSolver(
+        sp.csc_matrix((n_xi + 1, n_xi + 1)),
+        q,
+        M,
+        rhs_all,
+        [clarabel.ZeroConeT(A.shape[0]), clarabel.NonnegativeConeT(1), *cone_list],
+        settings(),
+    )
+    sol = solver.solve()
+    if sol.status in SOLVED:
+        x = np.asarray(sol.x)
+        return float(x[-1]), x[:-1]
+    if sol.status in INFEASIBLE:
+        return np.inf, np.zeros(n_xi)
+    raise RuntimeError(f"Clarabel could not decide membership/emptiness: {sol.status}")

@@ -1,0 +1,516 @@
+"""Constrained convex generators (CCGs), thesis Definition 3.2.2.
+
+A CCG is the set
+
+    Z = { G ξ + c : A ξ = b, ξ ∈ C_1 × … × C_p },
+
+where every block C_i is the unit ℓ∞ box (``"linf"``) or the unit ℓ2 ball
+(``"l2"``) of its dimension.  With only ℓ∞ blocks, Z is a constrained
+zonotope (Definition 3.2.1).
+
+The operations are the closed forms of thesis eq. 3.24 and 4.7; they are exact
+and return new frozen objects.  The queries (support function, membership,
+emptiness, ...) are small conic programs solved with Clarabel directly; this
+module never imports cvxpy, so the online runtime can load sets cheaply.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc import _conic
+
+ConeKind = Literal["linf", "l2"]
+Block = tuple[ConeKind, int]
+ArrayLike = npt.ArrayLike
+KINDS: tuple[ConeKind, ...] = ("linf", "l2")
+
+
+def _as_matrix(value: ArrayLike, name: str, rows: int | None = None) -> np.ndarray:
+    arr = np.array(value, dtype=float, copy=True)
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D array, got shape {arr.shape}")
+    if rows is not None and arr.shape[0] != rows:
+        raise ValueError(f"{name} must have {rows} rows, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite entries")
+    arr.setflags(write=False)
+    return arr
+
+
+def _as_vector(value: ArrayLike, name: str, size: int | None = None) -> np.ndarray:
+    arr = np.array(value, dtype=float, copy=True).reshape(-1)
+    if size is not None and arr.size != size:
+        raise ValueError(f"{name} must have {size} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite entries")
+    arr.setflags(write=False)
+    return arr
+
+
+def _normalise_cones(cones: Sequence[tuple[str, int]] | None, n_gen: int) -> tuple[Block, ...]:
+    """Validate a block list against ξ and merge adjacent ℓ∞ blocks (a box of boxes is a box)."""
+    blocks = [("linf", n_gen)] if cones is None else [(str(k), int(d)) for k, d in cones]
+    merged: list[Block] = []
+    for kind, dim in blocks:
+        if kind not in KINDS:
+            raise ValueError(f"cone kind must be one of {KINDS}, got {kind!r}")
+        if dim < 0:
+            raise ValueError(f"cone dimension must be non-negative, got {dim}")
+        if dim == 0:
+            continue
+        if kind == "linf" and merged and merged[-1][0] == "linf":
+            merged[-1] = ("linf", merged[-1][1] + dim)
+        else:
+            merged.append((kind, dim))  # type: ignore[arg-type]
+    total = sum(d for _, d in merged)
+    if total != n_gen:
+        raise ValueError(f"cones cover {total} generators but G has {n_gen} columns")
+    return tuple(merged)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class CCG:
+    """The set {G ξ + c : A ξ = b, ξ ∈ C_1 × … × C_p} (thesis Def. 3.2.2).
+
+    Parameters
+    ----------
+    G : (n, n_g) generator matrix.
+    c : (n,) centre.
+    A, b : (n_c, n_g) and (n_c,) equality constraints on ξ; default none.
+    cones : ``(kind, dim)`` blocks covering ξ in order, ``kind`` in
+        ``{"linf", "l2"}``; default a single ℓ∞ block.
+    """
+
+    G: np.ndarray
+    c: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    cones: tuple[Block, ...]
+
+    def __init__(
+        self,
+        G: ArrayLike,
+        c: ArrayLike,
+        A: ArrayLike | None = None,
+        b: ArrayLike | None = None,
+        cones: Sequence[tuple[str, int]] | None = None,
+    ) -> None:
+        G_ = _as_matrix(G, "G")
+        n, n_gen = G_.shape
+        c_ = _as_vector(c, "c", n)
+        if (A is None) != (b is None):
+            raise ValueError("A and b must be given together")
+        A_ = _as_matrix(np.zeros((0, n_gen)) if A is None else A, "A")
+        if A_.shape[1] != n_gen:
+            raise ValueError(f"A must have {n_gen} columns (one per generator), got {A_.shape}")
+        b_ = _as_vector(np.zeros(0) if b is None else b, "b", A_.shape[0])
+        object.__setattr__(self, "G", G_)
+        object.__setattr__(self, "c", c_)
+        object.__setattr__(self, "A", A_)
+        object.__setattr__(self, "b", b_)
+        object.__setattr__(self, "cones", _normalise_cones(cones, n_gen))
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def box(cls, half_widths: ArrayLike, center: ArrayLike | None = None) -> CCG:
+        """The box {x : |x_i − c_i| ≤ h_i}: G = diag(h), one ℓ∞ block (eq. 4.4)."""
+        h = _as_vector(half_widths, "half_widths")
+        if np.any(h < 0):
+            raise ValueError("half_widths must be non-negative")
+        c = np.zeros(h.size) if center is None else center
+        return cls(np.diag(h), c).reduce()
+
+    @classmethod
+    def ball(cls, radius: float, dim: int, center: ArrayLike | None = None) -> CCG:
+        """The Euclidean ball {x : ‖x − c‖₂ ≤ r}: G = r I, one ℓ2 block (eq. 4.6, 4.10)."""
+        if not np.isfinite(radius) or radius < 0:
+            raise ValueError(f"radius must be finite and non-negative, got {radius}")
+        c = np.zeros(dim) if center is None else center
+        if radius == 0:
+            return cls.point(c)
+        return cls(radius * np.eye(dim), c, cones=[("l2", dim)])
+
+    @classmethod
+    def point(cls, x: ArrayLike) -> CCG:
+        """The singleton {x}: no generators."""
+        x_ = _as_vector(x, "x")
+        return cls(np.zeros((x_.size, 0)), x_, cones=[])
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def dim(self) -> int:
+        """Dimension n of the ambient space."""
+        return self.G.shape[0]
+
+    @property
+    def n_generators(self) -> int:
+        """Number of generators n_g (length of ξ)."""
+        return self.G.shape[1]
+
+    @property
+    def n_constraints(self) -> int:
+        """Number of equality constraints n_c."""
+        return self.A.shape[0]
+
+    def blocks(self) -> Iterator[tuple[ConeKind, slice]]:
+        """Yield ``(kind, slice of ξ)`` for every cone block in order."""
+        start = 0
+        for kind, dim in self.cones:
+            yield kind, slice(start, start + dim)
+            start += dim
+
+    def __repr__(self) -> str:
+        blocks = ", ".join(f"{k}:{d}" for k, d in self.cones) or "none"
+        return (
+            f"CCG(dim={self.dim}, generators={self.n_generators}, "
+            f"constraints={self.n_constraints}, blocks=[{blocks}])"
+        )
+
+    # ------------------------------------------------------------------ operations
+    def affine_map(self, R: ArrayLike, t: ArrayLike | None = None) -> CCG:
+        """R Z + t = (R G, R c + t, A, b, C), thesis eq. 3.24a."""
+        R_ = _as_matrix(R, "R")
+        if R_.shape[1] != self.dim:
+            raise ValueError(f"R must have {self.dim} columns, got shape {R_.shape}")
+        t_ = np.zeros(R_.shape[0]) if t is None else _as_vector(t, "t", R_.shape[0])
+        return CCG(R_ @ self.G, R_ @ self.c + t_, self.A, self.b, self.cones)
+
+    def translate(self, t: ArrayLike) -> CCG:
+        """Z + t."""
+        return CCG(self.G, self.c + _as_vector(t, "t", self.dim), self.A, self.b, self.cones)
+
+    def minkowski_sum(self, other: CCG) -> CCG:
+        """Z ⊕ W, thesis eq. 3.24b."""
+        if other.dim != self.dim:
+            raise ValueError(f"Minkowski sum of sets in R^{self.dim} and R^{other.dim}")
+        return CCG(
+            np.hstack([self.G, other.G]),
+            self.c + other.c,
+            _blkdiag(self.A, other.A),
+            np.concatenate([self.b, other.b]),
+            self.cones + other.cones,
+        )
+
+    def intersect(self, other: CCG, R: ArrayLike | None = None) -> CCG:
+        """Generalised intersection Z ∩_R Y = {z ∈ Z : R z ∈ Y}, thesis eq. 3.24c."""
+        R_ = np.eye(self.dim) if R is None else _as_matrix(R, "R")
+        if R_.shape != (other.dim, self.dim):
+            raise ValueError(f"R must have shape {(other.dim, self.dim)}, got {R_.shape}")
+        A = np.block(
+            [
+                [self.A, np.zeros((self.n_constraints, other.n_generators))],
+                [np.zeros((other.n_constraints, self.n_generators)), other.A],
+                [R_ @ self.G, -other.G],
+            ]
+        )
+        b = np.concatenate([self.b, other.b, other.c - R_ @ self.c])
+        G = np.hstack([self.G, np.zeros((self.dim, other.n_generators))])
+        return CCG(G, self.c, A, b, self.cones + other.cones)
+
+    def cartesian(self, other: CCG) -> CCG:
+        """Cartesian product Z × W, thesis eq. 4.7."""
+        return CCG(
+            _blkdiag(self.G, other.G),
+            np.concatenate([self.c, other.c]),
+            _blkdiag(self.A, other.A),
+            np.concatenate([self.b, other.b]),
+            self.cones + other.cones,
+        )
+
+    def project(self, dims: Sequence[int]) -> CCG:
+        """Exact projection onto the coordinates ``dims``: (G[dims], c[dims], A, b, C)."""
+        idx = np.asarray(dims, dtype=int).reshape(-1)
+        if idx.size == 0 or np.any(idx < 0) or np.any(idx >= self.dim):
+            raise ValueError(f"dims must be indices in [0, {self.dim}), got {list(idx)}")
+        return CCG(self.G[idx], self.c[idx], self.A, self.b, self.cones)
+
+    def scale_generators(self, factors: ArrayLike) -> CCG:
+        """(G diag(s), c, A diag(s), b, C): each ξ_i scaled by s_i ∈ [0, 1]."""
+        s = _as_vector(factors, "factors", self.n_generators)
+        return CCG(self.G * s, self.c, self.A * s, self.b, self.cones)
+
+    def as_cz(self) -> CCG:
+        """The constrained zonotope with every ℓ2 block read as the ℓ∞ box of the
+        same generators (the thesis' CZ comparison, §5.3); an outer polytope of Z."""
+        return CCG(self.G, self.c, self.A, self.b, [("linf", self.n_generators)])
+
+    def reduce(self, tol: float = 1e-12) -> CCG:
+        """Exact clean-up: drop generators that are zero in both G and A, and replace
+        the equality rows by an orthonormal basis of their row space.
+
+        Dropping ξ_i with zero columns in G and A is exact for both block kinds
+        (a coordinate projection of a unit box or ball is a unit box or ball).
+        When b is not in the range of A the set is empty; the inconsistent row
+        is kept so that :meth:`is_empty` still reports it.
+        """
+        scale = max(1.0, float(np.abs(self.G).max(initial=0.0)), float(np.abs(self.A).max(initial=0.0)))
+        used = (np.abs(self.G).max(axis=0, initial=0.0) > tol * scale) | (
+            np.abs(self.A).max(axis=0, initial=0.0) > tol * scale
+        )
+        kept_cones: list[Block] = []
+        for kind, sl in self.blocks():
+            kept_cones.append((kind, int(used[sl].sum())))
+        G, A = self.G[:, used], self.A[:, used]
+        A, b = _row_basis(A, self.b, tol)
+        return CCG(G, self.c, A, b, kept_cones)
+
+    def __add__(self, other: CCG | ArrayLike) -> CCG:
+        if isinstance(other, CCG):
+            return self.minkowski_sum(other)
+        return self.translate(other)
+
+    def __radd__(self, other: ArrayLike) -> CCG:
+        return self.translate(other)
+
+    def __mul__(self, other: CCG) -> CCG:
+        if not isinstance(other, CCG):
+            return NotImplemented
+        return self.cartesian(other)
+
+    def __rmatmul__(self, R: ArrayLike) -> CCG:
+        return self.affine_map(R)
+
+    def __neg__(self) -> CCG:
+        return CCG(-self.G, -self.c, self.A, self.b, self.cones)
+
+    # ------------------------------------------------------------------ closed-form pieces
+    @property
+    def is_unconstrained(self) -> bool:
+        """True when there are no equality rows: support functions are closed-form."""
+        return self.n_constraints == 0
+
+    def _closed_form_support(self, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """h(l) = lᵀc + Σ_linf |lᵀg_i| + Σ_l2 ‖G_bᵀ l‖ and the maximising ξ, for A empty."""
+        M = L @ self.G
+        xi = np.zeros_like(M)
+        for kind, sl in self.blocks():
+            if kind == "linf":
+                xi[:, sl] = np.sign(M[:, sl])
+            else:
+                norms = np.linalg.norm(M[:, sl], axis=1, keepdims=True)
+                xi[:, sl] = np.divide(M[:, sl], norms, out=np.zeros_like(M[:, sl]), where=norms > 0)
+        return np.einsum("ij,ij->i", M, xi) + L @ self.c, xi
+
+    # ------------------------------------------------------------------ queries
+    def support(self, directions: ArrayLike) -> np.ndarray | float:
+        """Support function h_Z(l) = max {lᵀx : x ∈ Z}.
+
+        ``directions`` is one vector (returns a float) or an (m, n) array (returns
+        m values).  Exact closed form when A is empty, otherwise one conic program
+        per direction.  Returns ``-inf`` for an empty set.
+        """
+        L, single = self._directions(directions)
+        values = self._support_points(L)[0]
+        return float(values[0]) if single else values
+
+    def support_point(self, direction: ArrayLike) -> np.ndarray:
+        """A point x* ∈ Z with lᵀx* = h_Z(l): a boundary point in direction l."""
+        L, _ = self._directions(direction)
+        value, xi = self._support_points(L)
+        if not np.isfinite(value[0]):
+            raise ValueError("support point of an empty set")
+        return self.G @ xi[0] + self.c
+
+    def _support_points(self, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.is_unconstrained:
+            return self._closed_form_support(L)
+        values = np.empty(L.shape[0])
+        xis = np.zeros((L.shape[0], self.n_generators))
+        problem = _conic.SupportProblem(self.A, self.b, self.cones)
+        for i, l in enumerate(L):
+            ok, xi = problem.maximise(self.G.T @ l)
+            values[i] = (l @ (self.G @ xi) + l @ self.c) if ok else -np.inf
+            xis[i] = xi
+        return values, xis
+
+    def _directions(self, directions: ArrayLike) -> tuple[np.ndarray, bool]:
+        L = np.asarray(directions, dtype=float)
+        single = L.ndim == 1
+        L = np.atleast_2d(L)
+        if L.ndim != 2 or L.shape[1] != self.dim:
+            raise ValueError(f"directions must have {self.dim} columns, got shape {L.shape}")
+        if not np.all(np.isfinite(L)):
+            raise ValueError("directions contain non-finite entries")
+        return L, single
+
+    def interval_hull(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tightest box [lo, hi] ⊇ Z from the 2n support values along ±e_i."""
+        E = np.eye(self.dim)
+        h = np.asarray(self.support(np.vstack([E, -E])))
+        return -h[self.dim :], h[: self.dim]
+
+    def depth(self) -> tuple[float, np.ndarray]:
+        """min over ξ of the largest block norm subject to A ξ = b, and the minimiser.
+
+        The set is non-empty iff the minimum is ≤ 1 (DESIGN §2); G ξ* + c is a
+        "central" point of Z whenever the minimum is < 1.
+        """
+        if self.is_unconstrained:
+            return 0.0, np.zeros(self.n_generators)
+        return _conic.min_block_norm(self.A, self.b, self.cones)
+
+    def is_empty(self, tol: float = 1e-7) -> bool:
+        """True iff no ξ in the cones satisfies A ξ = b (up to ``tol``)."""
+        return self.depth()[0] > 1.0 + tol
+
+    def center_point(self) -> np.ndarray:
+        """G ξ* + c for the ξ* of :meth:`depth`: a point of Z away from its boundary."""
+        t, xi = self.depth()
+        if t > 1.0 + 1e-7:
+            raise ValueError("the set is empty")
+        return self.G @ xi + self.c
+
+    def contains(self, x: ArrayLike, tol: float = 1e-7) -> bool:
+        """x ∈ Z, tested as min {max block norm of ξ : G ξ + c = x, A ξ = b} ≤ 1 + tol."""
+        return self.membership_depth(x) <= 1.0 + tol
+
+    def membership_depth(self, x: ArrayLike) -> float:
+        """min {max block norm of ξ : G ξ + c = x, A ξ = b}; ``inf`` if no ξ exists.
+
+        x ∈ Z iff the value is ≤ 1; values below 1 measure how deep inside x is.
+        """
+        x_ = _as_vector(x, "x", self.dim)
+        A = np.vstack([self.G, self.A])
+        b = np.concatenate([x_ - self.c, self.b])
+        return _conic.min_block_norm(A, b, self.cones)[0]
+
+    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
+        """``n`` points of Z (rows), each a strict convex combination of a central
+        point and a support point in a random direction, so each lies in Z."""
+        gen = np.random.default_rng(rng)
+        centre = self.center_point()
+        L = gen.standard_normal((n, self.dim))
+        _, xi = self._support_points(L)
+        boundary = xi @ self.G.T + self.c
+        lam = gen.uniform(0.0, 1.0, size=(n, 1)) ** (1.0 / max(self.dim, 1))
+        return centre + lam * 0.999 * (boundary - centre)
+
+    def norm_bound(self, center: ArrayLike | None = None, R: ArrayLike | None = None) -> float:
+        """A sound upper bound on max {‖R x − center‖₂ : x ∈ Z} (R = I by default).
+
+        The minimum of two upper bounds: the triangle inequality over blocks,
+        Σ_linf ‖R g_i‖ + Σ_l2 ‖R G_b‖₂ + ‖R c − center‖ (valid whatever A is), and
+        for images of dimension ≤ 3 the largest vertex norm of the outer polytope
+        {y : lᵀy ≤ h(l)} built from exact support values in many directions.
+        """
+        RZ = self if R is None else self.affine_map(R)
+        ctr = np.zeros(RZ.dim) if center is None else _as_vector(center, "center", RZ.dim)
+        bounds = [_triangle_bound(RZ, ctr)]
+        if RZ.dim <= 3:
+            bounds.append(_polytope_vertex_bound(RZ, ctr))
+        return float(min(bounds))
+
+    # ------------------------------------------------------------------ serialisation
+    def to_hdf5(self, group: Any) -> None:
+        """Write the tuple into an h5py group (datasets G, c, A, b and the cone list)."""
+        for name in ("G", "c", "A", "b"):
+            group.create_dataset(name, data=getattr(self, name))
+        group.create_dataset("cone_kinds", data=np.array([k for k, _ in self.cones], dtype="S4"))
+        group.create_dataset("cone_dims", data=np.array([d for _, d in self.cones], dtype=np.int64))
+        group.attrs["kind"] = "CCG"
+
+    @classmethod
+    def from_hdf5(cls, group: Any) -> CCG:
+        """Read a set written by :meth:`to_hdf5`; refuse groups that are not CCGs."""
+        if group.attrs.get("kind") != "CCG":
+            raise ValueError(f"HDF5 group {group.name} does not hold a CCG")
+        kinds = [k.decode() for k in group["cone_kinds"][()]]
+        dims = [int(d) for d in group["cone_dims"][()]]
+        return cls(
+            group["G"][()], group["c"][()], group["A"][()], group["b"][()], list(zip(kinds, dims))
+        )
+
+    def equals(self, other: CCG) -> bool:
+        """Identical representation (not set equality)."""
+        return (
+            self.cones == other.cones
+            and all(
+                np.array_equal(getattr(self, k), getattr(other, k)) for k in ("G", "c", "A", "b")
+            )
+        )
+
+
+def _blkdiag(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    out = np.zeros((X.shape[0] + Y.shape[0], X.shape[1] + Y.shape[1]))
+    out[: X.shape[0], : X.shape[1]] = X
+    out[X.shape[0] :, X.shape[1] :] = Y
+    return out
+
+
+def _row_basis(A: np.ndarray, b: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows spanning the same affine constraint {ξ : A ξ = b}, without redundant rows."""
+    if A.shape[0] == 0:
+        return A, b
+    U, s, _ = np.linalg.svd(A, full_matrices=False)
+    rank = int(np.sum(s > tol * max(1.0, s[0] if s.size else 0.0) * max(A.shape)))
+    if rank == A.shape[0]:
+        return A, b
+    Ur = U[:, :rank]
+    residual = b - Ur @ (Ur.T @ b)
+    A_new, b_new = Ur.T @ A, Ur.T @ b
+    if np.linalg.norm(residual) > 1e-9 * max(1.0, np.linalg.norm(b)):
+        A_new = np.vstack([A_new, np.zeros((1, A.shape[1]))])
+        b_new = np.append(b_new, np.linalg.norm(residual))
+    return A_new, b_new
+
+
+def _triangle_bound(Z: CCG, center: np.ndarray) -> float:
+    total = float(np.linalg.norm(Z.c - center))
+    for kind, sl in Z.blocks():
+        block = Z.G[:, sl]
+        if kind == "linf":
+            total += float(np.linalg.norm(block, axis=0).sum())
+        elif block.size:
+            total += float(np.linalg.norm(block, 2))
+    return total
+
+
+def _polytope_vertex_bound(Z: CCG, center: np.ndarray, n_dirs: int = 400) -> float:
+    from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+    L = _sphere_directions(Z.dim, n_dirs)
+    h = np.asarray(Z.support(L))
+    if not np.all(np.isfinite(h)):
+        return 0.0
+    slack = 1e-9 * max(1.0, float(np.abs(h).max()))
+    h = h + slack
+    if Z.dim == 1:
+        return float(max(h[0] - center[0], h[1] + center[0]))
+    interior = Z.center_point()
+    # Polytope flat in some direction: fall back to the triangle bound.
+    if np.min(h - L @ interior) <= 10 * slack:
+        return float("inf")
+    hs = HalfspaceIntersection(np.hstack([L, -h[:, None]]), interior)
+    vertices = hs.intersections[ConvexHull(hs.intersections).vertices]
+    return float(np.linalg.norm(vertices - center, axis=1).max())
+
+
+def _sphere_directions(dim: int, n: int) -> np.ndarray:
+    """Deterministic, well-spread unit directions: ±e_i, then a Fibonacci lattice."""
+    E = np.eye(dim)
+    if dim == 1:
+        return np.vstack([E, -E])
+    if dim == 2:
+        theta = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+        return np.column_stack([np.cos(theta), np.sin(theta)])
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5**0.5) * i
+    pts = np.column_stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)])
+    if dim == 3:
+        return np.vstack([E, -E, pts])
+    raise ValueError("sphere directions are implemented for dimensions 1 to 3")
+
+
+def sphere_directions(dim: int, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
+    """``n`` unit directions in R^dim: deterministic lattices for dim ≤ 3, random otherwise."""
+    if dim <= 3:
+        return _sphere_directions(dim, n)
+    L = np.random.default_rng(rng).standard_normal((n, dim))
+    return L / np.linalg.norm(L, axis=1, keepdims=True)
