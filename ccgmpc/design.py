@@ -1,0 +1,224 @@
+"""The controller design: terminal set, backward sequence, handover rule, certificate.
+
+A :class:`Design` is everything the offline stage proves about one spec before
+problems are compiled.  It is a plain value: the cache stores it and the
+runtime reads it back without any build-side code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from ccgmpc.certificate import Certificate, Claim
+from ccgmpc.sets import CCG
+
+if TYPE_CHECKING:
+    from ccgmpc.invariance import Method, TerminalSet
+    from ccgmpc.model import Model
+
+Mode = Literal["robust", "thesis"]
+
+
+@dataclass(frozen=True, eq=False)
+class Handover:
+    """When the runtime hands over to the LQR u = −K x.
+
+    The LQR acts only if ``lqr_allowed`` (the certificate shows K·F ⊆ U, F ⊆ X
+    and F RPI) and x ∈ F.  Membership is decided in three stages so that the
+    common cases cost microseconds:
+
+    1. x outside the interval hull [box_lo, box_hi] of F: not in F.
+    2. ``inner_map`` (F unconstrained, G⁺ its pseudo-inverse): ξ = G⁺x solves
+       G ξ = x; if every block norm of ξ is ≤ 1 then x ∈ F (sufficient).
+    3. Otherwise the exact conic membership test with tolerance ``tol``.
+    """
+
+    lqr_allowed: bool
+    reason: str
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    inner_map: np.ndarray | None = None
+    tol: float = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """Terminal set, sequence and certificate of one spec (see docs/architecture.md).
+
+    ``sequence[0]`` is the terminal set X_0 and ``sequence[j]`` the j-step set.
+    In robust mode ``tightened[j]`` is Ŝ_j ⊆ sequence[j] ⊖ D for j < J; it is
+    empty in thesis mode.
+    """
+
+    mode: Mode
+    terminal_method: str
+    sequence: tuple[CCG, ...]
+    tightened: tuple[CCG, ...]
+    handover: Handover
+    certificate: Certificate
+    timings: dict[str, float]
+
+    @property
+    def terminal(self) -> CCG:
+        return self.sequence[0]
+
+    @property
+    def last_index(self) -> int:
+        """J = Nc·N, the index of the region of attraction."""
+        return len(self.sequence) - 1
+
+
+class NoRobustDesign(ValueError):
+    """The spec admits no design whose guarantee holds under its disturbance."""
+
+
+def make_design(
+    model: Model, mode: Mode = "robust", terminal_method: Method | None = None, terms: int | None = None
+) -> Design:
+    """Terminal set, sequence X_0 … X_{Nc·N} and certificate for ``model``.
+
+    ``robust`` (default): certified RPI terminal set Ω_k and robust backward sets;
+    raises :class:`NoRobustDesign` with the reason in plain words when the
+    spec admits none.  ``thesis``: F_s of eq. 4.17 and Algorithm 2 untouched;
+    the certificate is marked as holding without disturbance only.
+    """
+    from ccgmpc import invariance, reachability
+
+    method: Method = terminal_method or ("certified" if mode == "robust" else "thesis")
+    timings: dict[str, float] = {}
+    steps = model.N * model.Nc
+    with _timed(timings, "terminal set"):
+        term = _terminal(model, method, terms)
+        claims = list(invariance.check_terminal(term, model.A_cl, model.K, model.X, model.U, model.D))
+    drift = _drift_claim(model)
+    if drift is not None:
+        claims.insert(0, drift)
+    if mode == "robust":
+        _require_robust(claims)
+        with _timed(timings, "sequence"):
+            rs = reachability.robust_sequence(model.A, model.B, model.X, model.U, model.D, term.set, steps)
+        sequence, tightened = rs.sets, rs.tightened
+        claims.append(
+            Claim.from_margin(
+                "sequence.robust",
+                "x ∈ S_j ⇒ ∃u ∈ U: A x + B u + d ∈ S_{j−1} for all d ∈ D (j = 1 … J)",
+                "by construction: S_j = X ∩ (A⁻¹Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ ⊆ S ⊖ (D ⊕ 1e-6·B∞) inner",
+                1.0 - max(rs.max_shrink, default=0.0) + 1e-9,
+                f"largest generator shrink {max(rs.max_shrink, default=0.0):.3f} ≤ 1; "
+                f"equation residual of Γ {rs.residual:.1e}",
+            )
+        )
+        disturbance = f"every disturbance sequence in D ({_describe(model.D)})"
+    else:
+        with _timed(timings, "sequence"):
+            sequence = reachability.nominal_sequence(model.A, model.B, model.X, model.U, term.set, steps)
+        tightened = ()
+        claims.append(
+            Claim(
+                "sequence.nominal",
+                "x ∈ X_j ⇒ ∃u ∈ U: A x + B u ∈ X_{j−1} (no disturbance)",
+                "by construction: Algorithm 2, exact CCG operations",
+                0.0,
+                True,
+                "holds only for d = 0",
+            )
+        )
+        disturbance = "none"
+    with _timed(timings, "certificate"):
+        depth = sequence[-1].depth()[0]
+        claims.append(
+            Claim.from_margin(
+                "roa.nonempty",
+                f"region of attraction X_{steps} is non-empty",
+                "min over ξ of the largest block norm (conic program)",
+                1.0 - depth,
+            )
+        )
+    handover = _handover(model, term, claims)
+    notes = () if mode == "robust" else ("thesis mode: the guarantee holds without disturbance only",)
+    cert = Certificate(mode, disturbance, tuple(claims), notes)
+    return Design(mode, method, tuple(sequence), tuple(tightened), handover, cert, timings)
+
+
+def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
+    from ccgmpc import invariance
+
+    if model.terminal is not None and method == "thesis":
+        return invariance.TerminalSet(model.terminal, "given", 0)
+    return invariance.terminal_set(method, model.A_cl, model.P, model.D, model.N * model.Nc - 1, terms)
+
+
+def _drift_claim(model: Model) -> Claim | None:
+    """Per-step acceleration balance of a triple integrator (DESIGN §4c).
+
+    The acceleration obeys a⁺ = a + Ts u + d_a.  If some vertex of D_a is not in
+    Ts·U, an adversary pushes lᵀa up by h_{D_a}(l) − Ts h_U(l) > 0 every step in
+    some direction l and no controller keeps the state bounded.
+    """
+    acc = model.groups.get("acceleration")
+    if acc is None or model.D.n_generators == 0:
+        return None
+    Da = model.D.project(list(acc))
+    worst = max(float(np.linalg.norm(v)) for v in _box_vertices(Da))
+    authority = model.Ts * model.r_U
+    return Claim.from_margin(
+        "spec.drift",
+        "the input can undo the disturbance on the acceleration each step (D_a ⊆ Ts·U)",
+        "vertex enumeration of D_a against the ball Ts·U",
+        (authority - worst) / authority,
+        f"disturbance moves the acceleration by up to {worst:.3f} m/s² per step; "
+        f"the input moves it back by at most Ts·r_U = {authority:.3f} m/s²",
+    )
+
+
+def _require_robust(claims: list[Claim]) -> None:
+    failed = [c for c in claims if not c.passed]
+    if not failed:
+        return
+    first = failed[0]
+    if first.name == "spec.drift":
+        reason = f"no robust design exists: {first.detail}, so the acceleration drifts without bound"
+    else:
+        reason = f"no robust design: {first.statement} fails (margin {first.margin:+.3g}, {first.method})"
+    raise NoRobustDesign(f"{reason}; reduce disturbance.Dmax or build with --mode thesis")
+
+
+def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
+    """LQR allowed iff the terminal claims pass; fast tests precomputed for the runtime."""
+    terminal_claims = [c for c in claims if c.name.startswith("terminal.")]
+    failed = [c for c in terminal_claims if not c.passed]
+    F = term.set
+    lo, hi = F.interval_hull()
+    inner = np.linalg.pinv(F.G) if F.is_unconstrained and F.n_generators else None
+    if failed:
+        reason = "LQR handover disabled: " + "; ".join(f"{c.statement} not certified" for c in failed)
+        return Handover(False, reason, box_lo=lo, box_hi=hi, inner_map=inner)
+    return Handover(True, "terminal set certified: RPI, inside X, −K F ⊆ U", box_lo=lo, box_hi=hi, inner_map=inner)
+
+
+def _box_vertices(Z: CCG) -> list[np.ndarray]:
+    from itertools import product
+
+    return [Z.G @ np.array(s) + Z.c for s in product((-1.0, 1.0), repeat=Z.n_generators)]
+
+
+def _describe(D: CCG) -> str:
+    lo, hi = D.interval_hull()
+    half = (hi - lo) / 2
+    nz = half[half > 1e-12]
+    if nz.size and np.allclose(nz, nz[0]):
+        return f"box of half-width {nz[0]:g} on {nz.size} components"
+    return "box with half-widths " + ", ".join(f"{h:g}" for h in half)
+
+
+@contextmanager
+def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
+    start = time.perf_counter()
+    yield
+    timings[stage] = time.perf_counter() - start

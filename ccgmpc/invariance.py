@@ -1,0 +1,282 @@
+"""Robust positively invariant terminal sets for x⁺ = A_cl x + d, d ∈ D (thesis §4.2.2).
+
+Four constructions, selected by name in :func:`terminal_set`:
+
+``thesis``
+    F_s of thesis eq. 4.17 / Algorithm 1: ⊕_{i=0}^{s} A_clⁱ D ⊕ ((I − A_cl)⁻¹ − Σ_{i=0}^{s} A_clⁱ) D.
+    The tail is one linear image of D, a *subset* of ⊕_{i>s} A_clⁱ D, so F_s is
+    an inner approximation of F_∞ and in general not RPI (DESIGN §4a).
+``inner``
+    The truncated sum ⊕_{i=0}^{s} A_clⁱ D alone (Table 5.1 "Inner RPI").
+``finf``
+    F_K = ⊕_{i=0}^{K} A_clⁱ D for large K (eq. 4.16, 5.1), assembled in one
+    pre-allocated generator matrix.
+``certified``
+    Ω_k = F_k ⊕ A_clᵏ Ω₀ with F_k = ⊕_{i<k} A_clⁱ D and the Lyapunov ellipsoid
+    Ω₀ = {x : ‖P^½ x‖ ≤ ρ}, ρ = max_{d ∈ vert D} ‖P^½ d‖ / (1 − σ),
+    σ = ‖P^½ A_cl P^{-½}‖₂ < 1 (DESIGN §5).  Ω₀ is RPI because
+    ‖P^½(A_cl x + d)‖ ≤ σρ + ‖P^½ d‖ ≤ ρ, hence
+    A_cl Ω_k ⊕ D = F_k ⊕ A_clᵏ(A_cl Ω₀ ⊕ D) ⊆ Ω_k: RPI by construction, and
+    F_∞ ⊆ Ω_k.  This is the set every guarantee is built on.
+
+:func:`check_terminal` returns the claims RPI, F ⊆ X and K F ⊆ U with sound
+margins (exact support functions and sound norm upper bounds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+from typing import Literal
+
+import numpy as np
+
+from ccgmpc.certificate import Claim
+from ccgmpc.sets import CCG, sphere_directions
+
+Method = Literal["thesis", "inner", "finf", "certified"]
+METHODS: tuple[Method, ...] = ("thesis", "inner", "finf", "certified")
+
+
+@dataclass(frozen=True, eq=False)
+class LyapunovEllipsoid:
+    """Ω₀ = {x : xᵀ P x ≤ ρ²}, RPI for A_cl under D when σ < 1."""
+
+    P: np.ndarray
+    rho: float
+    sigma: float
+    disturbance_gain: float
+
+    @property
+    def level(self) -> float:
+        return self.rho**2
+
+    def as_ccg(self) -> CCG:
+        """ρ P^{-½} B₂ as a CCG with one ℓ2 block."""
+        return CCG(self.rho * _inv_sqrtm(self.P), np.zeros(self.P.shape[0]), cones=[("l2", self.P.shape[0])])
+
+
+@dataclass(frozen=True, eq=False)
+class TerminalSet:
+    """A terminal-set candidate and how it was built."""
+
+    set: CCG
+    method: Method
+    terms: int
+    ellipsoid: LyapunovEllipsoid | None = None
+
+
+def disturbance_orbit(A_cl: np.ndarray, D: CCG, terms: int) -> np.ndarray:
+    """[G_D, A_cl G_D, …, A_cl^{terms−1} G_D] in one pre-allocated array."""
+    n, m = D.G.shape
+    out = np.empty((n, terms * m))
+    block = D.G.copy()
+    for i in range(terms):
+        out[:, i * m : (i + 1) * m] = block
+        block = A_cl @ block
+    return out
+
+
+def _orbit_set(A_cl: np.ndarray, D: CCG, terms: int) -> CCG:
+    """F_terms = ⊕_{i<terms} A_clⁱ D for an unconstrained ℓ∞ D centred at 0."""
+    _require_zonotope(D)
+    G = disturbance_orbit(A_cl, D, terms)
+    return CCG(G, np.zeros(D.dim))
+
+
+def inner_rpi(A_cl: np.ndarray, D: CCG, steps: int) -> CCG:
+    """⊕_{i=0}^{steps} A_clⁱ D (Algorithm 1, lines 1–4)."""
+    return _orbit_set(A_cl, D, steps + 1)
+
+
+def thesis_mrpi(A_cl: np.ndarray, D: CCG, steps: int) -> CCG:
+    """F_s of thesis eq. 4.17 (Algorithm 1) with the sum truncated after ``steps``."""
+    n = A_cl.shape[0]
+    tail = np.linalg.inv(np.eye(n) - A_cl) - sum(
+        (np.linalg.matrix_power(A_cl, i) for i in range(steps + 1)), np.zeros((n, n))
+    )
+    return inner_rpi(A_cl, D, steps) + D.affine_map(tail)
+
+
+def finf(A_cl: np.ndarray, D: CCG, K: int = 10_000) -> CCG:
+    """F_K = ⊕_{i=0}^{K} A_clⁱ D (thesis eq. 5.1); 3(K+1) generators for a 3-D box D."""
+    return _orbit_set(A_cl, D, K + 1)
+
+
+def lyapunov_ellipsoid(A_cl: np.ndarray, P: np.ndarray, D: CCG, slack: float = 1e-9) -> LyapunovEllipsoid:
+    """Ω₀ of DESIGN §5; ρ carries a relative ``slack`` so the RPI margin is strictly positive."""
+    S, S_inv = _sqrtm(P), _inv_sqrtm(P)
+    sigma = float(np.linalg.norm(S @ A_cl @ S_inv, 2))
+    if sigma >= 1.0:
+        raise ValueError(f"‖P^½ A_cl P^-½‖ = {sigma:.6f} ≥ 1: P is not a Lyapunov matrix of A_cl")
+    gain = max(float(np.linalg.norm(S @ v)) for v in _vertices(D))
+    rho = (1.0 + slack) * gain / (1.0 - sigma)
+    return LyapunovEllipsoid(P=P, rho=rho, sigma=sigma, disturbance_gain=gain)
+
+
+def certified_rpi(A_cl: np.ndarray, P: np.ndarray, D: CCG, terms: int = 40) -> TerminalSet:
+    """Ω_k = F_k ⊕ A_clᵏ Ω₀ (RPI by construction, contains F_∞)."""
+    ell = lyapunov_ellipsoid(A_cl, P, D)
+    tail = ell.as_ccg().affine_map(np.linalg.matrix_power(A_cl, terms))
+    return TerminalSet(_orbit_set(A_cl, D, terms) + tail, "certified", terms, ell)
+
+
+def terminal_set(
+    method: Method, A_cl: np.ndarray, P: np.ndarray, D: CCG, steps: int, terms: int | None = None
+) -> TerminalSet:
+    """Build the terminal set ``method`` (module docstring).
+
+    ``steps`` is the thesis' truncation (N·Nc − 1); ``terms`` is K for ``finf``
+    (default 10 000) and k for ``certified`` (default 40).
+    """
+    if method == "thesis":
+        return TerminalSet(thesis_mrpi(A_cl, D, steps), method, steps + 1)
+    if method == "inner":
+        return TerminalSet(inner_rpi(A_cl, D, steps), method, steps + 1)
+    if method == "finf":
+        K = 10_000 if terms is None else terms
+        return TerminalSet(finf(A_cl, D, K), method, K + 1)
+    if method == "certified":
+        return certified_rpi(A_cl, P, D, 40 if terms is None else terms)
+    raise ValueError(f"unknown terminal-set method {method!r}; choose one of {METHODS}")
+
+
+# ---------------------------------------------------------------------------- checks
+def norm_constraints(Z: CCG) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Z = {x : ‖M_b (x − c_b)‖ ≤ 1 for every block b} for a product of boxes and balls.
+
+    Valid when Z has no equality constraints and each block's generators act on
+    their own coordinates through an invertible square matrix (X, U and boxes
+    of a spec are of this form).  Returns ``(kind, M_b, c)`` with M_b mapping
+    R^n to the block's coordinates.
+    """
+    if not Z.is_unconstrained:
+        raise ValueError("norm_constraints needs a set without equality constraints")
+    out, used = [], np.zeros(Z.dim, dtype=bool)
+    for kind, sl in Z.blocks():
+        Gb = Z.G[:, sl]
+        rows = np.flatnonzero(np.abs(Gb).max(axis=1) > 0)
+        if rows.size != Gb.shape[1] or used[rows].any():
+            raise ValueError("set is not a product of full-dimensional boxes and balls")
+        used[rows] = True
+        M = np.zeros((rows.size, Z.dim))
+        M[:, rows] = np.linalg.inv(Gb[rows])
+        out.append((kind, M, Z.c))
+    if not used.all():
+        raise ValueError("set is flat in some coordinates; it is not a product of boxes and balls")
+    return out
+
+
+def containment_margin(F: CCG, Z: CCG) -> tuple[float, str]:
+    """Sound margin of F ⊆ Z for Z a product of boxes and balls: 1 − max_b max_{x∈F} ‖M_b(x−c)‖.
+
+    ℓ∞ blocks use exact support functions; ℓ2 blocks use
+    :meth:`CCG.norm_bound`, an upper bound.  A margin ≥ 0 proves F ⊆ Z.
+    """
+    worst, methods = 0.0, set()
+    for kind, M, c in norm_constraints(Z):
+        if kind == "linf":
+            h = np.asarray(F.support(np.vstack([M, -M])))
+            shift = M @ c
+            worst = max(worst, float(np.max(np.concatenate([h[: len(M)] - shift, h[len(M) :] + shift]))))
+            methods.add("exact support functions")
+        else:
+            worst = max(worst, F.norm_bound(center=M @ c, R=M))
+            methods.add("norm upper bound")
+    return 1.0 - worst, " + ".join(sorted(methods))
+
+
+def rpi_support_excess(F: CCG, A_cl: np.ndarray, D: CCG, n_dirs: int = 400, seed: int = 0) -> tuple[float, np.ndarray]:
+    """max over sampled l of (h_{A_cl F ⊕ D}(l) − h_F(l)) / h_F(l) and its direction.
+
+    Exact supports, so a positive value *refutes* RPI soundly; a negative
+    value over samples proves nothing.
+    """
+    L = sphere_directions(F.dim, n_dirs, rng=seed)
+    L = np.vstack([L, np.eye(F.dim), -np.eye(F.dim)])
+    h_F = np.asarray(F.support(L))
+    h_next = np.asarray(F.support(L @ A_cl)) + np.asarray(D.support(L))
+    ratio = (h_next - h_F) / np.maximum(np.abs(h_F), 1e-300)
+    i = int(np.argmax(ratio))
+    return float(ratio[i]), L[i]
+
+
+def check_terminal(term: TerminalSet, A_cl: np.ndarray, K: np.ndarray, X: CCG, U: CCG, D: CCG) -> tuple[Claim, ...]:
+    """Claims RPI, F ⊆ X and −K F ⊆ U for a terminal set (module docstring)."""
+    F = term.set
+    if term.ellipsoid is not None:
+        ell = term.ellipsoid
+        margin = 1.0 - (ell.sigma * ell.rho + ell.disturbance_gain) / ell.rho
+        rpi = Claim.from_margin(
+            "terminal.rpi",
+            "A_cl F ⊕ D ⊆ F (terminal set robustly invariant)",
+            f"by construction: F = F_{term.terms} ⊕ A_cl^{term.terms} Ω₀, Ω₀ RPI (σ = {ell.sigma:.6f} < 1)",
+            margin,
+            "margin = 1 − (σρ + max‖P½d‖)/ρ",
+        )
+    elif _is_product(F):
+        margin, how = containment_margin(F.affine_map(A_cl) + D, F)
+        rpi = Claim.from_margin(
+            "terminal.rpi", "A_cl F ⊕ D ⊆ F (terminal set robustly invariant)", how, margin
+        )
+    else:
+        excess, _ = rpi_support_excess(F, A_cl, D)
+        rpi = Claim(
+            "terminal.rpi",
+            "A_cl F ⊕ D ⊆ F (terminal set robustly invariant)",
+            "exact support functions in sampled directions (can refute, cannot prove)",
+            -excess,
+            False,
+            (
+                f"A_cl F ⊕ D sticks out of F by {100 * excess:.3f} % of h_F"
+                if excess > 0
+                else "no violation in sampled directions, but sampling does not certify"
+            ),
+        )
+    m_x, how_x = containment_margin(F, X)
+    m_u, how_u = containment_margin(F.affine_map(-K), U)
+    return (
+        rpi,
+        Claim.from_margin("terminal.in_X", "F ⊆ X (terminal set admissible)", how_x, m_x),
+        Claim.from_margin("terminal.K_in_U", "−K F ⊆ U (LQR input admissible in F)", how_u, m_u),
+    )
+
+
+def distance_to_finf(F: CCG, F_inf: CCG, n_dirs: int = 400, seed: int = 0) -> float:
+    """max over sampled l of h_F(l)/h_{F∞}(l) − 1 (how much larger F is than F_∞)."""
+    L = sphere_directions(F.dim, n_dirs, rng=seed)
+    h_inf = np.asarray(F_inf.support(L))
+    keep = h_inf > 1e-12 * np.abs(h_inf).max()
+    return float(np.max(np.asarray(F.support(L[keep])) / h_inf[keep]) - 1.0)
+
+
+# ---------------------------------------------------------------------------- helpers
+def _vertices(D: CCG) -> list[np.ndarray]:
+    """Vertices G θ + c, θ ∈ {±1}^m, of an unconstrained ℓ∞ set."""
+    _require_zonotope(D)
+    return [D.G @ np.array(s) + D.c for s in product((-1.0, 1.0), repeat=D.n_generators)]
+
+
+def _is_product(F: CCG) -> bool:
+    try:
+        norm_constraints(F)
+    except ValueError:
+        return False
+    return True
+
+
+def _require_zonotope(D: CCG) -> None:
+    if not D.is_unconstrained or any(k != "linf" for k, _ in D.cones):
+        raise ValueError("the disturbance set must be a zonotope (ℓ∞ generators, no constraints)")
+    if D.n_generators > 16:
+        raise ValueError("the disturbance set has too many generators for vertex enumeration")
+
+
+def _sqrtm(P: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(P)
+    return (V * np.sqrt(w)) @ V.T
+
+
+def _inv_sqrtm(P: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(P)
+    return (V / np.sqrt(w)) @ V.T
