@@ -15,6 +15,10 @@ import scipy.sparse as sp
 
 SOLVED = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
 INFEASIBLE = (clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible)
+EMPTY_TOL = 1e-7
+"""A set is empty when its depth (min over A ξ = b of the max block norm) exceeds 1 + EMPTY_TOL."""
+INFLATE = 1e-6
+"""Relative growth of the unit blocks in the fallback of :class:`SupportProblem`."""
 
 
 def settings(**overrides: object) -> clarabel.DefaultSettings:
@@ -45,7 +49,10 @@ def _block_rows(
             rhs.append(np.ones(2 * linf.size))
         else:
             tcol = sp.csc_matrix(
-                (-np.ones(2 * linf.size), (np.arange(2 * linf.size), np.full(2 * linf.size, t_col))),
+                (
+                    -np.ones(2 * linf.size),
+                    (np.arange(2 * linf.size), np.full(2 * linf.size, t_col)),
+                ),
                 shape=(2 * linf.size, n_var),
             )
             block = block + tcol
@@ -78,7 +85,18 @@ def _starts(cones: Sequence[tuple[str, int]]) -> list[tuple[int, tuple[str, int]
 
 
 class SupportProblem:
-    """max gᵀξ s.t. A ξ = b, ξ ∈ C, reusing one factorisation pattern across objectives."""
+    """max gᵀξ s.t. A ξ = b, ξ ∈ C, reusing one solver across objectives (only q changes).
+
+    Sets that are empty or non-empty by a hair (depth within ~1e-5 of 1) make the
+    interior-point method stall (``NumericalError``/``MaxIterations``) or report
+    infeasibility for some objectives only.  Whenever the solve is not ``Solved``,
+    the depth t* = min {max_b ‖ξ_b‖ : A ξ = b} decides: t* > 1 + EMPTY_TOL reads
+    as infeasible (as :meth:`CCG.is_empty` does); otherwise the program is solved
+    again over blocks of radius ρ = max(t*, 1)(1 + INFLATE): the support of a
+    slightly larger set, hence an upper bound (near a tangency of curved faces
+    the excess can reach ~√INFLATE times the size of the set).  Support values
+    are thus −∞ exactly for the sets that ``is_empty`` calls empty.
+    """
 
     def __init__(self, A: np.ndarray, b: np.ndarray, cones: Sequence[tuple[str, int]]) -> None:
         n_xi = A.shape[1]
@@ -88,11 +106,24 @@ class SupportProblem:
         self._cones = [clarabel.ZeroConeT(A.shape[0]), *cone_list]
         self._P = sp.csc_matrix((n_xi, n_xi))
         self._n = n_xi
+        self._n_eq = A.shape[0]
+        self._data = (A, b, list(cones))
         self._solver: clarabel.DefaultSolver | None = None
+        self._depth: float | None = None
+        self._inflated: clarabel.DefaultSolver | None = None
 
     def maximise(self, g: np.ndarray) -> tuple[bool, np.ndarray]:
         """(feasible, ξ*) for max gᵀξ; ξ* is zeros when infeasible."""
-        q = -np.asarray(g, dtype=float)
+        ok, xi, _ = self.maximise_with_bound(g)
+        return ok, xi
+
+    def maximise_with_bound(self, g: np.ndarray) -> tuple[bool, np.ndarray, float]:
+        """(feasible, ξ*, u) for max gᵀξ, with u = max(gᵀξ*, dual objective) an upper
+        bound on the optimum up to the dual residual (weak duality); u = −inf when
+        infeasible.  Clarabel minimises −gᵀξ, so its dual objective d ≤ min and
+        −d ≥ max."""
+        g = np.asarray(g, dtype=float)
+        q = -g
         if self._solver is None:
             self._solver = clarabel.DefaultSolver(
                 self._P, q, self._A, self._b, self._cones, settings()
@@ -101,10 +132,29 @@ class SupportProblem:
             self._solver.update(q=q)
         sol = self._solver.solve()
         if sol.status in SOLVED:
-            return True, np.asarray(sol.x)
-        if sol.status in INFEASIBLE:
-            return False, np.zeros(self._n)
-        raise RuntimeError(f"Clarabel could not evaluate a support function: {sol.status}")
+            xi = np.asarray(sol.x)
+            return True, xi, max(float(g @ xi), -float(sol.obj_val_dual))
+        return self._fallback(g, sol.status)
+
+    def _fallback(self, g: np.ndarray, status: object) -> tuple[bool, np.ndarray, float]:
+        if self._depth is None:
+            self._depth = min_block_norm(*self._data)[0]
+        if self._depth > 1.0 + EMPTY_TOL:
+            return False, np.zeros(self._n), -np.inf
+        rho = max(self._depth, 1.0) * (1.0 + INFLATE)
+        if self._inflated is None:
+            b = self._b.copy()
+            b[self._n_eq :] *= rho
+            self._inflated = clarabel.DefaultSolver(
+                self._P, -g, self._A, b, self._cones, settings()
+            )
+        else:
+            self._inflated.update(q=-g)
+        sol = self._inflated.solve()
+        if sol.status in SOLVED:
+            xi = np.asarray(sol.x)
+            return True, xi, max(float(g @ xi), -float(sol.obj_val_dual))
+        raise RuntimeError(f"Clarabel could not evaluate a support function: {status}")
 
 
 def min_block_norm(

@@ -55,9 +55,12 @@ def _as_vector(value: ArrayLike, name: str, size: int | None = None) -> np.ndarr
 
 def _normalise_cones(cones: Sequence[tuple[str, int]] | None, n_gen: int) -> tuple[Block, ...]:
     """Validate a block list against ξ and merge adjacent ℓ∞ blocks (a box of boxes is a box)."""
-    blocks = [("linf", n_gen)] if cones is None else [(str(k), int(d)) for k, d in cones]
+    blocks = [("linf", n_gen)] if cones is None else [(str(k), d) for k, d in cones]
     merged: list[Block] = []
-    for kind, dim in blocks:
+    for kind, raw_dim in blocks:
+        if isinstance(raw_dim, bool) or int(raw_dim) != raw_dim:
+            raise ValueError(f"cone dimension must be an integer, got {raw_dim!r}")
+        dim = int(raw_dim)
         if kind not in KINDS:
             raise ValueError(f"cone kind must be one of {KINDS}, got {kind!r}")
         if dim < 0:
@@ -92,6 +95,10 @@ class CCG:
     A: np.ndarray
     b: np.ndarray
     cones: tuple[Block, ...]
+
+    # Make ``ndarray @ Z`` and ``ndarray + Z`` call __rmatmul__ / __radd__ instead
+    # of numpy broadcasting over Z as an object scalar.
+    __array_ufunc__ = None
 
     def __init__(
         self,
@@ -241,23 +248,27 @@ class CCG:
         return CCG(self.G, self.c, self.A, self.b, [("linf", self.n_generators)])
 
     def reduce(self, tol: float = 1e-12) -> CCG:
-        """Exact clean-up: drop generators that are zero in both G and A, and replace
-        the equality rows by an orthonormal basis of their row space.
+        """Exact clean-up: drop generators that are zero in both G and A, and, when
+        the equality rows are linearly dependent, replace them by an orthonormal
+        basis of their row space.
 
         Dropping ξ_i with zero columns in G and A is exact for both block kinds
         (a coordinate projection of a unit box or ball is a unit box or ball).
-        When b is not in the range of A the set is empty; the inconsistent row
-        is kept so that :meth:`is_empty` still reports it.
+        Rows are compared after scaling each to unit norm (which does not change
+        {ξ : A ξ = b}), so the rank test does not depend on the scale of A.
+        When b is not in the range of A the set is empty; one inconsistent row
+        0ᵀξ = 1 is kept so that :meth:`is_empty` still reports it.
         """
-        scale = max(1.0, float(np.abs(self.G).max(initial=0.0)), float(np.abs(self.A).max(initial=0.0)))
-        used = (np.abs(self.G).max(axis=0, initial=0.0) > tol * scale) | (
-            np.abs(self.A).max(axis=0, initial=0.0) > tol * scale
+        g_tol = tol * max(1.0, float(np.abs(self.G).max(initial=0.0)))
+        a_tol = tol * max(1.0, float(np.abs(self.A).max(initial=0.0)))
+        used = (np.abs(self.G).max(axis=0, initial=0.0) > g_tol) | (
+            np.abs(self.A).max(axis=0, initial=0.0) > a_tol
         )
         kept_cones: list[Block] = []
         for kind, sl in self.blocks():
             kept_cones.append((kind, int(used[sl].sum())))
         G, A = self.G[:, used], self.A[:, used]
-        A, b = _row_basis(A, self.b, tol)
+        A, b = _row_basis(A, self.b, tol, a_tol)
         return CCG(G, self.c, A, b, kept_cones)
 
     def __add__(self, other: CCG | ArrayLike) -> CCG:
@@ -323,16 +334,29 @@ class CCG:
         values = np.empty(L.shape[0])
         xis = np.zeros((L.shape[0], self.n_generators))
         problem = _conic.SupportProblem(self.A, self.b, self.cones)
-        for i, l in enumerate(L):
-            ok, xi = problem.maximise(self.G.T @ l)
-            values[i] = (l @ (self.G @ xi) + l @ self.c) if ok else -np.inf
+        for i, d in enumerate(L):
+            ok, xi = problem.maximise(self.G.T @ d)
+            values[i] = (d @ (self.G @ xi) + d @ self.c) if ok else -np.inf
             xis[i] = xi
         return values, xis
 
+    def _support_upper(self, L: np.ndarray) -> np.ndarray:
+        """Upper bounds u(l) ≥ h_Z(l) for the rows of L: the closed form when A is
+        empty, else max(primal value, dual objective) of each conic program
+        (−inf when infeasible)."""
+        if self.is_unconstrained:
+            return self._closed_form_support(L)[0]
+        problem = _conic.SupportProblem(self.A, self.b, self.cones)
+        upper = np.empty(L.shape[0])
+        for i, d in enumerate(L):
+            ok, _, u = problem.maximise_with_bound(self.G.T @ d)
+            upper[i] = u + d @ self.c if ok else -np.inf
+        return upper
+
     def _directions(self, directions: ArrayLike) -> tuple[np.ndarray, bool]:
         L = np.asarray(directions, dtype=float)
-        single = L.ndim == 1
-        L = np.atleast_2d(L)
+        single = L.ndim <= 1
+        L = L.reshape(1, -1) if single else L
         if L.ndim != 2 or L.shape[1] != self.dim:
             raise ValueError(f"directions must have {self.dim} columns, got shape {L.shape}")
         if not np.all(np.isfinite(L)):
@@ -386,8 +410,11 @@ class CCG:
         gen = np.random.default_rng(rng)
         centre = self.center_point()
         L = gen.standard_normal((n, self.dim))
-        _, xi = self._support_points(L)
+        values, xi = self._support_points(L)
         boundary = xi @ self.G.T + self.c
+        # A nearly empty set (depth within tolerance of 1) can make a support
+        # problem report infeasibility; its ξ is meaningless, use the centre.
+        boundary[~np.isfinite(values)] = centre
         lam = gen.uniform(0.0, 1.0, size=(n, 1)) ** (1.0 / max(self.dim, 1))
         return centre + lam * 0.999 * (boundary - centre)
 
@@ -396,8 +423,10 @@ class CCG:
 
         The minimum of two upper bounds: the triangle inequality over blocks,
         Σ_linf ‖R g_i‖ + Σ_l2 ‖R G_b‖₂ + ‖R c − center‖ (valid whatever A is), and
-        for images of dimension ≤ 3 the largest vertex norm of the outer polytope
-        {y : lᵀy ≤ h(l)} built from exact support values in many directions.
+        for full-dimensional images of dimension ≤ 3 the largest vertex norm of the
+        outer polytope {y : lᵀy ≤ u(l)}, with u(l) ≥ h(l) upper support bounds
+        (closed form, or the conic dual objective, plus a 1e-7 relative slack) in
+        many directions.  For an empty set the value is still finite (and sound).
         """
         RZ = self if R is None else self.affine_map(R)
         ctr = np.zeros(RZ.dim) if center is None else _as_vector(center, "center", RZ.dim)
@@ -423,16 +452,17 @@ class CCG:
         kinds = [k.decode() for k in group["cone_kinds"][()]]
         dims = [int(d) for d in group["cone_dims"][()]]
         return cls(
-            group["G"][()], group["c"][()], group["A"][()], group["b"][()], list(zip(kinds, dims))
+            group["G"][()],
+            group["c"][()],
+            group["A"][()],
+            group["b"][()],
+            list(zip(kinds, dims, strict=True)),
         )
 
     def equals(self, other: CCG) -> bool:
         """Identical representation (not set equality)."""
-        return (
-            self.cones == other.cones
-            and all(
-                np.array_equal(getattr(self, k), getattr(other, k)) for k in ("G", "c", "A", "b")
-            )
+        return self.cones == other.cones and all(
+            np.array_equal(getattr(self, k), getattr(other, k)) for k in ("G", "c", "A", "b")
         )
 
 
@@ -443,20 +473,38 @@ def _blkdiag(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     return out
 
 
-def _row_basis(A: np.ndarray, b: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rows spanning the same affine constraint {ξ : A ξ = b}, without redundant rows."""
+def _row_basis(
+    A: np.ndarray, b: np.ndarray, tol: float, zero_tol: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows spanning the same affine constraint {ξ : A ξ = b}, without redundant rows.
+
+    Rows with norm ≤ ``zero_tol`` read as 0 = b_i.  The others are scaled to unit
+    norm (b_i / ‖a_i‖ is then the offset of the hyperplane in ξ units) before the
+    rank test, so the test is scale-free.  A consistent, full-rank A is returned
+    unchanged; otherwise the result is (U_rᵀ Â, U_rᵀ b̂) for the leading left
+    singular vectors U_r of the scaled Â, plus one row 0ᵀξ = 1 when b̂ is not in
+    the range of Â (the set is empty).
+    """
     if A.shape[0] == 0:
         return A, b
-    U, s, _ = np.linalg.svd(A, full_matrices=False)
-    rank = int(np.sum(s > tol * max(1.0, s[0] if s.size else 0.0) * max(A.shape)))
+    norms = np.linalg.norm(A, axis=1)
+    zero = norms <= zero_tol
+    inconsistent = bool(np.any(np.abs(b[zero]) > max(zero_tol, 1e-12)))
+    A_hat, b_hat = A[~zero] / norms[~zero, None], b[~zero] / norms[~zero]
+    if A_hat.shape[0]:
+        U, s, _ = np.linalg.svd(A_hat, full_matrices=False)
+        rank = int(np.sum(s > max(tol, np.finfo(float).eps) * s[0] * max(A_hat.shape)))
+    else:
+        U, rank = np.zeros((0, 0)), 0
     if rank == A.shape[0]:
         return A, b
     Ur = U[:, :rank]
-    residual = b - Ur @ (Ur.T @ b)
-    A_new, b_new = Ur.T @ A, Ur.T @ b
-    if np.linalg.norm(residual) > 1e-9 * max(1.0, np.linalg.norm(b)):
+    residual = b_hat - Ur @ (Ur.T @ b_hat)
+    inconsistent |= bool(np.linalg.norm(residual) > 1e-9 * max(1.0, np.linalg.norm(b_hat)))
+    A_new, b_new = Ur.T @ A_hat, Ur.T @ b_hat
+    if inconsistent:
         A_new = np.vstack([A_new, np.zeros((1, A.shape[1]))])
-        b_new = np.append(b_new, np.linalg.norm(residual))
+        b_new = np.append(b_new, 1.0)
     return A_new, b_new
 
 
@@ -472,22 +520,41 @@ def _triangle_bound(Z: CCG, center: np.ndarray) -> float:
 
 
 def _polytope_vertex_bound(Z: CCG, center: np.ndarray, n_dirs: int = 400) -> float:
-    from scipy.spatial import ConvexHull, HalfspaceIntersection
+    """Largest ‖v − center‖ over the vertices v of P = {y : lᵀy ≤ u(l)} ⊇ Z.
+
+    u(l) ≥ h_Z(l) are the upper support bounds of :meth:`CCG._support_upper`
+    plus a relative slack, so P contains Z.  Returns ``inf`` (no bound) when a
+    value is not finite, when P is flat or too thin (Chebyshev radius ≈ 0), or when
+    Qhull fails; the caller then keeps the triangle bound.
+    """
+    from scipy.optimize import linprog
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
     L = _sphere_directions(Z.dim, n_dirs)
-    h = np.asarray(Z.support(L))
+    h = Z._support_upper(L)
     if not np.all(np.isfinite(h)):
-        return 0.0
-    slack = 1e-9 * max(1.0, float(np.abs(h).max()))
-    h = h + slack
+        return float("inf")
+    scale = max(1.0, float(np.abs(h).max()))
+    h = h + 1e-7 * scale
     if Z.dim == 1:
         return float(max(h[0] - center[0], h[1] + center[0]))
-    interior = Z.center_point()
-    # Polytope flat in some direction: fall back to the triangle bound.
-    if np.min(h - L @ interior) <= 10 * slack:
+    # Chebyshev centre of P (rows of L are unit vectors): max r s.t. L y + r ≤ h.
+    cost = np.zeros(Z.dim + 1)
+    cost[-1] = -1.0
+    lp = linprog(
+        cost,
+        A_ub=np.hstack([L, np.ones((L.shape[0], 1))]),
+        b_ub=h,
+        bounds=[(None, None)] * Z.dim + [(0.0, None)],
+        method="highs",
+    )
+    if lp.status != 0 or lp.x[-1] <= 1e-6 * scale:
         return float("inf")
-    hs = HalfspaceIntersection(np.hstack([L, -h[:, None]]), interior)
-    vertices = hs.intersections[ConvexHull(hs.intersections).vertices]
+    try:
+        hs = HalfspaceIntersection(np.hstack([L, -h[:, None]]), lp.x[:-1])
+        vertices = hs.intersections[ConvexHull(hs.intersections).vertices]
+    except (QhullError, ValueError):
+        return float("inf")
     return float(np.linalg.norm(vertices - center, axis=1).max())
 
 
