@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from ccgmpc.model import Model
 
 Mode = Literal["robust", "thesis"]
+SOLVER_MARGIN = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,16 +103,18 @@ def make_design(
     if mode == "robust":
         _require_robust(claims)
         with _timed(timings, "sequence"):
-            rs = reachability.robust_sequence(model.A, model.B, model.X, model.U, model.D, term.set, steps)
+            rs = reachability.robust_sequence(
+                model.A, model.B, model.X, model.U, model.D, term.set, steps, SOLVER_MARGIN
+            )
         sequence, tightened = rs.sets, rs.tightened
         claims.append(
             Claim.from_margin(
                 "sequence.robust",
                 "x ∈ S_j ⇒ ∃u ∈ U: A x + B u + d ∈ S_{j−1} for all d ∈ D (j = 1 … J)",
-                "by construction: S_j = X ∩ (A⁻¹Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ ⊆ S ⊖ (D ⊕ 1e-6·B∞) inner",
-                1.0 - max(rs.max_shrink, default=0.0) + 1e-9,
-                f"largest generator shrink {max(rs.max_shrink, default=0.0):.3f} ≤ 1; "
-                f"equation residual of Γ {rs.residual:.1e}",
+                "by construction: S_j = X ∩ (A⁻¹Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ ⊆ S ⊖ (D ⊕ ε·B∞) inner",
+                SOLVER_MARGIN - rs.residual,
+                f"margin = ε − residual: the successor may miss Ŝ by ε = {SOLVER_MARGIN:g} per "
+                f"coordinate (solver error); equations of Γ hold to {rs.residual:.1e}",
             )
         )
         disturbance = f"every disturbance sequence in D ({_describe(model.D)})"
@@ -141,7 +144,9 @@ def make_design(
             )
         )
     handover = _handover(model, term, claims)
-    notes = () if mode == "robust" else ("thesis mode: the guarantee holds without disturbance only",)
+    notes = (_finf_note(model, term),) if model.D.n_generators else ()
+    if mode == "thesis":
+        notes += ("thesis mode: the guarantee holds without disturbance only",)
     cert = Certificate(mode, disturbance, tuple(claims), notes)
     return Design(mode, method, tuple(sequence), tuple(tightened), handover, cert, timings)
 
@@ -151,7 +156,17 @@ def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
 
     if model.terminal is not None and method == "thesis":
         return invariance.TerminalSet(model.terminal, "given", 0)
+    if method == "certified" and terms is None:
+        return invariance.admissible_certified_rpi(model.A_cl, model.P, model.K, model.X, model.U, model.D)
     return invariance.terminal_set(method, model.A_cl, model.P, model.D, model.N * model.Nc - 1, terms)
+
+
+def _finf_note(model: Model, term: TerminalSet) -> str:
+    """How far the terminal set is from F_∞ (F_10000), max over sampled l of h_F/h_F∞ − 1."""
+    from ccgmpc import invariance
+
+    gap = invariance.distance_to_finf(term.set, invariance.finf(model.A_cl, model.D))
+    return f"terminal set ({term.method}, {term.terms} terms): max_l h_F(l)/h_F∞(l) − 1 = {gap:+.2e}"
 
 
 def _drift_claim(model: Model) -> Claim | None:

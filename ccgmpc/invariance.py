@@ -141,6 +141,26 @@ def terminal_set(
     raise ValueError(f"unknown terminal-set method {method!r}; choose one of {METHODS}")
 
 
+def admissible_certified_rpi(
+    A_cl: np.ndarray, P: np.ndarray, K: np.ndarray, X: CCG, U: CCG, D: CCG,
+    margin: float = 0.1, max_terms: int = 40,
+) -> TerminalSet:
+    """The certified Ω_k with the smallest k ≥ 1 whose X and U margins are both ≥ ``margin``.
+
+    Every Ω_k is RPI; a small k keeps more of the ellipsoid, so the set is
+    larger (earlier LQR handover, larger region of attraction) and has fewer
+    generators (3k + n), while k → ∞ approaches F_∞.  The margin leaves room
+    for the tolerance of the runtime's membership test.  Falls back to
+    k = ``max_terms`` when no k qualifies (its checks then fail visibly).
+    """
+    for k in range(1, max_terms + 1):
+        term = certified_rpi(A_cl, P, D, k)
+        _, in_x, in_u = check_terminal(term, A_cl, K, X, U, D)
+        if min(in_x.margin, in_u.margin) >= margin:
+            return term
+    return certified_rpi(A_cl, P, D, max_terms)
+
+
 # ---------------------------------------------------------------------------- checks
 def norm_constraints(Z: CCG) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """Z = {x : ‖M_b (x − c_b)‖ ≤ 1 for every block b} for a product of boxes and balls.

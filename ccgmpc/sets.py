@@ -31,8 +31,26 @@ ArrayLike = npt.ArrayLike
 KINDS: tuple[ConeKind, ...] = ("linf", "l2")
 
 
+def _owned(value: ArrayLike) -> np.ndarray:
+    """A read-only float64 array holding ``value``.
+
+    Read-only float64 arrays are taken as they are (they are either another
+    set's data or a fresh result frozen by an operation, see :func:`_frozen`),
+    so chains of operations on sets with 30 000 generators copy nothing twice.
+    """
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable:
+        return value
+    return np.array(value, dtype=float, copy=True)
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    """Mark a freshly computed array read-only so the constructor adopts it without a copy."""
+    arr.setflags(write=False)
+    return arr
+
+
 def _as_matrix(value: ArrayLike, name: str, rows: int | None = None) -> np.ndarray:
-    arr = np.array(value, dtype=float, copy=True)
+    arr = _owned(value)
     if arr.ndim != 2:
         raise ValueError(f"{name} must be a 2-D array, got shape {arr.shape}")
     if rows is not None and arr.shape[0] != rows:
@@ -44,7 +62,7 @@ def _as_matrix(value: ArrayLike, name: str, rows: int | None = None) -> np.ndarr
 
 
 def _as_vector(value: ArrayLike, name: str, size: int | None = None) -> np.ndarray:
-    arr = np.array(value, dtype=float, copy=True).reshape(-1)
+    arr = _owned(value).reshape(-1)
     if size is not None and arr.size != size:
         raise ValueError(f"{name} must have {size} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):
@@ -186,7 +204,7 @@ class CCG:
         if R_.shape[1] != self.dim:
             raise ValueError(f"R must have {self.dim} columns, got shape {R_.shape}")
         t_ = np.zeros(R_.shape[0]) if t is None else _as_vector(t, "t", R_.shape[0])
-        return CCG(R_ @ self.G, R_ @ self.c + t_, self.A, self.b, self.cones)
+        return CCG(_frozen(R_ @ self.G), R_ @ self.c + t_, self.A, self.b, self.cones)
 
     def translate(self, t: ArrayLike) -> CCG:
         """Z + t."""
@@ -197,7 +215,7 @@ class CCG:
         if other.dim != self.dim:
             raise ValueError(f"Minkowski sum of sets in R^{self.dim} and R^{other.dim}")
         return CCG(
-            np.hstack([self.G, other.G]),
+            _frozen(np.hstack([self.G, other.G])),
             self.c + other.c,
             _blkdiag(self.A, other.A),
             np.concatenate([self.b, other.b]),
@@ -209,15 +227,17 @@ class CCG:
         R_ = np.eye(self.dim) if R is None else _as_matrix(R, "R")
         if R_.shape != (other.dim, self.dim):
             raise ValueError(f"R must have shape {(other.dim, self.dim)}, got {R_.shape}")
-        A = np.block(
-            [
-                [self.A, np.zeros((self.n_constraints, other.n_generators))],
-                [np.zeros((other.n_constraints, self.n_generators)), other.A],
-                [R_ @ self.G, -other.G],
-            ]
+        A = _frozen(
+            np.block(
+                [
+                    [self.A, np.zeros((self.n_constraints, other.n_generators))],
+                    [np.zeros((other.n_constraints, self.n_generators)), other.A],
+                    [R_ @ self.G, -other.G],
+                ]
+            )
         )
         b = np.concatenate([self.b, other.b, other.c - R_ @ self.c])
-        G = np.hstack([self.G, np.zeros((self.dim, other.n_generators))])
+        G = _frozen(np.hstack([self.G, np.zeros((self.dim, other.n_generators))]))
         return CCG(G, self.c, A, b, self.cones + other.cones)
 
     def cartesian(self, other: CCG) -> CCG:
@@ -470,7 +490,7 @@ def _blkdiag(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     out = np.zeros((X.shape[0] + Y.shape[0], X.shape[1] + Y.shape[1]))
     out[: X.shape[0], : X.shape[1]] = X
     out[X.shape[0] :, X.shape[1] :] = Y
-    return out
+    return _frozen(out)
 
 
 def _row_basis(

@@ -1,0 +1,141 @@
+"""Terminal sets against independent computations (closed forms, F_∞, support identities)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ccgmpc.design import NoRobustDesign, make_design
+from ccgmpc.invariance import (
+    check_terminal,
+    containment_margin,
+    distance_to_finf,
+    rpi_support_excess,
+    terminal_set,
+)
+from ccgmpc.model import Model, build_model
+from ccgmpc.sets import CCG
+from ccgmpc.spec import load_spec
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def model_of(name: str) -> Model:
+    return build_model(load_spec(CONFIGS / f"{name}.yaml"))
+
+
+@pytest.fixture(scope="module")
+def thesis() -> Model:
+    return model_of("thesis_phantom")
+
+
+@pytest.fixture(scope="module")
+def default() -> Model:
+    return model_of("phantom4pro")
+
+
+@pytest.fixture(scope="module")
+def directions() -> np.ndarray:
+    L = np.random.default_rng(7).standard_normal((300, 9))
+    return L / np.linalg.norm(L, axis=1, keepdims=True)
+
+
+def _fs_support_closed_form(m: Model, L: np.ndarray, steps: int) -> np.ndarray:
+    """h_{F_s}(l) = Σ_{i≤s} Σ_k |lᵀ A_clⁱ g_k| + Σ_k |lᵀ T g_k|, T the tail of eq. 4.17."""
+    G_D = m.D.G
+    powers = [np.linalg.matrix_power(m.A_cl, i) for i in range(steps + 1)]
+    tail = np.linalg.inv(np.eye(9) - m.A_cl) - sum(powers)
+    total = sum(np.abs(L @ Pw @ G_D).sum(axis=1) for Pw in powers)
+    return total + np.abs(L @ tail @ G_D).sum(axis=1)
+
+
+def test_generator_counts_match_table_5_1(thesis: Model) -> None:
+    args = (thesis.A_cl, thesis.P, thesis.D, thesis.N * thesis.Nc - 1)
+    assert terminal_set("thesis", *args).set.n_generators == 39
+    assert terminal_set("inner", *args).set.n_generators == 36
+    assert terminal_set("finf", *args).set.n_generators == 30_003
+    assert terminal_set("certified", *args).set.n_generators == 129
+
+
+def test_fs_support_equals_closed_form(thesis: Model, directions: np.ndarray) -> None:
+    Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
+    np.testing.assert_allclose(Fs.support(directions), _fs_support_closed_form(thesis, directions, 11), rtol=1e-12)
+
+
+def test_fs_inside_finf_and_certified_contains_finf(thesis: Model, directions: np.ndarray) -> None:
+    args = (thesis.A_cl, thesis.P, thesis.D, 11)
+    h_fs = np.asarray(terminal_set("thesis", *args).set.support(directions))
+    h_inf = np.asarray(terminal_set("finf", *args).set.support(directions))
+    h_cert = np.asarray(terminal_set("certified", *args).set.support(directions))
+    assert np.all(h_fs <= h_inf * (1 + 1e-12))
+    assert np.all(h_cert >= h_inf * (1 - 1e-12))
+    assert np.max(h_cert / h_inf) - 1 < 1e-3
+
+
+def test_certified_is_rpi_in_every_sampled_direction(default: Model, directions: np.ndarray) -> None:
+    F = terminal_set("certified", default.A_cl, default.P, default.D, 11).set
+    h_next = np.asarray(F.support(directions @ default.A_cl)) + np.asarray(default.D.support(directions))
+    assert np.all(h_next <= np.asarray(F.support(directions)))
+    claims = {c.name: c for c in check_terminal(terminal_set("certified", default.A_cl, default.P, default.D, 11), default.A_cl, default.K, default.X, default.U, default.D)}
+    assert all(c.passed for c in claims.values())
+
+
+def test_thesis_fs_is_refuted_as_rpi(thesis: Model) -> None:
+    Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
+    excess, l = rpi_support_excess(Fs, thesis.A_cl, thesis.D)
+    assert excess > 1e-3
+    assert Fs.support(l @ thesis.A_cl) + thesis.D.support(l) > Fs.support(l)
+
+
+def test_lqr_breaks_input_bound_at_thesis_parameters(thesis: Model) -> None:
+    """DESIGN §4b: max ‖K x‖ over F_s ≈ 25.6 > r_U ≈ 13.7 (a sampled lower bound refutes)."""
+    Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
+    L = np.random.default_rng(0).standard_normal((2000, 3))
+    pts = np.array([Fs.support_point(thesis.K.T @ l) for l in L])
+    assert np.linalg.norm(pts @ thesis.K.T, axis=1).max() > 1.8 * thesis.r_U
+
+
+def test_containment_margin_is_sound_against_sampling(default: Model) -> None:
+    F = terminal_set("certified", default.A_cl, default.P, default.D, 11).set
+    margin, _ = containment_margin(F.affine_map(-default.K), default.U)
+    worst = max(np.linalg.norm(default.K @ F.support_point(default.K.T @ l)) for l in np.eye(3))
+    assert worst <= (1 - margin) * default.r_U + 1e-9
+
+
+def test_distance_of_certified_set_to_finf(thesis: Model) -> None:
+    args = (thesis.A_cl, thesis.P, thesis.D, 11)
+    d = distance_to_finf(terminal_set("certified", *args).set, terminal_set("finf", *args).set)
+    assert 0 <= d < 1e-3
+
+
+def test_ball_terminal_rpi_check_is_exact_for_a_closed_form_case() -> None:
+    """A_cl = ½ I, D = box with corner norm 0.4: A_cl F ⊕ D ⊆ F = ball(1), margin 1 − 0.5 − 0.4.
+
+    The norm bound is an upper bound, so the margin may be below 0.1 but never above."""
+    from ccgmpc.invariance import TerminalSet
+
+    F = CCG.ball(1.0, 2)
+    claims = check_terminal(TerminalSet(F, "given", 0), 0.5 * np.eye(2), np.zeros((2, 2)), CCG.box([2, 2]), CCG.ball(1.0, 2), CCG.box([0.4 / np.sqrt(2)] * 2))
+    assert claims[0].passed
+    assert 0.1 - 1e-4 < claims[0].margin <= 0.1 + 1e-12
+
+
+def test_no_robust_design_at_thesis_disturbance(thesis: Model) -> None:
+    with pytest.raises(NoRobustDesign, match=r"1\.732.*1\.371"):
+        make_design(thesis, "robust")
+
+
+def test_default_config_certifies(default: Model) -> None:
+    design = make_design(default, "robust")
+    assert design.certificate.valid and design.certificate.robust
+    assert design.handover.lqr_allowed
+    assert len(design.sequence) == default.N * default.Nc + 1
+
+
+def test_thesis_mode_is_marked_disturbance_free(default: Model) -> None:
+    design = make_design(default, "thesis")
+    assert design.certificate.disturbance == "none"
+    assert not design.certificate.robust
+    assert [s.n_generators for s in design.sequence][-1] == 183
