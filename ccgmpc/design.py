@@ -205,16 +205,29 @@ def _require_robust(claims: list[Claim]) -> None:
 
 
 def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
-    """LQR allowed iff the terminal claims pass; fast tests precomputed for the runtime."""
-    terminal_claims = [c for c in claims if c.name.startswith("terminal.")]
-    failed = [c for c in terminal_claims if not c.passed]
+    """LQR allowed iff the terminal claims pass; fast tests precomputed for the runtime.
+
+    For the certified set the membership tolerance is sound: x = Gξ with
+    ‖ξ‖ ≤ 1 + τ lies within τ·max_i Σ_j |G_ij| of F in ∞-norm, A_cl moves that
+    offset by at most ‖A_cl‖∞ times, and F absorbs δ (``rpi_tolerance``), so
+    τ = δ / (‖A_cl‖∞ · max_i Σ_j |G_ij|) keeps the next state in F.
+    """
+    from ccgmpc.invariance import rpi_tolerance
+
     F = term.set
     lo, hi = F.interval_hull()
     inner = np.linalg.pinv(F.G) if F.is_unconstrained and F.n_generators else None
+    tol = 1e-9
+    if term.ellipsoid is not None:
+        spread = float(np.abs(F.G).sum(axis=1).max()) * float(np.abs(model.A_cl).sum(axis=1).max())
+        tol = rpi_tolerance(term, model.A_cl) / spread
+    failed = [c for c in claims if c.name.startswith("terminal.") and not c.passed]
     if failed:
         reason = "LQR handover disabled: " + "; ".join(f"{c.statement} not certified" for c in failed)
-        return Handover(False, reason, box_lo=lo, box_hi=hi, inner_map=inner)
-    return Handover(True, "terminal set certified: RPI, inside X, −K F ⊆ U", box_lo=lo, box_hi=hi, inner_map=inner)
+        return Handover(False, reason, box_lo=lo, box_hi=hi, inner_map=inner, tol=tol)
+    return Handover(
+        True, "terminal set certified: RPI, inside X, −K F ⊆ U", box_lo=lo, box_hi=hi, inner_map=inner, tol=tol
+    )
 
 
 def _box_vertices(Z: CCG) -> list[np.ndarray]:

@@ -103,8 +103,12 @@ def finf(A_cl: np.ndarray, D: CCG, K: int = 10_000) -> CCG:
     return _orbit_set(A_cl, D, K + 1)
 
 
-def lyapunov_ellipsoid(A_cl: np.ndarray, P: np.ndarray, D: CCG, slack: float = 1e-9) -> LyapunovEllipsoid:
-    """Ω₀ of DESIGN §5; ρ carries a relative ``slack`` so the RPI margin is strictly positive."""
+def lyapunov_ellipsoid(A_cl: np.ndarray, P: np.ndarray, D: CCG, slack: float = 1e-2) -> LyapunovEllipsoid:
+    """Ω₀ of DESIGN §5, with ρ enlarged by the relative ``slack``.
+
+    The slack leaves room for s·max‖P½d‖ of extra disturbance in the P-norm,
+    which :func:`rpi_tolerance` turns into a state-space margin.
+    """
     S, S_inv = _sqrtm(P), _inv_sqrtm(P)
     sigma = float(np.linalg.norm(S @ A_cl @ S_inv, 2))
     if sigma >= 1.0:
@@ -139,6 +143,21 @@ def terminal_set(
     if method == "certified":
         return certified_rpi(A_cl, P, D, 40 if terms is None else terms)
     raise ValueError(f"unknown terminal-set method {method!r}; choose one of {METHODS}")
+
+
+def rpi_tolerance(term: TerminalSet, A_cl: np.ndarray) -> float:
+    """δ ≥ 0 such that A_cl Ω_k ⊕ D ⊕ δ·B∞ ⊆ Ω_k (sound).
+
+    A_cl Ω_k ⊕ D ⊕ E = F_k ⊕ A_clᵏ(A_cl Ω₀ ⊕ D ⊕ A_cl^−k E), and Ω₀ absorbs any
+    e with ‖P½ e‖ ≤ ρ(1 − σ) − max‖P½ d‖.  For ‖e‖∞ ≤ δ,
+    ‖P½ A_cl^−k e‖ ≤ δ Σ_i ‖P½ A_cl^−k e_i‖.
+    """
+    ell = term.ellipsoid
+    if ell is None:
+        raise ValueError("the RPI tolerance is defined for the certified construction only")
+    room = ell.rho * (1.0 - ell.sigma) - ell.disturbance_gain
+    M = _sqrtm(ell.P) @ np.linalg.matrix_power(np.linalg.inv(A_cl), term.terms)
+    return max(room, 0.0) / float(np.linalg.norm(M, axis=0).sum())
 
 
 def admissible_certified_rpi(
@@ -226,13 +245,13 @@ def check_terminal(term: TerminalSet, A_cl: np.ndarray, K: np.ndarray, X: CCG, U
     F = term.set
     if term.ellipsoid is not None:
         ell = term.ellipsoid
-        margin = 1.0 - (ell.sigma * ell.rho + ell.disturbance_gain) / ell.rho
+        delta = rpi_tolerance(term, A_cl)
         rpi = Claim.from_margin(
             "terminal.rpi",
-            "A_cl F ⊕ D ⊆ F (terminal set robustly invariant)",
+            "A_cl F ⊕ D ⊕ δ·B∞ ⊆ F (terminal set robustly invariant, δ = margin)",
             f"by construction: F = F_{term.terms} ⊕ A_cl^{term.terms} Ω₀, Ω₀ RPI (σ = {ell.sigma:.6f} < 1)",
-            margin,
-            "margin = 1 − (σρ + max‖P½d‖)/ρ",
+            delta,
+            "δ = (ρ(1 − σ) − max‖P½d‖) / Σ_i ‖P½ A_cl^−k e_i‖: the extra disturbance Ω₀ absorbs",
         )
     elif _is_product(F):
         margin, how = containment_margin(F.affine_map(A_cl) + D, F)

@@ -1,0 +1,169 @@
+"""From a validated :class:`~ccgmpc.spec.Spec` to the matrices and sets of the MPC.
+
+For a triple integrator with ``axes`` = 3 (thesis §4.2.1) the state is
+x = [p; v; a] ∈ R⁹, the input is the jerk u ∈ R³ and, with Ts the sampling time,
+
+    A = [[I, Ts I, Ts²/2 I], [0, I, Ts I], [0, 0, I]],
+    B = [Ts³/6 I; Ts²/2 I; Ts I]                                  (eq. 4.3)
+
+    X = P × V × 𝔸,  P = box(p_max), V = box(v_max)                (eq. 4.4, 4.7)
+    𝔸 = {a : ‖a − (0, 0, g)‖₂ ≤ Tmax/m}                          (eq. 4.5–4.6)
+    U = {u : ‖u‖₂ ≤ T̃Ω/m}                                         (eq. 4.9–4.10)
+    D = {[0; 0; diag(Dmax) θ] : ‖θ‖∞ ≤ 1}                          (eq. 4.11)
+
+With ``axes`` = 2 the motion is horizontal at constant altitude, so the
+acceleration set is the slice a_z = 0 of the ball of eq. 4.5:
+{a ∈ R² : ‖a‖₂ ≤ √((Tmax/m)² − g²)}.  The spec may replace 𝔸 by a box
+(``vehicle.acceleration_box``) and T̃Ω/m by ``vehicle.input_radius``.
+
+The LQR is the thesis' dlqr (§4.2.2): P solves the discrete algebraic Riccati
+equation P = AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA + Q, K = (R + BᵀPB)⁻¹ BᵀPA, the LQR
+input is u = −K x and the closed loop is A_cl = A − B K.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ccgmpc.sets import CCG
+from ccgmpc.spec import LinearSystem, Spec
+
+AXIS_NAMES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class Model:
+    """The discrete system x⁺ = A x + B u + d, x ∈ X, u ∈ U, d ∈ D, and its LQR.
+
+    ``terminal`` is the terminal set given by a ``linear`` spec (None otherwise);
+    ``groups`` maps a physical quantity to its state indices.
+    """
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    Ts: float
+    Q: np.ndarray
+    R: np.ndarray
+    K: np.ndarray
+    P: np.ndarray
+    A_cl: np.ndarray
+    N: int
+    Nc: int
+    X: CCG
+    U: CCG
+    D: CCG
+    terminal: CCG | None
+    groups: dict[str, tuple[int, ...]]
+    state_labels: tuple[str, ...]
+    input_labels: tuple[str, ...]
+
+    @property
+    def n_x(self) -> int:
+        """State dimension."""
+        return self.A.shape[0]
+
+    @property
+    def n_u(self) -> int:
+        """Input dimension."""
+        return self.B.shape[1]
+
+    @property
+    def r_U(self) -> float:
+        """Radius r of U = {u : ‖u‖₂ ≤ r}; ValueError if U is not a centred ℓ2 ball."""
+        U = self.U
+        r = float(U.G[0, 0]) if U.n_generators else 0.0
+        is_ball = (
+            U.cones == (("l2", self.n_u),)
+            and U.is_unconstrained
+            and np.allclose(U.G, r * np.eye(self.n_u))
+            and not np.any(U.c)
+        )
+        if not is_ball:
+            raise ValueError(f"U of {self.name!r} is not an ℓ2 ball centred at 0: {U!r}")
+        return r
+
+    @property
+    def mrpi_steps(self) -> int:
+        """N·Nc − 1: the thesis' truncation of the mRPI series (N·Nc terms)."""
+        return self.N * self.Nc - 1
+
+    def spectral_radius(self) -> float:
+        """ρ(A_cl), below 1 when the LQR stabilises the nominal system."""
+        return float(np.abs(np.linalg.eigvals(self.A_cl)).max())
+
+
+def triple_integrator(Ts: float, axes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of eq. 4.3 for ``axes`` axes, states ordered p(axes), v(axes), a(axes)."""
+    eye = np.eye(axes)
+    A1 = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
+    B1 = np.array([[Ts**3 / 6], [Ts**2 / 2], [Ts]])
+    return np.kron(A1, eye), np.kron(B1, eye)
+
+
+def dlqr(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) of the infinite-horizon discrete LQR, u = −K x (thesis §4.2.2)."""
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return K, (P + P.T) / 2
+
+
+def build_model(spec: Spec) -> Model:
+    """The :class:`Model` of a validated spec (matrices eq. 4.3, sets eq. 4.4–4.11, dlqr)."""
+    c = spec.controller
+    if isinstance(spec.system, LinearSystem):
+        system = spec.system
+        A, B = np.array(system.A, dtype=float), np.array(system.B, dtype=float)
+        n = A.shape[0]
+        X, U = system.X.to_ccg(n), system.U.to_ccg(B.shape[1])
+        D = CCG.point(np.zeros(n)) if system.D is None else system.D.to_ccg(n)
+        terminal = None if system.terminal is None else system.terminal.to_ccg(n)
+        groups = {"state": tuple(range(n))}
+        state_labels = tuple(f"x{i + 1}" for i in range(n))
+        input_labels = tuple(f"u{i + 1}" for i in range(B.shape[1]))
+    else:
+        axes = spec.system.axes
+        A, B = triple_integrator(c.Ts, axes)
+        X, U, D = _vehicle_sets(spec, axes)
+        terminal = None
+        names = AXIS_NAMES[:axes]
+        groups = {
+            q: tuple(range(k * axes, (k + 1) * axes))
+            for k, q in enumerate(("position", "velocity", "acceleration"))
+        }
+        state_labels = (*names, *(f"v{a}" for a in names), *(f"a{a}" for a in names))
+        input_labels = tuple(f"u{a}" for a in names)
+    Q, R = np.array(c.Q, dtype=float), np.array(c.R, dtype=float)
+    K, P = dlqr(A, B, Q, R)
+    A_cl = A - B @ K
+    for arr in (A, B, Q, R, K, P, A_cl):
+        arr.setflags(write=False)
+    return Model(
+        name=spec.name, A=A, B=B, Ts=c.Ts, Q=Q, R=R, K=K, P=P, A_cl=A_cl, N=c.N, Nc=c.Nc,
+        X=X, U=U, D=D, terminal=terminal, groups=groups,
+        state_labels=state_labels, input_labels=input_labels,
+    )  # fmt: skip
+
+
+def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:
+    """X = P × V × 𝔸, U and D of eq. 4.4–4.11 for the triple integrator."""
+    v, d = spec.vehicle, spec.disturbance
+    assert v is not None and d is not None
+    if v.acceleration_box is not None:
+        acc = CCG.box(v.acceleration_box)
+    elif axes == 3:
+        acc = CCG.ball(v.acceleration_radius(), 3, [0.0, 0.0, v.g])
+    else:
+        acc = CCG.ball(float(np.sqrt(v.acceleration_radius() ** 2 - v.g**2)), 2)
+    X = CCG.box(v.position_max) * CCG.box(v.velocity_max) * acc
+    U = CCG.ball(v.jerk_radius(), axes)
+    on_acceleration = np.vstack([np.zeros((2 * axes, axes)), np.eye(axes)])
+    D = CCG.box(np.broadcast_to(np.asarray(d.Dmax, dtype=float), (axes,))).affine_map(
+        on_acceleration
+    )
+    return X, U, D

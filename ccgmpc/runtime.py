@@ -1,0 +1,624 @@
+"""The online controller: load a compiled cache file, then one conic solve per tick.
+
+`Controller.load(path)` reads the artifacts written by ``ccgmpc build`` and
+creates one solver per compiled problem, once.  Each problem is held in
+Clarabel form (see :mod:`ccgmpc.conic_data`)
+
+    min ½ zᵀ P z + qᵀ z   s.t.   A z + s = b(x),   s ∈ K,   b(x) = b₀ + B_x x,
+
+so a tick only computes b(x) into a preallocated buffer, hands it to the solver
+(``update(b=…)``) and solves; P, q, A and the cones never change.
+
+Control law at tick k with measured state x:
+
+1. **LQR handover.**  If the certificate allows it (``design.handover``) and
+   x ∈ X_0, the input is the LQR law u = −K x.  Membership is decided in three
+   stages (:class:`~ccgmpc.design.Handover`) so the common cases cost
+   microseconds: outside the interval hull [box_lo, box_hi] → no; else, when
+   an inner map G⁺ is stored, ξ = G⁺(x − c) with every block norm ≤ 1 → yes
+   (sufficient, since G ξ + c = x); else the exact conic membership test
+   (:class:`MembershipSolver`; a solver failure counts as "not inside", so
+   MPC keeps control).
+   (Thesis convention §4.2.2: K is the dlqr gain and the closed loop is
+   A_cl = A − B K.)  If the handover is not allowed, MPC keeps control and the
+   step's ``reason`` says why.
+2. **Index rule.**  Thesis mode: problems j = 0 … (Nc−1)·N, first choice
+   j = max((Nc−1)·N − k, 0).  Robust mode: problems m = 1 … J with J = Nc·N,
+   first choice m = max(J − k, 1).
+3. **Ladder.**  If the first choice is not solved (infeasible or a solver
+   failure), the larger indices are tried in increasing order up to the last,
+   then the smaller ones in decreasing order.  Guarantee (robust mode): the
+   problem at m is feasible for every x ∈ S_m, so if x ∈ S_m for *some*
+   m ∈ 1 … J, some problem in the ladder is feasible, whatever tick count the
+   caller passes.  In thesis mode the same holds for the nominal sets without
+   disturbance.
+4. **Fallback.**  If every problem fails: with ``strict=True`` a RuntimeError;
+   otherwise u = Π_U(−K x), the LQR input pulled radially back into U (see
+   :class:`InputProjector`), with ``mode="fallback"``.
+
+The runtime imports only numpy, scipy, the solvers and the data layer; it never
+imports cvxpy (importing it costs about a second).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from time import perf_counter
+from typing import TYPE_CHECKING, Any, Literal
+
+import clarabel
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from ccgmpc.certificate import Certificate
+from ccgmpc.conic_data import ConicProblem
+from ccgmpc.design import Design, Handover, Mode
+from ccgmpc.sets import CCG
+
+if TYPE_CHECKING:
+    from ccgmpc.cache import Artifacts
+
+SolverName = Literal["clarabel", "qoco"]
+StepMode = Literal["lqr", "mpc", "fallback"]
+SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco")
+
+# Clarabel statuses: (usable solution, plain words).
+_CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
+    "Solved": (True, "solved"),
+    "AlmostSolved": (True, "solved to reduced accuracy"),
+    "PrimalInfeasible": (False, "infeasible"),
+    "AlmostPrimalInfeasible": (False, "infeasible (reduced accuracy)"),
+    "DualInfeasible": (False, "unbounded"),
+    "AlmostDualInfeasible": (False, "unbounded (reduced accuracy)"),
+    "MaxIterations": (False, "iteration limit reached"),
+    "MaxTime": (False, "time limit reached"),
+    "NumericalError": (False, "numerical error"),
+    "InsufficientProgress": (False, "insufficient progress"),
+    "CallbackTerminated": (False, "stopped by callback"),
+    "Unsolved": (False, "not solved"),
+}
+_QOCO_STATUS: dict[str, tuple[bool, str]] = {
+    "QOCO_SOLVED": (True, "solved"),
+    # QOCO has no infeasibility certificate: it reports "inaccurate" on infeasible
+    # problems too, so that status is never used.
+    "QOCO_SOLVED_INACCURATE": (False, "solved only inaccurately (possibly infeasible)"),
+    "QOCO_NUMERICAL_ERROR": (False, "numerical error (infeasible or ill-posed)"),
+    "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
+    "QOCO_UNSOLVED": (False, "not solved"),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class StepResult:
+    """What one :meth:`Controller.step` did.
+
+    ``u`` is the input to apply, shape (n_u,).  ``mode`` is ``"lqr"`` (u = −K x),
+    ``"mpc"`` (u = u(0) of problem ``index``) or ``"fallback"`` (every problem
+    failed; u = Π_U(−K x)).  ``solve_time`` is the wall time spent inside the
+    solver calls of this step (b update plus solve, summed over the ladder);
+    ``step_time`` is the whole step.  ``iterations`` sums the interior-point
+    iterations.  ``predicted_states`` (N+1, n_x) and ``predicted_inputs``
+    (N, n_u) are the solved plan, ``None`` unless ``mode == "mpc"``.
+    ``budget_exceeded`` is True when ``solve_time`` exceeded the controller's
+    time budget.  ``status`` says what the solver(s) reported and ``reason``
+    why this mode and index were used.
+    """
+
+    u: np.ndarray
+    mode: StepMode
+    index: int | None
+    status: str
+    solve_time: float
+    step_time: float
+    iterations: int
+    predicted_states: np.ndarray | None
+    predicted_inputs: np.ndarray | None
+    budget_exceeded: bool
+    reason: str
+
+
+class _ClarabelBackend:
+    """One Clarabel DefaultSolver for one problem, created once; per tick only b changes."""
+
+    __slots__ = ("_solver",)
+
+    def __init__(self, problem: ConicProblem, settings: clarabel.DefaultSettings) -> None:
+        cones = [_clarabel_cone(kind, dim) for kind, dim in problem.cones]
+        P = sp.triu(problem.P, format="csc")
+        self._solver = clarabel.DefaultSolver(
+            P, np.asarray(problem.q, dtype=float), problem.A.tocsc(), problem.b0, cones, settings
+        )
+        if not self._solver.is_data_update_allowed():
+            raise ValueError("Clarabel refuses data updates (presolve must stay off)")
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, list[float], int]:
+        self._solver.update(b=b)
+        sol = self._solver.solve()
+        ok, words = _CLARABEL_STATUS.get(str(sol.status), (False, str(sol.status)))
+        return ok, words, sol.x, sol.iterations
+
+
+class _QocoBackend:
+    """One QOCO solver for one problem.
+
+    QOCO's form is min ½zᵀPz + cᵀz s.t. A_eq z = b_eq, h − G z ∈ ℝ₊ˡ × SOC…,
+    so the zero-cone rows become (A_eq, b_eq) and the non-negative rows, then
+    the second-order rows in their order, become (G, h).  Indices are int32.
+    The tolerances default to 1e-8 (QOCO's 1e-7 leaves u(0) ~3e-4 off the
+    Clarabel solution at the thesis' weights, 1e-9 often ends "inaccurate");
+    ``settings`` overrides them.
+    """
+
+    __slots__ = ("_cone_rows", "_eq_rows", "_solver")
+
+    def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
+        import qoco
+
+        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+        self._eq_rows = np.flatnonzero(kinds == "zero")
+        self._cone_rows = np.concatenate(
+            [np.flatnonzero(kinds == "nonneg"), np.flatnonzero(kinds == "soc")]
+        )
+        A = problem.A.tocsr()
+        n = problem.n_variables
+        soc = [d for k, d in problem.cones if k == "soc"]
+        self._solver = qoco.QOCO()
+        self._solver.setup(
+            n,
+            self._cone_rows.size,
+            self._eq_rows.size,
+            _int32(sp.triu(problem.P, format="csc")),
+            np.asarray(problem.q, dtype=float),
+            _int32(A[self._eq_rows].tocsc()) if self._eq_rows.size else None,
+            problem.b0[self._eq_rows],
+            _int32(A[self._cone_rows].tocsc()) if self._cone_rows.size else None,
+            problem.b0[self._cone_rows],
+            int(np.count_nonzero(kinds == "nonneg")),
+            len(soc),
+            np.asarray(soc, dtype=np.int32),
+            **{"verbose": False, "abstol": 1e-8, "reltol": 1e-8, **settings},
+        )
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        self._solver.update_vector_data(b=b[self._eq_rows], h=b[self._cone_rows])
+        res = self._solver.solve()
+        ok, words = _QOCO_STATUS.get(res.status, (False, res.status))
+        return ok, words, np.array(res.x), res.iters
+
+
+def _int32(M: sp.csc_matrix) -> sp.csc_matrix:
+    M = M.tocsc()
+    M.indices = M.indices.astype(np.int32)
+    M.indptr = M.indptr.astype(np.int32)
+    return M
+
+
+def _clarabel_cone(kind: str, dim: int) -> Any:
+    if kind == "zero":
+        return clarabel.ZeroConeT(dim)
+    if kind == "nonneg":
+        return clarabel.NonnegativeConeT(dim)
+    return clarabel.SecondOrderConeT(dim)
+
+
+def clarabel_settings(overrides: Mapping[str, Any] | None = None) -> clarabel.DefaultSettings:
+    """Runtime Clarabel settings: quiet, presolve off (b updates need every row kept).
+
+    The tolerances stay at Clarabel's defaults (gap and feasibility 1e-8), the
+    same as the cvxpy solve the parity test compares against; the robust sets
+    carry a margin far larger than that (Algorithm-3-like shrink), so a looser
+    setting would still be covered, but the default costs only an iteration or
+    two more.  ``overrides`` sets any other ``DefaultSettings`` attribute.
+    """
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.presolve_enable = False
+    for key, value in (overrides or {}).items():
+        if not hasattr(s, key):
+            raise ValueError(f"unknown Clarabel setting {key!r}")
+        setattr(s, key, value)
+    s.presolve_enable = False
+    return s
+
+
+class InputProjector:
+    """Π_U: pull an input radially back into U, used only by the fallback.
+
+    * If U is an ellipsoid {c + G ξ : ‖ξ‖₂ ≤ 1} (one ℓ2 block, no equality rows,
+      G square and invertible — the jerk ball of eq. 4.9 is G = r_U I), then with
+      ρ = ‖G⁻¹(u − c)‖₂ the result is c + (u − c)/max(ρ, 1): for the ball this is
+      radial scaling to radius r_U, the exact Euclidean projection.
+    * Otherwise, bisection on t ∈ [0, 1] for the largest t with
+      c₀ + t (u − c₀) ∈ U, c₀ the set's central point (a conic membership test
+      per step; slow but only on the fallback path).  The result lies in U.
+    """
+
+    def __init__(self, U: CCG) -> None:
+        self.U = U
+        self._ellipsoid = (
+            U.is_unconstrained
+            and len(U.cones) == 1
+            and U.cones[0][0] == "l2"
+            and U.G.shape[0] == U.G.shape[1]
+            and np.linalg.matrix_rank(U.G) == U.dim
+        )
+        if self._ellipsoid:
+            self._center = U.c
+            self._Ginv = np.linalg.inv(U.G)
+        else:
+            self._center = U.center_point()
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        """The input u if it lies in U, else its radial pull-back onto U."""
+        w = u - self._center
+        if self._ellipsoid:
+            rho = float(np.linalg.norm(self._Ginv @ w))
+            return u.copy() if rho <= 1.0 else self._center + w / rho
+        if self.U.contains(u, tol=0.0):
+            return u.copy()
+        lo, hi = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if self.U.contains(self._center + mid * w, tol=0.0):
+                lo = mid
+            else:
+                hi = mid
+        return self._center + lo * w
+
+
+class MembershipSolver:
+    """The depth of x in Z = {G ξ + c : A ξ = b, ξ ∈ C} with one reusable Clarabel solver.
+
+    depth(x) = min t  s.t.  G ξ = x − c,  A ξ = b,  t ≥ 0,  −t ≤ ξ_i ≤ t (ℓ∞ entries),
+    ‖ξ_b‖₂ ≤ t (ℓ2 blocks) — the value of :meth:`CCG.membership_depth`, so x ∈ Z iff
+    depth ≤ 1.  Only the right-hand side x − c changes between calls, so the
+    solver is built once and updated, which saves its set-up on every query.
+    """
+
+    def __init__(self, Z: CCG) -> None:
+        n, n_xi = Z.G.shape
+        t = n_xi
+        linf = [i for kind, sl in Z.blocks() if kind == "linf" for i in range(sl.start, sl.stop)]
+        rows = [sp.hstack([sp.csc_matrix(Z.G), sp.csc_matrix((n, 1))])]
+        rows.append(sp.hstack([sp.csc_matrix(Z.A), sp.csc_matrix((Z.n_constraints, 1))]))
+        rows.append(sp.csc_matrix(([-1.0], ([0], [t])), shape=(1, n_xi + 1)))
+        for sign in (1.0, -1.0):
+            r = np.arange(len(linf))
+            rows.append(
+                sp.csc_matrix(
+                    (np.r_[np.full(len(linf), sign), -np.ones(len(linf))],
+                     (np.r_[r, r], np.r_[linf, np.full(len(linf), t)])),
+                    shape=(len(linf), n_xi + 1),
+                )
+            )  # fmt: skip
+        cones: list[Any] = [
+            clarabel.ZeroConeT(n + Z.n_constraints),
+            clarabel.NonnegativeConeT(1 + 2 * len(linf)),
+        ]
+        for kind, sl in Z.blocks():
+            if kind == "l2":
+                d = sl.stop - sl.start
+                cols = np.r_[t, np.arange(sl.start, sl.stop)]
+                rows.append(
+                    sp.csc_matrix((-np.ones(d + 1), (np.arange(d + 1), cols)), (d + 1, n_xi + 1))
+                )
+                cones.append(clarabel.SecondOrderConeT(d + 1))
+        M = sp.vstack(rows).tocsc()
+        self._rhs = np.zeros(M.shape[0])
+        self._rhs[n : n + Z.n_constraints] = Z.b
+        self._c = Z.c
+        self._n = n
+        q = np.zeros(n_xi + 1)
+        q[t] = 1.0
+        P = sp.csc_matrix((n_xi + 1, n_xi + 1))
+        self._solver = clarabel.DefaultSolver(P, q, M, self._rhs, cones, clarabel_settings())
+
+    def depth(self, x: np.ndarray) -> float:
+        """min max-block-norm of ξ representing x; ``inf`` when infeasible or unsolved."""
+        np.subtract(x, self._c, out=self._rhs[: self._n])
+        self._solver.update(b=self._rhs)
+        sol = self._solver.solve()
+        return float(sol.x[-1]) if str(sol.status) == "Solved" else float("inf")
+
+
+class Controller:
+    """The compiled MPC of one spec, ready to :meth:`step`.
+
+    Attributes (read-only by convention): ``A, B`` the model x⁺ = A x + B u + d;
+    ``K`` the LQR gain with u = −K x and A_cl = A − B K (thesis §4.2.2);
+    ``Q, R, P`` the stage and terminal weights; ``N`` the horizon and ``Nc`` the
+    number of horizons in the sequence; ``X, U, D`` the state, input and
+    disturbance sets; ``terminal`` = X_0; ``sequence`` the list X_0 … X_J
+    (robust: S_0 … S_J) with J = Nc·N; ``certificate`` what the build proved;
+    ``mode`` ``"robust"`` or ``"thesis"``; ``handover`` the LQR handover rule;
+    ``indices`` the problem indices in ascending order; ``state_labels`` and
+    ``groups`` (quantity → state indices, e.g. ``"position"``) for display.
+    """
+
+    def __init__(
+        self,
+        *,
+        A: npt.ArrayLike,
+        B: npt.ArrayLike,
+        K: npt.ArrayLike,
+        Q: npt.ArrayLike,
+        R: npt.ArrayLike,
+        P: npt.ArrayLike,
+        N: int,
+        Nc: int,
+        X: CCG,
+        U: CCG,
+        D: CCG,
+        design: Design,
+        problems: Sequence[ConicProblem],
+        Ts: float = float("nan"),
+        name: str = "",
+        state_labels: Sequence[str] = (),
+        groups: Mapping[str, Sequence[int]] | None = None,
+        solver: SolverName = "clarabel",
+        time_budget: float | None = None,
+        strict: bool = False,
+        settings: Mapping[str, Any] | None = None,
+    ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        if time_budget is not None and not (np.isfinite(time_budget) and time_budget > 0):
+            raise ValueError(f"time_budget must be a positive number of seconds, got {time_budget}")
+        self.A = _frozen(A)
+        self.B = _frozen(B)
+        self.K = _frozen(K)
+        self.Q, self.R, self.P = _frozen(Q), _frozen(R), _frozen(P)
+        self.N, self.Nc = int(N), int(Nc)
+        self.X, self.U, self.D = X, U, D
+        self.design = design
+        self.mode: Mode = design.mode
+        self.terminal: CCG = design.terminal
+        self.sequence: list[CCG] = list(design.sequence)
+        self.certificate: Certificate = design.certificate
+        self.handover: Handover = design.handover
+        self.Ts = float(Ts)
+        self.name = name
+        self.state_labels = tuple(state_labels) or tuple(
+            f"x{i + 1}" for i in range(self.B.shape[0])
+        )
+        self.groups = {g: tuple(int(i) for i in idx) for g, idx in (groups or {}).items()}
+        self.solver = solver
+        self.time_budget = time_budget
+        self.strict = strict
+        self.n_x, self.n_u = self.B.shape
+        if self.A.shape != (self.n_x, self.n_x) or self.K.shape != (self.n_u, self.n_x):
+            raise ValueError(
+                f"inconsistent model: A {self.A.shape}, B {self.B.shape}, K {self.K.shape}"
+            )
+
+        J = self.Nc * self.N
+        self.J = J
+        expected = list(range(0, J - self.N + 1) if self.mode == "thesis" else range(1, J + 1))
+        by_index = {p.index: p for p in problems}
+        if sorted(by_index) != expected or len(problems) != len(expected):
+            raise ValueError(
+                f"{self.mode} mode needs problems for indices {expected[0]}..{expected[-1]}, "
+                f"the file holds {sorted(p.index for p in problems)}"
+            )
+        if len(self.sequence) != J + 1:
+            raise ValueError(
+                f"the sequence has {len(self.sequence)} sets, expected J + 1 = {J + 1}"
+            )
+        for p in problems:
+            if (p.n_x, p.n_u) != (self.n_x, self.n_u):
+                raise ValueError(f"problem {p.index} has n_x={p.n_x}, n_u={p.n_u}")
+        self.indices: tuple[int, ...] = tuple(expected)
+        self.problems: dict[int, ConicProblem] = {i: by_index[i] for i in expected}
+
+        # Everything a tick touches is precomputed: dense b₀, B_x and a b buffer per
+        # problem, slices of u(0), the ladder for every first choice.
+        self._b0 = {i: np.ascontiguousarray(p.b0, dtype=float) for i, p in self.problems.items()}
+        self._Bx = {i: np.ascontiguousarray(p.Bx, dtype=float) for i, p in self.problems.items()}
+        self._bbuf = {i: np.empty_like(b0) for i, b0 in self._b0.items()}
+        self._u0 = {i: slice(p.u_slice[0], p.u_slice[0] + p.n_u) for i, p in self.problems.items()}
+        self._ladders = {i: self._ladder(i) for i in expected}
+        if solver == "clarabel":
+            cs = clarabel_settings(settings)
+            self._backends: dict[int, _ClarabelBackend | _QocoBackend] = {
+                i: _ClarabelBackend(p, cs) for i, p in self.problems.items()
+            }
+        else:
+            self._backends = {i: _QocoBackend(p, settings or {}) for i, p in self.problems.items()}
+
+        h = self.handover
+        self._box_lo = np.ascontiguousarray(h.box_lo, dtype=float)
+        self._box_hi = np.ascontiguousarray(h.box_hi, dtype=float)
+        self._inner_map = self._checked_inner_map(h.inner_map)
+        self._membership = MembershipSolver(self.terminal)
+        F = self.terminal
+        self._linf = np.concatenate(
+            [np.arange(sl.start, sl.stop) for kind, sl in F.blocks() if kind == "linf"] or [[]]
+        ).astype(int)
+        self._l2 = tuple(sl for kind, sl in F.blocks() if kind == "l2")
+        self._project = InputProjector(U)
+        self._mpc_reason = (
+            "x outside the LQR handover set"
+            if h.lqr_allowed
+            else f"MPC keeps control, the LQR handover is off: {h.reason}"
+        )
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def load(
+        cls,
+        path: str | os.PathLike[str],
+        solver: SolverName = "clarabel",
+        time_budget: float | None = None,
+        strict: bool = False,
+        settings: Mapping[str, Any] | None = None,
+    ) -> Controller:
+        """Read a cache file written by ``ccgmpc build`` and set up the solvers.
+
+        Raises :class:`ccgmpc.cache.CacheError` for a file the cache refuses and
+        ValueError for artifacts that are inconsistent with the runtime's rules.
+        """
+        from ccgmpc.cache import read_artifacts
+
+        return cls.from_artifacts(
+            read_artifacts(path),
+            solver=solver,
+            time_budget=time_budget,
+            strict=strict,
+            settings=settings,
+        )
+
+    @classmethod
+    def from_artifacts(
+        cls,
+        artifacts: Artifacts,
+        solver: SolverName = "clarabel",
+        time_budget: float | None = None,
+        strict: bool = False,
+        settings: Mapping[str, Any] | None = None,
+    ) -> Controller:
+        """A controller from artifacts already in memory (see :meth:`load`)."""
+        a = artifacts
+        if a.mode != a.design.mode:
+            raise ValueError(
+                f"artifacts mode {a.mode!r} differs from design mode {a.design.mode!r}"
+            )
+        return cls(
+            A=a.A, B=a.B, K=a.K, Q=a.Q, R=a.R, P=a.P, N=a.N, Nc=a.Nc, X=a.X, U=a.U, D=a.D,
+            design=a.design, problems=a.problems, Ts=a.Ts, name=a.name,
+            state_labels=a.state_labels, groups=a.groups,
+            solver=solver, time_budget=time_budget, strict=strict, settings=settings,
+        )  # fmt: skip
+
+    def _ladder(self, first: int) -> tuple[int, ...]:
+        """first, then larger indices ascending, then smaller ones descending."""
+        lo, hi = self.indices[0], self.indices[-1]
+        return (first, *range(first + 1, hi + 1), *range(first - 1, lo - 1, -1))
+
+    # ------------------------------------------------------------------ rules
+    def index_for_tick(self, k: int) -> int:
+        """First-choice problem index at tick k.
+
+        Thesis: j = max((Nc−1)·N − k, 0).  Robust: m = max(J − k, 1), J = Nc·N.
+        """
+        if self.mode == "thesis":
+            return max((self.Nc - 1) * self.N - k, 0)
+        return max(self.J - k, 1)
+
+    def _checked_inner_map(self, inner_map: np.ndarray | None) -> np.ndarray | None:
+        """The stored G⁺, refused unless X_0 is unconstrained and G G⁺ = I (so ξ = G⁺(x − c)
+        really satisfies G ξ + c = x and the stage-2 test is sound)."""
+        if inner_map is None:
+            return None
+        F = self.terminal
+        M = np.ascontiguousarray(inner_map, dtype=float)
+        if (
+            not F.is_unconstrained
+            or M.shape != (F.n_generators, F.dim)
+            or not np.allclose(F.G @ M, np.eye(F.dim), rtol=0.0, atol=1e-9)
+        ):
+            raise ValueError("the handover's inner map is not a right inverse of X_0's generators")
+        return M
+
+    def in_handover_set(self, x: np.ndarray) -> bool:
+        """x ∈ X_0, decided in the three stages of the module docstring."""
+        if (x < self._box_lo).any() or (x > self._box_hi).any():
+            return False
+        if self._inner_map is not None:
+            xi = self._inner_map @ (x - self.terminal.c)
+            if (self._linf.size == 0 or np.abs(xi[self._linf]).max() <= 1.0) and all(
+                float(np.linalg.norm(xi[sl])) <= 1.0 for sl in self._l2
+            ):
+                return True
+        return self._membership.depth(x) <= 1.0 + self.handover.tol
+
+    def lqr(self, x: np.ndarray) -> np.ndarray:
+        """The LQR input u = −K x."""
+        return -(self.K @ x)
+
+    def _check(self, x: npt.ArrayLike, k: int) -> np.ndarray:
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 0:
+            raise ValueError(f"the tick k must be a non-negative integer, got {k!r}")
+        try:
+            xv = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"the state x must be numeric: {exc}") from None
+        if xv.shape != (self.n_x,):
+            raise ValueError(f"the state x must have shape ({self.n_x},), got {xv.shape}")
+        if not np.isfinite(xv).all():
+            raise ValueError(f"the state x has non-finite entries: {xv}")
+        return xv
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, x: npt.ArrayLike, k: int) -> StepResult:
+        """The input for state x at tick k (rules in the module docstring).
+
+        Raises ValueError for a state of the wrong shape or with non-finite
+        entries and for a tick that is not a non-negative integer; RuntimeError
+        when every problem fails and the controller is strict.
+        """
+        t0 = perf_counter()
+        xv = self._check(x, k)
+        if self.handover.lqr_allowed and self.in_handover_set(xv):
+            u = -(self.K @ xv)
+            return StepResult(
+                u, "lqr", None, "LQR u = -K x", 0.0, perf_counter() - t0, 0, None, None, False,
+                "x inside the LQR handover set",
+            )  # fmt: skip
+
+        first = self.index_for_tick(int(k))
+        solve_time = 0.0
+        iterations = 0
+        failures: list[str] = []
+        for idx in self._ladders[first]:
+            b = self._bbuf[idx]
+            np.dot(self._Bx[idx], xv, out=b)
+            b += self._b0[idx]
+            ts = perf_counter()
+            ok, words, z, its = self._backends[idx].solve(b)
+            solve_time += perf_counter() - ts
+            iterations += its
+            if ok:
+                zv = np.asarray(z)
+                problem = self.problems[idx]
+                status = (
+                    words if not failures else f"{words} at index {idx}; " + "; ".join(failures)
+                )
+                reason = self._mpc_reason
+                over = self.time_budget is not None and solve_time > self.time_budget
+                if over:
+                    reason += f"; solve time {solve_time * 1e3:.3g} ms exceeded the budget"
+                return StepResult(
+                    zv[self._u0[idx]].copy(), "mpc", idx, status, solve_time,
+                    perf_counter() - t0, iterations, problem.states(zv), problem.inputs(zv),
+                    over, reason,
+                )  # fmt: skip
+            failures.append(f"index {idx} {words}")
+
+        status = f"all {len(failures)} problems failed (" + "; ".join(failures) + ")"
+        if self.strict:
+            raise RuntimeError(f"no MPC problem solved at tick {k}: {status}")
+        reason = "fallback u = Π_U(-K x): no problem in the ladder was solved"
+        over = self.time_budget is not None and solve_time > self.time_budget
+        if over:
+            reason += f"; solve time {solve_time * 1e3:.3g} ms exceeded the budget"
+        u = self._project(-(self.K @ xv))
+        return StepResult(
+            u, "fallback", None, status, solve_time, perf_counter() - t0, iterations, None, None,
+            over, reason,
+        )  # fmt: skip
+
+    def __repr__(self) -> str:
+        return (
+            f"Controller({self.name or 'unnamed'}, mode={self.mode}, solver={self.solver}, "
+            f"n_x={self.n_x}, n_u={self.n_u}, N={self.N}, Nc={self.Nc}, "
+            f"problems={self.indices[0]}..{self.indices[-1]})"
+        )
+
+
+def _frozen(value: npt.ArrayLike) -> np.ndarray:
+    arr = np.array(value, dtype=float, copy=True)
+    arr.setflags(write=False)
+    return arr

@@ -1,0 +1,209 @@
+"""Closed-loop simulation of a :class:`~ccgmpc.runtime.Controller` on its own model.
+
+The plant is the design model with an additive disturbance,
+
+    x(t+1) = A x(t) + B u(t) + d(t),   d(t) ∈ D,   u(t) = controller.step(x(t), t).u,
+
+where D = {G_D θ + c_D : ‖θ‖∞ ≤ 1} is a zonotope (for the quadrotor
+D = {[0; 0; Dmax θ]}, eq. 4.11).  The disturbance laws are
+
+* ``"none"``:   d = 0 (the thesis' simulations);
+* ``"random"``: θ uniform in the box [−1, 1]^{n_θ};
+* ``"vertex"``: θ a uniformly random vertex of {±1}^{n_θ};
+* ``"worst"``:  the vertex whose successor is deepest outside (or least inside)
+  the set the guarantee says x(t+1) must lie in, i.e. the maximiser over
+  vertices of ``next_set.membership_depth(A x + B u + d)`` (depth > 1 means
+  outside).  Membership depth is convex in x⁺, hence in θ, so its maximum over
+  the box is attained at a vertex.  The next set is: the terminal set after an
+  LQR step; S_{m−1} in robust mode after solving problem m (every d ∈ D keeps
+  x⁺ ∈ S_{m−1}); X_{min(j+N, J)−1} in thesis mode after solving problem j
+  (problem j is feasible on X_{min(j+N, J)}, and the nominal successor moves one
+  set inwards); after a fallback, the set that the tick's first-choice index
+  would have used.
+
+Only numpy and the runtime are imported; no cvxpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc.runtime import Controller, StepResult
+from ccgmpc.sets import CCG
+
+DisturbanceKind = Literal["none", "random", "vertex", "worst"]
+StartKind = Literal["boundary", "interior", "terminal"]
+DISTURBANCES: tuple[DisturbanceKind, ...] = ("none", "random", "vertex", "worst")
+STARTS: tuple[StartKind, ...] = ("boundary", "interior", "terminal")
+MEMBERSHIP_TOL = 1e-6
+"""Tolerance of the constraint checks: x ∈ X and u ∈ U up to a relative 1e-6 on block norms."""
+BOUNDARY_PULL = 1e-6
+"""Boundary starts are pulled this fraction of the way towards the set's centre."""
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """One tick: the controller's decision and the constraint checks on (x(k), u(k))."""
+
+    k: int
+    mode: str
+    index: int | None
+    u_norm: float
+    solve_time: float
+    status: str
+    in_X: bool
+    in_U: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A closed-loop run of T ticks.
+
+    ``states`` (T+1, n_x), ``inputs`` (T, n_u), ``disturbances`` (T, n_x),
+    ``records`` one :class:`TickRecord` per tick.  ``reached_terminal_at`` is the
+    first t ∈ 0..T with x(t) ∈ X_0, or None.  ``violations`` counts the ticks with
+    x(t) ∉ X or u(t) ∉ U, plus one if the final state x(T) ∉ X.
+    ``infeasible_ticks`` counts the fallback ticks (no problem was solved).
+    """
+
+    states: np.ndarray
+    inputs: np.ndarray
+    disturbances: np.ndarray
+    records: tuple[TickRecord, ...]
+    reached_terminal_at: int | None
+    violations: int
+    infeasible_ticks: int
+    disturbance: DisturbanceKind
+
+    @property
+    def solve_times(self) -> np.ndarray:
+        """Solver wall time of every MPC or fallback tick (LQR ticks excluded), in s."""
+        return np.array([r.solve_time for r in self.records if r.mode != "lqr"])
+
+
+def disturbance_vertices(D: CCG) -> np.ndarray:
+    """All vertices G_D θ + c_D, θ ∈ {±1}^{n_θ}, of a zonotope D, as rows."""
+    _require_zonotope(D)
+    thetas = np.array(list(product((-1.0, 1.0), repeat=D.n_generators))).reshape(-1, D.n_generators)
+    return thetas @ D.G.T + D.c
+
+
+def _require_zonotope(D: CCG) -> None:
+    if not D.is_unconstrained or any(kind != "linf" for kind, _ in D.cones):
+        raise ValueError(f"disturbance laws need D to be a zonotope (ℓ∞ blocks only), got {D!r}")
+    if D.n_generators > 16:
+        raise ValueError(f"D has {D.n_generators} generators; vertex enumeration limited to 16")
+
+
+def next_set(controller: Controller, result: StepResult, k: int) -> CCG:
+    """The set the design says x(k+1) lies in after ``result`` (module docstring)."""
+    c = controller
+    if result.mode == "lqr":
+        return c.terminal
+    index = c.index_for_tick(k) if result.index is None else result.index
+    if c.mode == "robust":
+        return c.sequence[index - 1]
+    return c.sequence[min(index + c.N, c.J) - 1]
+
+
+def simulate(
+    controller: Controller,
+    x0: npt.ArrayLike,
+    steps: int,
+    disturbance: DisturbanceKind = "none",
+    rng: np.random.Generator | int | None = None,
+) -> Trajectory:
+    """Run ``steps`` ticks of x⁺ = A x + B u + d from x0 (laws in the module docstring).
+
+    Raises ValueError for an unknown disturbance law, a negative number of steps
+    or a bad x0; RuntimeError propagates from a strict controller.
+    """
+    if disturbance not in DISTURBANCES:
+        raise ValueError(f"disturbance must be one of {DISTURBANCES}, got {disturbance!r}")
+    if steps < 0:
+        raise ValueError(f"steps must be non-negative, got {steps}")
+    c = controller
+    gen = np.random.default_rng(rng)
+    x = np.asarray(x0, dtype=float)
+    if x.shape != (c.n_x,) or not np.isfinite(x).all():
+        raise ValueError(f"x0 must be a finite vector of length {c.n_x}, got {x0!r}")
+    D = c.D
+    vertices = disturbance_vertices(D) if disturbance in ("vertex", "worst") else None
+    if disturbance == "random":
+        _require_zonotope(D)
+
+    states = np.empty((steps + 1, c.n_x))
+    inputs = np.empty((steps, c.n_u))
+    dist = np.zeros((steps, c.n_x))
+    states[0] = x
+    records: list[TickRecord] = []
+    for k in range(steps):
+        res = c.step(x, k)
+        u = res.u
+        nominal = c.A @ x + c.B @ u
+        if disturbance == "random":
+            d = D.G @ gen.uniform(-1.0, 1.0, D.n_generators) + D.c
+        elif disturbance == "vertex":
+            assert vertices is not None
+            d = vertices[gen.integers(len(vertices))]
+        elif disturbance == "worst":
+            assert vertices is not None
+            target = next_set(c, res, k)
+            depth = [target.membership_depth(nominal + v) for v in vertices]
+            d = vertices[int(np.argmax(depth))]
+        else:
+            d = np.zeros(c.n_x)
+        records.append(
+            TickRecord(
+                k, res.mode, res.index, float(np.linalg.norm(u)), res.solve_time, res.status,
+                c.X.contains(x, MEMBERSHIP_TOL), c.U.contains(u, MEMBERSHIP_TOL),
+            )
+        )  # fmt: skip
+        inputs[k], dist[k] = u, d
+        x = nominal + d
+        states[k + 1] = x
+
+    reached = next(
+        (t for t, s in enumerate(states) if c.terminal.contains(s, MEMBERSHIP_TOL)), None
+    )
+    violations = sum(not (r.in_X and r.in_U) for r in records)
+    violations += int(not c.X.contains(states[-1], MEMBERSHIP_TOL))
+    return Trajectory(
+        states, inputs, dist, tuple(records), reached, violations,
+        sum(r.mode == "fallback" for r in records), disturbance,
+    )  # fmt: skip
+
+
+def start_state(
+    controller: Controller,
+    kind: StartKind = "boundary",
+    rng: np.random.Generator | int | None = None,
+    index: int | None = None,
+) -> np.ndarray:
+    """A start state for :func:`simulate`.
+
+    * ``"boundary"``: the support point x* of the region of attraction S_J
+      (``sequence[J]``, or ``sequence[index]``) in a random direction, pulled
+      inwards to c₀ + (1 − 1e-6)(x* − c₀), c₀ = the set's central point.  As in
+      the thesis' Algorithm 3, the small margin keeps the start inside the set
+      despite the solver's ~1e-8 error on x*, so the guarantee applies to it.
+    * ``"interior"``: one point of ``sequence[J].sample`` (or ``sequence[index]``).
+    * ``"terminal"``: one point of ``terminal.sample``.
+    """
+    gen = np.random.default_rng(rng)
+    region = controller.sequence[controller.J if index is None else index]
+    if kind == "boundary":
+        direction = gen.standard_normal(controller.n_x)
+        x_star = region.support_point(direction / np.linalg.norm(direction))
+        centre = region.center_point()
+        return centre + (1.0 - BOUNDARY_PULL) * (x_star - centre)
+    if kind == "interior":
+        return region.sample(1, gen)[0]
+    if kind == "terminal":
+        return controller.terminal.sample(1, gen)[0]
+    raise ValueError(f"start kind must be one of {STARTS}, got {kind!r}")

@@ -1,0 +1,154 @@
+"""Model: eq. 4.3 matrices, the dlqr gain and the closed forms of X, U, D (eq. 4.4–4.11)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ccgmpc.model import Model, build_model
+from ccgmpc.sets import sphere_directions
+from ccgmpc.spec import load_spec
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _model(name: str) -> Model:
+    return build_model(load_spec(CONFIGS / f"{name}.yaml"))
+
+
+@pytest.fixture(scope="module")
+def phantom() -> Model:
+    return _model("phantom4pro")
+
+
+@pytest.fixture(scope="module")
+def planar() -> Model:
+    return _model("thesis_planar")
+
+
+@pytest.mark.parametrize(
+    ("name", "Ts", "axes"), [("phantom4pro", 0.1, 3), ("thesis_planar", 0.05, 2)]
+)
+def test_matrices_follow_eq_4_3(name: str, Ts: float, axes: int) -> None:
+    m = _model(name)
+    assert m.Ts == Ts
+    assert m.A.shape == (3 * axes, 3 * axes) and m.B.shape == (3 * axes, axes)
+    eye = np.eye(axes)
+    coefficients = {(0, 1): Ts, (0, 2): Ts**2 / 2, (1, 2): Ts}
+    for r in range(3 * axes):
+        for c in range(3 * axes):
+            (qr, ar), (qc, ac) = divmod(r, axes), divmod(c, axes)
+            expected = (1.0 if qr == qc else coefficients.get((qr, qc), 0.0)) * (ar == ac)
+            assert m.A[r, c] == expected, (r, c)
+    blocks = [Ts**3 / 6 * eye, Ts**2 / 2 * eye, Ts * eye]
+    np.testing.assert_array_equal(m.B, np.vstack(blocks))
+    if axes == 3:
+        assert m.A[0, 6] == pytest.approx(0.005) and m.B[0, 0] == pytest.approx(1e-3 / 6)
+
+
+@pytest.mark.parametrize("name", ["phantom4pro", "thesis_planar", "thesis_toy2d"])
+def test_lqr(name: str) -> None:
+    m = _model(name)
+    A, B, Q, R, P, K = m.A, m.B, m.Q, m.R, m.P, m.K
+    residual = A.T @ P @ A - A.T @ P @ B @ np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A) + Q - P
+    assert np.abs(residual).max() < 1e-8 * max(1.0, np.abs(P).max())
+    np.testing.assert_allclose(K, np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A))
+    np.testing.assert_array_equal(m.A_cl, A - B @ K)
+    assert m.spectral_radius() < 1
+    assert np.abs(np.linalg.eigvals(A + B @ K)).max() > 1, "u = +K x would be unstable"
+    assert np.all(np.linalg.eigvalsh(P) > 0)
+
+
+def test_phantom_sets_closed_forms(phantom: Model) -> None:
+    m = phantom
+    g, r_acc, r_U = 9.8, 18.0 / 1.375, 3.0 * 2 * np.pi / 1.375
+    assert m.r_U == pytest.approx(r_U) and m.r_U == pytest.approx(13.7088, abs=1e-4)
+    assert m.mrpi_steps == 11
+    L3 = sphere_directions(3, 60)
+    np.testing.assert_allclose(m.U.support(L3), r_U * np.linalg.norm(L3, axis=1))
+    acc = m.X.project(m.groups["acceleration"])
+    np.testing.assert_allclose(acc.support(L3), L3 @ [0, 0, g] + r_acc * np.linalg.norm(L3, axis=1))
+    rng = np.random.default_rng(0)
+    L9 = rng.standard_normal((50, 9))
+    box = np.array([20, 20, 20, 10, 10, 6])
+    expected = (
+        np.abs(L9[:, :6]) @ box + L9[:, 6:] @ [0, 0, g] + r_acc * np.linalg.norm(L9[:, 6:], axis=1)
+    )
+    np.testing.assert_allclose(m.X.support(L9), expected)
+    np.testing.assert_allclose(m.D.support(L9), 0.2 * np.abs(L9[:, 6:]).sum(axis=1))
+    lo, hi = m.D.interval_hull()
+    np.testing.assert_array_equal(hi[:6], 0)
+    np.testing.assert_array_equal(lo[:6], 0)
+    np.testing.assert_allclose(hi[6:], 0.2)
+    assert not np.any(m.D.G[:6]), "D has generators only on the accelerations (eq. 4.11)"
+
+
+def test_phantom_labels_and_groups(phantom: Model) -> None:
+    assert phantom.groups == {
+        "position": (0, 1, 2),
+        "velocity": (3, 4, 5),
+        "acceleration": (6, 7, 8),
+    }
+    assert phantom.state_labels == ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
+    assert phantom.input_labels == ("ux", "uy", "uz")
+    assert (phantom.n_x, phantom.n_u) == (9, 3) and phantom.terminal is None
+
+
+def test_thesis_dmax_violates_input_authority() -> None:
+    m = _model("thesis_phantom")
+    d_worst = m.D.support(np.r_[np.zeros(6), np.ones(3) / np.sqrt(3)])
+    assert d_worst == pytest.approx(np.sqrt(3))
+    assert d_worst > m.Ts * m.r_U
+    assert m.D.interval_hull()[1][6:] == pytest.approx(np.ones(3))
+
+
+def test_planar_sets(planar: Model) -> None:
+    lo, hi = planar.X.interval_hull()
+    np.testing.assert_allclose(hi, [10, 10, 7, 7, 13, 13])
+    np.testing.assert_allclose(lo, -hi)
+    assert planar.r_U == 10
+    np.testing.assert_allclose(planar.D.interval_hull()[1], [0, 0, 0, 0, 1, 1])
+    assert planar.state_labels == ("x", "y", "vx", "vy", "ax", "ay")
+
+
+def test_toy_linear(tmp_path: Path) -> None:
+    m = _model("thesis_toy2d")
+    np.testing.assert_array_equal(m.A, [[2, 1], [0, 2]])
+    np.testing.assert_array_equal(m.B, np.eye(2))
+    assert m.terminal is not None and m.terminal.support([1.0, 0.0]) == pytest.approx(1e-3)
+    assert m.X.support([1.0, 1.0]) == pytest.approx(40)
+    assert m.r_U == 2 and m.D.n_generators == 0 and m.D.dim == 2
+    assert m.groups == {"state": (0, 1)} and (m.N, m.Nc) == (4, 1)
+
+
+def test_planar_ball_is_the_slice_of_the_thrust_ball(tmp_path: Path) -> None:
+    spec = (CONFIGS / "phantom4pro.yaml").read_text(encoding="utf-8")
+    spec = spec.replace("axes: 3", "axes: 2").replace("[20, 20, 20]", "[20, 20]")
+    spec = (
+        spec.replace("[10, 10, 6]", "[10, 10]")
+        .replace("[1000, 1000, 1000, 100, 100, 100, 10, 10, 10]", "[1000, 1000, 100, 100, 10, 10]")
+        .replace("[0.1, 0.1, 0.1]", "[0.1, 0.1]")
+    )
+    path = tmp_path / "flat.yaml"
+    path.write_text(spec, encoding="utf-8")
+    m = build_model(load_spec(path))
+    radius = np.sqrt((18 / 1.375) ** 2 - 9.8**2)
+    assert m.X.project([4, 5]).support([0.6, 0.8]) == pytest.approx(radius)
+
+
+def test_r_U_rejects_a_box_input() -> None:
+    from ccgmpc.spec import parse_spec
+
+    text = (CONFIGS / "thesis_toy2d.yaml").read_text(encoding="utf-8")
+    m = build_model(parse_spec(text.replace("{ball: {radius: 2}}", "{box: {half_widths: 2}}"), "b"))
+    with pytest.raises(ValueError, match="not an ℓ2 ball"):
+        _ = m.r_U
+
+
+def test_model_is_immutable(phantom: Model) -> None:
+    with pytest.raises(ValueError):
+        phantom.K[0, 0] = 1.0
+    with pytest.raises(AttributeError):
+        phantom.N = 5  # type: ignore[misc]

@@ -1,0 +1,126 @@
+"""Closed loop on a real robust build of configs/phantom4pro.yaml (built once per session).
+
+The robust guarantee (docs/architecture.md): from any x ∈ S_m, every d ∈ D keeps
+x⁺ ∈ S_{m−1}, so runs from the region of attraction reach the terminal set in
+J = Nc·N ticks with no constraint violation and no infeasible tick.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ccgmpc import compile as cc
+from ccgmpc.build import build
+from ccgmpc.cli import app
+from ccgmpc.runtime import Controller
+from ccgmpc.simulation import disturbance_vertices, next_set, simulate, start_state
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "phantom4pro.yaml"
+
+
+@pytest.fixture(scope="session")
+def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build(CONFIG, "robust", tmp_path_factory.mktemp("cache")).path
+
+
+@pytest.fixture(scope="session")
+def ctrl(cache_file: Path) -> Controller:
+    return Controller.load(cache_file)
+
+
+@pytest.mark.parametrize("start", ["boundary", "interior"])
+@pytest.mark.parametrize("disturbance", ["random", "vertex"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_closed_loop_reaches_terminal_set(
+    ctrl: Controller, start: str, disturbance: str, seed: int
+) -> None:
+    x0 = start_state(ctrl, start, seed)  # type: ignore[arg-type]
+    traj = simulate(ctrl, x0, ctrl.J + 5, disturbance, rng=seed)  # type: ignore[arg-type]
+    assert traj.violations == 0 and traj.infeasible_ticks == 0
+    assert traj.reached_terminal_at is not None and traj.reached_terminal_at <= ctrl.J
+    # the first-choice problem is always feasible: no ladder step is ever needed
+    assert all(r.index == ctrl.index_for_tick(r.k) for r in traj.records if r.mode == "mpc")
+    assert traj.records[traj.reached_terminal_at].mode == "lqr"
+    assert ctrl.terminal.contains(traj.states[-1], 1e-6)  # RPI: it stays there
+    D = ctrl.D
+    assert all(D.contains(d, 1e-9) for d in traj.disturbances)
+
+
+def test_worst_case_disturbance_from_the_boundary(ctrl: Controller) -> None:
+    x0 = start_state(ctrl, "boundary", 7)
+    traj = simulate(ctrl, x0, ctrl.J + 2, "worst")
+    assert traj.violations == 0 and traj.infeasible_ticks == 0
+    assert traj.reached_terminal_at is not None
+    # tick 0: the chosen vertex maximises the depth of x⁺ in S_{J−1}
+    res = ctrl.step(x0, 0)
+    target = next_set(ctrl, res, 0)
+    assert target is ctrl.sequence[ctrl.J - 1]
+    nominal = ctrl.A @ x0 + ctrl.B @ res.u
+    depths = [target.membership_depth(nominal + v) for v in disturbance_vertices(ctrl.D)]
+    np.testing.assert_allclose(target.membership_depth(traj.states[1]), max(depths), atol=1e-7)
+    assert max(depths) <= 1.0 + 1e-6
+
+
+def test_trajectory_shapes_and_no_disturbance(ctrl: Controller) -> None:
+    traj = simulate(ctrl, start_state(ctrl, "interior", 3), 6)
+    assert traj.states.shape == (7, ctrl.n_x) and traj.inputs.shape == (6, ctrl.n_u)
+    assert not traj.disturbances.any() and len(traj.records) == 6
+    np.testing.assert_allclose(traj.states[1], ctrl.A @ traj.states[0] + ctrl.B @ traj.inputs[0])
+    assert traj.solve_times.size == 6 and traj.records[0].u_norm == pytest.approx(
+        np.linalg.norm(traj.inputs[0])
+    )
+    with pytest.raises(ValueError, match="disturbance"):
+        simulate(ctrl, traj.states[0], 3, "gale")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="x0"):
+        simulate(ctrl, traj.states[0][:3], 3)
+
+
+def test_start_states_lie_where_they_should(ctrl: Controller) -> None:
+    region = ctrl.sequence[ctrl.J]
+    boundary = start_state(ctrl, "boundary", 0)
+    assert 1.0 - 1e-4 < region.membership_depth(boundary) <= 1.0 + 1e-9
+    assert region.contains(start_state(ctrl, "interior", 0))
+    assert ctrl.terminal.contains(start_state(ctrl, "terminal", 0))
+    assert ctrl.step(start_state(ctrl, "terminal", 1), 0).mode == "lqr"
+    with pytest.raises(ValueError, match="start kind"):
+        start_state(ctrl, "edge")  # type: ignore[arg-type]
+
+
+def test_parity_with_cvxpy_on_the_real_build(ctrl: Controller) -> None:
+    rng = np.random.default_rng(0)
+    for member in cc.family(ctrl, ctrl.design):
+        mpc = cc.mpc_problem(ctrl, member.stage_sets)
+        x = member.region.sample(1, rng)[0]
+        res = ctrl.step(x, ctrl.J - member.index)
+        if res.mode == "lqr":
+            continue
+        assert res.index == member.index, res.status
+        mpc.x_param.value = x
+        mpc.problem.solve(solver=cp.CLARABEL)
+        np.testing.assert_allclose(res.u, mpc.u_var.value[:, 0], atol=1e-5, rtol=0)
+
+
+def test_cli_run(cache_file: Path, tmp_path: Path) -> None:
+    runner = CliRunner()
+    out = runner.invoke(app, ["run", str(cache_file), "--disturbance", "random", "--seed", "2"])
+    assert out.exit_code == 0, out.output
+    assert re.search(r"reached the terminal set at tick \d+", out.output)
+    assert (
+        "constraint violations: 0" in out.output and "infeasible (fallback) ticks: 0" in out.output
+    )
+    far = ",".join(["30"] + ["0"] * 8)
+    out = runner.invoke(app, ["run", str(cache_file), "--x0", far, "--steps", "2"])
+    assert out.exit_code == 1 and "fallback" in out.output
+    out = runner.invoke(app, ["run", str(cache_file), "--x0", far, "--steps", "2", "--strict"])
+    assert out.exit_code == 1
+    assert runner.invoke(app, ["run", str(cache_file), "--x0", "1,2"]).exit_code == 2
+    assert runner.invoke(app, ["run", str(cache_file), "--start", "edge"]).exit_code == 2
+    assert runner.invoke(app, ["run", str(tmp_path / "missing.h5")]).exit_code == 2
+    (tmp_path / "junk.h5").write_bytes(b"junk")
+    assert runner.invoke(app, ["run", str(tmp_path / "junk.h5")]).exit_code == 2
