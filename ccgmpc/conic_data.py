@@ -133,7 +133,7 @@ class ConicProblem:
             A=csc("A"),
             b0=group["b0"][()],
             Bx=group["Bx"][()],
-            cones=tuple(zip(kinds, dims)),  # type: ignore[arg-type]
+            cones=tuple(zip(kinds, dims, strict=True)),  # type: ignore[arg-type]
             u_slice=(int(a["u_slice"][0]), int(a["u_slice"][1])),
             x_slice=(int(a["x_slice"][0]), int(a["x_slice"][1])),
             n_u=int(a["n_u"]),

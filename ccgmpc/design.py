@@ -80,7 +80,10 @@ class NoRobustDesign(ValueError):
 
 
 def make_design(
-    model: Model, mode: Mode = "robust", terminal_method: Method | None = None, terms: int | None = None
+    model: Model,
+    mode: Mode = "robust",
+    terminal_method: Method | None = None,
+    terms: int | None = None,
 ) -> Design:
     """Terminal set, sequence X_0 … X_{Nc·N} and certificate for ``model``.
 
@@ -96,7 +99,9 @@ def make_design(
     steps = model.N * model.Nc
     with _timed(timings, "terminal set"):
         term = _terminal(model, method, terms)
-        claims = list(invariance.check_terminal(term, model.A_cl, model.K, model.X, model.U, model.D))
+        claims = list(
+            invariance.check_terminal(term, model.A_cl, model.K, model.X, model.U, model.D)
+        )
     drift = _drift_claim(model)
     if drift is not None:
         claims.insert(0, drift)
@@ -120,7 +125,9 @@ def make_design(
         disturbance = f"every disturbance sequence in D ({_describe(model.D)})"
     else:
         with _timed(timings, "sequence"):
-            sequence = reachability.nominal_sequence(model.A, model.B, model.X, model.U, term.set, steps)
+            sequence = reachability.nominal_sequence(
+                model.A, model.B, model.X, model.U, term.set, steps
+            )
         tightened = ()
         claims.append(
             Claim(
@@ -157,8 +164,12 @@ def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
     if model.terminal is not None and method == "thesis":
         return invariance.TerminalSet(model.terminal, "given", 0)
     if method == "certified" and terms is None:
-        return invariance.admissible_certified_rpi(model.A_cl, model.P, model.K, model.X, model.U, model.D)
-    return invariance.terminal_set(method, model.A_cl, model.P, model.D, model.N * model.Nc - 1, terms)
+        return invariance.admissible_certified_rpi(
+            model.A_cl, model.P, model.K, model.X, model.U, model.D
+        )
+    return invariance.terminal_set(
+        method, model.A_cl, model.P, model.D, model.N * model.Nc - 1, terms
+    )
 
 
 def _finf_note(model: Model, term: TerminalSet) -> str:
@@ -166,7 +177,9 @@ def _finf_note(model: Model, term: TerminalSet) -> str:
     from ccgmpc import invariance
 
     gap = invariance.distance_to_finf(term.set, invariance.finf(model.A_cl, model.D))
-    return f"terminal set ({term.method}, {term.terms} terms): max_l h_F(l)/h_F∞(l) − 1 = {gap:+.2e}"
+    return (
+        f"terminal set ({term.method}, {term.terms} terms): max_l h_F(l)/h_F∞(l) − 1 = {gap:+.2e}"
+    )
 
 
 def _drift_claim(model: Model) -> Claim | None:
@@ -198,9 +211,14 @@ def _require_robust(claims: list[Claim]) -> None:
         return
     first = failed[0]
     if first.name == "spec.drift":
-        reason = f"no robust design exists: {first.detail}, so the acceleration drifts without bound"
+        reason = (
+            f"no robust design exists: {first.detail}, so the acceleration drifts without bound"
+        )
     else:
-        reason = f"no robust design: {first.statement} fails (margin {first.margin:+.3g}, {first.method})"
+        reason = (
+            f"no robust design: {first.statement} fails "
+            f"(margin {first.margin:+.3g}, {first.method})"
+        )
     raise NoRobustDesign(f"{reason}; reduce disturbance.Dmax or build with --mode thesis")
 
 
@@ -223,10 +241,17 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
         tol = rpi_tolerance(term, model.A_cl) / spread
     failed = [c for c in claims if c.name.startswith("terminal.") and not c.passed]
     if failed:
-        reason = "LQR handover disabled: " + "; ".join(f"{c.statement} not certified" for c in failed)
+        reason = "LQR handover disabled: " + "; ".join(
+            f"{c.statement} not certified" for c in failed
+        )
         return Handover(False, reason, box_lo=lo, box_hi=hi, inner_map=inner, tol=tol)
     return Handover(
-        True, "terminal set certified: RPI, inside X, −K F ⊆ U", box_lo=lo, box_hi=hi, inner_map=inner, tol=tol
+        True,
+        "terminal set certified: RPI, inside X, −K F ⊆ U",
+        box_lo=lo,
+        box_hi=hi,
+        inner_map=inner,
+        tol=tol,
     )
 
 

@@ -3,7 +3,8 @@
 Four constructions, selected by name in :func:`terminal_set`:
 
 ``thesis``
-    F_s of thesis eq. 4.17 / Algorithm 1: ⊕_{i=0}^{s} A_clⁱ D ⊕ ((I − A_cl)⁻¹ − Σ_{i=0}^{s} A_clⁱ) D.
+    F_s of thesis eq. 4.17 / Algorithm 1:
+    ⊕_{i=0}^{s} A_clⁱ D ⊕ ((I − A_cl)⁻¹ − Σ_{i=0}^{s} A_clⁱ) D.
     The tail is one linear image of D, a *subset* of ⊕_{i>s} A_clⁱ D, so F_s is
     an inner approximation of F_∞ and in general not RPI (DESIGN §4a).
 ``inner``
@@ -53,7 +54,11 @@ class LyapunovEllipsoid:
 
     def as_ccg(self) -> CCG:
         """ρ P^{-½} B₂ as a CCG with one ℓ2 block."""
-        return CCG(self.rho * _inv_sqrtm(self.P), np.zeros(self.P.shape[0]), cones=[("l2", self.P.shape[0])])
+        return CCG(
+            self.rho * _inv_sqrtm(self.P),
+            np.zeros(self.P.shape[0]),
+            cones=[("l2", self.P.shape[0])],
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,7 +108,9 @@ def finf(A_cl: np.ndarray, D: CCG, K: int = 10_000) -> CCG:
     return _orbit_set(A_cl, D, K + 1)
 
 
-def lyapunov_ellipsoid(A_cl: np.ndarray, P: np.ndarray, D: CCG, slack: float = 1e-2) -> LyapunovEllipsoid:
+def lyapunov_ellipsoid(
+    A_cl: np.ndarray, P: np.ndarray, D: CCG, slack: float = 1e-2
+) -> LyapunovEllipsoid:
     """Ω₀ of DESIGN §5, with ρ enlarged by the relative ``slack``.
 
     The slack leaves room for s·max‖P½d‖ of extra disturbance in the P-norm,
@@ -161,8 +168,14 @@ def rpi_tolerance(term: TerminalSet, A_cl: np.ndarray) -> float:
 
 
 def admissible_certified_rpi(
-    A_cl: np.ndarray, P: np.ndarray, K: np.ndarray, X: CCG, U: CCG, D: CCG,
-    margin: float = 0.1, max_terms: int = 40,
+    A_cl: np.ndarray,
+    P: np.ndarray,
+    K: np.ndarray,
+    X: CCG,
+    U: CCG,
+    D: CCG,
+    margin: float = 0.1,
+    max_terms: int = 40,
 ) -> TerminalSet:
     """The certified Ω_k with the smallest k ≥ 1 whose X and U margins are both ≥ ``margin``.
 
@@ -217,7 +230,9 @@ def containment_margin(F: CCG, Z: CCG) -> tuple[float, str]:
         if kind == "linf":
             h = np.asarray(F.support(np.vstack([M, -M])))
             shift = M @ c
-            worst = max(worst, float(np.max(np.concatenate([h[: len(M)] - shift, h[len(M) :] + shift]))))
+            worst = max(
+                worst, float(np.max(np.concatenate([h[: len(M)] - shift, h[len(M) :] + shift])))
+            )
             methods.add("exact support functions")
         else:
             worst = max(worst, F.norm_bound(center=M @ c, R=M))
@@ -225,7 +240,9 @@ def containment_margin(F: CCG, Z: CCG) -> tuple[float, str]:
     return 1.0 - worst, " + ".join(sorted(methods))
 
 
-def rpi_support_excess(F: CCG, A_cl: np.ndarray, D: CCG, n_dirs: int = 400, seed: int = 0) -> tuple[float, np.ndarray]:
+def rpi_support_excess(
+    F: CCG, A_cl: np.ndarray, D: CCG, n_dirs: int = 400, seed: int = 0
+) -> tuple[float, np.ndarray]:
     """max over sampled l of (h_{A_cl F ⊕ D}(l) − h_F(l)) / h_F(l) and its direction.
 
     Exact supports, so a positive value *refutes* RPI soundly; a negative
@@ -240,7 +257,9 @@ def rpi_support_excess(F: CCG, A_cl: np.ndarray, D: CCG, n_dirs: int = 400, seed
     return float(ratio[i]), L[i]
 
 
-def check_terminal(term: TerminalSet, A_cl: np.ndarray, K: np.ndarray, X: CCG, U: CCG, D: CCG) -> tuple[Claim, ...]:
+def check_terminal(
+    term: TerminalSet, A_cl: np.ndarray, K: np.ndarray, X: CCG, U: CCG, D: CCG
+) -> tuple[Claim, ...]:
     """Claims RPI, F ⊆ X and −K F ⊆ U for a terminal set (module docstring)."""
     F = term.set
     if term.ellipsoid is not None:
@@ -249,7 +268,8 @@ def check_terminal(term: TerminalSet, A_cl: np.ndarray, K: np.ndarray, X: CCG, U
         rpi = Claim.from_margin(
             "terminal.rpi",
             "A_cl F ⊕ D ⊕ δ·B∞ ⊆ F (terminal set robustly invariant, δ = margin)",
-            f"by construction: F = F_{term.terms} ⊕ A_cl^{term.terms} Ω₀, Ω₀ RPI (σ = {ell.sigma:.6f} < 1)",
+            f"by construction: F = F_{term.terms} ⊕ A_cl^{term.terms} Ω₀, "
+            f"Ω₀ RPI (σ = {ell.sigma:.6f} < 1)",
             delta,
             "δ = (ρ(1 − σ) − max‖P½d‖) / Σ_i ‖P½ A_cl^−k e_i‖: the extra disturbance Ω₀ absorbs",
         )

@@ -13,6 +13,7 @@ import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -41,36 +42,75 @@ def median_time(fn: Callable[[], CCG], repeats: int) -> tuple[CCG, float]:
 
 
 def main(
-    config: Path = typer.Option(ROOT / "configs" / "thesis_phantom.yaml", help="vehicle spec"),
-    repeats: int = typer.Option(7, min=1, help="repeats per timing (median reported)"),
+    config: Annotated[Path, typer.Option(help="vehicle spec")] = ROOT
+    / "configs"
+    / "thesis_phantom.yaml",
+    repeats: Annotated[int, typer.Option(min=1, help="repeats per timing (median reported)")] = 7,
 ) -> None:
     """Print Tables 5.1 and 5.2 with the thesis' numbers beside ours."""
     m = build_model(load_spec(config))
     steps, J = m.N * m.Nc - 1, m.N * m.Nc
     sets: dict[str, CCG] = {}
     t51 = Table(title="Table 5.1 — terminal (mRPI) sets")
-    for col in ("set", "generators (thesis)", "generators (ours)", "time (thesis)", "time (ours, median)"):
+    for col in (
+        "set",
+        "generators (thesis)",
+        "generators (ours)",
+        "time (thesis)",
+        "time (ours, median)",
+    ):
         t51.add_column(col, justify="right")
-    for name, label in (("thesis", "F_s"), ("inner", "inner RPI"), ("finf", "F_∞ (K = 10 000)"), ("certified", "Ω_40 certified (ours)")):
+    for name, label in (
+        ("thesis", "F_s"),
+        ("inner", "inner RPI"),
+        ("finf", "F_∞ (K = 10 000)"),
+        ("certified", "Ω_40 certified (ours)"),
+    ):
         Z, dt = median_time(lambda n=name: terminal_set(n, m.A_cl, m.P, m.D, steps).set, repeats)
         sets[name] = Z
         ref = THESIS_51.get(name)
-        t51.add_row(label, f"{ref[0]:,}" if ref else "—", f"{Z.n_generators:,}", f"{ref[1]:.3g} s" if ref else "—", f"{dt:.3g} s")
+        t51.add_row(
+            label,
+            f"{ref[0]:,}" if ref else "—",
+            f"{Z.n_generators:,}",
+            f"{ref[1]:.3g} s" if ref else "—",
+            f"{dt:.3g} s",
+        )
     t52 = Table(title="Table 5.2 — region of attraction X_12 (Algorithm 2)")
-    for col in ("from", "generators (thesis)", "generators (ours)", "time (thesis)", "time (ours, median)"):
+    for col in (
+        "from",
+        "generators (thesis)",
+        "generators (ours)",
+        "time (thesis)",
+        "time (ours, median)",
+    ):
         t52.add_column(col, justify="right")
     for name, label in (("thesis", "F_s"), ("finf", "F_∞")):
-        X12, dt = median_time(lambda n=name: nominal_sequence(m.A, m.B, m.X, m.U, sets[n], J)[-1], max(1, repeats if name == "thesis" else 3))
+        X12, dt = median_time(
+            lambda n=name: nominal_sequence(m.A, m.B, m.X, m.U, sets[n], J)[-1],
+            max(1, repeats if name == "thesis" else 3),
+        )
         ref = THESIS_52[name]
         t52.add_row(label, f"{ref[0]:,}", f"{X12.n_generators:,}", f"{ref[1]:.3g} s", f"{dt:.3g} s")
-    reduced, dt = median_time(lambda: nominal_sequence(m.A, m.B, m.X, m.U, sets["thesis"], J, thesis=False)[-1], repeats)
-    t52.add_row("F_s, reduced (ours)", "—", f"{reduced.n_generators:,} (+{reduced.n_constraints} rows)", "—", f"{dt:.3g} s")
+    reduced, dt = median_time(
+        lambda: nominal_sequence(m.A, m.B, m.X, m.U, sets["thesis"], J, thesis=False)[-1], repeats
+    )
+    t52.add_row(
+        "F_s, reduced (ours)",
+        "—",
+        f"{reduced.n_generators:,} (+{reduced.n_constraints} rows)",
+        "—",
+        f"{dt:.3g} s",
+    )
     console = Console()
     console.print(t51)
     console.print(t52)
     gap = distance_to_finf(sets["certified"], sets["finf"])
     fs_gap = distance_to_finf(sets["thesis"], sets["finf"])
-    console.print(f"max_l h_Ω/h_F∞ − 1 = {gap:.2e} (certified);  max_l h_Fs/h_F∞ − 1 = {fs_gap:.2e} (F_s is inside F_∞)")
+    console.print(
+        f"max_l h_Ω/h_F∞ − 1 = {gap:.2e} (certified);  "
+        f"max_l h_Fs/h_F∞ − 1 = {fs_gap:.2e} (F_s is inside F_∞)"
+    )
 
 
 if __name__ == "__main__":

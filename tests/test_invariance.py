@@ -61,7 +61,9 @@ def test_generator_counts_match_table_5_1(thesis: Model) -> None:
 
 def test_fs_support_equals_closed_form(thesis: Model, directions: np.ndarray) -> None:
     Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
-    np.testing.assert_allclose(Fs.support(directions), _fs_support_closed_form(thesis, directions, 11), rtol=1e-12)
+    np.testing.assert_allclose(
+        Fs.support(directions), _fs_support_closed_form(thesis, directions, 11), rtol=1e-12
+    )
 
 
 def test_fs_inside_finf_and_certified_contains_finf(thesis: Model, directions: np.ndarray) -> None:
@@ -74,33 +76,47 @@ def test_fs_inside_finf_and_certified_contains_finf(thesis: Model, directions: n
     assert np.max(h_cert / h_inf) - 1 < 1e-3
 
 
-def test_certified_is_rpi_in_every_sampled_direction(default: Model, directions: np.ndarray) -> None:
+def test_certified_is_rpi_in_every_sampled_direction(
+    default: Model, directions: np.ndarray
+) -> None:
     F = terminal_set("certified", default.A_cl, default.P, default.D, 11).set
-    h_next = np.asarray(F.support(directions @ default.A_cl)) + np.asarray(default.D.support(directions))
+    h_next = np.asarray(F.support(directions @ default.A_cl)) + np.asarray(
+        default.D.support(directions)
+    )
     assert np.all(h_next <= np.asarray(F.support(directions)))
-    claims = {c.name: c for c in check_terminal(terminal_set("certified", default.A_cl, default.P, default.D, 11), default.A_cl, default.K, default.X, default.U, default.D)}
+    claims = {
+        c.name: c
+        for c in check_terminal(
+            terminal_set("certified", default.A_cl, default.P, default.D, 11),
+            default.A_cl,
+            default.K,
+            default.X,
+            default.U,
+            default.D,
+        )
+    }
     assert all(c.passed for c in claims.values())
 
 
 def test_thesis_fs_is_refuted_as_rpi(thesis: Model) -> None:
     Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
-    excess, l = rpi_support_excess(Fs, thesis.A_cl, thesis.D)
+    excess, direction = rpi_support_excess(Fs, thesis.A_cl, thesis.D)
     assert excess > 1e-3
-    assert Fs.support(l @ thesis.A_cl) + thesis.D.support(l) > Fs.support(l)
+    assert Fs.support(direction @ thesis.A_cl) + thesis.D.support(direction) > Fs.support(direction)
 
 
 def test_lqr_breaks_input_bound_at_thesis_parameters(thesis: Model) -> None:
     """DESIGN §4b: max ‖K x‖ over F_s ≈ 25.6 > r_U ≈ 13.7 (a sampled lower bound refutes)."""
     Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
     L = np.random.default_rng(0).standard_normal((2000, 3))
-    pts = np.array([Fs.support_point(thesis.K.T @ l) for l in L])
+    pts = np.array([Fs.support_point(thesis.K.T @ d) for d in L])
     assert np.linalg.norm(pts @ thesis.K.T, axis=1).max() > 1.8 * thesis.r_U
 
 
 def test_containment_margin_is_sound_against_sampling(default: Model) -> None:
     F = terminal_set("certified", default.A_cl, default.P, default.D, 11).set
     margin, _ = containment_margin(F.affine_map(-default.K), default.U)
-    worst = max(np.linalg.norm(default.K @ F.support_point(default.K.T @ l)) for l in np.eye(3))
+    worst = max(np.linalg.norm(default.K @ F.support_point(default.K.T @ e)) for e in np.eye(3))
     assert worst <= (1 - margin) * default.r_U + 1e-9
 
 
@@ -117,7 +133,14 @@ def test_ball_terminal_rpi_check_is_exact_for_a_closed_form_case() -> None:
     from ccgmpc.invariance import TerminalSet
 
     F = CCG.ball(1.0, 2)
-    claims = check_terminal(TerminalSet(F, "given", 0), 0.5 * np.eye(2), np.zeros((2, 2)), CCG.box([2, 2]), CCG.ball(1.0, 2), CCG.box([0.4 / np.sqrt(2)] * 2))
+    claims = check_terminal(
+        TerminalSet(F, "given", 0),
+        0.5 * np.eye(2),
+        np.zeros((2, 2)),
+        CCG.box([2, 2]),
+        CCG.ball(1.0, 2),
+        CCG.box([0.4 / np.sqrt(2)] * 2),
+    )
     assert claims[0].passed
     assert 0.1 - 1e-4 < claims[0].margin <= 0.1 + 1e-12
 

@@ -70,7 +70,9 @@ def test_nominal_sets_have_the_promised_input(model: Model, thesis: Design, j: i
 
 
 @pytest.mark.parametrize("j", [1, 5, 12])
-def test_robust_successor_lands_in_previous_set_for_every_vertex(model: Model, robust: Design, j: int) -> None:
+def test_robust_successor_lands_in_previous_set_for_every_vertex(
+    model: Model, robust: Design, j: int
+) -> None:
     S_prev = robust.sequence[j - 1]
     for x in robust.sequence[j].sample(3, rng=j):
         u = _input_into(model, x, robust.tightened[j - 1])
@@ -84,7 +86,10 @@ def test_tightened_set_is_inside_pontryagin_difference(model: Model, robust: Des
     L = np.random.default_rng(3).standard_normal((60, 9))
     for j in (0, 4, 11):
         S, T = robust.sequence[j], robust.tightened[j]
-        assert np.all(np.asarray(T.support(L)) + np.asarray(model.D.support(L)) <= np.asarray(S.support(L)) + 1e-7)
+        assert np.all(
+            np.asarray(T.support(L)) + np.asarray(model.D.support(L))
+            <= np.asarray(S.support(L)) + 1e-7
+        )
 
 
 def test_pontryagin_closed_form_box() -> None:
@@ -96,13 +101,19 @@ def test_pontryagin_closed_form_box() -> None:
 
 
 def test_reduced_nominal_sequence_is_the_same_set(model: Model, thesis: Design) -> None:
-    reduced = nominal_sequence(model.A, model.B, model.X, model.U, thesis.sequence[0], 12, thesis=False)
+    reduced = nominal_sequence(
+        model.A, model.B, model.X, model.U, thesis.sequence[0], 12, thesis=False
+    )
     assert reduced[-1].n_generators < thesis.sequence[-1].n_generators
     L = np.random.default_rng(1).standard_normal((40, 9))
-    np.testing.assert_allclose(reduced[-1].support(L), thesis.sequence[-1].support(L), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+        reduced[-1].support(L), thesis.sequence[-1].support(L), rtol=1e-6, atol=1e-6
+    )
 
 
-def test_region_of_attraction_is_robustly_smaller_than_nominal(robust: Design, thesis: Design) -> None:
+def test_region_of_attraction_is_robustly_smaller_than_nominal(
+    robust: Design, thesis: Design
+) -> None:
     h_rob = robust.sequence[-1].support(np.eye(9)[0])
     h_nom = thesis.sequence[-1].support(np.eye(9)[0])
     assert 0.5 < h_rob < h_nom
