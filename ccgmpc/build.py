@@ -1,0 +1,201 @@
+"""The offline pipeline behind ``ccgmpc build``.
+
+Stages, each timed: ``spec`` (validate the YAML before anything is computed),
+``model`` (matrices, LQR, X, U, D), ``design`` (terminal set, sequence,
+certificate), ``compile`` (the problem family as conic data), ``verify`` (the
+conic data solved by Clarabel directly against cvxpy's solve of the same
+problem: first inputs must agree to ``PARITY_TOL``·max(1, r_U), r_U a sound upper
+bound on ‖u‖ over U, and feasibility must agree) and ``write``
+(the atomic HDF5 file).  An existing readable file for the same spec text,
+mode, schema and package version is a cache hit unless ``force`` is set.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ccgmpc.cache import (
+    Artifacts,
+    CacheError,
+    cache_path,
+    read_artifacts,
+    spec_digest,
+    write_artifacts,
+)
+from ccgmpc.conic_data import ConicProblem
+from ccgmpc.design import Design, Mode
+from ccgmpc.sets import CCG
+
+if TYPE_CHECKING:
+    from ccgmpc.model import Model
+
+PARITY_TOL = 1e-6
+"""Largest admitted ‖Δu(0)‖∞ between the conic data and cvxpy, relative to max(1, r_U)."""
+SAMPLES_PER_PROBLEM = 2
+"""Random states of the problem's region checked besides its central point."""
+
+Progress = Callable[[str, "float | None"], None]
+"""Called as ``progress(stage, None)`` when a stage starts and ``progress(stage, seconds)``
+when it ends."""
+
+
+class BuildError(ValueError):
+    """The build cannot proceed; ``str(err)`` is one line."""
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    """Outcome of :func:`build`.
+
+    ``cache_hit`` says the file existed and was read back; ``rebuilt_because``
+    says why an existing file was not used (``force`` or the read error).
+    ``parity`` holds (problem index, ‖Δu(0)‖∞, states compared) per problem.
+    """
+
+    path: Path
+    artifacts: Artifacts
+    cache_hit: bool
+    rebuilt_because: str | None
+    timings: dict[str, float]
+    parity: tuple[tuple[int, float, int], ...] = ()
+
+
+def _ignore(stage: str, seconds: float | None) -> None:
+    """The default progress callback."""
+
+
+def build(
+    spec_path: str | Path,
+    mode: Mode = "robust",
+    cache_dir: str | Path = "cache",
+    force: bool = False,
+    progress: Progress = _ignore,
+) -> BuildReport:
+    """Run the pipeline of the module docstring for the spec at ``spec_path``.
+
+    Raises :class:`~ccgmpc.spec.SpecError` for an invalid spec and
+    :class:`BuildError` for an unreadable path, an unknown mode or failed
+    verification.
+    """
+    from ccgmpc import compile as cc
+    from ccgmpc.design import make_design
+    from ccgmpc.model import build_model
+    from ccgmpc.spec import load_spec
+
+    if mode not in ("robust", "thesis"):
+        raise BuildError(f"unknown mode {mode!r}; use robust or thesis")
+    source = Path(spec_path)
+    if not source.is_file():
+        raise BuildError(f"{source}: no such spec file")
+    timings: dict[str, float] = {}
+    stage = _stages(timings, progress)
+
+    with stage("spec"):
+        spec_text = source.read_text()
+        spec = load_spec(source)
+    path = cache_path(spec.name, spec_text, mode, cache_dir)
+    rebuilt_because = "--force" if force and path.exists() else None
+    if path.exists() and not force:
+        try:
+            artifacts = read_artifacts(path)
+        except CacheError as err:
+            rebuilt_because = str(err)
+        else:
+            return BuildReport(path, artifacts, True, None, timings)
+
+    with stage("model"):
+        model = build_model(spec)
+    with stage("design"):
+        design = make_design(model, mode=mode)
+    with stage("compile"):
+        members = cc.family(model, design)
+        compiled = [(cc.mpc_problem(model, m.stage_sets), m) for m in members]
+        problems = tuple(cc.compile_problem(mpc, m.index, m.role) for mpc, m in compiled)
+    with stage("verify"):
+        u_scale = max(model.U.norm_bound(), 1.0)  # r_U for the jerk ball of eq. 4.9
+        parity = []
+        for conic, (mpc, member) in zip(problems, compiled, strict=True):
+            states = _check_states(member.region, member.index)
+            result = cc.verify_against_cvxpy(conic, mpc, states)
+            if result.disagreements or result.du0 > PARITY_TOL * u_scale:
+                raise BuildError(
+                    f"compiled problem {member.role}={member.index} disagrees with cvxpy: "
+                    f"|du(0)| = {result.du0:.2e} (tolerance {PARITY_TOL * u_scale:.2e}), "
+                    f"{result.disagreements} feasibility disagreements"
+                )
+            parity.append((member.index, result.du0, result.compared))
+        if problems and not any(n for _, _, n in parity):
+            raise BuildError("verification found no feasible state in any problem's region")
+
+    artifacts = assemble_artifacts(model, spec_text, design, problems, dict(timings))
+    with stage("write"):
+        write_artifacts(path, artifacts)
+    return BuildReport(path, artifacts, False, rebuilt_because, timings, tuple(parity))
+
+
+def assemble_artifacts(
+    model: Model,
+    spec_text: str,
+    design: Design,
+    problems: Sequence[ConicProblem],
+    timings: dict[str, float],
+) -> Artifacts:
+    """The :class:`~ccgmpc.cache.Artifacts` of one build (mode from the design)."""
+    return Artifacts(
+        name=model.name,
+        spec_text=spec_text,
+        spec_hash=spec_digest(spec_text, design.mode),
+        mode=design.mode,
+        A=model.A,
+        B=model.B,
+        K=model.K,
+        P=model.P,
+        Q=model.Q,
+        R=model.R,
+        A_cl=model.A_cl,
+        Ts=model.Ts,
+        N=model.N,
+        Nc=model.Nc,
+        X=model.X,
+        U=model.U,
+        D=model.D,
+        design=design,
+        problems=tuple(problems),
+        groups=model.groups,
+        state_labels=model.state_labels,
+        input_labels=model.input_labels,
+        timings=timings,
+    )
+
+
+def _check_states(region: CCG, index: int) -> np.ndarray:
+    """The central point of ``region`` and ``SAMPLES_PER_PROBLEM`` seeded samples of it
+    (none if the region is empty)."""
+    try:
+        centre = region.center_point()
+    except ValueError:
+        return np.zeros((0, region.dim))
+    return np.vstack([centre, region.sample(SAMPLES_PER_PROBLEM, rng=index)])
+
+
+def _stages(
+    timings: dict[str, float], progress: Progress
+) -> Callable[[str], AbstractContextManager[None]]:
+    """A context-manager factory that times a stage into ``timings`` and reports it."""
+
+    @contextmanager
+    def stage(name: str) -> Iterator[None]:
+        progress(name, None)
+        start = time.perf_counter()
+        yield
+        timings[name] = time.perf_counter() - start
+        progress(name, timings[name])
+
+    return stage
