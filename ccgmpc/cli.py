@@ -123,7 +123,13 @@ EXIT_VIOLATION = 1
 
 @app.command()
 def run(
-    file: Annotated[Path, typer.Argument(help="Cache file written by `ccgmpc build` (.h5).")],
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
+            "build is taken from cache/ (built first if missing)."
+        ),
+    ],
     x0: Annotated[
         str | None, typer.Option("--x0", help='Start state as a comma list, e.g. "1,0,0,...".')
     ] = None,
@@ -174,6 +180,8 @@ def run(
         raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
     if steps is not None and steps < 0:
         raise refuse(f"--steps must be non-negative, got {steps}")
+    if file.suffix in (".yaml", ".yml"):
+        file = _cached_build(file)
     try:
         controller = Controller.load(file, strict=strict)
     except (CacheError, ValueError) as err:
@@ -264,7 +272,13 @@ def _plot_run(controller: Controller, traj: Trajectory, path: Path) -> Path:
 # ---------------------------------------------------------------------- montecarlo
 @app.command()
 def montecarlo(
-    file: Annotated[Path, typer.Argument(help="Cache file written by `ccgmpc build` (.h5).")],
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
+            "build is taken from cache/ (built first if missing)."
+        ),
+    ],
     runs: Annotated[int, typer.Option("--runs", help="Closed-loop runs.")] = 100,
     seed: Annotated[
         int,
@@ -425,6 +439,22 @@ def build(
         console.print(f"rebuilt ({report.rebuilt_because})", markup=False, highlight=False)
     _print_summary(console, summary(report.artifacts))
     typer.echo(str(report.path))
+
+
+def _cached_build(spec: Path) -> Path:
+    """The robust cache file of ``spec`` in cache/, building it if missing."""
+    from ccgmpc.build import BuildError
+    from ccgmpc.build import build as run_build
+    from ccgmpc.cache import CacheError
+    from ccgmpc.design import NoRobustDesign
+    from ccgmpc.spec import SpecError
+
+    try:
+        report = run_build(spec, "robust", Path("cache"), False)
+    except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
+        _fail(err)
+    typer.echo(f"{'cache hit' if report.cache_hit else 'built'}: {report.path}")
+    return report.path
 
 
 @app.command()

@@ -33,10 +33,9 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.conic_data import ConeName, ConicProblem
+from ccgmpc.conic_data import ConeName, ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.design import Design
 from ccgmpc.model import Model
-from ccgmpc.runtime import clarabel_settings
 from ccgmpc.sets import CCG
 
 StageSet = tuple[int, CCG]
@@ -163,9 +162,12 @@ def compile_problem(mpc: MPCProblem, index: int, role: str) -> ConicProblem:
 def family(model: Model, design: Design) -> list[FamilyMember]:
     """The problem family of docs/architecture.md for ``design.mode``.
 
-    Robust: for m = 1..J, x(1) ∈ Ŝ_{m−1} (``tightened[m−1]``) and
-    x(N) ∈ S_{max(m−N, 0)}; feasible on S_m.  Thesis: for j = 0..(Nc−1)·N,
-    x(N) ∈ X_j; feasible on X_{min(j+N, J)}.
+    Robust: for m = 1..J, x(1) ∈ Ŝ_{m−1} (``tightened[m−1]``); feasible on S_m.
+    That one robust constraint carries the guarantee (x⁺ ∈ S_{m−1} for every
+    d ∈ D); a terminal constraint x(N) ∈ S_{m−N} would add ~30 % to the solve
+    time and nothing to the guarantee, so the horizon is shaped by the cost.
+
+    Thesis: for j = 0..(Nc−1)·N, x(N) ∈ X_j (eq. 4.22); feasible on X_{min(j+N, J)}.
     """
     N, J = model.N, design.last_index
     seq = design.sequence
@@ -173,9 +175,7 @@ def family(model: Model, design: Design) -> list[FamilyMember]:
         if len(design.tightened) < J:
             raise ValueError(f"robust design needs {J} tightened sets, has {len(design.tightened)}")
         return [
-            FamilyMember(
-                m, ROLE_ROBUST, ((1, design.tightened[m - 1]), (N, seq[max(m - N, 0)])), seq[m]
-            )
+            FamilyMember(m, ROLE_ROBUST, ((1, design.tightened[m - 1]),), seq[m])
             for m in range(1, J + 1)
         ]
     return [
@@ -200,16 +200,6 @@ def solve_conic(conic: ConicProblem, x: np.ndarray) -> np.ndarray | None:
     )
     solution = solver.solve()
     return np.asarray(solution.x) if str(solution.status) == "Solved" else None
-
-
-def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[object]:
-    """Clarabel cone objects for a ``(kind, dim)`` list."""
-    make = {
-        "zero": clarabel.ZeroConeT,
-        "nonneg": clarabel.NonnegativeConeT,
-        "soc": clarabel.SecondOrderConeT,
-    }
-    return [make[kind](dim) for kind, dim in cones]
 
 
 def verify_against_cvxpy(conic: ConicProblem, mpc: MPCProblem, states: np.ndarray) -> Parity:

@@ -8,14 +8,17 @@ state x as its only parameter, canonicalised to Clarabel's standard form
 where K is a product of zero, non-negative and second-order cones listed in
 order as ``(kind, dim)`` with kind in ``{"zero", "nonneg", "soc"}``.  Slices
 locate u(0), the input sequence and the predicted states inside z.  Only numpy
-and scipy are needed to hold it; the compiler fills it, the runtime solves it.
+and scipy are needed to hold it (and Clarabel to solve it); the compiler fills
+it, the runtime solves it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import clarabel
 import numpy as np
 import scipy.sparse as sp
 
@@ -139,3 +142,33 @@ class ConicProblem:
             n_u=int(a["n_u"]),
             n_x=int(a["n_x"]),
         )
+
+
+def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[Any]:
+    """Clarabel cone objects for a ``(kind, dim)`` list."""
+    make = {
+        "zero": clarabel.ZeroConeT,
+        "nonneg": clarabel.NonnegativeConeT,
+        "soc": clarabel.SecondOrderConeT,
+    }
+    return [make[kind](dim) for kind, dim in cones]
+
+
+def clarabel_settings(overrides: Mapping[str, Any] | None = None) -> clarabel.DefaultSettings:
+    """Runtime Clarabel settings: quiet, presolve off (b updates need every row kept).
+
+    The tolerances stay at Clarabel's defaults (gap and feasibility 1e-8), the
+    same as the cvxpy solve the parity test compares against; the robust sets
+    carry a margin far larger than that (Algorithm-3-like shrink), so a looser
+    setting would still be covered, but the default costs only an iteration or
+    two more.  ``overrides`` sets any other ``DefaultSettings`` attribute.
+    """
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.presolve_enable = False
+    for key, value in (overrides or {}).items():
+        if not hasattr(s, key):
+            raise ValueError(f"unknown Clarabel setting {key!r}")
+        setattr(s, key, value)
+    s.presolve_enable = False
+    return s

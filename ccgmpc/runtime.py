@@ -54,7 +54,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from ccgmpc.certificate import Certificate
-from ccgmpc.conic_data import ConicProblem
+from ccgmpc.conic_data import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.design import Design, Handover, Mode
 from ccgmpc.sets import CCG
 
@@ -126,7 +126,7 @@ class _ClarabelBackend:
     __slots__ = ("_solver",)
 
     def __init__(self, problem: ConicProblem, settings: clarabel.DefaultSettings) -> None:
-        cones = [_clarabel_cone(kind, dim) for kind, dim in problem.cones]
+        cones = clarabel_cones(problem.cones)
         P = sp.triu(problem.P, format="csc")
         self._solver = clarabel.DefaultSolver(
             P, np.asarray(problem.q, dtype=float), problem.A.tocsc(), problem.b0, cones, settings
@@ -194,34 +194,6 @@ def _int32(M: sp.csc_matrix) -> sp.csc_matrix:
     M.indices = M.indices.astype(np.int32)
     M.indptr = M.indptr.astype(np.int32)
     return M
-
-
-def _clarabel_cone(kind: str, dim: int) -> Any:
-    if kind == "zero":
-        return clarabel.ZeroConeT(dim)
-    if kind == "nonneg":
-        return clarabel.NonnegativeConeT(dim)
-    return clarabel.SecondOrderConeT(dim)
-
-
-def clarabel_settings(overrides: Mapping[str, Any] | None = None) -> clarabel.DefaultSettings:
-    """Runtime Clarabel settings: quiet, presolve off (b updates need every row kept).
-
-    The tolerances stay at Clarabel's defaults (gap and feasibility 1e-8), the
-    same as the cvxpy solve the parity test compares against; the robust sets
-    carry a margin far larger than that (Algorithm-3-like shrink), so a looser
-    setting would still be covered, but the default costs only an iteration or
-    two more.  ``overrides`` sets any other ``DefaultSettings`` attribute.
-    """
-    s = clarabel.DefaultSettings()
-    s.verbose = False
-    s.presolve_enable = False
-    for key, value in (overrides or {}).items():
-        if not hasattr(s, key):
-            raise ValueError(f"unknown Clarabel setting {key!r}")
-        setattr(s, key, value)
-    s.presolve_enable = False
-    return s
 
 
 class InputProjector:

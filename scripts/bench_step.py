@@ -39,7 +39,8 @@ import scipy.sparse as sp
 from rich.console import Console
 from rich.table import Table
 
-from ccgmpc.runtime import Controller, clarabel_settings
+from ccgmpc.conic_data import clarabel_settings
+from ccgmpc.runtime import Controller
 from ccgmpc.simulation import start_state
 
 PERCENTILES = (50, 90, 99)

@@ -201,14 +201,13 @@ def test_robust_family_indices_and_stage_sets() -> None:
     model = small_model(axes=1)
     design = hand_design(model, "robust")
     members = family(model, design)
-    N, J = model.N, design.last_index
+    J = design.last_index
     assert [m.index for m in members] == list(range(1, J + 1))
     for m in members:
         assert m.role == ROLE_ROBUST
-        (i1, S1), (iN, SN) = m.stage_sets
-        assert (i1, iN) == (1, N)
+        ((i1, S1),) = m.stage_sets
+        assert i1 == 1
         assert S1 is design.tightened[m.index - 1]
-        assert SN is design.sequence[max(m.index - N, 0)]
         assert m.region is design.sequence[m.index]
     problems = problem_family(model, design)
     assert [p.index for p in problems] == [m.index for m in members]
