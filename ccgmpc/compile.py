@@ -35,6 +35,7 @@ import scipy.sparse as sp
 
 from ccgmpc.conic_data import ConeName, ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.design import Design
+from ccgmpc.invariance import norm_constraints
 from ccgmpc.model import Model
 from ccgmpc.sets import CCG
 
@@ -86,9 +87,29 @@ class CompileError(RuntimeError):
 
 
 def in_ccg(expr: cp.Expression, S: CCG) -> list[cp.Constraint]:
-    """Constraints encoding expr ∈ S through an auxiliary generator vector ξ."""
+    """Constraints encoding expr ∈ S.
+
+    A product of boxes and balls (X and U of a spec) is written directly as
+    ‖M_b(expr − c)‖ ≤ 1 per block (``invariance.norm_constraints``), which
+    saves the generator vector and its equality rows; any other CCG goes
+    through an auxiliary ξ: expr = G ξ + c, A ξ = b, ξ in the blocks.
+    """
     if S.n_generators == 0:
         return [expr == S.c]
+    try:
+        blocks = norm_constraints(S)
+    except ValueError:
+        return _in_ccg_generators(expr, S)
+    constraints: list[cp.Constraint] = []
+    for kind, M, c in blocks:
+        if kind == "linf":
+            constraints += [M @ expr <= 1 + M @ c, M @ expr >= -1 + M @ c]
+        else:
+            constraints.append(cp.SOC(cp.Constant(1.0), M @ expr - M @ c))
+    return constraints
+
+
+def _in_ccg_generators(expr: cp.Expression, S: CCG) -> list[cp.Constraint]:
     xi = cp.Variable(S.n_generators)
     constraints: list[cp.Constraint] = [expr == S.G @ xi + S.c]
     if S.n_constraints:
