@@ -174,7 +174,7 @@ def admissible_certified_rpi(
     X: CCG,
     U: CCG,
     D: CCG,
-    margin: float = 0.1,
+    margin: float = 0.02,
     max_terms: int = 40,
 ) -> TerminalSet:
     """The certified Ω_k with the smallest k ≥ 1 whose X and U margins are both ≥ ``margin``.
