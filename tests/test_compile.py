@@ -28,6 +28,7 @@ from ccgmpc.compile import (
     verify_against_cvxpy,
 )
 from ccgmpc.design import Design, Handover
+from ccgmpc.invariance import norm_constraints
 from ccgmpc.model import Model, build_model, triple_integrator
 from ccgmpc.sets import CCG
 from ccgmpc.spec import parse_spec
@@ -218,9 +219,14 @@ def test_robust_family_indices_and_stage_sets() -> None:
 
 
 def _rows(S: CCG) -> int:
-    """Rows of x ∈ S: n (x = Gξ + c), n_c (Aξ = b), 2 per ℓ∞ generator, d + 1 per ℓ2 block."""
+    """Rows of x ∈ S: 2 per ℓ∞ generator and d + 1 per ℓ2 block, plus, unless S is a
+    product of boxes and balls (written directly), n for x = Gξ + c and n_c for Aξ = b."""
     blocks = sum(2 * d if k == "linf" else d + 1 for k, d in S.cones)
-    return S.dim + S.n_constraints + blocks
+    try:
+        norm_constraints(S)
+    except ValueError:
+        return S.dim + S.n_constraints + blocks
+    return blocks
 
 
 def test_robust_family_needs_tightened_sets() -> None:
