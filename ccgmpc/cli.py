@@ -315,7 +315,7 @@ def montecarlo(
         str | None,
         typer.Option(
             "--scheduler",
-            help="Address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (with "
+            help="Address of a running Dask scheduler, e.g. tcp://scheduler-host:8786 (with "
             "--executor dask; default: a local cluster of --workers processes).",
         ),
     ] = None,
