@@ -157,33 +157,54 @@ class SupportProblem:
         raise RuntimeError(f"Clarabel could not evaluate a support function: {status}")
 
 
+class BlockNormProblem:
+    """min t s.t. A ξ = b, ‖ξ_b‖ ≤ t for every block, built once for a fixed A.
+
+    Only b changes between :meth:`minimise` calls (Clarabel ``update``), so a
+    caller testing many points against one set pays the set-up once.
+    """
+
+    def __init__(self, A: np.ndarray, cones: Sequence[tuple[str, int]]) -> None:
+        n_xi = A.shape[1]
+        rows, rhs, cone_list = _block_rows(cones, n_xi, n_xi)
+        t_row = sp.csc_matrix(([-1.0], ([0], [n_xi])), shape=(1, n_xi + 1))
+        Aeq = sp.hstack([sp.csc_matrix(A), sp.csc_matrix((A.shape[0], 1))])
+        self._M = sp.vstack([Aeq, t_row, *rows]).tocsc()
+        self._rhs = np.concatenate([np.zeros(A.shape[0]), [0.0], *rhs])
+        self._cones = [clarabel.ZeroConeT(A.shape[0]), clarabel.NonnegativeConeT(1), *cone_list]
+        self._m, self._n = A.shape[0], n_xi
+        self._solver: clarabel.DefaultSolver | None = None
+
+    def minimise(self, b: np.ndarray, strict: bool = True) -> tuple[float, np.ndarray]:
+        """(t*, ξ*); ``inf`` when A ξ = b has no solution in the cones.
+
+        With ``strict`` a solver failure raises ``RuntimeError`` and a
+        reduced-accuracy solution is accepted; without it only a full-accuracy
+        solution counts and anything else reads as ``inf`` (the caller treats
+        the point as outside, which is the safe answer for a handover test).
+        """
+        self._rhs[: self._m] = b
+        if self._solver is None:
+            q = np.zeros(self._n + 1)
+            q[-1] = 1.0
+            P = sp.csc_matrix((self._n + 1, self._n + 1))
+            self._solver = clarabel.DefaultSolver(P, q, self._M, self._rhs, self._cones, settings())
+        else:
+            self._solver.update(b=self._rhs)
+        sol = self._solver.solve()
+        if sol.status == clarabel.SolverStatus.Solved or (strict and sol.status in SOLVED):
+            x = np.asarray(sol.x)
+            return float(x[-1]), x[:-1]
+        if sol.status in INFEASIBLE or not strict:
+            return np.inf, np.zeros(self._n)
+        raise RuntimeError(f"Clarabel could not decide membership/emptiness: {sol.status}")
+
+
 def min_block_norm(
     A: np.ndarray, b: np.ndarray, cones: Sequence[tuple[str, int]]
 ) -> tuple[float, np.ndarray]:
     """min_ξ max_b ‖ξ_b‖ s.t. A ξ = b (ℓ∞ or ℓ2 per block); ``inf`` if A ξ = b has no solution."""
-    n_xi = A.shape[1]
-    if n_xi == 0:
+    if A.shape[1] == 0:
         ok = np.linalg.norm(b) <= 1e-9 * max(1.0, np.abs(b).max(initial=0.0))
         return (0.0 if ok else np.inf), np.zeros(0)
-    rows, rhs, cone_list = _block_rows(cones, n_xi, n_xi)
-    t_row = sp.csc_matrix(([-1.0], ([0], [n_xi])), shape=(1, n_xi + 1))
-    Aeq = sp.hstack([sp.csc_matrix(A), sp.csc_matrix((A.shape[0], 1))])
-    M = sp.vstack([Aeq, t_row, *rows]).tocsc()
-    rhs_all = np.concatenate([b, [0.0], *rhs])
-    q = np.zeros(n_xi + 1)
-    q[-1] = 1.0
-    solver = clarabel.DefaultSolver(
-        sp.csc_matrix((n_xi + 1, n_xi + 1)),
-        q,
-        M,
-        rhs_all,
-        [clarabel.ZeroConeT(A.shape[0]), clarabel.NonnegativeConeT(1), *cone_list],
-        settings(),
-    )
-    sol = solver.solve()
-    if sol.status in SOLVED:
-        x = np.asarray(sol.x)
-        return float(x[-1]), x[:-1]
-    if sol.status in INFEASIBLE:
-        return np.inf, np.zeros(n_xi)
-    raise RuntimeError(f"Clarabel could not decide membership/emptiness: {sol.status}")
+    return BlockNormProblem(A, cones).minimise(b)

@@ -53,6 +53,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from ccgmpc._conic import BlockNormProblem
 from ccgmpc.certificate import Certificate
 from ccgmpc.conic_data import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.design import Design, Handover, Mode
@@ -244,56 +245,21 @@ class InputProjector:
 class MembershipSolver:
     """The depth of x in Z = {G ξ + c : A ξ = b, ξ ∈ C} with one reusable Clarabel solver.
 
-    depth(x) = min t  s.t.  G ξ = x − c,  A ξ = b,  t ≥ 0,  −t ≤ ξ_i ≤ t (ℓ∞ entries),
-    ‖ξ_b‖₂ ≤ t (ℓ2 blocks) — the value of :meth:`CCG.membership_depth`, so x ∈ Z iff
-    depth ≤ 1.  Only the right-hand side x − c changes between calls, so the
-    solver is built once and updated, which saves its set-up on every query.
+    depth(x) = min {max block norm of ξ : G ξ = x − c, A ξ = b}, the value of
+    :meth:`CCG.membership_depth`, so x ∈ Z iff depth ≤ 1.  Only the right-hand
+    side changes between calls, so the solver is built once and updated.
     """
 
     def __init__(self, Z: CCG) -> None:
-        n, n_xi = Z.G.shape
-        t = n_xi
-        linf = [i for kind, sl in Z.blocks() if kind == "linf" for i in range(sl.start, sl.stop)]
-        rows = [sp.hstack([sp.csc_matrix(Z.G), sp.csc_matrix((n, 1))])]
-        rows.append(sp.hstack([sp.csc_matrix(Z.A), sp.csc_matrix((Z.n_constraints, 1))]))
-        rows.append(sp.csc_matrix(([-1.0], ([0], [t])), shape=(1, n_xi + 1)))
-        for sign in (1.0, -1.0):
-            r = np.arange(len(linf))
-            rows.append(
-                sp.csc_matrix(
-                    (np.r_[np.full(len(linf), sign), -np.ones(len(linf))],
-                     (np.r_[r, r], np.r_[linf, np.full(len(linf), t)])),
-                    shape=(len(linf), n_xi + 1),
-                )
-            )  # fmt: skip
-        cones: list[Any] = [
-            clarabel.ZeroConeT(n + Z.n_constraints),
-            clarabel.NonnegativeConeT(1 + 2 * len(linf)),
-        ]
-        for kind, sl in Z.blocks():
-            if kind == "l2":
-                d = sl.stop - sl.start
-                cols = np.r_[t, np.arange(sl.start, sl.stop)]
-                rows.append(
-                    sp.csc_matrix((-np.ones(d + 1), (np.arange(d + 1), cols)), (d + 1, n_xi + 1))
-                )
-                cones.append(clarabel.SecondOrderConeT(d + 1))
-        M = sp.vstack(rows).tocsc()
-        self._rhs = np.zeros(M.shape[0])
-        self._rhs[n : n + Z.n_constraints] = Z.b
+        self._problem = BlockNormProblem(np.vstack([Z.G, Z.A]), Z.cones)
+        self._rhs = np.concatenate([np.zeros(Z.dim), Z.b])
         self._c = Z.c
-        self._n = n
-        q = np.zeros(n_xi + 1)
-        q[t] = 1.0
-        P = sp.csc_matrix((n_xi + 1, n_xi + 1))
-        self._solver = clarabel.DefaultSolver(P, q, M, self._rhs, cones, clarabel_settings())
+        self._n = Z.dim
 
     def depth(self, x: np.ndarray) -> float:
         """min max-block-norm of ξ representing x; ``inf`` when infeasible or unsolved."""
         np.subtract(x, self._c, out=self._rhs[: self._n])
-        self._solver.update(b=self._rhs)
-        sol = self._solver.solve()
-        return float(sol.x[-1]) if str(sol.status) == "Solved" else float("inf")
+        return self._problem.minimise(self._rhs, strict=False)[0]
 
 
 class Controller:

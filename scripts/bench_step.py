@@ -2,7 +2,7 @@
 
 Usage::
 
-    python scripts/bench_step.py cache/phantom4pro-XXXX.h5 [--samples 300] [--seed 0]
+    python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
         [--json out.json] [--no-qoco]
 
 States: for every problem index, boundary points (support points pulled in by
