@@ -113,6 +113,7 @@ def write_artifacts(path: str | Path, artifacts: Artifacts) -> Path:
             f.flush()
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
+        tmp.chmod(0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -179,6 +180,13 @@ def _write_design(group: h5py.Group, design: Design) -> None:
 def _write_indexed(group: h5py.Group, items: tuple[CCG, ...] | tuple[ConicProblem, ...]) -> None:
     for i, item in enumerate(items):
         item.to_hdf5(group.create_group(f"{i:03d}"))
+
+
+def _umask() -> int:
+    """The process umask (mkstemp creates files 0600; the cache file gets the usual mode)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _fsync_directory(directory: Path) -> None:
