@@ -122,6 +122,16 @@ def _in_ccg_generators(expr: cp.Expression, S: CCG) -> list[cp.Constraint]:
     return constraints
 
 
+def cost_scale(model: Model) -> float:
+    """Positive factor on the cost of eq. 4.22 so its largest weight is 5.
+
+    The minimiser is unchanged; with the thesis' Q = 1000 I the unscaled
+    objective reaches 10⁴ and Clarabel needs more iterations on states near
+    the boundary of the region (``scripts/bench_step.py`` measures it).
+    """
+    return 5.0 / max(float(np.abs(M).max()) for M in (model.Q, model.R, model.P))
+
+
 def mpc_problem(model: Model, stage_sets: Sequence[StageSet]) -> MPCProblem:
     """The DPP problem of eq. 4.22 (module docstring) with the given stage sets."""
     n_x, n_u = model.B.shape
@@ -142,7 +152,7 @@ def mpc_problem(model: Model, stage_sets: Sequence[StageSet]) -> MPCProblem:
         if not 0 <= i <= N:
             raise ValueError(f"stage index {i} outside 0..{N}")
         constraints += in_ccg(x[:, i], S)
-    problem = cp.Problem(cp.Minimize(cost), constraints)
+    problem = cp.Problem(cp.Minimize(cost_scale(model) * cost), constraints)
     if not problem.is_dpp():
         raise CompileError("the MPC problem is not DPP")
     return MPCProblem(problem, x_param, u, x)
