@@ -70,6 +70,11 @@ class Design:
         return self.sequence[0]
 
     @property
+    def sets(self) -> tuple[CCG, ...]:
+        """Every set of the design: the sequence, then the tightened sets."""
+        return self.sequence + self.tightened
+
+    @property
     def last_index(self) -> int:
         """J = Nc·N, the index of the region of attraction."""
         return len(self.sequence) - 1

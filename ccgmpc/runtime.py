@@ -25,14 +25,19 @@ Control law at tick k with measured state x:
 2. **Index rule.**  Thesis mode: problems j = 0 … (Nc−1)·N, first choice
    j = max((Nc−1)·N − k, 0).  Robust mode: problems m = 1 … J with J = Nc·N,
    first choice m = max(J − k, 1).
-3. **Ladder.**  If the first choice is not solved (infeasible or a solver
+3. **Solution check.**  A solution counts only if it satisfies its own
+   constraints to ``solution_tol`` (:class:`SolutionCheck`): then the true
+   successor A x + B u(0) misses the robust constraint set by at most the
+   ε = 10⁻⁶ that the tightened sets absorb, so the certificate covers the
+   input actually applied, whatever accuracy the solver reported.
+4. **Ladder.**  If the first choice is not solved (infeasible or a solver
    failure), the larger indices are tried in increasing order up to the last,
    then the smaller ones in decreasing order.  Guarantee (robust mode): the
    problem at m is feasible for every x ∈ S_m, so if x ∈ S_m for *some*
    m ∈ 1 … J, some problem in the ladder is feasible, whatever tick count the
    caller passes.  In thesis mode the same holds for the nominal sets without
    disturbance.
-4. **Fallback.**  If every problem fails: with ``strict=True`` a RuntimeError;
+5. **Fallback.**  If every problem fails: with ``strict=True`` a RuntimeError;
    otherwise u = Π_U(−K x), the LQR input pulled radially back into U (see
    :class:`InputProjector`), with ``mode="fallback"``.
 
@@ -56,7 +61,7 @@ import scipy.sparse as sp
 from ccgmpc._conic import BlockNormProblem
 from ccgmpc.certificate import Certificate
 from ccgmpc.conic_data import ConicProblem, clarabel_cones, clarabel_settings
-from ccgmpc.design import Design, Handover, Mode
+from ccgmpc.design import SOLVER_MARGIN, Design, Handover, Mode
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -242,6 +247,38 @@ class InputProjector:
         return self._center + lo * w
 
 
+class SolutionCheck:
+    """How far a returned solution z violates its own constraints: b − A z ∈ K.
+
+    violation(z, b) = max( max |(b − A z)_zero|, max −(b − A z)_nonneg,
+    max over second-order blocks of ‖s₁:‖ − s₀ ).  A violation v in these rows
+    moves the true successor A x + B u(0) at most v·κ (∞-norm) away from the
+    constrained set, κ = ‖A‖∞ + 2 + max_i Σ_j |G_ij| (x(0) row, dynamics row,
+    membership rows), which the robust sets absorb while v·κ ≤ ε.
+    """
+
+    def __init__(self, problem: ConicProblem) -> None:
+        self._A = problem.A.tocsr()
+        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+        self._zero = np.flatnonzero(kinds == "zero")
+        self._nonneg = np.flatnonzero(kinds == "nonneg")
+        starts = np.cumsum([0] + [d for _, d in problem.cones])[:-1]
+        soc = [(int(st), d) for (k, d), st in zip(problem.cones, starts, strict=True) if k == "soc"]
+        self._heads = np.array([st for st, _ in soc], dtype=int)
+        tails = [np.arange(st + 1, st + d) for st, d in soc]
+        self._tails = np.concatenate(tails) if tails else np.zeros(0, dtype=int)
+        self._segments = np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int)
+
+    def violation(self, z: np.ndarray, b: np.ndarray) -> float:
+        s = b - self._A @ z
+        v = float(np.abs(s[self._zero]).max(initial=0.0))
+        v = max(v, float((-s[self._nonneg]).max(initial=0.0)))
+        if self._heads.size:
+            norms = np.sqrt(np.add.reduceat(s[self._tails] ** 2, self._segments))
+            v = max(v, float((norms - s[self._heads]).max()))
+        return v
+
+
 class MembershipSolver:
     """The depth of x in Z = {G ξ + c : A ξ = b, ξ ∈ C} with one reusable Clarabel solver.
 
@@ -358,6 +395,9 @@ class Controller:
         self._bbuf = {i: np.empty_like(b0) for i, b0 in self._b0.items()}
         self._u0 = {i: slice(p.u_slice[0], p.u_slice[0] + p.n_u) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
+        self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
+        spread = max(float(np.abs(S.G).sum(axis=1).max(initial=0.0)) for S in design.sets)
+        self.solution_tol = SOLVER_MARGIN / (float(np.abs(self.A).sum(axis=1).max()) + 2 + spread)
         if solver == "clarabel":
             cs = clarabel_settings(settings)
             self._backends: dict[int, _ClarabelBackend | _QocoBackend] = {
@@ -518,8 +558,10 @@ class Controller:
             ok, words, z, its = self._backends[idx].solve(b)
             solve_time += perf_counter() - ts
             iterations += its
+            zv = np.asarray(z)
+            if ok and (v := self._checks[idx].violation(zv, b)) > self.solution_tol:
+                ok, words = False, f"solution violates its constraints by {v:.1e}"
             if ok:
-                zv = np.asarray(z)
                 problem = self.problems[idx]
                 status = (
                     words if not failures else f"{words} at index {idx}; " + "; ".join(failures)

@@ -21,9 +21,10 @@ import pytest
 from ccgmpc import compile as cc
 from ccgmpc.cache import Artifacts, CacheError, write_artifacts
 from ccgmpc.certificate import Certificate
+from ccgmpc.conic_data import ConicProblem
 from ccgmpc.design import Design, Handover
 from ccgmpc.model import Model, build_model
-from ccgmpc.runtime import Controller, InputProjector
+from ccgmpc.runtime import Controller, InputProjector, SolutionCheck
 from ccgmpc.sets import CCG
 from ccgmpc.spec import load_spec
 
@@ -241,3 +242,36 @@ def test_qoco_backend_agrees(model: Model, robust: tuple[Design, list], ctrl: Co
     assert q.step(np.full(model.n_x, 50.0), 0).mode == "fallback"
     with pytest.raises(ValueError, match="solver"):
         controller(model, *robust, solver="mosek")
+
+
+def _violation_by_cone(problem: ConicProblem, z: np.ndarray, b: np.ndarray) -> float:
+    """The same quantity as SolutionCheck, one cone at a time."""
+    s, worst, start = b - problem.A @ z, 0.0, 0
+    for kind, dim in problem.cones:
+        seg = s[start : start + dim]
+        if kind == "zero":
+            worst = max(worst, float(np.abs(seg).max()))
+        elif kind == "nonneg":
+            worst = max(worst, float((-seg).max()))
+        else:
+            worst = max(worst, float(np.linalg.norm(seg[1:]) - seg[0]))
+        start += dim
+    return worst
+
+
+def test_solution_check_measures_constraint_violation(
+    model: Model, robust: tuple[Design, list], ctrl: Controller
+) -> None:
+    _, problems = robust
+    problem = problems[-1]
+    check = SolutionCheck(problem)
+    x = small_states(model, 1, 5)[0]
+    b = problem.b(x)
+    z = cc.solve_conic(problem, x)
+    assert z is not None
+    assert check.violation(z, b) == pytest.approx(_violation_by_cone(problem, z, b), abs=1e-15)
+    assert check.violation(z, b) <= ctrl.solution_tol
+    bad = z.copy()
+    bad[problem.u_slice[0]] += 1e-3
+    assert check.violation(bad, b) == pytest.approx(_violation_by_cone(problem, bad, b), abs=1e-15)
+    assert check.violation(bad, b) > 1e-5 > ctrl.solution_tol
