@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -15,24 +15,17 @@ from ccgmpc.invariance import (
     rpi_support_excess,
     terminal_set,
 )
-from ccgmpc.model import Model, build_model
+from ccgmpc.model import Model
 from ccgmpc.sets import CCG
-from ccgmpc.spec import load_spec
-
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-
-
-def model_of(name: str) -> Model:
-    return build_model(load_spec(CONFIGS / f"{name}.yaml"))
 
 
 @pytest.fixture(scope="module")
-def thesis() -> Model:
+def thesis(model_of: Callable[[str], Model]) -> Model:
     return model_of("thesis_phantom")
 
 
 @pytest.fixture(scope="module")
-def default() -> Model:
+def default(model_of: Callable[[str], Model]) -> Model:
     return model_of("phantom4pro")
 
 

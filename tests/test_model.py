@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -11,28 +12,24 @@ from ccgmpc.model import Model, build_model
 from ccgmpc.sets import sphere_directions
 from ccgmpc.spec import load_spec
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
-
-def _model(name: str) -> Model:
-    return build_model(load_spec(CONFIGS / f"{name}.yaml"))
+@pytest.fixture(scope="module")
+def phantom(model_of: Callable[[str], Model]) -> Model:
+    return model_of("phantom4pro")
 
 
 @pytest.fixture(scope="module")
-def phantom() -> Model:
-    return _model("phantom4pro")
-
-
-@pytest.fixture(scope="module")
-def planar() -> Model:
-    return _model("thesis_planar")
+def planar(model_of: Callable[[str], Model]) -> Model:
+    return model_of("thesis_planar")
 
 
 @pytest.mark.parametrize(
     ("name", "Ts", "axes"), [("phantom4pro", 0.1, 3), ("thesis_planar", 0.05, 2)]
 )
-def test_matrices_follow_eq_4_3(name: str, Ts: float, axes: int) -> None:
-    m = _model(name)
+def test_matrices_follow_eq_4_3(
+    model_of: Callable[[str], Model], name: str, Ts: float, axes: int
+) -> None:
+    m = model_of(name)
     assert m.Ts == Ts
     assert m.A.shape == (3 * axes, 3 * axes) and m.B.shape == (3 * axes, axes)
     eye = np.eye(axes)
@@ -49,8 +46,8 @@ def test_matrices_follow_eq_4_3(name: str, Ts: float, axes: int) -> None:
 
 
 @pytest.mark.parametrize("name", ["phantom4pro", "thesis_planar", "thesis_toy2d"])
-def test_lqr(name: str) -> None:
-    m = _model(name)
+def test_lqr(model_of: Callable[[str], Model], name: str) -> None:
+    m = model_of(name)
     A, B, Q, R, P, K = m.A, m.B, m.Q, m.R, m.P, m.K
     residual = A.T @ P @ A - A.T @ P @ B @ np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A) + Q - P
     assert np.abs(residual).max() < 1e-8 * max(1.0, np.abs(P).max())
@@ -96,8 +93,8 @@ def test_phantom_labels_and_groups(phantom: Model) -> None:
     assert (phantom.n_x, phantom.n_u) == (9, 3) and phantom.terminal is None
 
 
-def test_thesis_dmax_violates_input_authority() -> None:
-    m = _model("thesis_phantom")
+def test_thesis_dmax_violates_input_authority(model_of: Callable[[str], Model]) -> None:
+    m = model_of("thesis_phantom")
     d_worst = m.D.support(np.r_[np.zeros(6), np.ones(3) / np.sqrt(3)])
     assert d_worst == pytest.approx(np.sqrt(3))
     assert d_worst > m.Ts * m.r_U
@@ -113,8 +110,8 @@ def test_planar_sets(planar: Model) -> None:
     assert planar.state_labels == ("x", "y", "vx", "vy", "ax", "ay")
 
 
-def test_toy_linear(tmp_path: Path) -> None:
-    m = _model("thesis_toy2d")
+def test_toy_linear(model_of: Callable[[str], Model]) -> None:
+    m = model_of("thesis_toy2d")
     np.testing.assert_array_equal(m.A, [[2, 1], [0, 2]])
     np.testing.assert_array_equal(m.B, np.eye(2))
     assert m.terminal is not None and m.terminal.support([1.0, 0.0]) == pytest.approx(1e-3)
@@ -123,8 +120,8 @@ def test_toy_linear(tmp_path: Path) -> None:
     assert m.groups == {"state": (0, 1)} and (m.N, m.Nc) == (4, 1)
 
 
-def test_planar_ball_is_the_slice_of_the_thrust_ball(tmp_path: Path) -> None:
-    spec = (CONFIGS / "phantom4pro.yaml").read_text(encoding="utf-8")
+def test_planar_ball_is_the_slice_of_the_thrust_ball(tmp_path: Path, configs: Path) -> None:
+    spec = (configs / "phantom4pro.yaml").read_text(encoding="utf-8")
     spec = spec.replace("axes: 3", "axes: 2").replace("[20, 20, 20]", "[20, 20]")
     spec = (
         spec.replace("[10, 10, 6]", "[10, 10]")
@@ -138,10 +135,10 @@ def test_planar_ball_is_the_slice_of_the_thrust_ball(tmp_path: Path) -> None:
     assert m.X.project([4, 5]).support([0.6, 0.8]) == pytest.approx(radius)
 
 
-def test_r_U_rejects_a_box_input() -> None:
+def test_r_U_rejects_a_box_input(configs: Path) -> None:
     from ccgmpc.spec import parse_spec
 
-    text = (CONFIGS / "thesis_toy2d.yaml").read_text(encoding="utf-8")
+    text = (configs / "thesis_toy2d.yaml").read_text(encoding="utf-8")
     m = build_model(parse_spec(text.replace("{ball: {radius: 2}}", "{box: {half_widths: 2}}"), "b"))
     with pytest.raises(ValueError, match="not an ℓ2 ball"):
         _ = m.r_U

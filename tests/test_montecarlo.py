@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ccgmpc.build import build
 from ccgmpc.cli import app
 from ccgmpc.montecarlo import (
     Campaign,
@@ -26,13 +25,7 @@ from ccgmpc.montecarlo import (
     run_one,
 )
 
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "phantom4pro.yaml"
 RUNS, SEED, STEPS = 12, 7, 20
-
-
-@pytest.fixture(scope="module")
-def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build(CONFIG, cache_dir=tmp_path_factory.mktemp("cache")).path
 
 
 @pytest.fixture(scope="module")

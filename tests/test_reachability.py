@@ -2,25 +2,22 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from itertools import product
-from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
 import pytest
 
 from ccgmpc.design import Design, make_design
-from ccgmpc.model import Model, build_model
+from ccgmpc.model import Model
 from ccgmpc.reachability import nominal_sequence, pontryagin_inner, shrink_thesis, with_obstacle
 from ccgmpc.sets import CCG
-from ccgmpc.spec import load_spec
-
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 @pytest.fixture(scope="module")
-def model() -> Model:
-    return build_model(load_spec(CONFIGS / "phantom4pro.yaml"))
+def model(model_of: Callable[[str], Model]) -> Model:
+    return model_of("phantom4pro")
 
 
 @pytest.fixture(scope="module")

@@ -16,17 +16,9 @@ import pytest
 from typer.testing import CliRunner
 
 from ccgmpc import compile as cc
-from ccgmpc.build import build
 from ccgmpc.cli import app
 from ccgmpc.runtime import Controller
 from ccgmpc.simulation import disturbance_vertices, next_set, simulate, start_state
-
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "phantom4pro.yaml"
-
-
-@pytest.fixture(scope="session")
-def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build(CONFIG, "robust", tmp_path_factory.mktemp("cache")).path
 
 
 @pytest.fixture(scope="session")

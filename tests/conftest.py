@@ -1,0 +1,39 @@
+"""Shared test helpers: the bundled configs and their models."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+from ccgmpc.model import Model, build_model
+from ccgmpc.spec import load_spec
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@cache
+def _model(name: str) -> Model:
+    return build_model(load_spec(CONFIGS / f"{name}.yaml"))
+
+
+@pytest.fixture(scope="session")
+def configs() -> Path:
+    """The directory of the bundled specs."""
+    return CONFIGS
+
+
+@pytest.fixture(scope="session")
+def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The robust build of configs/phantom4pro.yaml, made once per test session."""
+    from ccgmpc.build import build
+
+    return build(CONFIGS / "phantom4pro.yaml", "robust", tmp_path_factory.mktemp("cache")).path
+
+
+@pytest.fixture(scope="session")
+def model_of() -> Callable[[str], Model]:
+    """``model_of("phantom4pro")``: the (immutable, cached) model of a bundled spec."""
+    return _model
