@@ -334,6 +334,8 @@ def montecarlo(
 
     from ccgmpc.montecarlo import run_campaign
 
+    if file.suffix in (".yaml", ".yml"):
+        file = _cached_build(file)
     console = Console()
     with Progress(
         "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),

@@ -116,3 +116,18 @@ def test_cli_run(cache_file: Path, tmp_path: Path) -> None:
     assert runner.invoke(app, ["run", str(tmp_path / "missing.h5")]).exit_code == 2
     (tmp_path / "junk.h5").write_bytes(b"junk")
     assert runner.invoke(app, ["run", str(tmp_path / "junk.h5")]).exit_code == 2
+
+
+def test_cli_run_from_a_spec_uses_the_cache(
+    cache_file: Path, configs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`ccgmpc run SPEC` builds into ./cache once, then finds the same file again."""
+    monkeypatch.chdir(tmp_path)
+    spec = configs / "phantom4pro.yaml"
+    runner = CliRunner()
+    first = runner.invoke(app, ["run", str(spec), "--steps", "3"])
+    assert first.exit_code == 0, first.output
+    assert f"built: cache/{cache_file.name}" in first.output
+    second = runner.invoke(app, ["run", str(spec), "--steps", "3"])
+    assert f"cache hit: cache/{cache_file.name}" in second.output
+    assert runner.invoke(app, ["run", str(configs / "thesis_phantom.yaml")]).exit_code == 2
