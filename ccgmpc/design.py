@@ -97,7 +97,7 @@ def make_design(
     spec admits none.  ``thesis``: F_s of eq. 4.17 and Algorithm 2 untouched;
     the certificate is marked as holding without disturbance only.
     """
-    from ccgmpc import invariance, reachability
+    from ccgmpc import invariance
 
     method: Method = terminal_method or ("certified" if mode == "robust" else "thesis")
     timings: dict[str, float] = {}
@@ -112,39 +112,10 @@ def make_design(
         claims.insert(0, drift)
     if mode == "robust":
         _require_robust(claims)
-        with _timed(timings, "sequence"):
-            rs = reachability.robust_sequence(
-                model.A, model.B, model.X, model.U, model.D, term.set, steps, SOLVER_MARGIN
-            )
-        sequence, tightened = rs.sets, rs.tightened
-        claims.append(
-            Claim.from_margin(
-                "sequence.robust",
-                "x ∈ S_j ⇒ ∃u ∈ U: A x + B u + d ∈ S_{j−1} for all d ∈ D (j = 1 … J)",
-                "by construction: S_j = X ∩ (A⁻¹Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ ⊆ S ⊖ (D ⊕ ε·B∞) inner",
-                SOLVER_MARGIN - rs.residual,
-                f"margin = ε − residual: the successor may miss Ŝ by ε = {SOLVER_MARGIN:g} per "
-                f"coordinate (solver error); equations of Γ hold to {rs.residual:.1e}",
-            )
-        )
-        disturbance = f"every disturbance sequence in D ({_describe(model.D)})"
-    else:
-        with _timed(timings, "sequence"):
-            sequence = reachability.nominal_sequence(
-                model.A, model.B, model.X, model.U, term.set, steps
-            )
-        tightened = ()
-        claims.append(
-            Claim(
-                "sequence.nominal",
-                "x ∈ X_j ⇒ ∃u ∈ U: A x + B u ∈ X_{j−1} (no disturbance)",
-                "by construction: Algorithm 2, exact CCG operations",
-                0.0,
-                True,
-                "holds only for d = 0",
-            )
-        )
-        disturbance = "none"
+    with _timed(timings, "sequence"):
+        build = _robust_sequence if mode == "robust" else _nominal_sequence
+        sequence, tightened, claim, disturbance = build(model, term)
+    claims.append(claim)
     with _timed(timings, "certificate"):
         depth = sequence[-1].depth()[0]
         claims.append(
@@ -161,6 +132,46 @@ def make_design(
         notes += ("thesis mode: the guarantee holds without disturbance only",)
     cert = Certificate(mode, disturbance, tuple(claims), notes)
     return Design(mode, method, tuple(sequence), tuple(tightened), handover, cert, timings)
+
+
+def _robust_sequence(
+    model: Model, term: TerminalSet
+) -> tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]:
+    """Robust backward sets from the terminal set, the claim they carry, and D in words."""
+    from ccgmpc import reachability
+
+    rs = reachability.robust_sequence(
+        model.A, model.B, model.X, model.U, model.D, term.set, model.N * model.Nc, SOLVER_MARGIN
+    )
+    claim = Claim.from_margin(
+        "sequence.robust",
+        "x ∈ S_j ⇒ ∃u ∈ U: A x + B u + d ∈ S_{j−1} for all d ∈ D (j = 1 … J)",
+        "by construction: S_j = X ∩ (A⁻¹Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ ⊆ S ⊖ (D ⊕ ε·B∞) inner",
+        SOLVER_MARGIN - rs.residual,
+        f"margin = ε − residual: the successor may miss Ŝ by ε = {SOLVER_MARGIN:g} per "
+        f"coordinate (solver error); equations of Γ hold to {rs.residual:.1e}",
+    )
+    return rs.sets, rs.tightened, claim, f"every disturbance sequence in D ({_describe(model.D)})"
+
+
+def _nominal_sequence(
+    model: Model, term: TerminalSet
+) -> tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]:
+    """Algorithm 2 from the terminal set, untouched, and its disturbance-free claim."""
+    from ccgmpc import reachability
+
+    sequence = reachability.nominal_sequence(
+        model.A, model.B, model.X, model.U, term.set, model.N * model.Nc
+    )
+    claim = Claim(
+        "sequence.nominal",
+        "x ∈ X_j ⇒ ∃u ∈ U: A x + B u ∈ X_{j−1} (no disturbance)",
+        "by construction: Algorithm 2, exact CCG operations",
+        0.0,
+        True,
+        "holds only for d = 0",
+    )
+    return sequence, (), claim, "none"
 
 
 def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
