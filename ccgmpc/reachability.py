@@ -101,7 +101,10 @@ def pontryagin_inner(S: CCG, D: CCG, margin: float = 0.0) -> PontryaginStep:
     and ℓ2 block β by 1 − s_β, s_β = Σ_k ‖Γ_βk‖₂, guarantees it.  Γ for D
     minimises the generator-length-weighted shrink (a small conic program) and
     is then corrected to satisfy the equations to machine precision; the ε box
-    uses the least-norm Γ_ε, and the shrinks add (Γ = [Γ_D, Γ_ε]).
+    uses the least-norm Γ_ε, and the shrinks add (Γ = [Γ_D, Γ_ε]).  Factors
+    below 10⁻⁶ are set to 0 and those generators dropped: setting ξ_i = 0 only
+    shrinks the set, so the result stays inner, and the solver is spared
+    columns of norm 10⁻¹⁰ that would spoil its scaling.
     """
     if D.n_constraints or np.any(D.c):
         raise ValueError("D must be a zonotope centred at the origin")
@@ -120,7 +123,9 @@ def pontryagin_inner(S: CCG, D: CCG, margin: float = 0.0) -> PontryaginStep:
         raise ValueError(
             f"D does not fit inside S: a generator would shrink by {shrink.max():.3f} > 1"
         )
-    scaled = S.scale_generators(np.clip(1.0 - shrink, 0.0, 1.0)).reduce()
+    factors = np.clip(1.0 - shrink, 0.0, 1.0)
+    factors[factors < 1e-6] = 0.0
+    scaled = S.scale_generators(factors).reduce()
     return PontryaginStep(scaled, float(shrink.max(initial=0.0)), residual)
 
 
