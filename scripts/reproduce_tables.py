@@ -15,11 +15,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from ccgmpc.invariance import distance_to_finf, terminal_set
+from ccgmpc.invariance import distance_to_finf, rpi_support_excess, terminal_set
 from ccgmpc.model import build_model
 from ccgmpc.reachability import nominal_sequence
 from ccgmpc.sets import CCG
@@ -41,6 +42,19 @@ def median_time(fn: Callable[[], CCG], repeats: int) -> tuple[CCG, float]:
     return out, statistics.median(times)
 
 
+def rpi_verdict(name: str, Z: CCG, A_cl: np.ndarray, D: CCG) -> str:
+    """Certified by construction, or refuted by an exact support excess (DESIGN §4a).
+
+    An excess below 10⁻⁹ of h_F is rounding, not a refutation.
+    """
+    if name == "certified":
+        return "yes, by construction"
+    excess, _ = rpi_support_excess(Z, A_cl, D)
+    if excess > 1e-9:
+        return f"no: sticks out {100 * excess:.3g} %"
+    return "not refuted, not certified"
+
+
 def main(
     config: Annotated[Path, typer.Option(help="vehicle spec")] = ROOT
     / "configs"
@@ -58,6 +72,7 @@ def main(
         "generators (ours)",
         "time (thesis)",
         "time (ours, median)",
+        "A_cl F ⊕ D ⊆ F ?",
     ):
         t51.add_column(col, justify="right")
     for name, label in (
@@ -75,6 +90,7 @@ def main(
             f"{Z.n_generators:,}",
             f"{ref[1]:.3g} s" if ref else "—",
             f"{dt:.3g} s",
+            rpi_verdict(name, Z, m.A_cl, m.D),
         )
     t52 = Table(title="Table 5.2 — region of attraction X_12 (Algorithm 2)")
     for col in (
@@ -102,7 +118,7 @@ def main(
         "—",
         f"{dt:.3g} s",
     )
-    console = Console()
+    console = Console(width=140)
     console.print(t51)
     console.print(t52)
     gap = distance_to_finf(sets["certified"], sets["finf"])
