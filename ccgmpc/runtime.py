@@ -67,9 +67,9 @@ from ccgmpc.sets import CCG
 if TYPE_CHECKING:
     from ccgmpc.cache import Artifacts
 
-SolverName = Literal["clarabel", "qoco"]
+SolverName = Literal["clarabel", "qoco", "osqp"]
 StepMode = Literal["lqr", "mpc", "fallback"]
-SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco")
+SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp")
 
 # Clarabel statuses: (usable solution, plain words).
 _CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
@@ -193,6 +193,64 @@ class _QocoBackend:
         res = self._solver.solve()
         ok, words = _QOCO_STATUS.get(res.status, (False, res.status))
         return ok, words, np.array(res.x), res.iters
+
+
+_OSQP_STATUS: dict[str, tuple[bool, str]] = {
+    "solved": (True, "solved"),
+    "solved inaccurate": (False, "solved only inaccurately"),
+    "primal infeasible": (False, "infeasible"),
+    "primal infeasible inaccurate": (False, "infeasible (reduced accuracy)"),
+    "dual infeasible": (False, "unbounded"),
+    "maximum iterations reached": (False, "iteration limit reached"),
+}
+
+
+class _OsqpBackend:
+    """One OSQP solver for a polyhedral problem (zero and non-negative cones only).
+
+    OSQP's form is min ½zᵀPz + qᵀz s.t. l ≤ A z ≤ u: a zero row of A z + s = b
+    gives l = u = b, a non-negative row gives l = −∞, u = b.  Such problems
+    arise when X, U and every sequence set are boxes or zonotopes.  Tolerances
+    are tight and solution polishing is on; :class:`SolutionCheck` still decides
+    whether a solution is used.
+    """
+
+    __slots__ = ("_l", "_solver", "_u", "_zero")
+
+    def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
+        import osqp
+
+        if any(kind == "soc" for kind, _ in problem.cones):
+            raise ValueError(
+                "OSQP solves problems without second-order cones only (X, U and the sets all "
+                "boxes or zonotopes); use solver='clarabel'"
+            )
+        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+        self._zero = kinds == "zero"
+        self._u = problem.b0.astype(float).copy()
+        self._l = np.where(self._zero, self._u, -np.inf)
+        self._solver = osqp.OSQP()
+        options = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True}
+        options.update({"max_iter": 20_000, **settings})
+        self._solver.setup(
+            sp.triu(problem.P, format="csc"),
+            np.asarray(problem.q, dtype=float),
+            problem.A.tocsc(),
+            self._l,
+            self._u,
+            **options,
+        )
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        self._u[:] = b
+        self._l[self._zero] = b[self._zero]
+        self._solver.update(l=self._l, u=self._u)
+        res = self._solver.solve(raise_error=False)
+        ok, words = _OSQP_STATUS.get(res.info.status, (False, res.info.status))
+        return ok, words, np.asarray(res.x), int(res.info.iter)
+
+
+Backend = _ClarabelBackend | _QocoBackend | _OsqpBackend
 
 
 def _int32(M: sp.csc_matrix) -> sp.csc_matrix:
@@ -400,11 +458,12 @@ class Controller:
         self.solution_tol = SOLVER_MARGIN / (float(np.abs(self.A).sum(axis=1).max()) + 2 + spread)
         if solver == "clarabel":
             cs = clarabel_settings(settings)
-            self._backends: dict[int, _ClarabelBackend | _QocoBackend] = {
+            self._backends: dict[int, Backend] = {
                 i: _ClarabelBackend(p, cs) for i, p in self.problems.items()
             }
         else:
-            self._backends = {i: _QocoBackend(p, settings or {}) for i, p in self.problems.items()}
+            make = _QocoBackend if solver == "qoco" else _OsqpBackend
+            self._backends = {i: make(p, settings or {}) for i, p in self.problems.items()}
 
         h = self.handover
         self._box_lo = np.ascontiguousarray(h.box_lo, dtype=float)

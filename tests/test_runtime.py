@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from ccgmpc import compile as cc
+from ccgmpc.build import build
 from ccgmpc.cache import Artifacts, CacheError, write_artifacts
 from ccgmpc.certificate import Certificate
 from ccgmpc.conic_data import ConicProblem
@@ -275,3 +276,31 @@ def test_solution_check_measures_constraint_violation(
     bad[problem.u_slice[0]] += 1e-3
     assert check.violation(bad, b) == pytest.approx(_violation_by_cone(problem, bad, b), abs=1e-15)
     assert check.violation(bad, b) > 1e-5 > ctrl.solution_tol
+
+
+@pytest.fixture(scope="module")
+def polyhedral_toy(configs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The Fig. 5.7b toy (box U, box terminal set): every problem is a QP with linear rows."""
+    text = (configs / "thesis_toy2d.yaml").read_text(encoding="utf-8")
+    text = text.replace("U: {ball: {radius: 2}}", "U: {box: {half_widths: 2}}")
+    text = text.replace(
+        "terminal: {ball: {radius: 0.001}}", "terminal: {box: {half_widths: 0.001}}"
+    )
+    spec = tmp_path_factory.mktemp("spec") / "toy_box.yaml"
+    spec.write_text(text, encoding="utf-8")
+    return build(spec, "thesis", tmp_path_factory.mktemp("cache")).path
+
+
+def test_osqp_backend_agrees_with_clarabel_on_a_polyhedral_problem(polyhedral_toy: Path) -> None:
+    reference = Controller.load(polyhedral_toy)
+    fast = Controller.load(polyhedral_toy, solver="osqp")
+    assert all(kind != "soc" for p in reference.problems.values() for kind, _ in p.cones)
+    for k, x in enumerate(reference.sequence[-1].sample(12, rng=3)):
+        a, b = reference.step(x, k % 2), fast.step(x, k % 2)
+        assert (a.mode, a.index) == (b.mode, b.index), (a.status, b.status)
+        np.testing.assert_allclose(b.u, a.u, atol=1e-5)
+
+
+def test_osqp_refuses_second_order_cones(cache_file: Path) -> None:
+    with pytest.raises(ValueError, match="second-order cones"):
+        Controller.load(cache_file, solver="osqp")
