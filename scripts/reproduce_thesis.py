@@ -214,6 +214,15 @@ here); the ratio F_∞ / F_s is of the same order (10³).
 
 
 # ----------------------------------------------------------------------------- study 2
+def projection_panels(
+    axes: Sequence[Any], pairs: Sequence[tuple[tuple[int, int], tuple[str, str]]], sets: list
+) -> list[tuple[Any, tuple[int, int]]]:
+    """Draw ``sets`` projected on each (dims, axis names) pair; return (axis, dims) pairs."""
+    for ax, (dims, names) in zip(axes, pairs, strict=True):
+        plot_projection(ax, sets, dims, n_dirs=120, axis_labels=names)
+    return [(ax, dims) for ax, (dims, _) in zip(axes, pairs, strict=True)]
+
+
 def toy_sequences(m: Model, U_linf: bool) -> tuple[tuple[CCG, ...], tuple[CCG, ...]]:
     J = m.N * m.Nc
     U = m.U.as_cz() if U_linf else m.U
@@ -373,18 +382,12 @@ def study_conservatism(rep: Report, seed: int, toy_samples: int, quad_samples: i
         ((3, 4), ("vx [m/s]", "vy [m/s]")),
         ((6, 8), ("ax [m/s²]", "az [m/s²]")),
     ]
-    for ax, (dims, names) in zip(axes, pairs, strict=True):
-        plot_projection(
-            ax,
-            [
-                (ccg[J], "X_12 CCG", "tab:blue"),
-                (ccg[J // 2], "X_6 CCG", "tab:green"),
-                (ccg[0], "X_0 = F_s", "tab:red"),
-            ],
-            dims,
-            n_dirs=120,
-            axis_labels=names,
-        )
+    filled = [
+        (ccg[J], "X_12 CCG", "tab:blue"),
+        (ccg[J // 2], "X_6 CCG", "tab:green"),
+        (ccg[0], "X_0 = F_s", "tab:red"),
+    ]
+    for ax, dims in projection_panels(axes, pairs, filled):
         for Z, lab, ls in ((cz[J], "X_12 CZ", "-"), (cz[J // 2], "X_6 CZ", "--")):
             P = outline(Z, dims, 120)
             P = np.vstack([P, P[:1]])
@@ -973,17 +976,11 @@ def study_obstacles(rep: Report, runs: int, seed: int) -> dict[str, Any]:
             ((3, 4), ("vx", "vy")),
             ((6, 7), ("ax", "ay")),
         ]
-        for ax, (dims, names) in zip(axes, pairs, strict=True):
-            plot_projection(
-                ax,
-                [
-                    (design.sequence[k_obs], f"X_{k_obs} (before)", "tab:blue"),
-                    (seq[k_obs], f"O_{k_obs} = X_{k_obs} ∩ 𝕆 (after)", "tab:red"),
-                ],
-                dims,
-                n_dirs=120,
-                axis_labels=names,
-            )
+        filled = [
+            (design.sequence[k_obs], f"X_{k_obs} (before)", "tab:blue"),
+            (seq[k_obs], f"O_{k_obs} = X_{k_obs} ∩ 𝕆 (after)", "tab:red"),
+        ]
+        for ax, dims in projection_panels(axes, pairs, filled):
             if dims in ((0, 1), (0, 2)):
                 ax.add_patch(
                     plt.Rectangle(
