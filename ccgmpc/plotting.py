@@ -23,7 +23,7 @@ from ccgmpc.sets import CCG, sphere_directions
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from ccgmpc.model import Model
+    from ccgmpc.design.model import Model
 
 SetEntry = tuple[CCG, str] | tuple[CCG, str, Any]
 

@@ -6,7 +6,7 @@ Usage::
         [--json out.json] [--no-qoco]
 
 States: for every problem index, boundary points (support points pulled in by
-1e-6, as in :func:`ccgmpc.simulation.start_state`) and interior samples of the
+1e-6, as in :func:`ccgmpc.sim.linear.start_state`) and interior samples of the
 set on which that problem is feasible — S_m in robust mode, X_{min(j+N, J)} in
 thesis mode — each stepped at the tick whose first-choice index is that
 problem; plus samples of the terminal set (the LQR path).  For every MPC state
@@ -14,7 +14,7 @@ the script also times
 
 * the **bare solver**: a separate Clarabel ``DefaultSolver`` on the same conic
   data, timed around ``update(b=b(x))`` + ``solve()`` only;
-* the **cvxpy DPP re-solve**: the same problem built by :mod:`ccgmpc.compile`
+* the **cvxpy DPP re-solve**: the same problem built by :mod:`ccgmpc.build.compile`
   (this script may import cvxpy; the runtime may not), timed around
   ``problem.solve(solver=CLARABEL)`` after setting the parameter;
 * optionally **QOCO** through the runtime (``solver="qoco"``).
@@ -39,9 +39,9 @@ import scipy.sparse as sp
 from rich.console import Console
 from rich.table import Table
 
-from ccgmpc.conic_data import clarabel_settings
+from ccgmpc.data.conic import clarabel_settings
 from ccgmpc.runtime import Controller
-from ccgmpc.simulation import start_state
+from ccgmpc.sim.linear import start_state
 
 PERCENTILES = (50, 90, 99)
 
@@ -80,7 +80,7 @@ def _cone(kind: str, dim: int) -> Any:
 
 def cvxpy_problems(c: Controller) -> dict[int, Any]:
     """The DPP problem of every index, from the controller's own model and design."""
-    from ccgmpc import compile as cc
+    from ccgmpc.build import compile as cc
 
     return {m.index: cc.mpc_problem(c, m.stage_sets) for m in cc.family(c, c.design)}
 

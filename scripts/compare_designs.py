@@ -19,9 +19,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ccgmpc.design import Design, make_design
-from ccgmpc.model import build_model
-from ccgmpc.spec import load_spec
+from ccgmpc.data.design import Design
+from ccgmpc.design.designer import make_design
+from ccgmpc.design.model import build_model
+from ccgmpc.design.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 

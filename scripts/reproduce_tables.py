@@ -20,11 +20,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ccgmpc.invariance import distance_to_finf, rpi_support_excess, terminal_set
-from ccgmpc.model import build_model
-from ccgmpc.reachability import nominal_sequence
+from ccgmpc.design.invariance import distance_to_finf, rpi_support_excess, terminal_set
+from ccgmpc.design.model import build_model
+from ccgmpc.design.reachability import nominal_sequence
+from ccgmpc.design.spec import load_spec
 from ccgmpc.sets import CCG
-from ccgmpc.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS_51 = {"thesis": (39, 3.04e-3), "inner": (36, 2.26e-3), "finf": (30_003, 3.98)}

@@ -43,16 +43,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ccgmpc.build import assemble_artifacts, build
-from ccgmpc.design import Design, make_design
-from ccgmpc.invariance import terminal_set
-from ccgmpc.model import Model, build_model
+from ccgmpc.build.pipeline import assemble_artifacts, build
+from ccgmpc.data.design import Design
+from ccgmpc.design.designer import make_design
+from ccgmpc.design.invariance import terminal_set
+from ccgmpc.design.model import Model, build_model
+from ccgmpc.design.reachability import nominal_sequence, shrink_thesis, with_obstacle
+from ccgmpc.design.spec import load_spec, parse_spec
 from ccgmpc.plotting import outline, plot_projection, plot_trajectories
-from ccgmpc.reachability import nominal_sequence, shrink_thesis, with_obstacle
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
-from ccgmpc.simulation import Trajectory, simulate, start_state
-from ccgmpc.spec import load_spec, parse_spec
+from ccgmpc.sim.linear import Trajectory, simulate, start_state
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -603,7 +604,7 @@ Boundary-start outcomes are decided at machine precision: repeated runs of this 
 
 # ----------------------------------------------------------------------------- study 4
 def run_cell(path: Path, runs: int, seed: int, start: str, dist: str, workers: int) -> Any:
-    from ccgmpc.montecarlo import run_campaign
+    from ccgmpc.sim.montecarlo import run_campaign
 
     return run_campaign(
         path, runs=runs, seed=seed, start=start, disturbance=dist, steps=STEPS, workers=workers
@@ -853,7 +854,7 @@ handover (F_s is not RPI and K·F_s ⊄ U, DESIGN §4a/b), so MPC stays in contr
 def obstacle_controller(
     model: Model, design: Design, k: int, obstacle: CCG, spec_text: str
 ) -> tuple[Controller, tuple[CCG, ...]]:
-    from ccgmpc.compile import problem_family
+    from ccgmpc.build.compile import problem_family
 
     seq = with_obstacle(design.sequence, k, obstacle, model.A, model.B, model.U)
     lo, hi = seq[0].interval_hull()

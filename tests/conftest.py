@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from ccgmpc.model import Model, build_model
-from ccgmpc.spec import load_spec
+from ccgmpc.design.model import Model, build_model
+from ccgmpc.design.spec import load_spec
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -28,7 +28,7 @@ def configs() -> Path:
 @pytest.fixture(scope="session")
 def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The robust build of configs/phantom4pro.yaml, made once per test session."""
-    from ccgmpc.build import build
+    from ccgmpc.build.pipeline import build
 
     return build(CONFIGS / "phantom4pro.yaml", "robust", tmp_path_factory.mktemp("cache")).path
 

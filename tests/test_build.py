@@ -10,12 +10,14 @@ import pytest
 from test_compile import hand_design, small_spec_text
 from typer.testing import CliRunner
 
-import ccgmpc.design
-from ccgmpc.build import BuildError, build
-from ccgmpc.cache import read_artifacts
+import ccgmpc.design.designer
+from ccgmpc.build.pipeline import BuildError, build
 from ccgmpc.cli import app
-from ccgmpc.model import Model
-from ccgmpc.spec import SpecError
+from ccgmpc.data.artifacts import SCHEMA_VERSION
+from ccgmpc.data.design import Design
+from ccgmpc.design.model import Model
+from ccgmpc.design.spec import SpecError
+from ccgmpc.runtime.cache import read_artifacts
 
 STAGES = ["spec", "model", "design", "compile", "verify", "write"]
 
@@ -25,11 +27,11 @@ def designs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Replace make_design by the hand-made nominal design; record the modes asked for."""
     calls: list[str] = []
 
-    def fake(model: Model, mode: str = "robust") -> ccgmpc.design.Design:
+    def fake(model: Model, mode: str = "robust") -> Design:
         calls.append(mode)
         return hand_design(model, mode)
 
-    monkeypatch.setattr(ccgmpc.design, "make_design", fake, raising=False)
+    monkeypatch.setattr(ccgmpc.design.designer, "make_design", fake, raising=False)
     return calls
 
 
@@ -78,7 +80,7 @@ def test_unreadable_cache_is_rebuilt(spec: Path, tmp_path: Path, designs: list[s
         f["meta"].attrs["schema_version"] = 0
     again = build(spec, "thesis", tmp_path)
     assert not again.cache_hit and "schema 0" in (again.rebuilt_because or "")
-    assert read_artifacts(again.path).schema_version == 1
+    assert read_artifacts(again.path).schema_version == SCHEMA_VERSION
 
 
 def test_bad_spec_fails_before_any_computation(tmp_path: Path, designs: list[str]) -> None:

@@ -12,18 +12,12 @@ import pytest
 import scipy.sparse as sp
 from test_compile import hand_design, small_model, small_spec_text
 
-from ccgmpc.build import assemble_artifacts
-from ccgmpc.cache import (
-    SCHEMA_VERSION,
-    Artifacts,
-    CacheError,
-    cache_path,
-    read_artifacts,
-    summary,
-    write_artifacts,
-)
-from ccgmpc.compile import problem_family
-from ccgmpc.conic_data import ConicProblem
+from ccgmpc.build.cache_writer import cache_path, write_artifacts
+from ccgmpc.build.compile import problem_family
+from ccgmpc.build.pipeline import assemble_artifacts
+from ccgmpc.data.artifacts import SCHEMA_VERSION, Artifacts, CacheError
+from ccgmpc.data.conic import ConicProblem
+from ccgmpc.runtime.cache import read_artifacts, summary
 from ccgmpc.sets import CCG
 
 
@@ -153,7 +147,8 @@ def test_wrong_schema_is_refused(written: Path) -> None:
     with pytest.raises(CacheError) as err:
         read_artifacts(written)
     assert str(err.value).endswith(
-        "written by schema 0, this ccgmpc reads schema 1; rebuild with `ccgmpc build --force`"
+        f"written by schema 0, this ccgmpc reads schema {SCHEMA_VERSION}; "
+        "rebuild with `ccgmpc build --force`"
     )
 
 
@@ -205,5 +200,5 @@ def test_interrupted_overwrite_keeps_the_old_file(
 
 
 def test_cache_does_not_import_cvxpy() -> None:
-    code = "import sys, ccgmpc.cache; sys.exit('cvxpy' in sys.modules)"
+    code = "import sys, ccgmpc.runtime.cache; sys.exit('cvxpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

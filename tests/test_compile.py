@@ -14,8 +14,7 @@ import pytest
 import scipy.sparse as sp
 import yaml
 
-from ccgmpc.certificate import Certificate, Claim
-from ccgmpc.compile import (
+from ccgmpc.build.compile import (
     ROLE_ROBUST,
     ROLE_THESIS,
     CompileError,
@@ -27,11 +26,12 @@ from ccgmpc.compile import (
     solve_conic,
     verify_against_cvxpy,
 )
-from ccgmpc.design import Design, Handover
-from ccgmpc.invariance import norm_constraints
-from ccgmpc.model import Model, build_model, triple_integrator
+from ccgmpc.data.certificate import Certificate, Claim
+from ccgmpc.data.design import Design, Handover
+from ccgmpc.design.invariance import norm_constraints
+from ccgmpc.design.model import Model, build_model, triple_integrator
+from ccgmpc.design.spec import parse_spec
 from ccgmpc.sets import CCG
-from ccgmpc.spec import parse_spec
 
 PARITY = 1e-6
 
@@ -78,6 +78,7 @@ def hand_design(model: Model, mode: str = "thesis", half_width: float = 0.5) -> 
         seq.append(step.intersect(model.X))
     claim = Claim.from_margin("terminal_in_X", "X_0 ⊆ X", "exact support", 1.0)
     return Design(
+        solver_margin=1e-6,
         mode=mode,  # type: ignore[arg-type]
         terminal_method="box",
         sequence=tuple(seq),
@@ -232,7 +233,9 @@ def _rows(S: CCG) -> int:
 def test_robust_family_needs_tightened_sets() -> None:
     model = small_model(axes=1)
     design = hand_design(model, "thesis")
-    robust = Design("robust", "box", design.sequence, (), design.handover, design.certificate, {})
+    robust = Design(
+        "robust", "box", design.sequence, (), design.handover, design.certificate, {}, 1e-6
+    )
     with pytest.raises(ValueError, match="tightened"):
         family(model, robust)
 

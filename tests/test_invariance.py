@@ -7,15 +7,15 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from ccgmpc.design import NoRobustDesign, make_design
-from ccgmpc.invariance import (
+from ccgmpc.design.designer import NoRobustDesign, make_design
+from ccgmpc.design.invariance import (
     check_terminal,
     containment_margin,
     distance_to_finf,
     rpi_support_excess,
     terminal_set,
 )
-from ccgmpc.model import Model
+from ccgmpc.design.model import Model
 from ccgmpc.sets import CCG
 
 
@@ -123,7 +123,7 @@ def test_ball_terminal_rpi_check_is_exact_for_a_closed_form_case() -> None:
     """A_cl = ½ I, D = box with corner norm 0.4: A_cl F ⊕ D ⊆ F = ball(1), margin 1 − 0.5 − 0.4.
 
     The norm bound is an upper bound, so the margin may be below 0.1 but never above."""
-    from ccgmpc.invariance import TerminalSet
+    from ccgmpc.design.invariance import TerminalSet
 
     F = CCG.ball(1.0, 2)
     claims = check_terminal(

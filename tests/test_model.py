@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccgmpc.model import Model, build_model
+from ccgmpc.design.model import Model, build_model
+from ccgmpc.design.spec import load_spec
 from ccgmpc.sets import sphere_directions
-from ccgmpc.spec import load_spec
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +136,7 @@ def test_planar_ball_is_the_slice_of_the_thrust_ball(tmp_path: Path, configs: Pa
 
 
 def test_r_U_rejects_a_box_input(configs: Path) -> None:
-    from ccgmpc.spec import parse_spec
+    from ccgmpc.design.spec import parse_spec
 
     text = (configs / "thesis_toy2d.yaml").read_text(encoding="utf-8")
     m = build_model(parse_spec(text.replace("{ball: {radius: 2}}", "{box: {half_widths: 2}}"), "b"))

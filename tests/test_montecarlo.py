@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ccgmpc.cli import app
-from ccgmpc.montecarlo import (
+from ccgmpc.sim.montecarlo import (
     Campaign,
     RunRecord,
     Summary,

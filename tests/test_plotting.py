@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccgmpc.model import build_model
+from ccgmpc.design.model import build_model
+from ccgmpc.design.spec import load_spec
 from ccgmpc.plotting import (
     figure_sets,
     outline,
@@ -17,7 +18,6 @@ from ccgmpc.plotting import (
     surface,
 )
 from ccgmpc.sets import CCG
-from ccgmpc.spec import load_spec
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

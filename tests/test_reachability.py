@@ -9,9 +9,15 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from ccgmpc.design import Design, make_design
-from ccgmpc.model import Model
-from ccgmpc.reachability import nominal_sequence, pontryagin_inner, shrink_thesis, with_obstacle
+from ccgmpc.data.design import Design
+from ccgmpc.design.designer import make_design
+from ccgmpc.design.model import Model
+from ccgmpc.design.reachability import (
+    nominal_sequence,
+    pontryagin_inner,
+    shrink_thesis,
+    with_obstacle,
+)
 from ccgmpc.sets import CCG
 
 

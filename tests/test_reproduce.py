@@ -22,8 +22,8 @@ def _script():
 @pytest.mark.slow
 def test_toy_conservatism_near_thesis_32_percent():
     rt = _script()
-    from ccgmpc.model import build_model
-    from ccgmpc.spec import load_spec
+    from ccgmpc.design.model import build_model
+    from ccgmpc.design.spec import load_spec
 
     toy = build_model(load_spec(rt.TOY_CFG))
     J = toy.N * toy.Nc

@@ -18,16 +18,18 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from ccgmpc import compile as cc
-from ccgmpc.build import build
-from ccgmpc.cache import Artifacts, CacheError, write_artifacts
-from ccgmpc.certificate import Certificate
-from ccgmpc.conic_data import ConicProblem
-from ccgmpc.design import Design, Handover
-from ccgmpc.model import Model, build_model
-from ccgmpc.runtime import Controller, InputProjector, SolutionCheck
+from ccgmpc.build import compile as cc
+from ccgmpc.build.cache_writer import write_artifacts
+from ccgmpc.build.pipeline import build
+from ccgmpc.data.artifacts import Artifacts, CacheError
+from ccgmpc.data.certificate import Certificate
+from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.design import Design, Handover
+from ccgmpc.design.model import Model, build_model
+from ccgmpc.design.spec import load_spec
+from ccgmpc.runtime import Controller
+from ccgmpc.runtime.checks import InputProjector, SolutionCheck
 from ccgmpc.sets import CCG
-from ccgmpc.spec import load_spec
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "thesis_planar.yaml"
 
@@ -46,7 +48,9 @@ def synthetic_design(model: Model, mode: str, lqr_allowed: bool = False) -> Desi
     F = sequence[0]
     lo_F, hi_F = F.interval_hull()
     handover = Handover(lqr_allowed, "K F exceeds U by 87 %", lo_F, hi_F, np.linalg.pinv(F.G))
-    return Design(mode, "synthetic", sequence, tightened, handover, Certificate(mode, "none"), {})  # type: ignore[arg-type]
+    return Design(
+        mode, "synthetic", sequence, tightened, handover, Certificate(mode, "none"), {}, 1e-6
+    )  # type: ignore[arg-type]
 
 
 def controller(model: Model, design: Design, problems: list, **kwargs: object) -> Controller:
@@ -99,7 +103,8 @@ def test_parity_with_cvxpy_every_index(model: Model, robust: tuple[Design, list]
 
 def test_runtime_import_does_not_load_cvxpy() -> None:
     code = (
-        "import sys, ccgmpc.runtime, ccgmpc.simulation, ccgmpc.cache; print('cvxpy' in sys.modules)"
+        "import sys, ccgmpc.runtime, ccgmpc.sim.linear, ccgmpc.runtime.cache; "
+        "print('cvxpy' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

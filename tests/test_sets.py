@@ -19,8 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccgmpc import _conic
-from ccgmpc.sets import CCG, sphere_directions
+from ccgmpc.sets import CCG, _conic, sphere_directions
 
 SETTINGS = settings(
     max_examples=int(os.environ.get("CCGMPC_HYPOTHESIS_EXAMPLES", "40")),

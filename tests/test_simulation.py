@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ccgmpc import compile as cc
+from ccgmpc.build import compile as cc
 from ccgmpc.cli import app
 from ccgmpc.runtime import Controller
-from ccgmpc.simulation import disturbance_vertices, next_set, simulate, start_state
+from ccgmpc.sim.linear import disturbance_vertices, next_set, simulate, start_state
 
 
 @pytest.fixture(scope="session")

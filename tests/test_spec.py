@@ -12,7 +12,7 @@ import yaml
 from typer.testing import CliRunner
 
 from ccgmpc.cli import app
-from ccgmpc.spec import SpecError, load_spec, parse_spec, spec_from_dict
+from ccgmpc.design.spec import SpecError, load_spec, parse_spec, spec_from_dict
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

@@ -21,20 +21,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ccgmpc.cache import (
-    Artifacts,
-    CacheError,
-    cache_path,
-    read_artifacts,
-    spec_digest,
-    write_artifacts,
-)
-from ccgmpc.conic_data import ConicProblem
-from ccgmpc.design import Design, Mode
+from ccgmpc.data.artifacts import Artifacts, CacheError, spec_digest
+from ccgmpc.build.cache_writer import cache_path, write_artifacts
+from ccgmpc.runtime.cache import read_artifacts
+from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.design import Design, Mode
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
-    from ccgmpc.model import Model
+    from ccgmpc.design.model import Model
 
 PARITY_TOL = 1e-6
 """Largest admitted ‖Δu(0)‖∞ between the conic data and cvxpy, relative to max(1, r_U)."""
@@ -80,14 +75,14 @@ def build(
 ) -> BuildReport:
     """Run the pipeline of the module docstring for the spec at ``spec_path``.
 
-    Raises :class:`~ccgmpc.spec.SpecError` for an invalid spec and
+    Raises :class:`~ccgmpc.design.spec.SpecError` for an invalid spec and
     :class:`BuildError` for an unreadable path, an unknown mode or failed
     verification.
     """
-    from ccgmpc import compile as cc
-    from ccgmpc.design import make_design
-    from ccgmpc.model import build_model
-    from ccgmpc.spec import load_spec
+    from ccgmpc.build import compile as cc
+    from ccgmpc.design.designer import make_design
+    from ccgmpc.design.model import build_model
+    from ccgmpc.design.spec import load_spec
 
     if mode not in ("robust", "thesis"):
         raise BuildError(f"unknown mode {mode!r}; use robust or thesis")
@@ -147,7 +142,7 @@ def assemble_artifacts(
     problems: Sequence[ConicProblem],
     timings: dict[str, float],
 ) -> Artifacts:
-    """The :class:`~ccgmpc.cache.Artifacts` of one build (mode from the design)."""
+    """The :class:`~ccgmpc.data.artifacts.Artifacts` of one build (mode from the design)."""
     return Artifacts(
         name=model.name,
         spec_text=spec_text,

@@ -1,4 +1,4 @@
-"""From a validated :class:`~ccgmpc.spec.Spec` to the matrices and sets of the MPC.
+"""From a validated :class:`~ccgmpc.design.spec.Spec` to the matrices and sets of the MPC.
 
 For a triple integrator with ``axes`` = 3 (thesis §4.2.1) the state is
 x = [p; v; a] ∈ R⁹, the input is the jerk u ∈ R³ and, with Ts the sampling time,
@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ccgmpc.design.spec import LinearSystem, Spec
 from ccgmpc.sets import CCG
-from ccgmpc.spec import LinearSystem, Spec
 
 AXIS_NAMES = ("x", "y", "z")
 

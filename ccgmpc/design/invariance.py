@@ -32,7 +32,7 @@ from typing import Literal
 
 import numpy as np
 
-from ccgmpc.certificate import Claim
+from ccgmpc.data.certificate import Claim
 from ccgmpc.sets import CCG, sphere_directions
 
 Method = Literal["thesis", "inner", "finf", "certified"]

@@ -1,83 +1,23 @@
-"""The controller design: terminal set, backward sequence, handover rule, certificate.
-
-A :class:`Design` is everything the offline stage proves about one spec before
-problems are compiled.  It is a plain value: the cache stores it and the
-runtime reads it back without any build-side code.
-"""
+"""The offline design: terminal set, backward sequence, handover rule and certificate of a spec."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ccgmpc.certificate import Certificate, Claim
+from ccgmpc.data.certificate import Certificate, Claim
+from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
-    from ccgmpc.invariance import Method, TerminalSet
-    from ccgmpc.model import Model
+    from ccgmpc.design.invariance import Method, TerminalSet
+    from ccgmpc.design.model import Model
 
-Mode = Literal["robust", "thesis"]
 SOLVER_MARGIN = 1e-6
-
-
-@dataclass(frozen=True, eq=False)
-class Handover:
-    """When the runtime hands over to the LQR u = −K x.
-
-    The LQR acts only if ``lqr_allowed`` (the certificate shows K·F ⊆ U, F ⊆ X
-    and F RPI) and x ∈ F.  Membership is decided in three stages so that the
-    common cases cost microseconds:
-
-    1. x outside the interval hull [box_lo, box_hi] of F: not in F.
-    2. ``inner_map`` (F unconstrained, G⁺ its pseudo-inverse): ξ = G⁺x solves
-       G ξ = x; if every block norm of ξ is ≤ 1 then x ∈ F (sufficient).
-    3. Otherwise the exact conic membership test with tolerance ``tol``.
-    """
-
-    lqr_allowed: bool
-    reason: str
-    box_lo: np.ndarray
-    box_hi: np.ndarray
-    inner_map: np.ndarray | None = None
-    tol: float = 1e-9
-
-
-@dataclass(frozen=True, eq=False)
-class Design:
-    """Terminal set, sequence and certificate of one spec (see docs/architecture.md).
-
-    ``sequence[0]`` is the terminal set X_0 and ``sequence[j]`` the j-step set.
-    In robust mode ``tightened[j]`` is Ŝ_j ⊆ sequence[j] ⊖ D for j < J; it is
-    empty in thesis mode.
-    """
-
-    mode: Mode
-    terminal_method: str
-    sequence: tuple[CCG, ...]
-    tightened: tuple[CCG, ...]
-    handover: Handover
-    certificate: Certificate
-    timings: dict[str, float]
-
-    @property
-    def terminal(self) -> CCG:
-        return self.sequence[0]
-
-    @property
-    def sets(self) -> tuple[CCG, ...]:
-        """Every set of the design: the sequence, then the tightened sets."""
-        return self.sequence + self.tightened
-
-    @property
-    def last_index(self) -> int:
-        """J = Nc·N, the index of the region of attraction."""
-        return len(self.sequence) - 1
 
 
 class NoRobustDesign(ValueError):
@@ -97,7 +37,7 @@ def make_design(
     spec admits none.  ``thesis``: F_s of eq. 4.17 and Algorithm 2 untouched;
     the certificate is marked as holding without disturbance only.
     """
-    from ccgmpc import invariance
+    from ccgmpc.design import invariance
 
     method: Method = terminal_method or ("certified" if mode == "robust" else "thesis")
     timings: dict[str, float] = {}
@@ -131,14 +71,16 @@ def make_design(
     if mode == "thesis":
         notes += ("thesis mode: the guarantee holds without disturbance only",)
     cert = Certificate(mode, disturbance, tuple(claims), notes)
-    return Design(mode, method, tuple(sequence), tuple(tightened), handover, cert, timings)
+    return Design(
+        mode, method, tuple(sequence), tuple(tightened), handover, cert, timings, SOLVER_MARGIN
+    )
 
 
 def _robust_sequence(
     model: Model, term: TerminalSet
 ) -> tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]:
     """Robust backward sets from the terminal set, the claim they carry, and D in words."""
-    from ccgmpc import reachability
+    from ccgmpc.design import reachability
 
     rs = reachability.robust_sequence(
         model.A, model.B, model.X, model.U, model.D, term.set, model.N * model.Nc, SOLVER_MARGIN
@@ -158,7 +100,7 @@ def _nominal_sequence(
     model: Model, term: TerminalSet
 ) -> tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]:
     """Algorithm 2 from the terminal set, untouched, and its disturbance-free claim."""
-    from ccgmpc import reachability
+    from ccgmpc.design import reachability
 
     sequence = reachability.nominal_sequence(
         model.A, model.B, model.X, model.U, term.set, model.N * model.Nc
@@ -175,7 +117,7 @@ def _nominal_sequence(
 
 
 def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
-    from ccgmpc import invariance
+    from ccgmpc.design import invariance
 
     if model.terminal is not None and method == "thesis":
         return invariance.TerminalSet(model.terminal, "given", 0)
@@ -190,7 +132,7 @@ def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
 
 def _finf_note(model: Model, term: TerminalSet) -> str:
     """How far the terminal set is from F_∞ (F_10000), max over sampled l of h_F/h_F∞ − 1."""
-    from ccgmpc import invariance
+    from ccgmpc.design import invariance
 
     gap = invariance.distance_to_finf(term.set, invariance.finf(model.A_cl, model.D))
     return (
@@ -246,7 +188,7 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
     offset by at most ‖A_cl‖∞ times, and F absorbs δ (``rpi_tolerance``), so
     τ = δ / (‖A_cl‖∞ · max_i Σ_j |G_ij|) keeps the next state in F.
     """
-    from ccgmpc.invariance import rpi_tolerance
+    from ccgmpc.design.invariance import rpi_tolerance
 
     F = term.set
     lo, hi = F.interval_hull()

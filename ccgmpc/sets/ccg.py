@@ -23,7 +23,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from ccgmpc import _conic
+from ccgmpc.sets import _conic
 
 ConeKind = Literal["linf", "l2"]
 Block = tuple[ConeKind, int]

@@ -1,4 +1,4 @@
-"""The ``ccgmpc`` command line (typer).
+"""The commands sets, build, info, run and montecarlo.
 
 Each command imports what it needs inside its body, so ``ccgmpc --help`` stays
 fast and no command pays for cvxpy unless it uses it.  A command reports a bad
@@ -12,36 +12,22 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, NoReturn
 
 import typer
 
+from ccgmpc.cli.app import EXIT_BAD_INPUT, SpecPath, app
+
 if TYPE_CHECKING:
     import numpy as np
     from rich.console import Console
 
-    from ccgmpc.model import Model
-    from ccgmpc.montecarlo import Campaign
+    from ccgmpc.design.model import Model
     from ccgmpc.runtime import Controller
-    from ccgmpc.simulation import Trajectory
-
-app = typer.Typer(
-    name="ccgmpc",
-    help="Robust MPC for quadrotors with constrained convex generator (CCG) sets.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-
-SpecPath = Annotated[Path, typer.Argument(help="YAML vehicle spec, e.g. configs/phantom4pro.yaml.")]
-EXIT_BAD_INPUT = 2
-
-
-@app.callback(no_args_is_help=True)
-def main() -> None:
-    """Offline build and online runtime of a precompiled robust MPC (see DESIGN.md)."""
+    from ccgmpc.sim.linear import Trajectory
+    from ccgmpc.sim.montecarlo import Campaign
 
 
 def _load(spec_path: Path) -> Model:
     """Load and build the model of ``spec_path``; a bad spec exits with code 2."""
-    from ccgmpc.model import build_model
-    from ccgmpc.spec import SpecError, load_spec
+    from ccgmpc.design.model import build_model
+    from ccgmpc.design.spec import SpecError, load_spec
 
     try:
         return build_model(load_spec(spec_path))
@@ -166,9 +152,9 @@ def run(
     import numpy as np
     from rich.console import Console
 
-    from ccgmpc.cache import CacheError
+    from ccgmpc.data.artifacts import CacheError
     from ccgmpc.runtime import Controller
-    from ccgmpc.simulation import DISTURBANCES, STARTS, simulate, start_state
+    from ccgmpc.sim.linear import DISTURBANCES, STARTS, simulate, start_state
 
     def refuse(message: str) -> typer.Exit:
         typer.echo(f"error: {message}", err=True)
@@ -332,7 +318,7 @@ def montecarlo(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
-    from ccgmpc.montecarlo import run_campaign
+    from ccgmpc.sim.montecarlo import run_campaign
 
     if file.suffix in (".yaml", ".yml"):
         file = _cached_build(file)
@@ -416,11 +402,12 @@ def build(
     """
     from rich.console import Console
 
-    from ccgmpc.build import BuildError
-    from ccgmpc.build import build as run_build
-    from ccgmpc.cache import CacheError, summary
-    from ccgmpc.design import NoRobustDesign
-    from ccgmpc.spec import SpecError
+    from ccgmpc.build.pipeline import BuildError
+    from ccgmpc.build.pipeline import build as run_build
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.design.designer import NoRobustDesign
+    from ccgmpc.design.spec import SpecError
+    from ccgmpc.runtime.cache import summary
 
     console = Console()
     with console.status("build") as status:
@@ -445,11 +432,11 @@ def build(
 
 def _cached_build(spec: Path) -> Path:
     """The robust cache file of ``spec`` in cache/, building it if missing."""
-    from ccgmpc.build import BuildError
-    from ccgmpc.build import build as run_build
-    from ccgmpc.cache import CacheError
-    from ccgmpc.design import NoRobustDesign
-    from ccgmpc.spec import SpecError
+    from ccgmpc.build.pipeline import BuildError
+    from ccgmpc.build.pipeline import build as run_build
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.design.designer import NoRobustDesign
+    from ccgmpc.design.spec import SpecError
 
     try:
         report = run_build(spec, "robust", Path("cache"), False)
@@ -469,7 +456,8 @@ def info(
 
     from rich.console import Console
 
-    from ccgmpc.cache import CacheError, read_artifacts, summary
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.runtime.cache import read_artifacts, summary
 
     try:
         facts = summary(read_artifacts(file))
@@ -483,7 +471,7 @@ def info(
 
 
 def _print_summary(console: Console, facts: dict[str, Any]) -> None:
-    """Render :func:`ccgmpc.cache.summary`: model line, sets, certificate, problems, times."""
+    """Render :func:`ccgmpc.runtime.cache.summary`: model, sets, certificate, problems, times."""
     from rich.table import Table
 
     console.print(

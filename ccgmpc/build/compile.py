@@ -1,4 +1,4 @@
-"""MPC problem family → cvxpy DPP problems → :class:`~ccgmpc.conic_data.ConicProblem`.
+"""MPC problem family → cvxpy DPP problems → :class:`~ccgmpc.data.conic.ConicProblem`.
 
 One problem of the family is thesis eq. 4.22 with the nominal model and extra
 stage constraints x(i) ∈ S:
@@ -33,10 +33,10 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.conic_data import ConeName, ConicProblem, clarabel_cones, clarabel_settings
-from ccgmpc.design import Design
-from ccgmpc.invariance import norm_constraints
-from ccgmpc.model import Model
+from ccgmpc.data.conic import ConeName, ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.data.design import Design
+from ccgmpc.design.invariance import norm_constraints
+from ccgmpc.design.model import Model
 from ccgmpc.sets import CCG
 
 StageSet = tuple[int, CCG]

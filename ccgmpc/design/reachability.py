@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccgmpc.invariance import norm_constraints
+from ccgmpc.design.invariance import norm_constraints
 from ccgmpc.sets import CCG
 
 

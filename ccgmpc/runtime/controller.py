@@ -2,7 +2,7 @@
 
 `Controller.load(path)` reads the artifacts written by ``ccgmpc build`` and
 creates one solver per compiled problem, once.  Each problem is held in
-Clarabel form (see :mod:`ccgmpc.conic_data`)
+Clarabel form (see :mod:`ccgmpc.data.conic`)
 
     min ½ zᵀ P z + qᵀ z   s.t.   A z + s = b(x),   s ∈ K,   b(x) = b₀ + B_x x,
 
@@ -13,7 +13,7 @@ Control law at tick k with measured state x:
 
 1. **LQR handover.**  If the certificate allows it (``design.handover``) and
    x ∈ X_0, the input is the LQR law u = −K x.  Membership is decided in three
-   stages (:class:`~ccgmpc.design.Handover`) so the common cases cost
+   stages (:class:`~ccgmpc.data.design.Handover`) so the common cases cost
    microseconds: outside the interval hull [box_lo, box_hi] → no; else, when
    an inner map G⁺ is stored, ξ = G⁺(x − c) with every block norm ≤ 1 → yes
    (sufficient, since G ξ + c = x); else the exact conic membership test
@@ -53,48 +53,27 @@ from dataclasses import dataclass
 from time import perf_counter
 from typing import TYPE_CHECKING, Any, Literal
 
-import clarabel
 import numpy as np
 import numpy.typing as npt
-import scipy.sparse as sp
 
-from ccgmpc._conic import BlockNormProblem
-from ccgmpc.certificate import Certificate
-from ccgmpc.conic_data import ConicProblem, clarabel_cones, clarabel_settings
-from ccgmpc.design import SOLVER_MARGIN, Design, Handover, Mode
+from ccgmpc.data.certificate import Certificate
+from ccgmpc.data.conic import ConicProblem, clarabel_settings
+from ccgmpc.data.design import Design, Handover, Mode
+from ccgmpc.runtime.backends import (
+    SOLVERS,
+    Backend,
+    SolverName,
+    _ClarabelBackend,
+    _OsqpBackend,
+    _QocoBackend,
+)
+from ccgmpc.runtime.checks import InputProjector, MembershipSolver, SolutionCheck
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
-    from ccgmpc.cache import Artifacts
+    from ccgmpc.data.artifacts import Artifacts
 
-SolverName = Literal["clarabel", "qoco", "osqp"]
 StepMode = Literal["lqr", "mpc", "fallback"]
-SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp")
-
-# Clarabel statuses: (usable solution, plain words).
-_CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
-    "Solved": (True, "solved"),
-    "AlmostSolved": (True, "solved to reduced accuracy"),
-    "PrimalInfeasible": (False, "infeasible"),
-    "AlmostPrimalInfeasible": (False, "infeasible (reduced accuracy)"),
-    "DualInfeasible": (False, "unbounded"),
-    "AlmostDualInfeasible": (False, "unbounded (reduced accuracy)"),
-    "MaxIterations": (False, "iteration limit reached"),
-    "MaxTime": (False, "time limit reached"),
-    "NumericalError": (False, "numerical error"),
-    "InsufficientProgress": (False, "insufficient progress"),
-    "CallbackTerminated": (False, "stopped by callback"),
-    "Unsolved": (False, "not solved"),
-}
-_QOCO_STATUS: dict[str, tuple[bool, str]] = {
-    "QOCO_SOLVED": (True, "solved"),
-    # QOCO has no infeasibility certificate: it reports "inaccurate" on infeasible
-    # problems too, so that status is never used.
-    "QOCO_SOLVED_INACCURATE": (False, "solved only inaccurately (possibly infeasible)"),
-    "QOCO_NUMERICAL_ERROR": (False, "numerical error (infeasible or ill-posed)"),
-    "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
-    "QOCO_UNSOLVED": (False, "not solved"),
-}
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,237 +103,6 @@ class StepResult:
     predicted_inputs: np.ndarray | None
     budget_exceeded: bool
     reason: str
-
-
-class _ClarabelBackend:
-    """One Clarabel DefaultSolver for one problem, created once; per tick only b changes."""
-
-    __slots__ = ("_solver",)
-
-    def __init__(self, problem: ConicProblem, settings: clarabel.DefaultSettings) -> None:
-        cones = clarabel_cones(problem.cones)
-        P = sp.triu(problem.P, format="csc")
-        self._solver = clarabel.DefaultSolver(
-            P, np.asarray(problem.q, dtype=float), problem.A.tocsc(), problem.b0, cones, settings
-        )
-        if not self._solver.is_data_update_allowed():
-            raise ValueError("Clarabel refuses data updates (presolve must stay off)")
-
-    def solve(self, b: np.ndarray) -> tuple[bool, str, list[float], int]:
-        self._solver.update(b=b)
-        sol = self._solver.solve()
-        ok, words = _CLARABEL_STATUS.get(str(sol.status), (False, str(sol.status)))
-        return ok, words, sol.x, sol.iterations
-
-
-class _QocoBackend:
-    """One QOCO solver for one problem.
-
-    QOCO's form is min ½zᵀPz + cᵀz s.t. A_eq z = b_eq, h − G z ∈ ℝ₊ˡ × SOC…,
-    so the zero-cone rows become (A_eq, b_eq) and the non-negative rows, then
-    the second-order rows in their order, become (G, h).  Indices are int32.
-    The tolerances default to 1e-8 (QOCO's 1e-7 leaves u(0) ~3e-4 off the
-    Clarabel solution at the thesis' weights, 1e-9 often ends "inaccurate");
-    ``settings`` overrides them.
-    """
-
-    __slots__ = ("_cone_rows", "_eq_rows", "_solver")
-
-    def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
-        import qoco
-
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._eq_rows = np.flatnonzero(kinds == "zero")
-        self._cone_rows = np.concatenate(
-            [np.flatnonzero(kinds == "nonneg"), np.flatnonzero(kinds == "soc")]
-        )
-        A = problem.A.tocsr()
-        n = problem.n_variables
-        soc = [d for k, d in problem.cones if k == "soc"]
-        self._solver = qoco.QOCO()
-        self._solver.setup(
-            n,
-            self._cone_rows.size,
-            self._eq_rows.size,
-            _int32(sp.triu(problem.P, format="csc")),
-            np.asarray(problem.q, dtype=float),
-            _int32(A[self._eq_rows].tocsc()) if self._eq_rows.size else None,
-            problem.b0[self._eq_rows],
-            _int32(A[self._cone_rows].tocsc()) if self._cone_rows.size else None,
-            problem.b0[self._cone_rows],
-            int(np.count_nonzero(kinds == "nonneg")),
-            len(soc),
-            np.asarray(soc, dtype=np.int32),
-            **{"verbose": False, "abstol": 1e-8, "reltol": 1e-8, **settings},
-        )
-
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
-        self._solver.update_vector_data(b=b[self._eq_rows], h=b[self._cone_rows])
-        res = self._solver.solve()
-        ok, words = _QOCO_STATUS.get(res.status, (False, res.status))
-        return ok, words, np.array(res.x), res.iters
-
-
-_OSQP_STATUS: dict[str, tuple[bool, str]] = {
-    "solved": (True, "solved"),
-    "solved inaccurate": (False, "solved only inaccurately"),
-    "primal infeasible": (False, "infeasible"),
-    "primal infeasible inaccurate": (False, "infeasible (reduced accuracy)"),
-    "dual infeasible": (False, "unbounded"),
-    "maximum iterations reached": (False, "iteration limit reached"),
-}
-
-
-class _OsqpBackend:
-    """One OSQP solver for a polyhedral problem (zero and non-negative cones only).
-
-    OSQP's form is min ½zᵀPz + qᵀz s.t. l ≤ A z ≤ u: a zero row of A z + s = b
-    gives l = u = b, a non-negative row gives l = −∞, u = b.  Such problems
-    arise when X, U and every sequence set are boxes or zonotopes.  Tolerances
-    are tight and solution polishing is on; :class:`SolutionCheck` still decides
-    whether a solution is used.
-    """
-
-    __slots__ = ("_l", "_solver", "_u", "_zero")
-
-    def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
-        import osqp
-
-        if any(kind == "soc" for kind, _ in problem.cones):
-            raise ValueError(
-                "OSQP solves problems without second-order cones only (X, U and the sets all "
-                "boxes or zonotopes); use solver='clarabel'"
-            )
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._zero = kinds == "zero"
-        self._u = problem.b0.astype(float).copy()
-        self._l = np.where(self._zero, self._u, -np.inf)
-        self._solver = osqp.OSQP()
-        options = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True}
-        options.update({"max_iter": 20_000, **settings})
-        self._solver.setup(
-            sp.triu(problem.P, format="csc"),
-            np.asarray(problem.q, dtype=float),
-            problem.A.tocsc(),
-            self._l,
-            self._u,
-            **options,
-        )
-
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
-        self._u[:] = b
-        self._l[self._zero] = b[self._zero]
-        self._solver.update(l=self._l, u=self._u)
-        res = self._solver.solve(raise_error=False)
-        ok, words = _OSQP_STATUS.get(res.info.status, (False, res.info.status))
-        return ok, words, np.asarray(res.x), int(res.info.iter)
-
-
-Backend = _ClarabelBackend | _QocoBackend | _OsqpBackend
-
-
-def _int32(M: sp.csc_matrix) -> sp.csc_matrix:
-    M = M.tocsc()
-    M.indices = M.indices.astype(np.int32)
-    M.indptr = M.indptr.astype(np.int32)
-    return M
-
-
-class InputProjector:
-    """Π_U: pull an input radially back into U, used only by the fallback.
-
-    * If U is an ellipsoid {c + G ξ : ‖ξ‖₂ ≤ 1} (one ℓ2 block, no equality rows,
-      G square and invertible — the jerk ball of eq. 4.9 is G = r_U I), then with
-      ρ = ‖G⁻¹(u − c)‖₂ the result is c + (u − c)/max(ρ, 1): for the ball this is
-      radial scaling to radius r_U, the exact Euclidean projection.
-    * Otherwise, bisection on t ∈ [0, 1] for the largest t with
-      c₀ + t (u − c₀) ∈ U, c₀ the set's central point (a conic membership test
-      per step; slow but only on the fallback path).  The result lies in U.
-    """
-
-    def __init__(self, U: CCG) -> None:
-        self.U = U
-        self._ellipsoid = (
-            U.is_unconstrained
-            and len(U.cones) == 1
-            and U.cones[0][0] == "l2"
-            and U.G.shape[0] == U.G.shape[1]
-            and np.linalg.matrix_rank(U.G) == U.dim
-        )
-        if self._ellipsoid:
-            self._center = U.c
-            self._Ginv = np.linalg.inv(U.G)
-        else:
-            self._center = U.center_point()
-
-    def __call__(self, u: np.ndarray) -> np.ndarray:
-        """The input u if it lies in U, else its radial pull-back onto U."""
-        w = u - self._center
-        if self._ellipsoid:
-            rho = float(np.linalg.norm(self._Ginv @ w))
-            return u.copy() if rho <= 1.0 else self._center + w / rho
-        if self.U.contains(u, tol=0.0):
-            return u.copy()
-        lo, hi = 0.0, 1.0
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            if self.U.contains(self._center + mid * w, tol=0.0):
-                lo = mid
-            else:
-                hi = mid
-        return self._center + lo * w
-
-
-class SolutionCheck:
-    """How far a returned solution z violates its own constraints: b − A z ∈ K.
-
-    violation(z, b) = max( max |(b − A z)_zero|, max −(b − A z)_nonneg,
-    max over second-order blocks of ‖s₁:‖ − s₀ ).  A violation v in these rows
-    moves the true successor A x + B u(0) at most v·κ (∞-norm) away from the
-    constrained set, κ = ‖A‖∞ + 2 + max_i Σ_j |G_ij| (x(0) row, dynamics row,
-    membership rows), which the robust sets absorb while v·κ ≤ ε.
-    """
-
-    def __init__(self, problem: ConicProblem) -> None:
-        self._A = problem.A.tocsr()
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._zero = np.flatnonzero(kinds == "zero")
-        self._nonneg = np.flatnonzero(kinds == "nonneg")
-        starts = np.cumsum([0] + [d for _, d in problem.cones])[:-1]
-        soc = [(int(st), d) for (k, d), st in zip(problem.cones, starts, strict=True) if k == "soc"]
-        self._heads = np.array([st for st, _ in soc], dtype=int)
-        tails = [np.arange(st + 1, st + d) for st, d in soc]
-        self._tails = np.concatenate(tails) if tails else np.zeros(0, dtype=int)
-        self._segments = np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int)
-
-    def violation(self, z: np.ndarray, b: np.ndarray) -> float:
-        s = b - self._A @ z
-        v = float(np.abs(s[self._zero]).max(initial=0.0))
-        v = max(v, float((-s[self._nonneg]).max(initial=0.0)))
-        if self._heads.size:
-            norms = np.sqrt(np.add.reduceat(s[self._tails] ** 2, self._segments))
-            v = max(v, float((norms - s[self._heads]).max()))
-        return v
-
-
-class MembershipSolver:
-    """The depth of x in Z = {G ξ + c : A ξ = b, ξ ∈ C} with one reusable Clarabel solver.
-
-    depth(x) = min {max block norm of ξ : G ξ = x − c, A ξ = b}, the value of
-    :meth:`CCG.membership_depth`, so x ∈ Z iff depth ≤ 1.  Only the right-hand
-    side changes between calls, so the solver is built once and updated.
-    """
-
-    def __init__(self, Z: CCG) -> None:
-        self._problem = BlockNormProblem(np.vstack([Z.G, Z.A]), Z.cones)
-        self._rhs = np.concatenate([np.zeros(Z.dim), Z.b])
-        self._c = Z.c
-        self._n = Z.dim
-
-    def depth(self, x: np.ndarray) -> float:
-        """min max-block-norm of ξ representing x; ``inf`` when infeasible or unsolved."""
-        np.subtract(x, self._c, out=self._rhs[: self._n])
-        return self._problem.minimise(self._rhs, strict=False)[0]
 
 
 class Controller:
@@ -455,7 +203,9 @@ class Controller:
         self._ladders = {i: self._ladder(i) for i in expected}
         self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
         spread = max(float(np.abs(S.G).sum(axis=1).max(initial=0.0)) for S in design.sets)
-        self.solution_tol = SOLVER_MARGIN / (float(np.abs(self.A).sum(axis=1).max()) + 2 + spread)
+        self.solution_tol = design.solver_margin / (
+            float(np.abs(self.A).sum(axis=1).max()) + 2 + spread
+        )
         if solver == "clarabel":
             cs = clarabel_settings(settings)
             self._backends: dict[int, Backend] = {
@@ -494,10 +244,10 @@ class Controller:
     ) -> Controller:
         """Read a cache file written by ``ccgmpc build`` and set up the solvers.
 
-        Raises :class:`ccgmpc.cache.CacheError` for a file the cache refuses and
+        Raises :class:`ccgmpc.data.artifacts.CacheError` for a file the cache refuses and
         ValueError for artifacts that are inconsistent with the runtime's rules.
         """
-        from ccgmpc.cache import read_artifacts
+        from ccgmpc.runtime.cache import read_artifacts
 
         return cls.from_artifacts(
             read_artifacts(path),

@@ -1,6 +1,6 @@
 """Monte Carlo campaigns: many closed-loop runs of one compiled controller.
 
-A campaign runs :func:`~ccgmpc.simulation.simulate` from ``runs`` start states
+A campaign runs :func:`~ccgmpc.sim.linear.simulate` from ``runs`` start states
 and condenses the outcome into one :class:`RunRecord` per run and a
 :class:`Summary` computed from those records alone.
 
@@ -23,7 +23,7 @@ threads never share one).  The file must be readable at the same path on every
 worker.
 
 **Start kinds.**  ``boundary``, ``interior`` and ``terminal`` are those of
-:func:`~ccgmpc.simulation.start_state` (``boundary`` is the support point of
+:func:`~ccgmpc.sim.linear.start_state` (``boundary`` is the support point of
 the region of attraction S_J in a random direction, as the thesis samples).
 ``outside`` pushes that support point x* outwards, c₀ + (1 + OUTSIDE_PUSH)(x* − c₀)
 with c₀ the region's central point: a point strictly outside S_J, where no
@@ -50,7 +50,7 @@ from typing import Literal
 import numpy as np
 
 from ccgmpc.runtime import Controller
-from ccgmpc.simulation import DISTURBANCES, DisturbanceKind, simulate, start_state
+from ccgmpc.sim.linear import DISTURBANCES, DisturbanceKind, simulate, start_state
 
 StartKind = Literal["boundary", "interior", "terminal", "outside"]
 ExecutorKind = Literal["local", "dask"]
@@ -294,7 +294,7 @@ def run_campaign(
 
     ``workers`` defaults to all cores; with ``scheduler`` (Dask only) the
     cluster's own workers are used.  Raises ValueError for bad arguments or a
-    missing file and :class:`ccgmpc.cache.CacheError` (a ValueError) for a file
+    missing file and :class:`ccgmpc.data.artifacts.CacheError` (a ValueError) for a file
     the cache refuses, both in the calling process before any worker starts;
     errors inside a run propagate.
     """

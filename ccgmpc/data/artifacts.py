@@ -1,0 +1,82 @@
+"""The build's artifacts and the layout of the HDF5 cache file that holds them.
+
+Layout (``NNN`` are zero-padded indices)::
+
+    /meta                 attrs format="ccgmpc", schema_version, package_version,
+                          name, mode, spec_hash, complete (written last)
+    /spec                 the spec file text
+    /model                datasets A, B, K, P, Q, R, A_cl; attrs Ts, N, Nc and
+                          groups, state_labels, input_labels (JSON)
+    /sets/X, /sets/U, /sets/D                         CCGs (CCG.to_hdf5)
+    /design               attrs mode, terminal_method, timings (JSON)
+    /design/sequence/NNN  sequence[j]; /design/tightened/NNN  tightened[j]
+    /design/handover      the Handover fields: arrays as datasets, scalars as attrs,
+                          None fields left out
+    /design/certificate   the certificate as a JSON string
+    /problems/NNN         ConicProblems (ConicProblem.to_hdf5), in family order
+    /timings              attrs: seconds per build stage
+
+The file is written to a temporary file in the target directory, fsynced and
+renamed over the final name, so a reader never sees a partial file under that
+name; ``complete`` is set last as a second guard.  The writer lives in
+:mod:`ccgmpc.build.cache_writer`, the reader in :mod:`ccgmpc.runtime.cache`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ccgmpc import __version__
+from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.design import Design, Mode
+from ccgmpc.sets import CCG
+
+SCHEMA_VERSION = 2
+FORMAT = "ccgmpc"
+MATRICES = ("A", "B", "K", "P", "Q", "R", "A_cl")
+SETS = ("X", "U", "D")
+REBUILD = "rebuild with `ccgmpc build --force`"
+
+
+class CacheError(ValueError):
+    """A cache file that cannot be used; ``str(err)`` is one line saying why."""
+
+
+@dataclass(frozen=True, eq=False)
+class Artifacts:
+    """Everything one build produces: the spec, the model, the design and the problems."""
+
+    name: str
+    spec_text: str
+    spec_hash: str
+    mode: Mode
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    A_cl: np.ndarray
+    Ts: float
+    N: int
+    Nc: int
+    X: CCG
+    U: CCG
+    D: CCG
+    design: Design
+    problems: tuple[ConicProblem, ...]
+    groups: dict[str, tuple[int, ...]]
+    state_labels: tuple[str, ...]
+    input_labels: tuple[str, ...]
+    timings: dict[str, float]
+    package_version: str = __version__
+    schema_version: int = SCHEMA_VERSION
+
+
+def spec_digest(spec_text: str, mode: Mode) -> str:
+    """sha256 hex digest of the spec text, the schema version, the mode and the package version."""
+    key = f"{spec_text}\0schema={SCHEMA_VERSION}\0mode={mode}\0ccgmpc={__version__}"
+    return hashlib.sha256(key.encode()).hexdigest()

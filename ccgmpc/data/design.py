@@ -1,0 +1,74 @@
+"""Stored value types of a controller design: the handover rule and the design itself.
+
+A :class:`Design` is everything the offline stage proves about one spec before
+problems are compiled.  It is a plain value: the cache stores it and the
+runtime reads it back without any build-side code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ccgmpc.data.certificate import Certificate
+from ccgmpc.sets import CCG
+
+Mode = Literal["robust", "thesis"]
+
+
+@dataclass(frozen=True, eq=False)
+class Handover:
+    """When the runtime hands over to the LQR u = −K x.
+
+    The LQR acts only if ``lqr_allowed`` (the certificate shows K·F ⊆ U, F ⊆ X
+    and F RPI) and x ∈ F.  Membership is decided in three stages so that the
+    common cases cost microseconds:
+
+    1. x outside the interval hull [box_lo, box_hi] of F: not in F.
+    2. ``inner_map`` (F unconstrained, G⁺ its pseudo-inverse): ξ = G⁺x solves
+       G ξ = x; if every block norm of ξ is ≤ 1 then x ∈ F (sufficient).
+    3. Otherwise the exact conic membership test with tolerance ``tol``.
+    """
+
+    lqr_allowed: bool
+    reason: str
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    inner_map: np.ndarray | None = None
+    tol: float = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """Terminal set, sequence and certificate of one spec (see docs/architecture.md).
+
+    ``sequence[0]`` is the terminal set X_0 and ``sequence[j]`` the j-step set.
+    In robust mode ``tightened[j]`` is Ŝ_j ⊆ sequence[j] ⊖ D for j < J; it is
+    empty in thesis mode.
+    """
+
+    mode: Mode
+    terminal_method: str
+    sequence: tuple[CCG, ...]
+    tightened: tuple[CCG, ...]
+    handover: Handover
+    certificate: Certificate
+    timings: dict[str, float]
+    solver_margin: float
+    """ε: how far (∞-norm) a successor may miss Ŝ_j; the robust tightening absorbs it."""
+
+    @property
+    def terminal(self) -> CCG:
+        return self.sequence[0]
+
+    @property
+    def sets(self) -> tuple[CCG, ...]:
+        """Every set of the design: the sequence, then the tightened sets."""
+        return self.sequence + self.tightened
+
+    @property
+    def last_index(self) -> int:
+        """J = Nc·N, the index of the region of attraction."""
+        return len(self.sequence) - 1

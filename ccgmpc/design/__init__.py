@@ -1,0 +1,1 @@
+"""The offline design: spec, model, terminal sets, backward sequences and certificate."""

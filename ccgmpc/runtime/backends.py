@@ -1,0 +1,178 @@
+"""Solver backends: one solver per compiled problem, built once; per tick only b changes.
+
+Each backend takes a :class:`~ccgmpc.data.conic.ConicProblem` and answers
+``solve(b) -> (usable, words, z, iterations)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from ccgmpc.data.conic import ConicProblem, clarabel_cones
+
+SolverName = Literal["clarabel", "qoco", "osqp"]
+SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp")
+
+# Clarabel statuses: (usable solution, plain words).
+_CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
+    "Solved": (True, "solved"),
+    "AlmostSolved": (True, "solved to reduced accuracy"),
+    "PrimalInfeasible": (False, "infeasible"),
+    "AlmostPrimalInfeasible": (False, "infeasible (reduced accuracy)"),
+    "DualInfeasible": (False, "unbounded"),
+    "AlmostDualInfeasible": (False, "unbounded (reduced accuracy)"),
+    "MaxIterations": (False, "iteration limit reached"),
+    "MaxTime": (False, "time limit reached"),
+    "NumericalError": (False, "numerical error"),
+    "InsufficientProgress": (False, "insufficient progress"),
+    "CallbackTerminated": (False, "stopped by callback"),
+    "Unsolved": (False, "not solved"),
+}
+_QOCO_STATUS: dict[str, tuple[bool, str]] = {
+    "QOCO_SOLVED": (True, "solved"),
+    # QOCO has no infeasibility certificate: it reports "inaccurate" on infeasible
+    # problems too, so that status is never used.
+    "QOCO_SOLVED_INACCURATE": (False, "solved only inaccurately (possibly infeasible)"),
+    "QOCO_NUMERICAL_ERROR": (False, "numerical error (infeasible or ill-posed)"),
+    "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
+    "QOCO_UNSOLVED": (False, "not solved"),
+}
+
+
+class _ClarabelBackend:
+    """One Clarabel DefaultSolver for one problem, created once; per tick only b changes."""
+
+    __slots__ = ("_solver",)
+
+    def __init__(self, problem: ConicProblem, settings: clarabel.DefaultSettings) -> None:
+        cones = clarabel_cones(problem.cones)
+        P = sp.triu(problem.P, format="csc")
+        self._solver = clarabel.DefaultSolver(
+            P, np.asarray(problem.q, dtype=float), problem.A.tocsc(), problem.b0, cones, settings
+        )
+        if not self._solver.is_data_update_allowed():
+            raise ValueError("Clarabel refuses data updates (presolve must stay off)")
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, list[float], int]:
+        self._solver.update(b=b)
+        sol = self._solver.solve()
+        ok, words = _CLARABEL_STATUS.get(str(sol.status), (False, str(sol.status)))
+        return ok, words, sol.x, sol.iterations
+
+
+class _QocoBackend:
+    """One QOCO solver for one problem.
+
+    QOCO's form is min ½zᵀPz + cᵀz s.t. A_eq z = b_eq, h − G z ∈ ℝ₊ˡ × SOC…,
+    so the zero-cone rows become (A_eq, b_eq) and the non-negative rows, then
+    the second-order rows in their order, become (G, h).  Indices are int32.
+    The tolerances default to 1e-8 (QOCO's 1e-7 leaves u(0) ~3e-4 off the
+    Clarabel solution at the thesis' weights, 1e-9 often ends "inaccurate");
+    ``settings`` overrides them.
+    """
+
+    __slots__ = ("_cone_rows", "_eq_rows", "_solver")
+
+    def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
+        import qoco
+
+        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+        self._eq_rows = np.flatnonzero(kinds == "zero")
+        self._cone_rows = np.concatenate(
+            [np.flatnonzero(kinds == "nonneg"), np.flatnonzero(kinds == "soc")]
+        )
+        A = problem.A.tocsr()
+        n = problem.n_variables
+        soc = [d for k, d in problem.cones if k == "soc"]
+        self._solver = qoco.QOCO()
+        self._solver.setup(
+            n,
+            self._cone_rows.size,
+            self._eq_rows.size,
+            _int32(sp.triu(problem.P, format="csc")),
+            np.asarray(problem.q, dtype=float),
+            _int32(A[self._eq_rows].tocsc()) if self._eq_rows.size else None,
+            problem.b0[self._eq_rows],
+            _int32(A[self._cone_rows].tocsc()) if self._cone_rows.size else None,
+            problem.b0[self._cone_rows],
+            int(np.count_nonzero(kinds == "nonneg")),
+            len(soc),
+            np.asarray(soc, dtype=np.int32),
+            **{"verbose": False, "abstol": 1e-8, "reltol": 1e-8, **settings},
+        )
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        self._solver.update_vector_data(b=b[self._eq_rows], h=b[self._cone_rows])
+        res = self._solver.solve()
+        ok, words = _QOCO_STATUS.get(res.status, (False, res.status))
+        return ok, words, np.array(res.x), res.iters
+
+
+_OSQP_STATUS: dict[str, tuple[bool, str]] = {
+    "solved": (True, "solved"),
+    "solved inaccurate": (False, "solved only inaccurately"),
+    "primal infeasible": (False, "infeasible"),
+    "primal infeasible inaccurate": (False, "infeasible (reduced accuracy)"),
+    "dual infeasible": (False, "unbounded"),
+    "maximum iterations reached": (False, "iteration limit reached"),
+}
+
+
+class _OsqpBackend:
+    """One OSQP solver for a polyhedral problem (zero and non-negative cones only).
+
+    OSQP's form is min ½zᵀPz + qᵀz s.t. l ≤ A z ≤ u: a zero row of A z + s = b
+    gives l = u = b, a non-negative row gives l = −∞, u = b.  Such problems
+    arise when X, U and every sequence set are boxes or zonotopes.  Tolerances
+    are tight and solution polishing is on; :class:`SolutionCheck` still decides
+    whether a solution is used.
+    """
+
+    __slots__ = ("_l", "_solver", "_u", "_zero")
+
+    def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
+        import osqp
+
+        if any(kind == "soc" for kind, _ in problem.cones):
+            raise ValueError(
+                "OSQP solves problems without second-order cones only (X, U and the sets all "
+                "boxes or zonotopes); use solver='clarabel'"
+            )
+        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+        self._zero = kinds == "zero"
+        self._u = problem.b0.astype(float).copy()
+        self._l = np.where(self._zero, self._u, -np.inf)
+        self._solver = osqp.OSQP()
+        options = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True}
+        options.update({"max_iter": 20_000, **settings})
+        self._solver.setup(
+            sp.triu(problem.P, format="csc"),
+            np.asarray(problem.q, dtype=float),
+            problem.A.tocsc(),
+            self._l,
+            self._u,
+            **options,
+        )
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        self._u[:] = b
+        self._l[self._zero] = b[self._zero]
+        self._solver.update(l=self._l, u=self._u)
+        res = self._solver.solve(raise_error=False)
+        ok, words = _OSQP_STATUS.get(res.info.status, (False, res.info.status))
+        return ok, words, np.asarray(res.x), int(res.info.iter)
+
+
+Backend = _ClarabelBackend | _QocoBackend | _OsqpBackend
+
+
+def _int32(M: sp.csc_matrix) -> sp.csc_matrix:
+    M = M.tocsc()
+    M.indices = M.indices.astype(np.int32)
+    M.indptr = M.indptr.astype(np.int32)
+    return M

@@ -1,0 +1,1 @@
+"""Simulation: closed loops on plants, and Monte Carlo campaigns over them."""
