@@ -21,7 +21,7 @@ vehicle:
 controller:
   Ts: 0.1
   N: 4
-  Nc: 3
+  n_horizons: 3
   Q: [1000, 1000, 1000, 100, 100, 100, 10, 10, 10]
   R: [0.1, 0.1, 0.1]
 disturbance:

@@ -12,6 +12,6 @@ system:
 controller:
   Ts: 1.0
   N: 4
-  Nc: 1
+  n_horizons: 1
   Q: [1, 1]
   R: [1, 1]

@@ -53,8 +53,8 @@ def sample_states(
     per = max(1, samples // (2 * len(c.indices) + 1))
     out: list[tuple[str, int, np.ndarray]] = []
     for idx in c.indices:
-        k = (c.J - idx) if c.mode == "robust" else (c.J - c.N - idx)
-        region = idx if c.mode == "robust" else min(idx + c.N, c.J)
+        k = (c.sequence_length - idx) if c.mode == "robust" else (c.sequence_length - c.N - idx)
+        region = idx if c.mode == "robust" else min(idx + c.N, c.sequence_length)
         for kind in ("boundary", "interior"):
             out += [(kind, k, start_state(c, kind, rng, index=region)) for _ in range(per)]
     out += [("terminal", 0, x) for x in c.terminal.sample(per, rng)]

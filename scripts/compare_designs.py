@@ -50,7 +50,9 @@ def main(
     """Print the comparison table for ``config``."""
     model = build_model(load_spec(config))
     labels = model.state_labels[: 2 * len(model.groups.get("position", ()))] or model.state_labels
-    table = Table(title=f"designs for {model.name}: region of attraction X_{model.N * model.Nc}")
+    table = Table(
+        title=f"designs for {model.name}: region of attraction X_{model.N * model.n_horizons}"
+    )
     for col in (
         "design",
         "guarantee",

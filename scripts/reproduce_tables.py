@@ -63,7 +63,7 @@ def main(
 ) -> None:
     """Print Tables 5.1 and 5.2 with the thesis' numbers beside ours."""
     m = build_model(load_spec(config))
-    steps, J = m.N * m.Nc - 1, m.N * m.Nc
+    steps, J = m.N * m.n_horizons - 1, m.N * m.n_horizons
     sets: dict[str, CCG] = {}
     t51 = Table(title="Table 5.1 — terminal (mRPI) sets")
     for col in (

@@ -152,7 +152,7 @@ def study_tables(rep: Report, repeats: int) -> None:
     log("\n[1] Tables 5.1 and 5.2")
     t0 = time.perf_counter()
     m = build_model(load_spec(THESIS_CFG))
-    steps, J = m.N * m.Nc - 1, m.N * m.Nc
+    steps, J = m.N * m.n_horizons - 1, m.N * m.n_horizons
     sets: dict[str, CCG] = {}
     rows51 = []
     for name, label in (
@@ -195,7 +195,7 @@ def study_tables(rep: Report, repeats: int) -> None:
 ## 1. Tables 5.1 and 5.2 — terminal sets and region of attraction
 
 Command: `python scripts/reproduce_tables.py` (the same functions, called from this script);
-config `configs/thesis_phantom.yaml`, mRPI truncation N·Nc − 1 = {steps} steps.
+config `configs/thesis_phantom.yaml`, mRPI truncation N·n_horizons − 1 = {steps} steps.
 Times are medians of {repeats} in-process repeats ({max(1, min(repeats, 3))} for the F_∞ rows).
 
 **Table 5.1 — terminal (mRPI) sets**
@@ -225,7 +225,7 @@ def projection_panels(
 
 
 def toy_sequences(m: Model, U_linf: bool) -> tuple[tuple[CCG, ...], tuple[CCG, ...]]:
-    J = m.N * m.Nc
+    J = m.N * m.n_horizons
     U = m.U.as_cz() if U_linf else m.U
     assert m.terminal is not None
     ccg = nominal_sequence(m.A, m.B, m.X, U, m.terminal, J)
@@ -301,7 +301,7 @@ def study_conservatism(rep: Report, seed: int, toy_samples: int, quad_samples: i
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     toy = build_model(load_spec(TOY_CFG))
-    J = toy.N * toy.Nc
+    J = toy.N * toy.n_horizons
     res_toy = {}
     seqs = {}
     for variant, linf in (("ℓ2 U (Fig 5.7a)", False), ("ℓ∞ U (Fig 5.7b)", True)):
@@ -342,7 +342,7 @@ def study_conservatism(rep: Report, seed: int, toy_samples: int, quad_samples: i
 
     # quadrotor
     m = build_model(load_spec(THESIS_CFG))
-    J = m.N * m.Nc
+    J = m.N * m.n_horizons
     F = terminal_set("thesis", m.A_cl, m.P, m.D, J - 1).set
     ccg = nominal_sequence(m.A, m.B, m.X, m.U, F, J)
     cz = nominal_sequence(m.A, m.B, m.X.as_cz(), m.U.as_cz(), F.as_cz(), J)
@@ -436,7 +436,7 @@ The CZ sequence is `nominal_sequence(A, B, X.as_cz(), U.as_cz(), terminal.as_cz(
 the fraction of states of the CZ region of attraction X_J that are **not** in the exact CCG
 region X_J (membership depth > 1 + {DEPTH_TOL:g}).
 
-**2-D toy** (`configs/thesis_toy2d.yaml`, N = 4, Nc = 1).  Uniform rejection sampling in the
+**2-D toy** (`configs/thesis_toy2d.yaml`, N = 4, n_horizons = 1).  Uniform rejection sampling in the
 interval hull of the CZ region, kept when inside the CZ region; the area ratio from 720-point
 outlines is a deterministic cross-check.
 
@@ -483,7 +483,7 @@ def study_algorithm3(rep: Report, ctrl: Controller, model: Model, runs: int, see
     log(f"\n[3] Algorithm 3 (§5.4): {runs} boundary starts per variant, no disturbance")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed + 3)
-    X12 = ctrl.sequence[ctrl.J]
+    X12 = ctrl.sequence[ctrl.sequence_length]
     shrunk = shrink_thesis(X12, model.groups)
     L = rng.standard_normal((runs, ctrl.n_x))
     L /= np.linalg.norm(L, axis=1, keepdims=True)
@@ -634,7 +634,7 @@ def fig_xy(
     title: str,
     sets_shown: Sequence[int] | None = None,
 ) -> None:
-    shown = sets_shown or list(range(c.J, -1, -c.N))
+    shown = sets_shown or list(range(c.sequence_length, -1, -c.N))
     colors = plt.cm.viridis(np.linspace(0.15, 0.85, len(shown)))
     plot_projection(
         ax,
@@ -665,7 +665,7 @@ def fig_ticks(
     title: str,
     dims: Sequence[int] = (0, 1, 2),
 ) -> None:
-    J = c.J
+    J = c.sequence_length
     seq = [c.sequence[max(J - k, 0)] for k in range(STEPS + 1)]
     uniq = {j: c.sequence[j] for j in range(J + 1)}
     lo_u, hi_u = interval_bands(list(uniq.values()), dims)
@@ -1000,7 +1000,7 @@ def study_obstacles(rep: Report, runs: int, seed: int) -> dict[str, Any]:
         )
         md_a = rep.fig(fig, fa)
         fig, axes = plt.subplots(1, 3, figsize=(17, 5), layout="constrained")
-        J = c.J
+        J = c.sequence_length
         shown = sorted({J, k_obs, k_obs // 2, 0}, reverse=True)
         colors = plt.cm.viridis(np.linspace(0.15, 0.85, len(shown)))
         plot_projection(

@@ -51,7 +51,7 @@ def test_build_then_hit_then_force(spec: Path, tmp_path: Path, designs: list[str
     assert list(first.timings) == STAGES
     assert [s for s, t in events if t is None] == STAGES
     assert all(t >= 0 for s, t in events if t is not None)
-    # thesis family j = 0..(Nc−1)·N, each verified at its central point and two samples
+    # thesis family j = 0..(n_horizons−1)·N, each verified at its central point and two samples
     assert [i for i, _, _ in first.parity] == list(range(4))
     assert all(du <= 1e-6 * 10.0 and n == 3 for _, du, n in first.parity)
     assert read_artifacts(first.path).mode == "thesis"

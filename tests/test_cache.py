@@ -54,7 +54,7 @@ def test_round_trip_is_exact(written: Path, artifacts: Artifacts) -> None:
     back = read_artifacts(written)
     for key in ("A", "B", "K", "P", "Q", "R", "A_cl"):
         assert np.array_equal(getattr(back, key), getattr(artifacts, key)), key
-    for key in ("name", "spec_text", "spec_hash", "mode", "Ts", "N", "Nc", "groups"):
+    for key in ("name", "spec_text", "spec_hash", "mode", "Ts", "N", "n_horizons", "groups"):
         assert getattr(back, key) == getattr(artifacts, key), key
     for key in ("state_labels", "input_labels", "timings", "package_version", "schema_version"):
         assert getattr(back, key) == getattr(artifacts, key), key

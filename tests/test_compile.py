@@ -36,7 +36,7 @@ from ccgmpc.sets import CCG
 PARITY = 1e-6
 
 
-def small_spec_text(axes: int = 1, Q: float = 1000.0, N: int = 3, Nc: int = 2) -> str:
+def small_spec_text(axes: int = 1, Q: float = 1000.0, N: int = 3, n_horizons: int = 2) -> str:
     """A ``linear`` spec of a triple integrator with ``axes`` axes (Ts = 0.1)."""
     A, B = triple_integrator(0.1, axes)
     doc = {
@@ -52,7 +52,7 @@ def small_spec_text(axes: int = 1, Q: float = 1000.0, N: int = 3, Nc: int = 2) -
         "controller": {
             "Ts": 0.1,
             "N": N,
-            "Nc": Nc,
+            "n_horizons": n_horizons,
             "Q": [Q] * axes + [100.0] * axes + [10.0] * axes,
             "R": [0.1] * axes,
         },
@@ -66,14 +66,14 @@ def small_model(axes: int = 1, **kwargs: float) -> Model:
 
 
 def hand_design(model: Model, mode: str = "thesis", half_width: float = 0.5) -> Design:
-    """X_0 = box(half_width), X_j = (A⁻¹X_{j−1} ⊕ (−A⁻¹B)U) ∩ X (Alg. 2), j ≤ Nc·N.
+    """X_0 = box(half_width), X_j = (A⁻¹X_{j−1} ⊕ (−A⁻¹B)U) ∩ X (Alg. 2), j ≤ n_horizons·N.
 
     In robust mode the "tightened" sets are the sequence itself (a stand-in with
     the right structure, not a robust design).
     """
     A_inv = np.linalg.inv(model.A)
     seq = [CCG.box(np.full(model.n_x, half_width))]
-    for _ in range(model.N * model.Nc):
+    for _ in range(model.N * model.n_horizons):
         step = seq[-1].affine_map(A_inv) + model.U.affine_map(-A_inv @ model.B)
         seq.append(step.intersect(model.X))
     claim = Claim.from_margin("terminal_in_X", "X_0 ⊆ X", "exact support", 1.0)
@@ -191,8 +191,8 @@ def test_thesis_family_indices_and_terminal_sets() -> None:
     model = small_model(axes=1)
     design = hand_design(model, "thesis")
     members = family(model, design)
-    N, Nc = model.N, model.Nc
-    assert [m.index for m in members] == list(range((Nc - 1) * N + 1))
+    N, n_horizons = model.N, model.n_horizons
+    assert [m.index for m in members] == list(range((n_horizons - 1) * N + 1))
     for m in members:
         assert m.role == ROLE_THESIS
         assert m.stage_sets == ((N, design.sequence[m.index]),)

@@ -45,7 +45,7 @@ def _fs_support_closed_form(m: Model, L: np.ndarray, steps: int) -> np.ndarray:
 
 
 def test_generator_counts_match_table_5_1(thesis: Model) -> None:
-    args = (thesis.A_cl, thesis.P, thesis.D, thesis.N * thesis.Nc - 1)
+    args = (thesis.A_cl, thesis.P, thesis.D, thesis.N * thesis.n_horizons - 1)
     assert terminal_set("thesis", *args).set.n_generators == 39
     assert terminal_set("inner", *args).set.n_generators == 36
     assert terminal_set("finf", *args).set.n_generators == 30_003
@@ -147,7 +147,7 @@ def test_default_config_certifies(default: Model) -> None:
     design = make_design(default, "robust")
     assert design.certificate.valid and design.certificate.robust
     assert design.handover.lqr_allowed
-    assert len(design.sequence) == default.N * default.Nc + 1
+    assert len(design.sequence) == default.N * default.n_horizons + 1
 
 
 def test_thesis_mode_is_marked_disturbance_free(default: Model) -> None:

@@ -117,7 +117,7 @@ def test_toy_linear(model_of: Callable[[str], Model]) -> None:
     assert m.terminal is not None and m.terminal.support([1.0, 0.0]) == pytest.approx(1e-3)
     assert m.X.support([1.0, 1.0]) == pytest.approx(40)
     assert m.r_U == 2 and m.D.n_generators == 0 and m.D.dim == 2
-    assert m.groups == {"state": (0, 1)} and (m.N, m.Nc) == (4, 1)
+    assert m.groups == {"state": (0, 1)} and (m.N, m.n_horizons) == (4, 1)
 
 
 def test_planar_ball_is_the_slice_of_the_thrust_ball(tmp_path: Path, configs: Path) -> None:

@@ -102,7 +102,7 @@ def test_summary_counts_recomputed_from_runs_csv(tmp_path: Path, cache_file: Pat
 def test_outside_starts_report_fallback_honestly(cache_file: Path) -> None:
     campaign = run_campaign(cache_file, 8, 11, "outside", "random", STEPS, workers=1)
     controller = load_controller(str(cache_file.resolve()))
-    region = controller.sequence[controller.J]
+    region = controller.sequence[controller.sequence_length]
     assert all(not region.contains(np.array(r.x0)) for r in campaign.records)
     s = campaign.summary
     assert s.runs == 8

@@ -26,7 +26,7 @@ def test_toy_conservatism_near_thesis_32_percent():
     from ccgmpc.design.spec import load_spec
 
     toy = build_model(load_spec(rt.TOY_CFG))
-    J = toy.N * toy.Nc
+    J = toy.N * toy.n_horizons
     ccg, cz = rt.toy_sequences(toy, U_linf=False)
     acc, out, _ = rt.rejection_fraction(cz[J], ccg[J], 400, np.random.default_rng(0))
     area = 1 - rt.polygon_area(rt.outline(ccg[J], (0, 1), 360)) / rt.polygon_area(

@@ -39,7 +39,7 @@ def synthetic_design(model: Model, mode: str, lqr_allowed: bool = False) -> Desi
 
     The LQR handover is off unless asked for, so MPC acts everywhere.
     """
-    J = model.N * model.Nc
+    J = model.N * model.n_horizons
     lo, hi = model.X.interval_hull()
     h = (hi - lo) / 2
     scale = [0.1 + 0.9 * j / J for j in range(J + 1)]
@@ -56,7 +56,8 @@ def synthetic_design(model: Model, mode: str, lqr_allowed: bool = False) -> Desi
 def controller(model: Model, design: Design, problems: list, **kwargs: object) -> Controller:
     return Controller(
         A=model.A, B=model.B, K=model.K, Q=model.Q, R=model.R, P=model.P, N=model.N,
-        Nc=model.Nc, X=model.X, U=model.U, D=model.D, design=design, problems=problems,
+        n_horizons=model.n_horizons, X=model.X, U=model.U, D=model.D, design=design,
+        problems=problems,
         Ts=model.Ts, name=model.name, **kwargs,
     )  # fmt: skip
 
@@ -90,7 +91,7 @@ def test_parity_with_cvxpy_every_index(model: Model, robust: tuple[Design, list]
     for member in cc.family(model, design):
         mpc = cc.mpc_problem(model, member.stage_sets)
         for x in small_states(model, 2, seed=member.index):
-            res = c.step(x, c.J - member.index)
+            res = c.step(x, c.sequence_length - member.index)
             assert res.mode == "mpc" and res.index == member.index, res.status
             mpc.x_param.value = x
             mpc.problem.solve(solver=cp.CLARABEL)
@@ -125,7 +126,7 @@ def test_bad_inputs_are_refused(ctrl: Controller) -> None:
     for k in (-1, 1.5, True, "0", None):
         with pytest.raises(ValueError, match="tick"):
             ctrl.step(x, k)  # type: ignore[arg-type]
-    assert ctrl.step(x, np.int64(3)).index == ctrl.J - 3
+    assert ctrl.step(x, np.int64(3)).index == ctrl.sequence_length - 3
 
 
 def test_infeasible_state_falls_back_inside_U(model: Model, robust: tuple[Design, list]) -> None:
@@ -171,14 +172,14 @@ def test_ladder_climbs_to_a_feasible_index(ctrl: Controller, model: Model) -> No
     _, hi = model.X.interval_hull()
     x = np.zeros(model.n_x)
     x[0] = 0.5 * hi[0]  # inside S_J, outside the smaller sets
-    res = ctrl.step(x, ctrl.J - 1)  # first choice m = 1 is infeasible
+    res = ctrl.step(x, ctrl.sequence_length - 1)  # first choice m = 1 is infeasible
     assert res.mode == "mpc" and res.index > 1
     assert "index 1 infeasible" in res.status
     assert ctrl.X.contains(res.predicted_states[1], 1e-6)
 
 
 def test_index_rules_both_modes(model: Model, ctrl: Controller) -> None:
-    J, N = ctrl.J, ctrl.N
+    J, N = ctrl.sequence_length, ctrl.N
     assert ctrl.indices == tuple(range(1, J + 1))
     assert [ctrl.index_for_tick(k) for k in (0, 1, J - 1, J, J + 5)] == [J, J - 1, 1, 1, 1]
     design = synthetic_design(model, "thesis")
@@ -223,7 +224,8 @@ def test_load_round_trip_and_refusal(
     art = Artifacts(
         name=model.name, spec_text="synthetic", spec_hash="0" * 64, mode="robust",
         A=model.A, B=model.B, K=model.K, P=model.P, Q=model.Q, R=model.R, A_cl=model.A_cl,
-        Ts=model.Ts, N=model.N, Nc=model.Nc, X=model.X, U=model.U, D=model.D, design=design,
+        Ts=model.Ts, N=model.N, n_horizons=model.n_horizons, X=model.X, U=model.U, D=model.D,
+        design=design,
         problems=tuple(problems), groups=model.groups, state_labels=model.state_labels,
         input_labels=model.input_labels, timings={},
     )  # fmt: skip
@@ -232,7 +234,9 @@ def test_load_round_trip_and_refusal(
     x = small_states(model, 1, seed=2)[0]
     np.testing.assert_array_equal(loaded.step(x, 0).u, controller(model, *robust).step(x, 0).u)
     assert loaded.mode == "robust" and not loaded.handover.lqr_allowed
-    assert len(loaded.sequence) == loaded.J + 1 and loaded.terminal is loaded.sequence[0]
+    assert (
+        len(loaded.sequence) == loaded.sequence_length + 1 and loaded.terminal is loaded.sequence[0]
+    )
     (tmp_path / "junk.h5").write_bytes(b"not hdf5")
     with pytest.raises(CacheError):
         Controller.load(tmp_path / "junk.h5")

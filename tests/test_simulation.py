@@ -2,7 +2,7 @@
 
 The robust guarantee (docs/architecture.md): from any x ∈ S_m, every d ∈ D keeps
 x⁺ ∈ S_{m−1}, so runs from the region of attraction reach the terminal set in
-J = Nc·N ticks with no constraint violation and no infeasible tick.
+J = n_horizons·N ticks with no constraint violation and no infeasible tick.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ def test_closed_loop_reaches_terminal_set(
     ctrl: Controller, start: str, disturbance: str, seed: int
 ) -> None:
     x0 = start_state(ctrl, start, seed)  # type: ignore[arg-type]
-    traj = simulate(ctrl, x0, ctrl.J + 5, disturbance, rng=seed)  # type: ignore[arg-type]
+    traj = simulate(ctrl, x0, ctrl.sequence_length + 5, disturbance, rng=seed)  # type: ignore[arg-type]
     assert traj.violations == 0 and traj.infeasible_ticks == 0
-    assert traj.reached_terminal_at is not None and traj.reached_terminal_at <= ctrl.J
+    assert traj.reached_terminal_at is not None and traj.reached_terminal_at <= ctrl.sequence_length
     # the first-choice problem is always feasible: no ladder step is ever needed
     assert all(r.index == ctrl.index_for_tick(r.k) for r in traj.records if r.mode == "mpc")
     assert traj.records[traj.reached_terminal_at].mode == "lqr"
@@ -46,13 +46,13 @@ def test_closed_loop_reaches_terminal_set(
 
 def test_worst_case_disturbance_from_the_boundary(ctrl: Controller) -> None:
     x0 = start_state(ctrl, "boundary", 7)
-    traj = simulate(ctrl, x0, ctrl.J + 2, "worst")
+    traj = simulate(ctrl, x0, ctrl.sequence_length + 2, "worst")
     assert traj.violations == 0 and traj.infeasible_ticks == 0
     assert traj.reached_terminal_at is not None
     # tick 0: the chosen vertex maximises the depth of x⁺ in S_{J−1}
     res = ctrl.step(x0, 0)
     target = next_set(ctrl, res, 0)
-    assert target is ctrl.sequence[ctrl.J - 1]
+    assert target is ctrl.sequence[ctrl.sequence_length - 1]
     nominal = ctrl.A @ x0 + ctrl.B @ res.u
     depths = [target.membership_depth(nominal + v) for v in disturbance_vertices(ctrl.D)]
     np.testing.assert_allclose(target.membership_depth(traj.states[1]), max(depths), atol=1e-7)
@@ -74,7 +74,7 @@ def test_trajectory_shapes_and_no_disturbance(ctrl: Controller) -> None:
 
 
 def test_start_states_lie_where_they_should(ctrl: Controller) -> None:
-    region = ctrl.sequence[ctrl.J]
+    region = ctrl.sequence[ctrl.sequence_length]
     boundary = start_state(ctrl, "boundary", 0)
     assert 1.0 - 1e-4 < region.membership_depth(boundary) <= 1.0 + 1e-9
     assert region.contains(start_state(ctrl, "interior", 0))
@@ -89,7 +89,7 @@ def test_parity_with_cvxpy_on_the_real_build(ctrl: Controller) -> None:
     for member in cc.family(ctrl, ctrl.design):
         mpc = cc.mpc_problem(ctrl, member.stage_sets)
         x = member.region.sample(1, rng)[0]
-        res = ctrl.step(x, ctrl.J - member.index)
+        res = ctrl.step(x, ctrl.sequence_length - member.index)
         if res.mode == "lqr":
             continue
         assert res.index == member.index, res.status

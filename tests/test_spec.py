@@ -29,7 +29,7 @@ GOOD: dict[str, Any] = {
     "controller": {
         "Ts": 0.1,
         "N": 4,
-        "Nc": 3,
+        "n_horizons": 3,
         "Q": [1000, 1000, 1000, 100, 100, 100, 10, 10, 10],
         "R": [0.1, 0.1, 0.1],
     },
@@ -46,7 +46,7 @@ LINEAR: dict[str, Any] = {
         "D": "none",
         "terminal": {"ball": {"radius": 0.001}},
     },
-    "controller": {"Ts": 1.0, "N": 4, "Nc": 1, "Q": [1, 1], "R": [1, 1]},
+    "controller": {"Ts": 1.0, "N": 4, "n_horizons": 1, "Q": [1, 1], "R": [1, 1]},
 }
 
 
@@ -89,7 +89,7 @@ BAD = [
     ),
     (GOOD, "vehicle.max_thrust", 13.475, "vehicle.max_thrust:", "cannot hover"),
     (GOOD, "controller.N", 0, "controller.N: must be ≥ 1, got 0", "≥ 1"),
-    (GOOD, "controller.Nc", -2, "controller.Nc: must be ≥ 1, got -2", "≥ 1"),
+    (GOOD, "controller.n_horizons", -2, "controller.n_horizons: must be ≥ 1, got -2", "≥ 1"),
     (GOOD, "controller.N", 2.5, "controller.N: expected an integer, got 2.5", "integer"),
     (
         GOOD,

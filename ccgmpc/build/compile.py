@@ -198,7 +198,7 @@ def family(model: Model, design: Design) -> list[FamilyMember]:
     d ∈ D); a terminal constraint x(N) ∈ S_{m−N} would add ~30 % to the solve
     time and nothing to the guarantee, so the horizon is shaped by the cost.
 
-    Thesis: for j = 0..(Nc−1)·N, x(N) ∈ X_j (eq. 4.22); feasible on X_{min(j+N, J)}.
+    Thesis: for j = 0..(n_horizons−1)·N, x(N) ∈ X_j (eq. 4.22); feasible on X_{min(j+N, J)}.
     """
     N, J = model.N, design.last_index
     seq = design.sequence

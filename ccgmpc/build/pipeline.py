@@ -157,7 +157,7 @@ def assemble_artifacts(
         A_cl=model.A_cl,
         Ts=model.Ts,
         N=model.N,
-        Nc=model.Nc,
+        n_horizons=model.n_horizons,
         X=model.X,
         U=model.U,
         D=model.D,

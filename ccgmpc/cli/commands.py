@@ -68,7 +68,10 @@ def sets(
 def _sets_table(model: Model) -> object:
     from rich.table import Table
 
-    table = Table(title=f"{model.name}: sets (Ts = {model.Ts} s, N = {model.N}, Nc = {model.Nc})")
+    table = Table(
+        title=f"{model.name}: sets (Ts = {model.Ts} s, N = {model.N}, "
+        f"n_horizons = {model.n_horizons})"
+    )
     for column in ("set", "dim", "generators", "constraints", "blocks", "interval hull"):
         table.add_column(column)
     x, u = model.state_labels, model.input_labels
@@ -134,7 +137,7 @@ def run(
         str, typer.Option("--disturbance", help="none, random, vertex or worst (d ∈ D).")
     ] = "none",
     steps: Annotated[
-        int | None, typer.Option("--steps", help="Ticks to simulate (default Nc·N + 10).")
+        int | None, typer.Option("--steps", help="Ticks to simulate (default n_horizons·N + 10).")
     ] = None,
     plot: Annotated[
         Path | None,
@@ -181,7 +184,7 @@ def run(
             raise refuse(f"--x0 must be a comma list of numbers, got {x0!r}") from None
         if state.shape != (controller.n_x,) or not np.isfinite(state).all():
             raise refuse(f"--x0 must have {controller.n_x} finite entries, got {state.size}")
-    n_steps = controller.Nc * controller.N + 10 if steps is None else steps
+    n_steps = controller.n_horizons * controller.N + 10 if steps is None else steps
 
     console = Console()
     console.print(f"{controller!r}\n{controller.certificate.summary()}")
@@ -242,7 +245,7 @@ def _plot_run(controller: Controller, traj: Trajectory, path: Path) -> Path:
     panels = groups or [(0, 1)]
     fig = Figure(figsize=(5.2 * len(panels), 4.6), layout="constrained")
     fig.suptitle(f"{c.name}: {c.mode} sequence and closed loop ({traj.disturbance})")
-    shown = sorted({*range(c.J, -1, -c.N), 0}, reverse=True)
+    shown = sorted({*range(c.sequence_length, -1, -c.N), 0}, reverse=True)
     for k, dims in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
         names = (c.state_labels[dims[0]], c.state_labels[dims[1]])
@@ -476,7 +479,7 @@ def _print_summary(console: Console, facts: dict[str, Any]) -> None:
 
     console.print(
         f"{facts['name']} ({facts['mode']} mode): n_x = {facts['n_x']}, n_u = {facts['n_u']}, "
-        f"N = {facts['N']}, Nc = {facts['Nc']}, Ts = {facts['Ts']} s, "
+        f"N = {facts['N']}, n_horizons = {facts['n_horizons']}, Ts = {facts['Ts']} s, "
         f"terminal set: {facts['terminal_method']}",
         markup=False,
         soft_wrap=True,

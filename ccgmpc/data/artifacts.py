@@ -5,7 +5,7 @@ Layout (``NNN`` are zero-padded indices)::
     /meta                 attrs format="ccgmpc", schema_version, package_version,
                           name, mode, spec_hash, complete (written last)
     /spec                 the spec file text
-    /model                datasets A, B, K, P, Q, R, A_cl; attrs Ts, N, Nc and
+    /model                datasets A, B, K, P, Q, R, A_cl; attrs Ts, N, n_horizons and
                           groups, state_labels, input_labels (JSON)
     /sets/X, /sets/U, /sets/D                         CCGs (CCG.to_hdf5)
     /design               attrs mode, terminal_method, timings (JSON)
@@ -62,7 +62,7 @@ class Artifacts:
     A_cl: np.ndarray
     Ts: float
     N: int
-    Nc: int
+    n_horizons: int
     X: CCG
     U: CCG
     D: CCG

@@ -70,5 +70,5 @@ class Design:
 
     @property
     def last_index(self) -> int:
-        """J = Nc·N, the index of the region of attraction."""
+        """J = n_horizons·N, the index of the region of attraction."""
         return len(self.sequence) - 1

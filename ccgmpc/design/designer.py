@@ -30,7 +30,7 @@ def make_design(
     terminal_method: Method | None = None,
     terms: int | None = None,
 ) -> Design:
-    """Terminal set, sequence X_0 … X_{Nc·N} and certificate for ``model``.
+    """Terminal set, sequence X_0 … X_{n_horizons·N} and certificate for ``model``.
 
     ``robust`` (default): certified RPI terminal set Ω_k and robust backward sets;
     raises :class:`NoRobustDesign` with the reason in plain words when the
@@ -41,7 +41,7 @@ def make_design(
 
     method: Method = terminal_method or ("certified" if mode == "robust" else "thesis")
     timings: dict[str, float] = {}
-    steps = model.N * model.Nc
+    steps = model.N * model.n_horizons
     with _timed(timings, "terminal set"):
         term = _terminal(model, method, terms)
         claims = list(
@@ -83,7 +83,14 @@ def _robust_sequence(
     from ccgmpc.design import reachability
 
     rs = reachability.robust_sequence(
-        model.A, model.B, model.X, model.U, model.D, term.set, model.N * model.Nc, SOLVER_MARGIN
+        model.A,
+        model.B,
+        model.X,
+        model.U,
+        model.D,
+        term.set,
+        model.N * model.n_horizons,
+        SOLVER_MARGIN,
     )
     claim = Claim.from_margin(
         "sequence.robust",
@@ -103,7 +110,7 @@ def _nominal_sequence(
     from ccgmpc.design import reachability
 
     sequence = reachability.nominal_sequence(
-        model.A, model.B, model.X, model.U, term.set, model.N * model.Nc
+        model.A, model.B, model.X, model.U, term.set, model.N * model.n_horizons
     )
     claim = Claim(
         "sequence.nominal",
@@ -126,7 +133,7 @@ def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
             model.A_cl, model.P, model.K, model.X, model.U, model.D
         )
     return invariance.terminal_set(
-        method, model.A_cl, model.P, model.D, model.N * model.Nc - 1, terms
+        method, model.A_cl, model.P, model.D, model.N * model.n_horizons - 1, terms
     )
 
 

@@ -137,7 +137,7 @@ def terminal_set(
 ) -> TerminalSet:
     """Build the terminal set ``method`` (module docstring).
 
-    ``steps`` is the thesis' truncation (N·Nc − 1); ``terms`` is K for ``finf``
+    ``steps`` is the thesis' truncation (N·n_horizons − 1); ``terms`` is K for ``finf``
     (default 10 000) and k for ``certified`` (default 40).
     """
     if method == "thesis":

@@ -52,7 +52,7 @@ class Model:
     P: np.ndarray
     A_cl: np.ndarray
     N: int
-    Nc: int
+    n_horizons: int
     X: CCG
     U: CCG
     D: CCG
@@ -88,8 +88,8 @@ class Model:
 
     @property
     def mrpi_steps(self) -> int:
-        """N·Nc − 1: the thesis' truncation of the mRPI series (N·Nc terms)."""
-        return self.N * self.Nc - 1
+        """N·n_horizons − 1: the thesis' truncation of the mRPI series (N·n_horizons terms)."""
+        return self.N * self.n_horizons - 1
 
     def spectral_radius(self) -> float:
         """ρ(A_cl), below 1 when the LQR stabilises the nominal system."""
@@ -144,7 +144,8 @@ def build_model(spec: Spec) -> Model:
     for arr in (A, B, Q, R, K, P, A_cl):
         arr.setflags(write=False)
     return Model(
-        name=spec.name, A=A, B=B, Ts=c.Ts, Q=Q, R=R, K=K, P=P, A_cl=A_cl, N=c.N, Nc=c.Nc,
+        name=spec.name, A=A, B=B, Ts=c.Ts, Q=Q, R=R, K=K, P=P, A_cl=A_cl, N=c.N,
+        n_horizons=c.n_horizons,
         X=X, U=U, D=D, terminal=terminal, groups=groups,
         state_labels=state_labels, input_labels=input_labels,
     )  # fmt: skip

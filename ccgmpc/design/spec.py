@@ -8,7 +8,7 @@ gives A, B and the sets X, U, D (and a terminal set) directly.  Example::
     system: {kind: triple_integrator, axes: 3}
     vehicle: {mass: 1.375, max_thrust: 18, rate_thrust: 3, max_rate: 2*pi,
               position_max: [20, 20, 20], velocity_max: [10, 10, 6]}
-    controller: {Ts: 0.1, N: 4, Nc: 3, Q: [1000, 1000, 1000, 100, 100, 100, 10, 10, 10],
+    controller: {Ts: 0.1, N: 4, n_horizons: 3, Q: [1000, 1000, 1000, 100, 100, 100, 10, 10, 10],
                  R: [0.1, 0.1, 0.1]}
     disturbance: {Dmax: 0.2}
 
@@ -286,7 +286,7 @@ class Controller(_Section):
 
     Ts: PositiveFloat
     N: int = Field(ge=1)
-    Nc: int = Field(ge=1)
+    n_horizons: int = Field(ge=1)
     Q: WeightMatrix
     R: WeightMatrix
 

@@ -22,8 +22,8 @@ Control law at tick k with measured state x:
    (Thesis convention §4.2.2: K is the dlqr gain and the closed loop is
    A_cl = A − B K.)  If the handover is not allowed, MPC keeps control and the
    step's ``reason`` says why.
-2. **Index rule.**  Thesis mode: problems j = 0 … (Nc−1)·N, first choice
-   j = max((Nc−1)·N − k, 0).  Robust mode: problems m = 1 … J with J = Nc·N,
+2. **Index rule.**  Thesis mode: problems j = 0 … (n_horizons−1)·N, first choice
+   j = max((n_horizons−1)·N − k, 0).  Robust mode: problems m = 1 … J with J = n_horizons·N,
    first choice m = max(J − k, 1).
 3. **Solution check.**  A solution counts only if it satisfies its own
    constraints to ``solution_tol`` (:class:`SolutionCheck`): then the true
@@ -110,10 +110,10 @@ class Controller:
 
     Attributes (read-only by convention): ``A, B`` the model x⁺ = A x + B u + d;
     ``K`` the LQR gain with u = −K x and A_cl = A − B K (thesis §4.2.2);
-    ``Q, R, P`` the stage and terminal weights; ``N`` the horizon and ``Nc`` the
+    ``Q, R, P`` the stage and terminal weights; ``N`` the horizon and ``n_horizons`` the
     number of horizons in the sequence; ``X, U, D`` the state, input and
     disturbance sets; ``terminal`` = X_0; ``sequence`` the list X_0 … X_J
-    (robust: S_0 … S_J) with J = Nc·N; ``certificate`` what the build proved;
+    (robust: S_0 … S_J) with J = n_horizons·N; ``certificate`` what the build proved;
     ``mode`` ``"robust"`` or ``"thesis"``; ``handover`` the LQR handover rule;
     ``indices`` the problem indices in ascending order; ``state_labels`` and
     ``groups`` (quantity → state indices, e.g. ``"position"``) for display.
@@ -129,7 +129,7 @@ class Controller:
         R: npt.ArrayLike,
         P: npt.ArrayLike,
         N: int,
-        Nc: int,
+        n_horizons: int,
         X: CCG,
         U: CCG,
         D: CCG,
@@ -152,7 +152,7 @@ class Controller:
         self.B = _frozen(B)
         self.K = _frozen(K)
         self.Q, self.R, self.P = _frozen(Q), _frozen(R), _frozen(P)
-        self.N, self.Nc = int(N), int(Nc)
+        self.N, self.n_horizons = int(N), int(n_horizons)
         self.X, self.U, self.D = X, U, D
         self.design = design
         self.mode: Mode = design.mode
@@ -175,8 +175,8 @@ class Controller:
                 f"inconsistent model: A {self.A.shape}, B {self.B.shape}, K {self.K.shape}"
             )
 
-        J = self.Nc * self.N
-        self.J = J
+        J = self.n_horizons * self.N
+        self.sequence_length = J
         expected = list(range(0, J - self.N + 1) if self.mode == "thesis" else range(1, J + 1))
         by_index = {p.index: p for p in problems}
         if sorted(by_index) != expected or len(problems) != len(expected):
@@ -273,7 +273,8 @@ class Controller:
                 f"artifacts mode {a.mode!r} differs from design mode {a.design.mode!r}"
             )
         return cls(
-            A=a.A, B=a.B, K=a.K, Q=a.Q, R=a.R, P=a.P, N=a.N, Nc=a.Nc, X=a.X, U=a.U, D=a.D,
+            A=a.A, B=a.B, K=a.K, Q=a.Q, R=a.R, P=a.P, N=a.N, n_horizons=a.n_horizons,
+            X=a.X, U=a.U, D=a.D,
             design=a.design, problems=a.problems, Ts=a.Ts, name=a.name,
             state_labels=a.state_labels, groups=a.groups,
             solver=solver, time_budget=time_budget, strict=strict, settings=settings,
@@ -288,11 +289,11 @@ class Controller:
     def index_for_tick(self, k: int) -> int:
         """First-choice problem index at tick k.
 
-        Thesis: j = max((Nc−1)·N − k, 0).  Robust: m = max(J − k, 1), J = Nc·N.
+        Thesis: j = max((n_horizons−1)·N − k, 0).  Robust: m = max(J − k, 1), J = n_horizons·N.
         """
         if self.mode == "thesis":
-            return max((self.Nc - 1) * self.N - k, 0)
-        return max(self.J - k, 1)
+            return max((self.n_horizons - 1) * self.N - k, 0)
+        return max(self.sequence_length - k, 1)
 
     def _checked_inner_map(self, inner_map: np.ndarray | None) -> np.ndarray | None:
         """The stored G⁺, refused unless X_0 is unconstrained and G G⁺ = I (so ξ = G⁺(x − c)
@@ -402,7 +403,7 @@ class Controller:
     def __repr__(self) -> str:
         return (
             f"Controller({self.name or 'unnamed'}, mode={self.mode}, solver={self.solver}, "
-            f"n_x={self.n_x}, n_u={self.n_u}, N={self.N}, Nc={self.Nc}, "
+            f"n_x={self.n_x}, n_u={self.n_u}, N={self.N}, n_horizons={self.n_horizons}, "
             f"problems={self.indices[0]}..{self.indices[-1]})"
         )
 

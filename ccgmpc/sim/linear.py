@@ -108,7 +108,7 @@ def next_set(controller: Controller, result: StepResult, k: int) -> CCG:
     index = c.index_for_tick(k) if result.index is None else result.index
     if c.mode == "robust":
         return c.sequence[index - 1]
-    return c.sequence[min(index + c.N, c.J) - 1]
+    return c.sequence[min(index + c.N, c.sequence_length) - 1]
 
 
 def simulate(
@@ -196,7 +196,7 @@ def start_state(
     * ``"terminal"``: one point of ``terminal.sample``.
     """
     gen = np.random.default_rng(rng)
-    region = controller.sequence[controller.J if index is None else index]
+    region = controller.sequence[controller.sequence_length if index is None else index]
     if kind == "boundary":
         direction = gen.standard_normal(controller.n_x)
         x_star = region.support_point(direction / np.linalg.norm(direction))

@@ -232,7 +232,7 @@ def start_point(controller: Controller, kind: StartKind, rng: np.random.Generato
     """A start state of the given kind (module docstring), drawn from ``rng``."""
     if kind != "outside":
         return start_state(controller, kind, rng)
-    region = controller.sequence[controller.J]
+    region = controller.sequence[controller.sequence_length]
     direction = rng.standard_normal(controller.n_x)
     x_star = region.support_point(direction / np.linalg.norm(direction))
     centre = region.center_point()
