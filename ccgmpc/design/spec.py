@@ -281,7 +281,7 @@ class Vehicle(_Section):
         return self.rate_thrust * self.max_rate / self.mass
 
 
-class Controller(_Section):
+class ControllerSpec(_Section):
     """Sampling time, horizons and LQR/MPC weights (Q, R: diagonal list or full matrix)."""
 
     Ts: PositiveFloat
@@ -303,7 +303,7 @@ class Spec(_Section):
     name: str
     system: System
     vehicle: Vehicle | None = None
-    controller: Controller
+    controller: ControllerSpec
     disturbance: Disturbance | None = None
 
     @property
