@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ccgmpc.data.artifacts import Artifacts, CacheError, spec_digest
 from ccgmpc.build.cache_writer import cache_path, write_artifacts
-from ccgmpc.runtime.cache import read_artifacts
+from ccgmpc.data.artifacts import Artifacts, CacheError, spec_digest
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Mode
+from ccgmpc.runtime.cache import read_artifacts
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:

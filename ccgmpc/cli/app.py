@@ -8,9 +8,12 @@ input as ``error: <one line>`` on stderr with exit code 2.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import typer
+
+if TYPE_CHECKING:
+    from ccgmpc.design.model import Model
 
 app = typer.Typer(
     name="ccgmpc",
@@ -22,8 +25,27 @@ app = typer.Typer(
 
 SpecPath = Annotated[Path, typer.Argument(help="YAML vehicle spec, e.g. configs/phantom4pro.yaml.")]
 EXIT_BAD_INPUT = 2
+EXIT_VIOLATION = 1
 
 
 @app.callback(no_args_is_help=True)
 def main() -> None:
     """Offline build and online runtime of a precompiled robust MPC (docs/design.md)."""
+
+
+def load_model(spec_path: Path) -> Model:
+    """Load and build the model of ``spec_path``; a bad spec exits with code 2."""
+    from ccgmpc.design.model import build_model
+    from ccgmpc.design.spec import SpecError, load_spec
+
+    try:
+        return build_model(load_spec(spec_path))
+    except SpecError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+
+
+def fail(err: Exception) -> NoReturn:
+    """Report ``err`` as one ``error: ...`` line on stderr and exit with code 2."""
+    typer.echo(f"error: {' '.join(str(err).split())}", err=True)
+    raise typer.Exit(EXIT_BAD_INPUT)

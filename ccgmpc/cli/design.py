@@ -1,0 +1,127 @@
+"""The offline commands: ``sets``, ``build`` and ``info``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import typer
+
+from ccgmpc.cli.app import SpecPath, app, fail, load_model
+from ccgmpc.cli.render import matrix_table, print_summary, sets_table
+
+
+@app.command()
+def sets(
+    spec: SpecPath,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write the projections of X, U, D to this PNG.")
+    ] = None,
+) -> None:
+    """Show the admissible sets X, U, D (eq. 4.4–4.11), A, B and the LQR gain K."""
+    from rich.console import Console
+
+    model = load_model(spec)
+    console = Console()
+    console.print(sets_table(model))
+    console.print(matrix_table("A (x⁺ = A x + B u + d)", model.A, model.state_labels))
+    console.print(matrix_table("B", model.B, model.input_labels, model.state_labels))
+    console.print(
+        matrix_table(
+            f"K (LQR u = −K x, A_cl = A − B K, ρ(A_cl) = {model.spectral_radius():.4f})",
+            model.K,
+            model.state_labels,
+            model.input_labels,
+        )
+    )
+    if plot is not None:
+        from ccgmpc.plotting import figure_sets
+
+        console.print(f"wrote {figure_sets(model, plot)}")
+
+
+@app.command()
+def build(
+    spec: SpecPath,
+    mode: Annotated[
+        Literal["robust", "thesis"],
+        typer.Option(help="robust: guarantees under D; thesis: the thesis' nominal sets."),
+    ] = "robust",
+    cache_dir: Annotated[Path, typer.Option(help="Directory of the HDF5 cache files.")] = Path(
+        "cache"
+    ),
+    force: Annotated[bool, typer.Option(help="Rebuild even if the cache file exists.")] = False,
+) -> None:
+    """Compute the sets, the certificate and the compiled MPC problems into one HDF5 file.
+
+    The file is cache/<name>-<hash>.h5, keyed by the spec text, the mode, the
+    schema and the package version; its path is printed on the last line.
+    """
+    from rich.console import Console
+
+    from ccgmpc.build.pipeline import BuildError
+    from ccgmpc.build.pipeline import build as run_build
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.design.designer import NoRobustDesign
+    from ccgmpc.design.spec import SpecError
+    from ccgmpc.runtime.cache import summary
+
+    console = Console()
+    with console.status("build") as status:
+
+        def progress(stage: str, seconds: float | None) -> None:
+            if seconds is None:
+                status.update(f"{stage} …")
+            else:
+                console.print(f"[green]✓[/green] {stage:<8} {seconds:9.3f} s")
+
+        try:
+            report = run_build(spec, mode, cache_dir, force, progress)
+        except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
+            fail(err)
+    if report.cache_hit:
+        console.print(f"cache hit: {report.path} matches the spec, mode and version")
+    elif report.rebuilt_because:
+        console.print(f"rebuilt ({report.rebuilt_because})", markup=False, highlight=False)
+    print_summary(console, summary(report.artifacts))
+    typer.echo(str(report.path))
+
+
+def cached_build(spec: Path) -> Path:
+    """The robust cache file of ``spec`` in cache/, building it if missing."""
+    from ccgmpc.build.pipeline import BuildError
+    from ccgmpc.build.pipeline import build as run_build
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.design.designer import NoRobustDesign
+    from ccgmpc.design.spec import SpecError
+
+    try:
+        report = run_build(spec, "robust", Path("cache"), False)
+    except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
+        fail(err)
+    typer.echo(f"{'cache hit' if report.cache_hit else 'built'}: {report.path}")
+    return report.path
+
+
+@app.command()
+def info(
+    file: Annotated[Path, typer.Argument(help="A cache file written by `ccgmpc build`.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Show what a cache file holds: sets, certificate, problem sizes and build times."""
+    import json
+
+    from rich.console import Console
+
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.runtime.cache import read_artifacts, summary
+
+    try:
+        facts = summary(read_artifacts(file))
+    except CacheError as err:
+        fail(err)
+    if as_json:
+        typer.echo(json.dumps({**facts, "path": str(file)}, indent=2, ensure_ascii=False))
+        return
+    print_summary(Console(), facts)
+    typer.echo(str(file))

@@ -1,0 +1,191 @@
+"""The simulation commands: ``run`` and ``montecarlo``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, app
+from ccgmpc.cli.design import cached_build
+from ccgmpc.cli.render import campaign_table, plot_run, run_summary, run_table
+
+
+@app.command()
+def run(
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
+            "build is taken from cache/ (built first if missing)."
+        ),
+    ],
+    x0: Annotated[
+        str | None, typer.Option("--x0", help='Start state as a comma list, e.g. "1,0,0,...".')
+    ] = None,
+    start: Annotated[
+        str,
+        typer.Option(
+            "--start",
+            help="Start when --x0 is not given: boundary, interior (of the region of "
+            "attraction) or terminal.",
+        ),
+    ] = "boundary",
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seed of the start and disturbance draws.")
+    ] = 0,
+    disturbance: Annotated[
+        str, typer.Option("--disturbance", help="none, random, vertex or worst (d ∈ D).")
+    ] = "none",
+    steps: Annotated[
+        int | None, typer.Option("--steps", help="Ticks to simulate (default n_horizons·N + 10).")
+    ] = None,
+    plot: Annotated[
+        Path | None,
+        typer.Option("--plot", help="Write the sequence projections and the trajectory here."),
+    ] = None,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Stop at the first tick no problem solves.")
+    ] = False,
+) -> None:
+    """Simulate the closed loop x⁺ = A x + B u + d with the compiled controller.
+
+    Exit code 1 if a constraint was violated (or a strict run stopped), 2 for a
+    refused file or bad input.
+    """
+    import numpy as np
+    from rich.console import Console
+
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.runtime import Controller
+    from ccgmpc.sim.linear import DISTURBANCES, STARTS, simulate, start_state
+
+    def refuse(message: str) -> typer.Exit:
+        typer.echo(f"error: {message}", err=True)
+        return typer.Exit(EXIT_BAD_INPUT)
+
+    if start not in STARTS:
+        raise refuse(f"--start must be one of {', '.join(STARTS)}, got {start!r}")
+    if disturbance not in DISTURBANCES:
+        raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+    if steps is not None and steps < 0:
+        raise refuse(f"--steps must be non-negative, got {steps}")
+    if file.suffix in (".yaml", ".yml"):
+        file = cached_build(file)
+    try:
+        controller = Controller.load(file, strict=strict)
+    except (CacheError, ValueError) as err:
+        raise refuse(str(err)) from None
+    if x0 is None:
+        state = start_state(controller, start, seed)  # type: ignore[arg-type]
+    else:
+        try:
+            state = np.array([float(v) for v in x0.split(",")])
+        except ValueError:
+            raise refuse(f"--x0 must be a comma list of numbers, got {x0!r}") from None
+        if state.shape != (controller.n_x,) or not np.isfinite(state).all():
+            raise refuse(f"--x0 must have {controller.n_x} finite entries, got {state.size}")
+    n_steps = controller.n_horizons * controller.N + 10 if steps is None else steps
+
+    console = Console()
+    console.print(f"{controller!r}\n{controller.certificate.summary()}")
+    if not controller.handover.lqr_allowed:
+        console.print(f"MPC only, no LQR handover: {controller.handover.reason}")
+    try:
+        traj = simulate(controller, state, n_steps, disturbance, seed)  # type: ignore[arg-type]
+    except RuntimeError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_VIOLATION) from None
+    console.print(run_table(traj))
+    for line in run_summary(traj):
+        console.print(line)
+    if plot is not None:
+        console.print(f"wrote {plot_run(controller, traj, plot)}")
+    if traj.violations:
+        raise typer.Exit(EXIT_VIOLATION)
+
+
+@app.command()
+def montecarlo(
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
+            "build is taken from cache/ (built first if missing)."
+        ),
+    ],
+    runs: Annotated[int, typer.Option("--runs", help="Closed-loop runs.")] = 100,
+    seed: Annotated[
+        int,
+        typer.Option(
+            "--seed",
+            help="Campaign seed; run i draws from item i of SeedSequence(seed).spawn(runs).",
+        ),
+    ] = 0,
+    start: Annotated[
+        str,
+        typer.Option(
+            "--start",
+            help="boundary (support point of the region of attraction in a random direction), "
+            "interior, terminal, or outside (that support point pushed 5 % outwards: no "
+            "guarantee, fallback ticks expected).",
+        ),
+    ] = "boundary",
+    disturbance: Annotated[
+        str, typer.Option("--disturbance", help="none, random, vertex or worst (d ∈ D).")
+    ] = "random",
+    steps: Annotated[int, typer.Option("--steps", help="Ticks per run.")] = 40,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", help="Worker processes (default: all cores)."),
+    ] = None,
+    executor: Annotated[
+        str,
+        typer.Option(
+            "--executor",
+            help="local (process pool) or dask (needs the optional extra: distributed).",
+        ),
+    ] = "local",
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Address of a running Dask scheduler, e.g. tcp://scheduler-host:8786 (with "
+            "--executor dask; default: a local cluster of --workers processes).",
+        ),
+    ] = None,
+    out: Annotated[
+        Path, typer.Option("--out", help="Directory for runs.csv and summary.json.")
+    ] = Path("montecarlo"),
+) -> None:
+    """Run a Monte Carlo campaign of closed-loop runs and summarise it.
+
+    Writes one row per run to OUT/runs.csv and the summary to OUT/summary.json.
+    Exit code 0 when the campaign completes, whatever its outcome (the table and
+    the files report it); 2 for a refused file or bad input.
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from ccgmpc.sim.montecarlo import run_campaign
+
+    if file.suffix in (".yaml", ".yml"):
+        file = cached_build(file)
+    console = Console()
+    with Progress(
+        "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+        TimeRemainingColumn(), console=console,
+    ) as bar:  # fmt: skip
+        task = bar.add_task(f"{start} starts, {disturbance} disturbance", total=runs)
+        try:
+            campaign = run_campaign(
+                file, runs, seed, start, disturbance, steps, workers, executor, scheduler,  # type: ignore[arg-type]
+                progress=lambda done, total: bar.update(task, completed=done),
+            )  # fmt: skip
+        except ValueError as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(EXIT_BAD_INPUT) from None
+    console.print(campaign_table(campaign))
+    csv_path, json_path = campaign.write(out)
+    console.print(f"wrote {csv_path} and {json_path}")
