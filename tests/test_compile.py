@@ -28,10 +28,10 @@ from ccgmpc.build.compile import (
 )
 from ccgmpc.data.certificate import Certificate, Claim
 from ccgmpc.data.design import Design, Handover
-from ccgmpc.design.invariance import norm_constraints
 from ccgmpc.design.model import Model, build_model, triple_integrator
 from ccgmpc.design.spec import parse_spec
 from ccgmpc.sets import CCG
+from ccgmpc.sets.norms import norm_blocks
 
 PARITY = 1e-6
 
@@ -224,7 +224,7 @@ def _rows(S: CCG) -> int:
     product of boxes and balls (written directly), n for x = Gξ + c and n_c for Aξ = b."""
     blocks = sum(2 * d if k == "linf" else d + 1 for k, d in S.cones)
     try:
-        norm_constraints(S)
+        norm_blocks(S)
     except ValueError:
         return S.dim + S.n_constraints + blocks
     return blocks

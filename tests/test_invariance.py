@@ -9,14 +9,15 @@ import pytest
 
 from ccgmpc.design.designer import NoRobustDesign, make_design
 from ccgmpc.design.invariance import (
+    TerminalSet,
     check_terminal,
-    containment_margin,
     distance_to_finf,
     rpi_support_excess,
     terminal_set,
 )
 from ccgmpc.design.model import Model
 from ccgmpc.sets import CCG
+from ccgmpc.sets.norms import containment_margin
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +100,7 @@ def test_thesis_fs_is_refuted_as_rpi(thesis: Model) -> None:
 
 
 def test_lqr_breaks_input_bound_at_thesis_parameters(thesis: Model) -> None:
-    """DESIGN §4b: max ‖K x‖ over F_s ≈ 25.6 > r_U ≈ 13.7 (a sampled lower bound refutes)."""
+    """max ‖K x‖ over F_s ≈ 25.6 > r_U ≈ 13.7 (a sampled lower bound refutes −K F_s ⊆ U)."""
     Fs = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11).set
     L = np.random.default_rng(0).standard_normal((2000, 3))
     pts = np.array([Fs.support_point(thesis.K.T @ d) for d in L])
@@ -123,8 +124,6 @@ def test_ball_terminal_rpi_check_is_exact_for_a_closed_form_case() -> None:
     """A_cl = ½ I, D = box with corner norm 0.4: A_cl F ⊕ D ⊆ F = ball(1), margin 1 − 0.5 − 0.4.
 
     The norm bound is an upper bound, so the margin may be below 0.1 but never above."""
-    from ccgmpc.design.invariance import TerminalSet
-
     F = CCG.ball(1.0, 2)
     claims = check_terminal(
         TerminalSet(F, "given", 0),
@@ -143,11 +142,90 @@ def test_no_robust_design_at_thesis_disturbance(thesis: Model) -> None:
         make_design(thesis, "robust")
 
 
+def _box_support(G: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """h(l) = Σ_k |lᵀ g_k| of the zonotope {G θ : ‖θ‖∞ ≤ 1} (rows of L)."""
+    return np.abs(L @ G).sum(axis=1)
+
+
+def _omega_support(m: Model, term: TerminalSet, L: np.ndarray) -> np.ndarray:
+    """h of Ω_k = ⊕_{i<k} A_clⁱ D ⊕ A_clᵏ Ω₀ from its construction, not from its CCG:
+    Σ_{i<k} h_D(A_clⁱᵀ l) + ρ ‖P^{-½} A_clᵏᵀ l‖ (Ω₀ = {x : xᵀPx ≤ ρ²})."""
+    ell = term.ellipsoid
+    assert ell is not None
+    powers = [np.linalg.matrix_power(m.A_cl, i) for i in range(term.terms + 1)]
+    orbit = sum(_box_support(m.D.G, L @ Pw) for Pw in powers[:-1])
+    P_inv = np.linalg.inv(ell.P)
+    tail = L @ powers[-1]
+    return orbit + ell.rho * np.sqrt(np.einsum("ij,jk,ik->i", tail, P_inv, tail))
+
+
+Support = Callable[[np.ndarray], np.ndarray]
+
+
+def _rpi_margin(h: Support, A_cl: np.ndarray, h_D: Support, L: np.ndarray) -> float:
+    """min over l of (h_F(l) − h_F(A_clᵀl) − h_D(l)) / ‖l‖₁: the largest δ with
+    A_cl F ⊕ D ⊕ δ·B∞ ⊆ F in the sampled directions (negative: not RPI)."""
+    gap = h(L) - h(L @ A_cl) - h_D(L)
+    return float(np.min(gap / np.abs(L).sum(axis=1)))
+
+
 def test_default_config_certifies(default: Model) -> None:
     design = make_design(default, "robust")
     assert design.certificate.valid and design.certificate.robust
     assert design.handover.lqr_allowed
     assert len(design.sequence) == default.N * default.n_horizons + 1
+
+
+def test_certified_rpi_margin_holds_by_independent_support_check(default: Model) -> None:
+    """δ of the terminal.rpi claim is backed up by support values from the construction."""
+    term = terminal_set("certified", default.A_cl, default.P, default.D, 11)
+    claim = check_terminal(term, default.A_cl, default.K, default.X, default.U, default.D)[0]
+    assert claim.name == "terminal.rpi" and claim.passed and claim.margin > 0
+    L = np.random.default_rng(11).standard_normal((3000, 9))
+    L = np.vstack([L, np.eye(9), -np.eye(9)])
+    np.testing.assert_allclose(_omega_support(default, term, L), term.set.support(L), rtol=1e-9)
+    margin = _rpi_margin(
+        lambda M: _omega_support(default, term, M),
+        default.A_cl,
+        lambda M: _box_support(default.D.G, M),
+        L,
+    )
+    assert margin >= claim.margin * (1 - 1e-9)
+
+
+def test_independent_rpi_check_flags_the_thesis_fs(thesis: Model) -> None:
+    """F_s of eq. 4.17 is not RPI: the independent margin goes negative and the claim fails."""
+    L = np.random.default_rng(5).standard_normal((3000, 9))
+    margin = _rpi_margin(
+        lambda M: _fs_support_closed_form(thesis, M, 11),
+        thesis.A_cl,
+        lambda M: _box_support(thesis.D.G, M),
+        L,
+    )
+    assert margin < 0
+    term = terminal_set("thesis", thesis.A_cl, thesis.P, thesis.D, 11)
+    claim = check_terminal(term, thesis.A_cl, thesis.K, thesis.X, thesis.U, thesis.D)[0]
+    assert not claim.passed and claim.margin < 0
+
+
+def test_rpi_margin_of_a_box_goes_negative_exactly() -> None:
+    """F = box(1), A_cl = ½I: D = box(0.4) leaves margin 0.1, D = box(0.6) misses by 0.1."""
+    F = CCG.box([1.0, 1.0])
+    for half, expected in ((0.4, 0.1), (0.6, -0.1)):
+        D = CCG.box([half, half])
+        claim = check_terminal(
+            TerminalSet(F, "given", 0), 0.5 * np.eye(2), np.zeros((2, 2)), F, F, D
+        )[0]
+        assert claim.margin == pytest.approx(expected, abs=1e-9)
+        assert claim.passed is (expected > 0)
+        L = np.vstack([np.eye(2), -np.eye(2), np.random.default_rng(0).standard_normal((50, 2))])
+        margin = _rpi_margin(
+            lambda M: np.abs(M).sum(axis=1),
+            0.5 * np.eye(2),
+            lambda M, h=half: h * np.abs(M).sum(1),
+            L,
+        )
+        assert margin == pytest.approx(expected, abs=1e-12)
 
 
 def test_thesis_mode_is_marked_disturbance_free(default: Model) -> None:

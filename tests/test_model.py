@@ -62,7 +62,7 @@ def test_phantom_sets_closed_forms(phantom: Model) -> None:
     m = phantom
     g, r_acc, r_U = 9.8, 18.0 / 1.375, 3.0 * 2 * np.pi / 1.375
     assert m.r_U == pytest.approx(r_U) and m.r_U == pytest.approx(13.7088, abs=1e-4)
-    assert m.mrpi_steps == 11
+    assert m.N * m.n_horizons - 1 == 11
     L3 = sphere_directions(3, 60)
     np.testing.assert_allclose(m.U.support(L3), r_U * np.linalg.norm(L3, axis=1))
     acc = m.X.project(m.groups["acceleration"])

@@ -14,7 +14,7 @@ with an auxiliary ξ: x = G ξ + c, A_S ξ = b_S, −1 ≤ ξ_b ≤ 1 for ℓ∞
 (1, ξ_b) ∈ SOC for ℓ2 blocks.  Since x(0) is a variable tied to x̂ by an
 equality, x̂ enters only the right-hand side b of the canonical form; the
 compiler reads b(x̂) = b₀ + B_x x̂ from cvxpy's canonicalisation at x̂ = 0 and at
-the unit vectors (DESIGN §6) and checks that P, q and A do not move.
+the unit vectors (docs/design.md, "Compiled problems") and checks that P, q and A do not move.
 
 The variables are laid out so that the stacked solution vector holds u(0),
 u(1), … and x(0), x(1), … contiguously (cvxpy flattens column-major, so the
@@ -33,18 +33,24 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.data.conic import ConeName, ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.data.conic import (
+    ConeName,
+    ConicProblem,
+    ProblemRole,
+    clarabel_cones,
+    clarabel_settings,
+)
 from ccgmpc.data.design import Design
-from ccgmpc.design.invariance import norm_constraints
 from ccgmpc.design.model import Model
 from ccgmpc.sets import CCG
+from ccgmpc.sets.norms import norm_blocks
 
 StageSet = tuple[int, CCG]
 Cones = tuple[tuple[ConeName, int], ...]
 
-ROLE_ROBUST = "state_index"
+ROLE_ROBUST: ProblemRole = "state_index"
 """Robust mode: ``ConicProblem.index`` is the state index m (x̂ ∈ S_m)."""
-ROLE_THESIS = "terminal_index"
+ROLE_THESIS: ProblemRole = "terminal_index"
 """Thesis mode: ``ConicProblem.index`` is the terminal-set index j (x(N) ∈ X_j)."""
 
 
@@ -63,7 +69,7 @@ class FamilyMember:
     ``region``, a set of states at which the design makes the problem feasible."""
 
     index: int
-    role: str
+    role: ProblemRole
     stage_sets: tuple[StageSet, ...]
     region: CCG
 
@@ -90,14 +96,14 @@ def in_ccg(expr: cp.Expression, S: CCG) -> list[cp.Constraint]:
     """Constraints encoding expr ∈ S.
 
     A product of boxes and balls (X and U of a spec) is written directly as
-    ‖M_b(expr − c)‖ ≤ 1 per block (``invariance.norm_constraints``), which
+    ‖M_b(expr − c)‖ ≤ 1 per block (``sets.norms.norm_blocks``), which
     saves the generator vector and its equality rows; any other CCG goes
     through an auxiliary ξ: expr = G ξ + c, A ξ = b, ξ in the blocks.
     """
     if S.n_generators == 0:
         return [expr == S.c]
     try:
-        blocks = norm_constraints(S)
+        blocks = norm_blocks(S)
     except ValueError:
         return _in_ccg_generators(expr, S)
     constraints: list[cp.Constraint] = []
@@ -158,7 +164,7 @@ def mpc_problem(model: Model, stage_sets: Sequence[StageSet]) -> MPCProblem:
     return MPCProblem(problem, x_param, u, x)
 
 
-def compile_problem(mpc: MPCProblem, index: int, role: str) -> ConicProblem:
+def compile_problem(mpc: MPCProblem, index: int, role: ProblemRole) -> ConicProblem:
     """Clarabel-form data of ``mpc`` with b(x̂) = b₀ + B_x x̂ (module docstring).
 
     b₀ = b(0) and B_x[:, i] = b(e_i) − b(0), each from ``get_problem_data``;

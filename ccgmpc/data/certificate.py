@@ -58,17 +58,6 @@ class Certificate:
         """True iff the claims hold under every disturbance in D (not only d = 0)."""
         return self.valid and self.disturbance != "none"
 
-    def claim(self, name: str) -> Claim:
-        """The claim called ``name``."""
-        for c in self.claims:
-            if c.name == name:
-                return c
-        raise KeyError(f"no claim named {name!r} in the certificate")
-
-    def with_claims(self, *claims: Claim, notes: tuple[str, ...] = ()) -> Certificate:
-        """A new certificate with extra claims and notes."""
-        return Certificate(self.mode, self.disturbance, self.claims + claims, self.notes + notes)
-
     def summary(self) -> str:
         """One line: the verdict and the disturbance it holds under."""
         if not self.valid:

@@ -14,7 +14,7 @@ it, the runtime solves it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -22,8 +22,14 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from ccgmpc.sets.solver import clarabel_settings as clarabel_settings
+
 ConeName = Literal["zero", "nonneg", "soc"]
 CONE_NAMES: tuple[ConeName, ...] = ("zero", "nonneg", "soc")
+ProblemRole = Literal["state_index", "terminal_index"]
+"""What ``ConicProblem.index`` means: the state index m of x̂ ∈ S_m (robust mode) or
+the terminal-set index j of x(N) ∈ X_j (thesis mode)."""
+ROLES: tuple[ProblemRole, ...] = ("state_index", "terminal_index")
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,7 +43,7 @@ class ConicProblem:
     """
 
     index: int
-    role: str
+    role: ProblemRole
     P: sp.csc_matrix
     q: np.ndarray
     A: sp.csc_matrix
@@ -60,6 +66,8 @@ class ConicProblem:
             raise ValueError(f"Bx must be {m}×{self.n_x}, got {self.Bx.shape}")
         if sum(d for _, d in self.cones) != m:
             raise ValueError("cone dimensions do not cover the rows of A")
+        if self.role not in ROLES:
+            raise ValueError(f"role must be one of {ROLES}, got {self.role!r}")
         if any(k not in CONE_NAMES for k, _ in self.cones):
             raise ValueError(f"cone kinds must be in {CONE_NAMES}")
 
@@ -130,7 +138,7 @@ class ConicProblem:
         a = group.attrs
         return cls(
             index=int(a["index"]),
-            role=str(a["role"]),
+            role=str(a["role"]),  # type: ignore[arg-type]
             P=csc("P"),
             q=group["q"][()],
             A=csc("A"),
@@ -152,23 +160,3 @@ def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[Any]:
         "soc": clarabel.SecondOrderConeT,
     }
     return [make[kind](dim) for kind, dim in cones]
-
-
-def clarabel_settings(overrides: Mapping[str, Any] | None = None) -> clarabel.DefaultSettings:
-    """Runtime Clarabel settings: quiet, presolve off (b updates need every row kept).
-
-    The tolerances stay at Clarabel's defaults (gap and feasibility 1e-8), the
-    same as the cvxpy solve the parity test compares against; the robust sets
-    carry a margin far larger than that (Algorithm-3-like shrink), so a looser
-    setting would still be covered, but the default costs only an iteration or
-    two more.  ``overrides`` sets any other ``DefaultSettings`` attribute.
-    """
-    s = clarabel.DefaultSettings()
-    s.verbose = False
-    s.presolve_enable = False
-    for key, value in (overrides or {}).items():
-        if not hasattr(s, key):
-            raise ValueError(f"unknown Clarabel setting {key!r}")
-        setattr(s, key, value)
-    s.presolve_enable = False
-    return s

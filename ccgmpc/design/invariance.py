@@ -6,16 +6,17 @@ Four constructions, selected by name in :func:`terminal_set`:
     F_s of thesis eq. 4.17 / Algorithm 1:
     ⊕_{i=0}^{s} A_clⁱ D ⊕ ((I − A_cl)⁻¹ − Σ_{i=0}^{s} A_clⁱ) D.
     The tail is one linear image of D, a *subset* of ⊕_{i>s} A_clⁱ D, so F_s is
-    an inner approximation of F_∞ and in general not RPI (DESIGN §4a).
+    an inner approximation of F_∞ and in general not RPI (docs/design.md,
+    "Thesis deviations").
 ``inner``
     The truncated sum ⊕_{i=0}^{s} A_clⁱ D alone (Table 5.1 "Inner RPI").
 ``finf``
-    F_K = ⊕_{i=0}^{K} A_clⁱ D for large K (eq. 4.16, 5.1), assembled in one
-    pre-allocated generator matrix.
+    F_∞ truncated after ``terms`` terms, ⊕_{i<terms} A_clⁱ D (eq. 4.16, 5.1; the
+    thesis' K = terms − 1 = 10 000), assembled in one pre-allocated generator matrix.
 ``certified``
     Ω_k = F_k ⊕ A_clᵏ Ω₀ with F_k = ⊕_{i<k} A_clⁱ D and the Lyapunov ellipsoid
     Ω₀ = {x : ‖P^½ x‖ ≤ ρ}, ρ = max_{d ∈ vert D} ‖P^½ d‖ / (1 − σ),
-    σ = ‖P^½ A_cl P^{-½}‖₂ < 1 (DESIGN §5).  Ω₀ is RPI because
+    σ = ‖P^½ A_cl P^{-½}‖₂ < 1 (docs/design.md, "Terminal set").  Ω₀ is RPI because
     ‖P^½(A_cl x + d)‖ ≤ σρ + ‖P^½ d‖ ≤ ρ, hence
     A_cl Ω_k ⊕ D = F_k ⊕ A_clᵏ(A_cl Ω₀ ⊕ D) ⊆ Ω_k: RPI by construction, and
     F_∞ ⊆ Ω_k.  This is the set every guarantee is built on.
@@ -27,13 +28,14 @@ margins (exact support functions and sound norm upper bounds).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
 from typing import Literal
 
 import numpy as np
 
 from ccgmpc.data.certificate import Claim
 from ccgmpc.sets import CCG, sphere_directions
+from ccgmpc.sets.norms import containment_margin, is_norm_product
+from ccgmpc.sets.zonotope import require_zonotope, zonotope_vertices
 
 Method = Literal["thesis", "inner", "finf", "certified"]
 METHODS: tuple[Method, ...] = ("thesis", "inner", "finf", "certified")
@@ -84,7 +86,7 @@ def disturbance_orbit(A_cl: np.ndarray, D: CCG, terms: int) -> np.ndarray:
 
 def _orbit_set(A_cl: np.ndarray, D: CCG, terms: int) -> CCG:
     """F_terms = ⊕_{i<terms} A_clⁱ D for an unconstrained ℓ∞ D centred at 0."""
-    _require_zonotope(D)
+    require_zonotope(D)
     G = disturbance_orbit(A_cl, D, terms)
     return CCG(G, np.zeros(D.dim))
 
@@ -103,15 +105,21 @@ def thesis_mrpi(A_cl: np.ndarray, D: CCG, steps: int) -> CCG:
     return inner_rpi(A_cl, D, steps) + D.affine_map(tail)
 
 
-def finf(A_cl: np.ndarray, D: CCG, K: int = 10_000) -> CCG:
-    """F_K = ⊕_{i=0}^{K} A_clⁱ D (thesis eq. 5.1); 3(K+1) generators for a 3-D box D."""
-    return _orbit_set(A_cl, D, K + 1)
+FINF_TERMS = 10_001
+"""Terms of the thesis' F_∞ (eq. 5.1 with K = 10 000): 30 003 generators for a 3-D box D."""
+
+
+def finf(A_cl: np.ndarray, D: CCG, terms: int = FINF_TERMS) -> CCG:
+    """⊕_{i<terms} A_clⁱ D, F_∞ truncated (thesis eq. 5.1 with K = terms − 1)."""
+    if terms < 1:
+        raise ValueError(f"terms must be at least 1, got {terms}")
+    return _orbit_set(A_cl, D, terms)
 
 
 def lyapunov_ellipsoid(
     A_cl: np.ndarray, P: np.ndarray, D: CCG, slack: float = 1e-2
 ) -> LyapunovEllipsoid:
-    """Ω₀ of DESIGN §5, with ρ enlarged by the relative ``slack``.
+    """Ω₀ = {x : ‖P^½ x‖ ≤ ρ} of the module docstring, with ρ enlarged by the relative ``slack``.
 
     The slack leaves room for s·max‖P½d‖ of extra disturbance in the P-norm,
     which :func:`rpi_tolerance` turns into a state-space margin.
@@ -120,7 +128,7 @@ def lyapunov_ellipsoid(
     sigma = float(np.linalg.norm(S @ A_cl @ S_inv, 2))
     if sigma >= 1.0:
         raise ValueError(f"‖P^½ A_cl P^-½‖ = {sigma:.6f} ≥ 1: P is not a Lyapunov matrix of A_cl")
-    gain = max(float(np.linalg.norm(S @ v)) for v in _vertices(D))
+    gain = float(np.linalg.norm(zonotope_vertices(D) @ S.T, axis=1).max())
     rho = (1.0 + slack) * gain / (1.0 - sigma)
     return LyapunovEllipsoid(P=P, rho=rho, sigma=sigma, disturbance_gain=gain)
 
@@ -137,16 +145,17 @@ def terminal_set(
 ) -> TerminalSet:
     """Build the terminal set ``method`` (module docstring).
 
-    ``steps`` is the thesis' truncation (N·n_horizons − 1); ``terms`` is K for ``finf``
-    (default 10 000) and k for ``certified`` (default 40).
+    ``steps`` is the thesis' truncation (N·n_horizons − 1); ``terms`` is the number of
+    terms of ``finf`` (default 10 001, the thesis' K = 10 000) and k of ``certified``
+    (default 40).
     """
     if method == "thesis":
         return TerminalSet(thesis_mrpi(A_cl, D, steps), method, steps + 1)
     if method == "inner":
         return TerminalSet(inner_rpi(A_cl, D, steps), method, steps + 1)
     if method == "finf":
-        K = 10_000 if terms is None else terms
-        return TerminalSet(finf(A_cl, D, K), method, K + 1)
+        n_terms = FINF_TERMS if terms is None else terms
+        return TerminalSet(finf(A_cl, D, n_terms), method, n_terms)
     if method == "certified":
         return certified_rpi(A_cl, P, D, 40 if terms is None else terms)
     raise ValueError(f"unknown terminal-set method {method!r}; choose one of {METHODS}")
@@ -194,52 +203,6 @@ def admissible_certified_rpi(
 
 
 # ---------------------------------------------------------------------------- checks
-def norm_constraints(Z: CCG) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """Z = {x : ‖M_b (x − c_b)‖ ≤ 1 for every block b} for a product of boxes and balls.
-
-    Valid when Z has no equality constraints and each block's generators act on
-    their own coordinates through an invertible square matrix (X, U and boxes
-    of a spec are of this form).  Returns ``(kind, M_b, c)`` with M_b mapping
-    R^n to the block's coordinates.
-    """
-    if not Z.is_unconstrained:
-        raise ValueError("norm_constraints needs a set without equality constraints")
-    out, used = [], np.zeros(Z.dim, dtype=bool)
-    for kind, sl in Z.blocks():
-        Gb = Z.G[:, sl]
-        rows = np.flatnonzero(np.abs(Gb).max(axis=1) > 0)
-        if rows.size != Gb.shape[1] or used[rows].any():
-            raise ValueError("set is not a product of full-dimensional boxes and balls")
-        used[rows] = True
-        M = np.zeros((rows.size, Z.dim))
-        M[:, rows] = np.linalg.inv(Gb[rows])
-        out.append((kind, M, Z.c))
-    if not used.all():
-        raise ValueError("set is flat in some coordinates; it is not a product of boxes and balls")
-    return out
-
-
-def containment_margin(F: CCG, Z: CCG) -> tuple[float, str]:
-    """Sound margin of F ⊆ Z for Z a product of boxes and balls: 1 − max_b max_{x∈F} ‖M_b(x−c)‖.
-
-    ℓ∞ blocks use exact support functions; ℓ2 blocks use
-    :meth:`CCG.norm_bound`, an upper bound.  A margin ≥ 0 proves F ⊆ Z.
-    """
-    worst, methods = 0.0, set()
-    for kind, M, c in norm_constraints(Z):
-        if kind == "linf":
-            h = np.asarray(F.support(np.vstack([M, -M])))
-            shift = M @ c
-            worst = max(
-                worst, float(np.max(np.concatenate([h[: len(M)] - shift, h[len(M) :] + shift])))
-            )
-            methods.add("exact support functions")
-        else:
-            worst = max(worst, F.norm_bound(center=M @ c, R=M))
-            methods.add("norm upper bound")
-    return 1.0 - worst, " + ".join(sorted(methods))
-
-
 def rpi_support_excess(
     F: CCG, A_cl: np.ndarray, D: CCG, n_dirs: int = 400, seed: int = 0
 ) -> tuple[float, np.ndarray]:
@@ -273,7 +236,7 @@ def check_terminal(
             delta,
             "δ = (ρ(1 − σ) − max‖P½d‖) / Σ_i ‖P½ A_cl^−k e_i‖: the extra disturbance Ω₀ absorbs",
         )
-    elif _is_product(F):
+    elif is_norm_product(F):
         margin, how = containment_margin(F.affine_map(A_cl) + D, F)
         rpi = Claim.from_margin(
             "terminal.rpi", "A_cl F ⊕ D ⊆ F (terminal set robustly invariant)", how, margin
@@ -310,27 +273,6 @@ def distance_to_finf(F: CCG, F_inf: CCG, n_dirs: int = 400, seed: int = 0) -> fl
 
 
 # ---------------------------------------------------------------------------- helpers
-def _vertices(D: CCG) -> list[np.ndarray]:
-    """Vertices G θ + c, θ ∈ {±1}^m, of an unconstrained ℓ∞ set."""
-    _require_zonotope(D)
-    return [D.G @ np.array(s) + D.c for s in product((-1.0, 1.0), repeat=D.n_generators)]
-
-
-def _is_product(F: CCG) -> bool:
-    try:
-        norm_constraints(F)
-    except ValueError:
-        return False
-    return True
-
-
-def _require_zonotope(D: CCG) -> None:
-    if not D.is_unconstrained or any(k != "linf" for k, _ in D.cones):
-        raise ValueError("the disturbance set must be a zonotope (ℓ∞ generators, no constraints)")
-    if D.n_generators > 16:
-        raise ValueError("the disturbance set has too many generators for vertex enumeration")
-
-
 def _sqrtm(P: np.ndarray) -> np.ndarray:
     w, V = np.linalg.eigh(P)
     return (V * np.sqrt(w)) @ V.T

@@ -86,11 +86,6 @@ class Model:
             raise ValueError(f"U of {self.name!r} is not an ℓ2 ball centred at 0: {U!r}")
         return r
 
-    @property
-    def mrpi_steps(self) -> int:
-        """N·n_horizons − 1: the thesis' truncation of the mRPI series (N·n_horizons terms)."""
-        return self.N * self.n_horizons - 1
-
     def spectral_radius(self) -> float:
         """ρ(A_cl), below 1 when the LQR stabilises the nominal system."""
         return float(np.abs(np.linalg.eigvals(self.A_cl)).max())

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccgmpc.design.invariance import norm_constraints
 from ccgmpc.sets import CCG
+from ccgmpc.sets.norms import norm_blocks
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,7 +69,7 @@ def intersect_admissible(Z: CCG, X: CCG) -> CCG:
     result equals Z ∩ X exactly, with fewer generators and rows.
     """
     out = Z
-    for kind, M, c in norm_constraints(X):
+    for kind, M, c in norm_blocks(X):
         if kind == "linf":
             h = np.asarray(Z.support(np.vstack([M, -M])))
             shift = M @ c
@@ -95,10 +95,11 @@ def _box_norm_bound(Z: CCG, M: np.ndarray, c: np.ndarray) -> float:
 def pontryagin_inner(S: CCG, D: CCG, margin: float = 0.0) -> PontryaginStep:
     """An inner approximation of S ⊖ (D ⊕ ε B∞), ε = ``margin``, with the generator count of S.
 
-    Find Γ with G Γ = G_D and A Γ = 0 (DESIGN §5).  For ‖θ‖∞ ≤ 1 the point
-    x + G_D θ = G(ξ + Γθ) + c keeps A(ξ + Γθ) = b, so x + d ∈ S whenever ξ + Γθ
-    stays in the blocks.  Scaling ℓ∞ coordinate i by 1 − r_i, r_i = Σ_k |Γ_ik|,
-    and ℓ2 block β by 1 − s_β, s_β = Σ_k ‖Γ_βk‖₂, guarantees it.  Γ for D
+    Find Γ with G Γ = G_D and A Γ = 0 (docs/design.md, "Robust backward step").
+    For ‖θ‖∞ ≤ 1 the point x + G_D θ = G(ξ + Γθ) + c keeps A(ξ + Γθ) = b, so
+    x + d ∈ S whenever ξ + Γθ stays in the blocks.  Scaling ℓ∞ coordinate i by
+    1 − r_i, r_i = Σ_k |Γ_ik|, and ℓ2 block β by 1 − s_β, s_β = Σ_k ‖Γ_βk‖₂,
+    guarantees it.  Γ for D
     minimises the generator-length-weighted shrink (a small conic program) and
     is then corrected to satisfy the equations to machine precision; the ε box
     uses the least-norm Γ_ε, and the shrinks add (Γ = [Γ_D, Γ_ε]).  Factors

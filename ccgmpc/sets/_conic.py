@@ -13,22 +13,14 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from ccgmpc.sets.solver import clarabel_settings
+
 SOLVED = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
 INFEASIBLE = (clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible)
 EMPTY_TOL = 1e-7
 """A set is empty when its depth (min over A ξ = b of the max block norm) exceeds 1 + EMPTY_TOL."""
 INFLATE = 1e-6
 """Relative growth of the unit blocks in the fallback of :class:`SupportProblem`."""
-
-
-def settings(**overrides: object) -> clarabel.DefaultSettings:
-    """Quiet Clarabel settings with presolve off (rows are never dropped)."""
-    s = clarabel.DefaultSettings()
-    s.verbose = False
-    s.presolve_enable = False
-    for key, value in overrides.items():
-        setattr(s, key, value)
-    return s
 
 
 def _block_rows(
@@ -126,7 +118,7 @@ class SupportProblem:
         q = -g
         if self._solver is None:
             self._solver = clarabel.DefaultSolver(
-                self._P, q, self._A, self._b, self._cones, settings()
+                self._P, q, self._A, self._b, self._cones, clarabel_settings()
             )
         else:
             self._solver.update(q=q)
@@ -146,7 +138,7 @@ class SupportProblem:
             b = self._b.copy()
             b[self._n_eq :] *= rho
             self._inflated = clarabel.DefaultSolver(
-                self._P, -g, self._A, b, self._cones, settings()
+                self._P, -g, self._A, b, self._cones, clarabel_settings()
             )
         else:
             self._inflated.update(q=-g)
@@ -188,7 +180,9 @@ class BlockNormProblem:
             q = np.zeros(self._n + 1)
             q[-1] = 1.0
             P = sp.csc_matrix((self._n + 1, self._n + 1))
-            self._solver = clarabel.DefaultSolver(P, q, self._M, self._rhs, self._cones, settings())
+            self._solver = clarabel.DefaultSolver(
+                P, q, self._M, self._rhs, self._cones, clarabel_settings()
+            )
         else:
             self._solver.update(b=self._rhs)
         sol = self._solver.solve()

@@ -27,7 +27,6 @@ Only numpy and the runtime are imported; no cvxpy.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
 from typing import Literal
 
 import numpy as np
@@ -35,6 +34,8 @@ import numpy.typing as npt
 
 from ccgmpc.runtime import Controller, StepResult
 from ccgmpc.sets import CCG
+from ccgmpc.sets.zonotope import require_zonotope
+from ccgmpc.sets.zonotope import zonotope_vertices as disturbance_vertices
 
 DisturbanceKind = Literal["none", "random", "vertex", "worst"]
 StartKind = Literal["boundary", "interior", "terminal"]
@@ -86,20 +87,6 @@ class Trajectory:
         return np.array([r.solve_time for r in self.records if r.mode != "lqr"])
 
 
-def disturbance_vertices(D: CCG) -> np.ndarray:
-    """All vertices G_D θ + c_D, θ ∈ {±1}^{n_θ}, of a zonotope D, as rows."""
-    _require_zonotope(D)
-    thetas = np.array(list(product((-1.0, 1.0), repeat=D.n_generators))).reshape(-1, D.n_generators)
-    return thetas @ D.G.T + D.c
-
-
-def _require_zonotope(D: CCG) -> None:
-    if not D.is_unconstrained or any(kind != "linf" for kind, _ in D.cones):
-        raise ValueError(f"disturbance laws need D to be a zonotope (ℓ∞ blocks only), got {D!r}")
-    if D.n_generators > 16:
-        raise ValueError(f"D has {D.n_generators} generators; vertex enumeration limited to 16")
-
-
 def next_set(controller: Controller, result: StepResult, k: int) -> CCG:
     """The set the design says x(k+1) lies in after ``result`` (module docstring)."""
     c = controller
@@ -135,7 +122,7 @@ def simulate(
     D = c.D
     vertices = disturbance_vertices(D) if disturbance in ("vertex", "worst") else None
     if disturbance == "random":
-        _require_zonotope(D)
+        require_zonotope(D, "D of the disturbance law")
 
     states = np.empty((steps + 1, c.n_x))
     inputs = np.empty((steps, c.n_u))
