@@ -1,0 +1,296 @@
+"""Generated solvers at build time: QOCOGEN C code per problem, compiled into shared objects.
+
+For each :class:`~ccgmpc.data.conic.ConicProblem` of a cache file the QOCO data
+(:func:`ccgmpc.runtime.generated.qoco_rows`) is handed to QOCOGEN, which writes a
+library-free C solver specialised to that problem (its KKT sparsity, permutation
+and LDLᵀ factorisation unrolled).  A small glue file adds the entry points the
+runtime calls through ctypes, and the machine's C compiler builds
+``<cache stem>.codegen/<platform tag>/idx_NNN.so`` at ``-O1`` (as fast at run time
+as ``-O2`` for these problems, and less than half the compile time).  No
+``-march=native``: the objects must not fault on another CPU of the same platform.
+
+``manifest.json`` next to them records, per index, the SHA-256 of the shared object
+and of the problem data it was generated from, plus the generator, compiler, flags
+and compile times.  The manifest's own SHA-256 is stored in the cache file's
+``/codegen`` attrs under the platform tag (rewritten atomically), which is what the
+runtime verifies before any ``dlopen``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import scipy.sparse as sp
+
+from ccgmpc.data.conic import ConicProblem
+from ccgmpc.runtime.generated import (
+    CODEGEN_GROUP,
+    GENERATOR,
+    MANIFEST,
+    codegen_dir,
+    file_sha256,
+    library_name,
+    platform_tag,
+    problem_digest,
+    qoco_rows,
+)
+
+OPT_FLAGS = ("-O1", "-fPIC", "-shared", "-DDISABLE_PRINTING")
+SOURCES = ("qoco_custom.c", "cone.c", "utils.c", "ldl.c", "kkt.c")
+COMPILE_TIMEOUT = 900.0
+"""Seconds one compile may take before it counts as failed."""
+
+_GLUE = """\
+#include <stddef.h>
+#include "qoco_custom.h"
+
+size_t ccg_workspace_size(void) { return sizeof(Workspace); }
+
+void ccg_dims(int* nmp) { nmp[0] = %(n)d; nmp[1] = %(m)d; nmp[2] = %(p)d; }
+
+void ccg_init(Workspace* w, int max_iters, double abstol, double reltol,
+              double abstol_inacc, double reltol_inacc) {
+   set_default_settings(w);
+   w->settings.max_iters = max_iters;
+   w->settings.abstol = abstol;
+   w->settings.reltol = reltol;
+   w->settings.abstol_inacc = abstol_inacc;
+   w->settings.reltol_inacc = reltol_inacc;
+   w->settings.verbose = 0;
+}
+
+int ccg_solve(Workspace* w, double* b, double* h, double* x, int* iters) {
+   load_data(w);
+   update_b(w, b);
+   update_h(w, h);
+   qoco_custom_solve(w);
+   for (int i = 0; i < %(n)d; ++i) x[i] = w->sol.x[i];
+   *iters = w->sol.iters;
+   return (int)w->sol.status;
+}
+"""
+
+
+class CodegenError(RuntimeError):
+    """Generating or compiling failed; ``str(err)`` is one line."""
+
+
+@dataclass(frozen=True)
+class CodegenReport:
+    """What :func:`generate_solvers` did: the directory, the compiler, seconds per index
+    (generation, compilation) and the manifest's SHA-256."""
+
+    directory: Path
+    compiler: str
+    generate_seconds: dict[int, float]
+    compile_seconds: dict[int, float]
+    manifest_sha256: str
+
+
+def find_compiler() -> str | None:
+    """The C compiler to use: ``$CC`` if set (``None`` when it is not an executable),
+    else ``cc`` or ``gcc`` on PATH."""
+    cc = os.environ.get("CC")
+    if cc:
+        words = shlex.split(cc)
+        return cc if words and shutil.which(words[0]) else None
+    for name in ("cc", "gcc"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def codegen_available() -> str | None:
+    """``None`` if generated solvers can be built here, else the one-line reason."""
+    try:
+        import qocogen  # noqa: F401
+    except ImportError:
+        return "qocogen is not installed (pip install 'ccgmpc[codegen]')"
+    if find_compiler() is None:
+        cc = os.environ.get("CC")
+        return f"the C compiler CC={cc!r} is not found" if cc else "no C compiler found"
+    return None
+
+
+def _int32(M: sp.spmatrix) -> sp.csc_matrix:
+    out = sp.csc_matrix(M, dtype=np.float64)
+    out.indices = out.indices.astype(np.int32)
+    out.indptr = out.indptr.astype(np.int32)
+    return out
+
+
+def generate_source(problem: ConicProblem, out_dir: Path) -> Path:
+    """Write QOCOGEN's solver for ``problem`` plus the glue into ``out_dir/qoco_custom``."""
+    from qocogen import generate_solver
+
+    eq, cone, n_nonneg, soc = qoco_rows(problem)
+    A = problem.A.tocsr()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with contextlib.redirect_stdout(io.StringIO()):
+        generate_solver(
+            problem.n_variables,
+            int(cone.size),
+            int(eq.size),
+            _int32(sp.triu(problem.P, format="csc")),
+            np.asarray(problem.q, dtype=np.float64),
+            _int32(A[eq]) if eq.size else None,
+            np.asarray(problem.b0[eq], dtype=np.float64) if eq.size else None,
+            _int32(A[cone]),
+            np.asarray(problem.b0[cone], dtype=np.float64),
+            n_nonneg,
+            len(soc),
+            np.asarray(soc, dtype=np.int32),
+            output_dir=str(out_dir),
+            name="qoco_custom",
+        )
+    src = out_dir / "qoco_custom"
+    glue = _GLUE % {"n": problem.n_variables, "m": int(cone.size), "p": int(eq.size)}
+    (src / "ccg_glue.c").write_text(glue)
+    return src
+
+
+def compile_library(src: Path, target: Path, compiler: str) -> float:
+    """Compile the solver in ``src`` into the shared object ``target``; seconds taken."""
+    cmd = [
+        *shlex.split(compiler),
+        *OPT_FLAGS,
+        *(str(src / name) for name in (*SOURCES, "ccg_glue.c")),
+        "-o",
+        str(target),
+        "-lm",
+    ]
+    start = time.perf_counter()
+    try:
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        raise CodegenError(f"{compiler} failed: {' '.join(str(err).split())}") from None
+    if run.returncode != 0:
+        first = next((ln for ln in run.stderr.splitlines() if "error" in ln), run.stderr.strip())
+        raise CodegenError(f"{compiler} exited with {run.returncode}: {first[:200]}")
+    return time.perf_counter() - start
+
+
+def generate_solvers(
+    cache_file: str | Path,
+    problems: Sequence[ConicProblem],
+    progress: Callable[[int, float], None] | None = None,
+) -> CodegenReport:
+    """Generate, compile and record the solvers of ``problems`` next to ``cache_file``.
+
+    Raises :class:`CodegenError` (one line) when qocogen or the compiler is missing or
+    a compile fails; the cache file is then left as it was.  ``progress(index, seconds)``
+    is called after each compile.
+    """
+    import qocogen
+
+    why = codegen_available()
+    if why is not None:
+        raise CodegenError(why)
+    compiler = find_compiler()
+    assert compiler is not None
+    target = codegen_dir(cache_file)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+    gen_s: dict[int, float] = {}
+    comp_s: dict[int, float] = {}
+    libraries = []
+    try:
+        for problem in problems:
+            t0 = time.perf_counter()
+            src = generate_source(problem, stage / f"src_{problem.index:03d}")
+            gen_s[problem.index] = time.perf_counter() - t0
+            lib = stage / library_name(problem.index)
+            comp_s[problem.index] = compile_library(src, lib, compiler)
+            shutil.rmtree(src.parent)
+            libraries.append(
+                {
+                    "index": problem.index,
+                    "file": lib.name,
+                    "sha256": file_sha256(lib),
+                    "problem_sha256": problem_digest(problem),
+                    "generate_seconds": round(gen_s[problem.index], 3),
+                    "compile_seconds": round(comp_s[problem.index], 3),
+                }
+            )
+            if progress is not None:
+                progress(problem.index, comp_s[problem.index])
+        manifest = {
+            "generator": f"{GENERATOR} {getattr(qocogen, '__version__', _version('qocogen'))}",
+            "compiler": compiler,
+            "compiler_version": _compiler_version(compiler),
+            "flags": list(OPT_FLAGS),
+            "platform": platform_tag(),
+            "cache_file": Path(cache_file).name,
+            "libraries": libraries,
+        }
+        raw = (json.dumps(manifest, indent=1) + "\n").encode()
+        (stage / MANIFEST).write_bytes(raw)
+        digest = record_manifest_digest(cache_file, raw)
+        if target.exists():
+            shutil.rmtree(target)
+        os.replace(stage, target)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    return CodegenReport(target, compiler, gen_s, comp_s, digest)
+
+
+def record_manifest_digest(cache_file: str | Path, manifest: bytes) -> str:
+    """Store sha256(manifest) in ``/codegen`` attrs under this platform's tag.
+
+    The cache file is copied, updated and renamed over itself, so a reader sees
+    either the old or the new file, never a partial one.
+    """
+    import hashlib
+
+    digest = hashlib.sha256(manifest).hexdigest()
+    path = Path(cache_file)
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "a") as f:
+            group = f.require_group(CODEGEN_GROUP)
+            group.attrs[platform_tag()] = digest
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        shutil.copymode(path, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return digest
+
+
+def _version(package: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _compiler_version(compiler: str) -> str:
+    try:
+        run = subprocess.run(
+            [*shlex.split(compiler), "--version"], capture_output=True, text=True, timeout=30
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    return (run.stdout.splitlines() or ["unknown"])[0]

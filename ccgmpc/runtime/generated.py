@@ -1,0 +1,283 @@
+"""The generated backend: one custom C interior-point solver per problem, called through ctypes.
+
+At build time :mod:`ccgmpc.build.codegen` writes, for every problem of a cache file,
+a QOCO-algorithm solver specialised to that problem's sparsity and data (QOCOGEN),
+compiles it into ``idx_NNN.so`` and records each file's SHA-256 in a manifest.
+QOCO's form is
+
+    min ½ zᵀ P z + cᵀ z   s.t.   A_eq z = b_eq,   h − G z ∈ ℝ₊ˡ × Q^{q₁} × … × Q^{q_k},
+
+so the zero-cone rows of A z + s = b(x) become (A_eq, b_eq) and the non-negative
+rows, then the second-order rows in their order, become (G, h)
+(:func:`qoco_rows`).  A tick only writes b_eq and h; the matrices are constants
+compiled into the solver.
+
+QOCO has no infeasibility certificate, so :class:`LadderBackend` tries the
+generated solver first and asks Clarabel whenever it does not report "solved":
+Clarabel then decides feasibility for that index as it does on the portable path.
+
+Loading (:func:`load_generated`) checks, before any ``dlopen``, that the manifest's
+own SHA-256 matches the digest stored in the cache file, that the manifest was
+made from exactly these problems (a digest of their data), and that every shared
+object's SHA-256 matches; any mismatch returns a one-line reason instead of solvers,
+and the caller uses the portable backend.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import sys
+import sysconfig
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from ccgmpc.data.conic import ConicProblem
+
+MANIFEST = "manifest.json"
+CODEGEN_GROUP = "codegen"
+"""HDF5 group of the cache file whose attrs map a platform tag to its manifest's SHA-256."""
+GENERATOR = "qocogen"
+
+# qoco_custom_solve_status in the generated utils.h: (usable solution, plain words).
+_STATUS: dict[int, tuple[bool, str]] = {
+    0: (False, "not solved"),
+    1: (True, "solved"),
+    2: (False, "solved only inaccurately (possibly infeasible)"),
+    3: (False, "numerical error (infeasible or ill-posed)"),
+    4: (False, "iteration limit reached (likely infeasible)"),
+}
+DEFAULT_SETTINGS: dict[str, float] = {
+    "max_iters": 100,
+    "abstol": 1e-8,
+    "reltol": 1e-8,
+    "abstol_inacc": 1e-6,
+    "reltol_inacc": 1e-6,
+}
+"""Tolerances of the generated solver (as for the QOCO backend: 1e-7 leaves u(0) visibly
+off the Clarabel solution at the thesis' weights)."""
+
+
+def platform_tag() -> str:
+    """``<sysconfig platform>-<interpreter cache tag>``, e.g. ``linux-x86_64-cpython-312``:
+    shared objects are only used on the platform they were compiled for."""
+    tag = f"{sysconfig.get_platform()}-{sys.implementation.cache_tag}"
+    return tag.replace("/", "_").replace(" ", "_")
+
+
+def codegen_dir(cache_file: str | Path) -> Path:
+    """``<cache dir>/<cache file stem>.codegen/<platform tag>``."""
+    path = Path(cache_file)
+    return path.with_name(f"{path.stem}.codegen") / platform_tag()
+
+
+def library_name(index: int) -> str:
+    return f"idx_{index:03d}.so"
+
+
+def qoco_rows(problem: ConicProblem) -> tuple[np.ndarray, np.ndarray, int, list[int]]:
+    """(equality rows, cone rows, l, SOC sizes) of the QOCO form in the module docstring."""
+    kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+    nonneg = np.flatnonzero(kinds == "nonneg")
+    cone_rows = np.concatenate([nonneg, np.flatnonzero(kinds == "soc")]).astype(np.intp)
+    soc = [d for k, d in problem.cones if k == "soc"]
+    return np.flatnonzero(kinds == "zero"), cone_rows, int(nonneg.size), soc
+
+
+def problem_digest(problem: ConicProblem) -> str:
+    """SHA-256 over everything a generated solver is specialised to: P, q, A (CSC arrays),
+    b₀, the cone list and the index (b₀ enters the generated defaults only)."""
+    h = hashlib.sha256()
+    h.update(f"{problem.index}:{problem.cones}:{problem.A.shape}".encode())
+    for mat in (problem.P.tocsc(), problem.A.tocsc()):
+        for arr in (mat.data.astype(np.float64), mat.indices.astype(np.int64)):
+            h.update(np.ascontiguousarray(arr).tobytes())
+        h.update(np.ascontiguousarray(mat.indptr.astype(np.int64)).tobytes())
+    for vec in (problem.q, problem.b0):
+        h.update(np.ascontiguousarray(vec, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+class GeneratedSolver:
+    """One compiled solver (``idx_NNN.so``) with its own workspace.
+
+    The shared object exports (see the glue in :mod:`ccgmpc.build.codegen`)
+    ``ccg_workspace_size``, ``ccg_dims(int[3])`` → (n, m, p), ``ccg_init(ws, max_iters,
+    abstol, reltol, abstol_inacc, reltol_inacc)`` and ``ccg_solve(ws, b_eq, h, x, iters)``
+    → status.  Each instance allocates its own workspace, so two controllers never share
+    solver state even when the same library is loaded once per process.
+    """
+
+    __slots__ = ("_args", "_beq", "_h", "_it", "_lib", "_solve", "_ws", "_x", "dims")
+
+    def __init__(self, path: Path, settings: Mapping[str, float] | None = None) -> None:
+        self._lib = ctypes.CDLL(str(path))
+        lib = self._lib
+        lib.ccg_workspace_size.restype = ctypes.c_size_t
+        dims = (ctypes.c_int * 3)()
+        lib.ccg_dims(dims)
+        self.dims: tuple[int, int, int] = (dims[0], dims[1], dims[2])
+        self._ws = ctypes.create_string_buffer(int(lib.ccg_workspace_size()))
+        s = {**DEFAULT_SETTINGS, **(settings or {})}
+        unknown = set(s) - set(DEFAULT_SETTINGS)
+        if unknown:
+            raise ValueError(
+                f"unknown generated-solver settings {sorted(unknown)}; "
+                f"use {sorted(DEFAULT_SETTINGS)}"
+            )
+        lib.ccg_init.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_double] * 4
+        lib.ccg_init(
+            self._ws, int(s["max_iters"]), float(s["abstol"]), float(s["reltol"]),
+            float(s["abstol_inacc"]), float(s["reltol_inacc"]),
+        )  # fmt: skip
+        n, m, p = self.dims
+        self._beq = np.zeros(max(p, 1))
+        self._h = np.zeros(max(m, 1))
+        self._x = np.zeros(max(n, 1))
+        self._it = ctypes.c_int(0)
+        self._solve = lib.ccg_solve
+        self._solve.restype = ctypes.c_int
+        self._solve.argtypes = [ctypes.c_void_p] * 5
+        self._args = (
+            ctypes.addressof(self._ws),
+            self._beq.ctypes.data,
+            self._h.ctypes.data,
+            self._x.ctypes.data,
+            ctypes.addressof(self._it),
+        )
+
+    def solve(self, b_eq: np.ndarray, h: np.ndarray) -> tuple[int, np.ndarray, int]:
+        """(status code, x, iterations) for the right-hand sides b_eq and h."""
+        self._beq[: b_eq.size] = b_eq
+        self._h[: h.size] = h
+        status = self._solve(*self._args)
+        return status, self._x[: self.dims[0]].copy(), self._it.value
+
+
+class _GeneratedBackend:
+    """The generated solver of one problem in the ``solve(b)`` protocol of the backends."""
+
+    __slots__ = ("_cone_rows", "_eq_rows", "_solver")
+
+    def __init__(self, problem: ConicProblem, solver: GeneratedSolver) -> None:
+        self._eq_rows, self._cone_rows, _, _ = qoco_rows(problem)
+        n, m, p = solver.dims
+        if (n, m, p) != (problem.n_variables, self._cone_rows.size, self._eq_rows.size):
+            raise ValueError(
+                f"generated solver for index {problem.index} has dims {(n, m, p)}, the problem "
+                f"needs {(problem.n_variables, self._cone_rows.size, self._eq_rows.size)}"
+            )
+        self._solver = solver
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        status, x, its = self._solver.solve(b[self._eq_rows], b[self._cone_rows])
+        ok, words = _STATUS.get(status, (False, f"unknown status {status}"))
+        if ok and not np.isfinite(x).all():
+            ok, words = False, "non-finite solution"
+        return ok, words, x, its
+
+
+class LadderBackend:
+    """Generated solver first; Clarabel whenever it does not report "solved".
+
+    QOCO cannot certify infeasibility, so a failed generated solve is never taken
+    as "infeasible": Clarabel answers for that index, and its answer (solved,
+    infeasible, …) is what the controller's ladder sees.  ``last_used`` is
+    ``"generated"`` or ``"clarabel"`` after each call.
+    """
+
+    __slots__ = ("_fallback", "_fast", "last_used")
+
+    def __init__(self, fast: Any, fallback: Any) -> None:
+        self._fast = fast
+        self._fallback = fallback
+        self.last_used = "generated"
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, Any, int]:
+        ok, words, z, its = self._fast.solve(b)
+        if ok:
+            self.last_used = "generated"
+            return ok, words, z, its
+        self.last_used = "clarabel"
+        ok2, words2, z2, its2 = self._fallback.solve(b)
+        return ok2, f"{words2} (Clarabel; the generated solver: {words})", z2, its + its2
+
+
+@dataclass(frozen=True)
+class GeneratedLoad:
+    """Outcome of :func:`load_generated`: ``solvers`` by index, or ``None`` and ``reason``."""
+
+    solvers: dict[int, GeneratedSolver] | None
+    reason: str
+    directory: Path
+
+
+def stored_manifest_digest(cache_file: str | Path, tag: str | None = None) -> str | None:
+    """The manifest SHA-256 recorded in the cache file for ``tag`` (this platform)."""
+    try:
+        with h5py.File(cache_file, "r") as f:
+            group = f.get(CODEGEN_GROUP)
+            if not isinstance(group, h5py.Group):
+                return None
+            value = group.attrs.get(tag or platform_tag())
+    except OSError:
+        return None
+    return None if value is None else str(value)
+
+
+def load_generated(
+    cache_file: str | Path,
+    problems: Sequence[ConicProblem],
+    settings: Mapping[str, float] | None = None,
+) -> GeneratedLoad:
+    """The verified generated solvers of ``cache_file``'s problems (module docstring).
+
+    Never raises for missing, stale or damaged files: ``solvers`` is then ``None`` and
+    ``reason`` says why in one line.
+    """
+    directory = codegen_dir(cache_file)
+    manifest_path = directory / MANIFEST
+
+    def refuse(why: str) -> GeneratedLoad:
+        return GeneratedLoad(None, why, directory)
+
+    if not manifest_path.is_file():
+        return refuse(f"no generated solvers for {platform_tag()} (build with --codegen)")
+    raw = manifest_path.read_bytes()
+    expected = stored_manifest_digest(cache_file)
+    if expected is None:
+        return refuse("the cache file records no generated solvers for this platform")
+    if hashlib.sha256(raw).hexdigest() != expected:
+        return refuse(f"{manifest_path} does not match the digest in the cache file")
+    try:
+        manifest = json.loads(raw)
+        entries = {int(e["index"]): e for e in manifest["libraries"]}
+    except (ValueError, KeyError, TypeError) as err:
+        return refuse(f"{manifest_path} is unreadable ({err})")
+    solvers: dict[int, GeneratedSolver] = {}
+    for problem in problems:
+        entry = entries.get(problem.index)
+        if entry is None:
+            return refuse(f"no generated solver for index {problem.index}")
+        if entry.get("problem_sha256") != problem_digest(problem):
+            return refuse(f"the generated solver for index {problem.index} is for other data")
+        lib = directory / library_name(problem.index)
+        if not lib.is_file():
+            return refuse(f"{lib} is missing")
+        if file_sha256(lib) != entry.get("sha256"):
+            return refuse(f"{lib} fails its SHA-256 check")
+        try:
+            solvers[problem.index] = GeneratedSolver(lib, settings)
+        except (OSError, AttributeError) as err:
+            return refuse(f"{lib} cannot be loaded ({' '.join(str(err).split())})")
+    return GeneratedLoad(solvers, "generated solvers verified", directory)
