@@ -11,6 +11,9 @@ x = [p; v; a] ∈ R⁹, the input is the jerk u ∈ R³ and, with Ts the samplin
     U = {u : ‖u‖₂ ≤ T̃Ω/m}                                         (eq. 4.9–4.10)
     D = {[0; 0; diag(Dmax) θ] : ‖θ‖∞ ≤ 1}                          (eq. 4.11)
 
+or, with ``disturbance.box``, D = box(h_p) × box(h_v) × box(h_a) on the whole
+state, zero half-widths contributing no generator.
+
 With ``axes`` = 2 the motion is horizontal at constant altitude, so the
 acceleration set is the slice a_z = 0 of the ball of eq. 4.5:
 {a ∈ R² : ‖a‖₂ ≤ √((Tmax/m)² − g²)}.  The spec may replace 𝔸 by a box
@@ -39,7 +42,9 @@ class Model:
     """The discrete system x⁺ = A x + B u + d, x ∈ X, u ∈ U, d ∈ D, and its LQR.
 
     ``terminal`` is the terminal set given by a ``linear`` spec (None otherwise);
-    ``groups`` maps a physical quantity to its state indices.
+    ``terminal_terms`` is the spec's number of terms k of the certified Ω_k
+    (None: the designer picks the smallest admissible k); ``groups`` maps a
+    physical quantity to its state indices.
     """
 
     name: str
@@ -60,6 +65,7 @@ class Model:
     groups: dict[str, tuple[int, ...]]
     state_labels: tuple[str, ...]
     input_labels: tuple[str, ...]
+    terminal_terms: int | None = None
 
     @property
     def n_x(self) -> int:
@@ -143,11 +149,12 @@ def build_model(spec: Spec) -> Model:
         n_horizons=c.n_horizons,
         X=X, U=U, D=D, terminal=terminal, groups=groups,
         state_labels=state_labels, input_labels=input_labels,
+        terminal_terms=c.terminal_terms,
     )  # fmt: skip
 
 
 def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:
-    """X = P × V × 𝔸, U and D of eq. 4.4–4.11 for the triple integrator."""
+    """X = P × V × 𝔸, U and D of eq. 4.4–4.11 (or the spec's box D) for the triple integrator."""
     v, d = spec.vehicle, spec.disturbance
     assert v is not None and d is not None
     if v.acceleration_box is not None:
@@ -158,8 +165,4 @@ def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:
         acc = CCG.ball(float(np.sqrt(v.acceleration_radius() ** 2 - v.g**2)), 2)
     X = CCG.box(v.position_max) * CCG.box(v.velocity_max) * acc
     U = CCG.ball(v.jerk_radius(), axes)
-    on_acceleration = np.vstack([np.zeros((2 * axes, axes)), np.eye(axes)])
-    D = CCG.box(np.broadcast_to(np.asarray(d.Dmax, dtype=float), (axes,))).affine_map(
-        on_acceleration
-    )
-    return X, U, D
+    return X, U, CCG.box(d.half_widths(axes))

@@ -12,9 +12,17 @@ gives A, B and the sets X, U, D (and a terminal set) directly.  Example::
                  R: [0.1, 0.1, 0.1]}
     disturbance: {Dmax: 0.2}
 
-:func:`load_spec` and :func:`parse_spec` are the entry points.  Every problem
-is reported as one :class:`SpecError` whose message is a single line
-``<dotted.field>: <what is wrong>; <how to fix it>``.
+The disturbance of a triple integrator is either ``Dmax`` (per-step bound on
+each acceleration, eq. 4.11) or ``box`` (per-step half-widths on position,
+velocity and acceleration: D = box(h_p) × box(h_v) × box(h_a)).
+``controller.terminal_terms`` fixes the number of terms k of the certified
+terminal set Ω_k (default: the smallest admissible k).
+
+Every numeric field is bounded (docs/spec.md lists the bounds and their
+reasons); ``N·n_horizons`` is at most :data:`MAX_SEQUENCE` so that a build
+stays short.  :func:`load_spec` and :func:`parse_spec` are the entry points.
+Every problem is reported as one :class:`SpecError` whose message is a single
+line ``<dotted.field>: <what is wrong>; <how to fix it>``.
 """
 
 from __future__ import annotations
@@ -23,46 +31,57 @@ import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args, get_origin
+from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
-from pydantic import (
-    BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Field,
-    NonNegativeFloat,
-    PositiveFloat,
-    ValidationError,
-    model_validator,
-)
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
+from ccgmpc.design.spec_errors import FieldError, bounded, load_yaml_document, show, validate
 from ccgmpc.sets import CCG
 
 SYSTEM_KINDS = ("triple_integrator", "linear")
+MAX_BYTES = 64 * 1024
+MAX_DEPTH = 16
+MAX_STATES = 20
+MAX_INPUTS = 10
+MAX_SEQUENCE = 40
+RENAMED = {"controller.Nc": "n_horizons", "controller.J": "n_horizons"}
 
 
-class SpecError(ValueError):
+class SpecError(FieldError):
     """An invalid spec: ``str(err)`` is one line naming the field and the fix."""
 
-    def __init__(self, field: str, problem: str, fix: str) -> None:
-        self.field = field
-        self.problem = problem
-        self.fix = fix
-        super().__init__(" ".join(f"{field}: {problem}; {fix}".split()))
+
+def _refuse_long(value: Any, limit: int, what: str) -> None:
+    if isinstance(value, list) and len(value) > limit:
+        raise SpecError(
+            "", f"has {len(value)} entries, more than {limit} ({what})", "check the list"
+        )
 
 
 def _scalar_to_list(value: Any) -> Any:
+    _refuse_long(value, MAX_STATES, f"a system has at most {MAX_STATES} states")
     return [value] if _is_number(value) else value
 
 
 def _diagonal_to_matrix(value: Any) -> Any:
     """A flat list of numbers is read as the diagonal of a square matrix."""
     value = _scalar_to_list(value)
-    if isinstance(value, list) and value and all(isinstance(v, int | float) for v in value):
+    if isinstance(value, list) and value and all(_is_number(v) for v in value):
         return np.diag(np.asarray(value, dtype=float)).tolist()
     return value
+
+
+def _rows(value: Any) -> Any:
+    _refuse_long(value, MAX_STATES, f"a system has at most {MAX_STATES} states")
+    if isinstance(value, list):
+        for row in value:
+            _refuse_long(row, MAX_STATES, f"a system has at most {MAX_STATES} states")
+    return value
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 _ANGLE = re.compile(r"^\s*([0-9.eE+-]*)\s*\*?\s*pi\s*$")
@@ -83,29 +102,72 @@ def _none_string(value: Any) -> Any:
     return None if isinstance(value, str) and value.strip().lower() == "none" else value
 
 
-Vector = Annotated[list[float], BeforeValidator(_scalar_to_list)]
-PositiveVector = Annotated[list[PositiveFloat], BeforeValidator(_scalar_to_list)]
-NonNegativeVector = Annotated[list[NonNegativeFloat], BeforeValidator(_scalar_to_list)]
-Matrix = list[list[float]]
-WeightMatrix = Annotated[Matrix, BeforeValidator(_diagonal_to_matrix)]
-Angle = Annotated[PositiveFloat, BeforeValidator(_parse_angle)]
+def _check_name(value: str) -> str:
+    if not 1 <= len(value) <= 100 or any(c in value for c in "/\\") or not value.isprintable():
+        raise SpecError(
+            "",
+            f"{show(value)} is not a file-name-safe name of 1 to 100 characters "
+            "(it names the cache file)",
+            "use letters, digits, '_', '-' or '.', without '/'",
+        )
+    return value
+
+
+_SIZE = "sets wider than 1e6 or narrower than 1e-6 make the set computations ill-conditioned"
+Entry = Annotated[float, bounded(-1e6, 1e6, "", "entries beyond ±1e6 are ill-conditioned")]
+Width = Annotated[float, bounded(0.0, 1e6, "", _SIZE)]
+Vector = Annotated[list[Entry], BeforeValidator(_scalar_to_list)]
+WidthVector = Annotated[list[Width], BeforeValidator(_scalar_to_list)]
+Matrix = Annotated[list[list[Entry]], BeforeValidator(_rows)]
+Weight = Annotated[
+    float, bounded(-1e9, 1e9, "", "weights beyond ±1e9 make the LQR ill-conditioned")
+]
+WeightMatrix = Annotated[list[list[Weight]], BeforeValidator(_diagonal_to_matrix)]
+
+
+def _physical(low: float, high: float, unit: str, why: str, *, low_open: bool = False) -> Any:
+    """A float in [low, high] (``(low, high]`` if ``low_open``) with the reason for the bounds."""
+    return Annotated[float, bounded(low, high, unit, why, low_open=low_open)]
+
+
+def _physical_vector(low: float, high: float, unit: str, why: str) -> Any:
+    return Annotated[list[_physical(low, high, unit, why)], BeforeValidator(_scalar_to_list)]
+
+
+Mass = _physical(0.01, 1000.0, "kg", "quadrotors weigh from 10 g to 1 t")
+Thrust = _physical(0.0, 1e5, "N", "a positive thrust up to 100 kN", low_open=True)
+Angle = Annotated[
+    _physical(0.0, 100.0, "rad/s", "body rates beyond 100 rad/s are not physical", low_open=True),
+    BeforeValidator(_parse_angle),
+]
+Gravity = _physical(0.1, 30.0, "m/s²", "surface gravity from small moons to Jupiter's 24.8")
+PositionBox = _physical_vector(1e-3, 1e5, "m", "a flight volume from 1 mm to 100 km")
+VelocityBox = _physical_vector(1e-3, 1e3, "m/s", "speeds from 1 mm/s to 1 km/s")
+AccelerationBox = _physical_vector(1e-3, 1e3, "m/s²", "accelerations from 1e-3 to 1000 m/s²")
+Jerk = _physical(1e-3, 1e5, "m/s³", "jerk bounds from 1e-3 to 1e5 m/s³")
+DisturbanceBound = _physical_vector(0.0, 1e3, "", "a per-step disturbance of at most 1000")
+SamplingTime = _physical(1e-4, 10.0, "s", "sampling from 10 kHz down to one sample per 10 s")
+Horizon = Annotated[int, Field(ge=1, le=50)]
+TerminalTerms = Annotated[int, Field(ge=1, le=100)]
+MAX_THRUST_TO_WEIGHT = 20.0
+MAX_JERK = 1e5
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class BoxSpec(_Section):
     """The box {x : |x_i − c_i| ≤ h_i}; a single half-width is used on every axis."""
 
-    half_widths: NonNegativeVector
+    half_widths: WidthVector
     center: Vector | None = None
 
 
 class BallSpec(_Section):
     """The Euclidean ball {x : ‖x − c‖₂ ≤ r}."""
 
-    radius: NonNegativeFloat
+    radius: Width
     center: Vector | None = None
 
 
@@ -136,6 +198,13 @@ class SetSpec(_Section):
             return out
         assert self.ball is not None
         return {} if self.ball.center is None else {"ball.center": len(self.ball.center)}
+
+    def smallest_width(self) -> tuple[str, float]:
+        """(sub-field, value) of the smallest half-width or the radius."""
+        if self.box is not None:
+            return "box.half_widths", min(self.box.half_widths)
+        assert self.ball is not None
+        return "ball.radius", self.ball.radius
 
     def to_ccg(self, dim: int) -> CCG:
         """The set in R^dim as a CCG: an ℓ∞ box (eq. 4.4) or an ℓ2 ball (eq. 4.6)."""
@@ -201,6 +270,12 @@ class LinearSystem(_Section):
                 f"{[len(r) for r in self.B]}",
                 f"give {n} rows of m numbers",
             )
+        if self.n_u > MAX_INPUTS:
+            raise SpecError(
+                "B",
+                f"has {self.n_u} columns, more than {MAX_INPUTS} inputs",
+                f"use at most {MAX_INPUTS} inputs",
+            )
         dims = {"X": n, "U": self.n_u, "D": n, "terminal": n}
         for name, expected in dims.items():
             shape: SetSpec | None = getattr(self, name)
@@ -215,6 +290,15 @@ class LinearSystem(_Section):
                         f"has {size} entries but {where} {expected} {count}",
                         f"give {expected} entries",
                     )
+        for name in ("X", "U", "terminal"):
+            shape = getattr(self, name)
+            sub, width = shape.smallest_width() if shape is not None else ("", 1.0)
+            if width < 1e-6:
+                raise SpecError(
+                    f"{name}.{sub}",
+                    f"{width:g} is below 1e-6: the set {name} must have an interior",
+                    "give every half-width (or the radius) ≥ 1e-6",
+                )
         return self
 
 
@@ -227,17 +311,18 @@ class Vehicle(_Section):
     ``acceleration_box`` replaces the thrust ball of eq. 4.5 by a box of those
     half-widths centred at 0; ``input_radius`` replaces the jerk bound T̃Ω/m of
     eq. 4.9.  With both given, mass and thrust parameters are not needed.
+    Besides the bound on each field, Tmax/(m g) ≤ 20 and T̃Ω/m ≤ 1e5 m/s³.
     """
 
-    mass: PositiveFloat | None = None
-    max_thrust: PositiveFloat | None = None
-    rate_thrust: PositiveFloat | None = None
+    mass: Mass | None = None
+    max_thrust: Thrust | None = None
+    rate_thrust: Thrust | None = None
     max_rate: Angle | None = None
-    position_max: PositiveVector
-    velocity_max: PositiveVector
-    g: PositiveFloat = 9.8
-    acceleration_box: PositiveVector | None = None
-    input_radius: PositiveFloat | None = None
+    position_max: PositionBox
+    velocity_max: VelocityBox
+    g: Gravity = 9.8
+    acceleration_box: AccelerationBox | None = None
+    input_radius: Jerk | None = None
 
     @model_validator(mode="after")
     def _complete(self) -> Vehicle:
@@ -266,6 +351,22 @@ class Vehicle(_Section):
                 f"{self.max_thrust} N (eq. 4.9 needs T̃ ≤ Tmax)",
                 "lower rate_thrust",
             )
+        if self.acceleration_box is None and self.mass is not None and self.max_thrust:
+            ratio = self.max_thrust / (self.mass * self.g)
+            if ratio > MAX_THRUST_TO_WEIGHT:
+                raise SpecError(
+                    "max_thrust",
+                    f"gives a thrust-to-weight ratio Tmax/(m·g) = {ratio:.3g}, above "
+                    f"{MAX_THRUST_TO_WEIGHT:g} (no quadrotor is that strong; check the units)",
+                    "lower max_thrust or raise mass",
+                )
+        if self.input_radius is None and self.jerk_radius() > MAX_JERK:
+            raise SpecError(
+                "max_rate",
+                f"gives a jerk bound T̃Ω/m = {self.jerk_radius():.3g} m/s³, above "
+                f"{MAX_JERK:g} m/s³ (check the units)",
+                "lower rate_thrust or max_rate, or raise mass",
+            )
         return self
 
     def acceleration_radius(self) -> float:
@@ -282,25 +383,85 @@ class Vehicle(_Section):
 
 
 class ControllerSpec(_Section):
-    """Sampling time, horizons and LQR/MPC weights (Q, R: diagonal list or full matrix)."""
+    """Sampling time, horizons and LQR/MPC weights (Q, R: diagonal list or full matrix).
 
-    Ts: PositiveFloat
-    N: int = Field(ge=1)
-    n_horizons: int = Field(ge=1)
+    ``N`` is the MPC horizon, ``n_horizons`` the number of horizons in the
+    backward sequence (its length is N·n_horizons ≤ :data:`MAX_SEQUENCE`), and
+    ``terminal_terms`` the number of terms k of the certified terminal set Ω_k
+    (default: the smallest k whose set fits in X and U with a margin).
+    """
+
+    Ts: SamplingTime
+    N: Horizon
+    n_horizons: Horizon
     Q: WeightMatrix
     R: WeightMatrix
+    terminal_terms: TerminalTerms | None = None
+
+    @model_validator(mode="after")
+    def _sequence_length(self) -> ControllerSpec:
+        length = self.N * self.n_horizons
+        if length > MAX_SEQUENCE:
+            raise SpecError(
+                "n_horizons",
+                f"N·n_horizons = {self.N}·{self.n_horizons} = {length} exceeds {MAX_SEQUENCE} "
+                "(the build time grows faster than linearly with the sequence length)",
+                f"choose N and n_horizons with N·n_horizons ≤ {MAX_SEQUENCE}",
+            )
+        return self
+
+
+class DisturbanceBox(_Section):
+    """Per-step half-widths of D on position, velocity and acceleration (each default 0)."""
+
+    position: DisturbanceBound | None = None
+    velocity: DisturbanceBound | None = None
+    acceleration: DisturbanceBound | None = None
 
 
 class Disturbance(_Section):
-    """D = {[0; 0; diag(Dmax) θ] : ‖θ‖∞ ≤ 1} on the accelerations (eq. 4.11)."""
+    """Exactly one of ``Dmax`` or ``box``.
 
-    Dmax: NonNegativeVector
+    ``Dmax``: D = {[0; 0; diag(Dmax) θ] : ‖θ‖∞ ≤ 1} on the accelerations (eq. 4.11).
+    ``box``: D = box(h_p) × box(h_v) × box(h_a) on the whole state.
+    """
+
+    Dmax: DisturbanceBound | None = None
+    box: DisturbanceBox | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> Disturbance:
+        if (self.Dmax is None) == (self.box is None):
+            raise SpecError(
+                "",
+                "give exactly one of Dmax or box",
+                "write {Dmax: 0.2} or {box: {position: [...], velocity: [...], ...}}",
+            )
+        return self
+
+    def parts(self) -> dict[str, list[float] | None]:
+        """The given vectors keyed by their dotted sub-field."""
+        if self.Dmax is not None:
+            return {"Dmax": self.Dmax}
+        assert self.box is not None
+        return {f"box.{q}": getattr(self.box, q) for q in ("position", "velocity", "acceleration")}
+
+    def half_widths(self, axes: int) -> np.ndarray:
+        """Half-widths of D on the state [p; v; a] of a triple integrator with ``axes`` axes."""
+        if self.Dmax is not None:
+            groups: list[list[float] | None] = [None, None, self.Dmax]
+        else:
+            assert self.box is not None
+            groups = [self.box.position, self.box.velocity, self.box.acceleration]
+        return np.concatenate(
+            [np.broadcast_to(np.asarray(g or [0.0], dtype=float), (axes,)) for g in groups]
+        )
 
 
 class Spec(_Section):
     """A validated spec.  Build it with :func:`load_spec` or :func:`parse_spec`."""
 
-    name: str
+    name: Annotated[str, AfterValidator(_check_name)]
     system: System
     vehicle: Vehicle | None = None
     controller: ControllerSpec
@@ -353,12 +514,13 @@ class Spec(_Section):
                     f"has {len(values)} entries for {axes} axes",
                     f"give {axes} entries",
                 )
-        if len(d.Dmax) not in (1, axes):
-            raise SpecError(
-                "disturbance.Dmax",
-                f"has {len(d.Dmax)} entries for {axes} axes",
-                f"give one number or {axes}",
-            )
+        for field, values in d.parts().items():
+            if values is not None and len(values) not in (1, axes):
+                raise SpecError(
+                    f"disturbance.{field}",
+                    f"has {len(values)} entries for {axes} axes",
+                    f"give one number or {axes}",
+                )
         if v.acceleration_box is None:
             assert v.mass is not None and v.max_thrust is not None
             weight = v.mass * v.g
@@ -374,8 +536,15 @@ class Spec(_Section):
         for name, size, definite in (("Q", self.n_x, False), ("R", self.n_u, True)):
             M = getattr(self.controller, name)
             field = f"controller.{name}"
-            if len(M) != size or any(len(row) != size for row in M):
-                shape = f"{len(M)}×{len(M[0]) if M else 0}"
+            lengths = sorted({len(row) for row in M})
+            if len(lengths) > 1:
+                raise SpecError(
+                    field,
+                    f"is ragged: its {len(M)} rows have lengths {[len(r) for r in M]}",
+                    f"give {size} diagonal entries or {size} rows of {size} numbers",
+                )
+            if len(M) != size or lengths != [size]:
+                shape = f"{len(M)}×{lengths[0] if lengths else 0}"
                 raise SpecError(
                     field,
                     f"must be {size}×{size}, got {shape}",
@@ -395,30 +564,31 @@ class Spec(_Section):
 
 
 def load_spec(path: str | Path) -> Spec:
-    """Read and validate the YAML spec at ``path``; the name defaults to the file stem."""
+    """Read and validate the YAML spec at ``path``; the name defaults to the file stem.
+
+    The file is read with :func:`~ccgmpc.design.spec_errors.load_yaml_document`
+    (YAML 1.2, at most :data:`MAX_BYTES` bytes and :data:`MAX_DEPTH` levels).
+    """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise SpecError(
-            str(p), f"cannot read the file ({err.strerror or err})", "check the path"
-        ) from None
-    return parse_spec(text, p.stem)
+    data = load_yaml_document(
+        p, name=p.stem, max_bytes=MAX_BYTES, max_depth=MAX_DEPTH, error_cls=SpecError
+    )
+    return _from_document(data, p.stem)
 
 
 def parse_spec(text: str, name: str) -> Spec:
     """Validate the YAML document ``text``; ``name`` is used when the spec sets none."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(err, "problem", None) or "syntax error"
-        raise SpecError(name, f"not valid YAML{where} ({problem})", "fix the YAML syntax") from None
+    data = load_yaml_document(
+        text, name=name, max_bytes=MAX_BYTES, max_depth=MAX_DEPTH, error_cls=SpecError
+    )
+    return _from_document(data, name)
+
+
+def _from_document(data: Any, name: str) -> Spec:
     if not isinstance(data, Mapping):
         raise SpecError(
             name,
-            f"expected a mapping of sections, got {_show(data)}",
+            f"expected a mapping of sections, got {show(data)}",
             "write system:, vehicle:, controller:, disturbance: sections",
         )
     return spec_from_dict({"name": name, **data})
@@ -426,107 +596,4 @@ def parse_spec(text: str, name: str) -> Spec:
 
 def spec_from_dict(data: Mapping[str, Any]) -> Spec:
     """Validate an already parsed spec, turning pydantic's errors into one :class:`SpecError`."""
-    try:
-        return Spec.model_validate(dict(data))
-    except ValidationError as err:
-        raise _to_spec_error(err.errors()[0], data) from None
-
-
-def _to_spec_error(error: Mapping[str, Any], data: Mapping[str, Any]) -> SpecError:
-    raw = tuple(error["loc"])
-    loc = _clean_location(raw)
-    if loc and loc[-1] == 0 and _is_number(_lookup(data, loc[:-1])):
-        loc = loc[:-1]
-    ctx = error.get("ctx") or {}
-    cause = ctx.get("error")
-    if isinstance(cause, SpecError):
-        field = ".".join(p for p in (_dotted(loc), cause.field) if p)
-        return SpecError(field or "spec", cause.problem, cause.fix)
-    kind, got = error["type"], _show(error.get("input"))
-    field = _dotted(loc) or "spec"
-    if kind == "missing":
-        return SpecError(field, "missing", f"add {loc[-1]}")
-    if kind == "extra_forbidden":
-        allowed = ", ".join(_allowed_fields(raw[:-1]))
-        return SpecError(
-            field, "unknown field", f"remove it or fix its spelling (allowed: {allowed})"
-        )
-    if kind == "union_tag_not_found":
-        return SpecError(f"{field}.kind", "missing", f"add kind: one of {', '.join(SYSTEM_KINDS)}")
-    if kind == "union_tag_invalid":
-        return SpecError(
-            f"{field}.kind",
-            f"unknown kind {ctx.get('tag')!r}",
-            f"use one of {', '.join(SYSTEM_KINDS)}",
-        )
-    if kind == "literal_error":
-        return SpecError(field, f"must be {ctx['expected']}, got {got}", f"use {ctx['expected']}")
-    if kind in ("greater_than", "greater_than_equal"):
-        op, bound = (">", ctx["gt"]) if kind == "greater_than" else ("≥", ctx["ge"])
-        if bound == 0:
-            fix = "use a positive value" if op == ">" else "use a non-negative value"
-        else:
-            fix = f"use a value {op} {bound:g}"
-        return SpecError(field, f"must be {op} {bound:g}, got {got}", fix)
-    if kind.startswith(("float", "int")):
-        what = "an integer" if kind.startswith("int") else "a number"
-        return SpecError(field, f"expected {what}, got {got}", f"write {what}")
-    if kind in ("list_type", "model_type", "dict_type", "model_attributes_type"):
-        what = "a list" if kind == "list_type" else "a mapping"
-        return SpecError(field, f"expected {what}, got {got}", f"write {what}")
-    return SpecError(
-        field, f"{error['msg'][:1].lower()}{error['msg'][1:]}, got {got}", "fix this value"
-    )
-
-
-def _clean_location(loc: tuple[Any, ...]) -> tuple[Any, ...]:
-    """Drop the discriminator tag pydantic inserts after ``system``."""
-    if len(loc) > 1 and loc[0] == "system" and loc[1] in SYSTEM_KINDS:
-        return (loc[0], *loc[2:])
-    return tuple(loc)
-
-
-def _lookup(data: Any, loc: tuple[Any, ...]) -> Any:
-    """The raw value at ``loc`` in the parsed document, or None."""
-    for part in loc:
-        try:
-            data = data[part]
-        except (KeyError, IndexError, TypeError):
-            return None
-    return data
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _dotted(loc: tuple[Any, ...]) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _show(value: Any) -> str:
-    text = " ".join(repr(value).split())
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def _allowed_fields(loc: tuple[Any, ...]) -> list[str]:
-    """Field names of the section at the raw pydantic location ``loc``."""
-    models: list[type[BaseModel]] = [Spec]
-    for part in loc:
-        if part in SYSTEM_KINDS:
-            models = [m for m in models if part in get_args(m.model_fields["kind"].annotation)]
-        elif isinstance(part, str):
-            found = [m.model_fields[part].annotation for m in models if part in m.model_fields]
-            models = [t for a in found for t in _models_in(a)]
-    return sorted({f for m in models for f in m.model_fields})
-
-
-def _models_in(annotation: Any) -> list[type[BaseModel]]:
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    if get_origin(annotation) is Annotated:
-        return _models_in(get_args(annotation)[0])
-    return [m for arg in get_args(annotation) for m in _models_in(arg)]
+    return validate(Spec, data, SpecError, renamed=RENAMED)
