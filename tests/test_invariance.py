@@ -233,3 +233,30 @@ def test_thesis_mode_is_marked_disturbance_free(default: Model) -> None:
     assert design.certificate.disturbance == "none"
     assert not design.certificate.robust
     assert [s.n_generators for s in design.sequence][-1] == 183
+
+
+def test_design_sub_timings_add_up_to_the_stage(default: Model) -> None:
+    import time
+
+    start = time.perf_counter()
+    design = make_design(default, "robust")
+    total = time.perf_counter() - start
+    assert set(design.timings) == {"checks", "terminal set", "sequence", "certificate", "handover"}
+    assert sum(design.timings.values()) == pytest.approx(total, rel=0.02, abs=0.01)
+    assert not any(n.startswith("terminal set (") for n in design.certificate.notes)
+
+
+def test_build_design_stage_is_the_sum_of_its_parts(cache_file) -> None:
+    from ccgmpc.runtime.cache import read_artifacts
+
+    art = read_artifacts(cache_file)
+    parts = sum(art.design.timings.values())
+    assert parts == pytest.approx(art.timings["design"], rel=0.02, abs=0.01)
+
+
+def test_finf_comparison_is_opt_in(thesis: Model) -> None:
+    design = make_design(thesis, "thesis", compare_finf=True)
+    assert "F∞ comparison" in design.timings
+    (note,) = [n for n in design.certificate.notes if n.startswith("terminal set (")]
+    gap = float(note.rsplit("=", 1)[1])
+    assert gap < 0  # F_s ⊆ F_∞ (eq. 4.17 truncates the tail), so h_Fs/h_F∞ − 1 ≤ 0

@@ -122,20 +122,58 @@ def test_region_of_attraction_is_robustly_smaller_than_nominal(
     assert 0.5 < h_rob < h_nom
 
 
-def test_algorithm3_scales_rows(model: Model, thesis: Design) -> None:
-    Z = thesis.sequence[-1]
-    small = shrink_thesis(Z, model.groups, 1e-3)
-    eps = np.abs(Z.G).sum(axis=1).max() * 1e-3
-    d_pos = np.abs(Z.G[list(model.groups["position"])]).sum(axis=1).max()
-    np.testing.assert_allclose(small.G[0], Z.G[0] * (1 - eps / d_pos))
-    assert small.support(np.eye(9)[0]) < Z.support(np.eye(9)[0])
+def test_algorithm3_shrinks_each_group_about_the_centre(model: Model, thesis: Design) -> None:
+    """Eq. 4.20–4.21 from support values: h_{Z'}(±e_i) ∓ c_i = (1 − ε/d(i)) (h_Z(±e_i) ∓ c_i),
+    ε the largest half-width of the interval hull of G·E (E the e_max box in ξ), d(i) the
+    largest half-width of the box around the group's rows of G·B∞."""
+    Z, e_max = thesis.sequence[-1], 1e-3
+    small = shrink_thesis(Z, model.groups, e_max)
+    lo, hi = CCG.box(np.full(Z.n_generators, e_max)).affine_map(Z.G).interval_hull()
+    eps = float(np.max((hi - lo) / 2))
+    E = np.eye(Z.dim)
+    for rows in model.groups.values():
+        idx = list(rows)
+        glo, ghi = CCG.box(np.ones(Z.n_generators)).affine_map(Z.G[idx]).interval_hull()
+        factor = 1 - eps / float(np.max((ghi - glo) / 2))
+        for i in idx:
+            for sign in (1.0, -1.0):
+                h_small = small.support(sign * E[i]) - sign * Z.c[i]
+                h_full = Z.support(sign * E[i]) - sign * Z.c[i]
+                assert h_small == pytest.approx(factor * h_full, rel=1e-6, abs=1e-9)
 
 
-def test_algorithm4_obstacle_sets(model: Model, thesis: Design) -> None:
+def _obstacle_sets(model: Model, thesis: Design) -> tuple[CCG, tuple[CCG, ...]]:
     obstacle = CCG.box([1.0, 1.0, 1.0, *[200.0] * 6])
-    seq = with_obstacle(thesis.sequence, 8, obstacle, model.A, model.B, model.U)
+    return obstacle, with_obstacle(thesis.sequence, 8, obstacle, model.A, model.B, model.U)
+
+
+@pytest.mark.parametrize("i", [7, 4, 0])
+def test_algorithm4_every_state_has_an_input_into_the_next_obstacle_set(
+    model: Model, thesis: Design, i: int
+) -> None:
+    """x ∈ O_{i+1} ⇒ ∃u ∈ U: A x + B u ∈ O_i (i < k), shown by a separate cvxpy solve
+    from states of O_{i+1}: its support points and samples."""
+    obstacle, seq = _obstacle_sets(model, thesis)
     assert seq[9] is thesis.sequence[9]
-    for x in seq[8].sample(5, rng=0):
-        assert obstacle.contains(x) and thesis.sequence[8].contains(x)
-    for x in seq[7].sample(3, rng=1):
-        assert thesis.sequence[7].contains(x, tol=1e-6)
+    source = seq[i + 1]
+    L = np.random.default_rng(i).standard_normal((3, 9))
+    states = np.vstack([source.sample(3, rng=i), [source.support_point(d) for d in L]])
+    for x in states:
+        assert thesis.sequence[i + 1].contains(x, tol=1e-6)
+        if i + 1 == 8:
+            assert obstacle.contains(x, tol=1e-6)
+        u = _input_into(model, x, seq[i])
+        assert u is not None and np.linalg.norm(u) <= model.r_U * (1 + 1e-6)
+        assert seq[i].contains(model.A @ x + model.B @ u, tol=1e-5)
+
+
+def test_algorithm4_states_above_k_need_not_reach_the_obstacle_set(
+    model: Model, thesis: Design
+) -> None:
+    """The thesis keeps X_{k+1} unchanged, so some of its states have no input into O_k."""
+    _, seq = _obstacle_sets(model, thesis)
+    L = np.random.default_rng(4).standard_normal((12, 9))
+    stuck = [
+        x for x in (seq[9].support_point(d) for d in L) if _input_into(model, x, seq[8]) is None
+    ]
+    assert stuck

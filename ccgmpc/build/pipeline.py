@@ -72,12 +72,14 @@ def build(
     cache_dir: str | Path = "cache",
     force: bool = False,
     progress: Progress = _ignore,
+    compare_finf: bool = False,
 ) -> BuildReport:
     """Run the pipeline of the module docstring for the spec at ``spec_path``.
 
     Raises :class:`~ccgmpc.design.spec.SpecError` for an invalid spec and
     :class:`BuildError` for an unreadable path, an unknown mode or failed
-    verification.
+    verification.  ``compare_finf`` adds the terminal set's distance to F_∞ as a
+    certificate note (seconds more; see :func:`~ccgmpc.design.designer.make_design`).
     """
     from ccgmpc.build import compile as cc
     from ccgmpc.design.designer import make_design
@@ -93,8 +95,8 @@ def build(
     stage = _stages(timings, progress)
 
     with stage("spec"):
-        spec_text = source.read_text()
         spec = load_spec(source)
+        spec_text = source.read_text(encoding="utf-8")
     path = cache_path(spec.name, spec_text, mode, cache_dir)
     rebuilt_because = "--force" if force and path.exists() else None
     if path.exists() and not force:
@@ -108,7 +110,7 @@ def build(
     with stage("model"):
         model = build_model(spec)
     with stage("design"):
-        design = make_design(model, mode=mode)
+        design = make_design(model, mode=mode, compare_finf=compare_finf)
     with stage("compile"):
         members = cc.family(model, design)
         compiled = [(cc.mpc_problem(model, m.stage_sets), m) for m in members]

@@ -51,6 +51,14 @@ def build(
         "cache"
     ),
     force: Annotated[bool, typer.Option(help="Rebuild even if the cache file exists.")] = False,
+    compare_finf: Annotated[
+        bool,
+        typer.Option(
+            "--compare-finf",
+            help="Note the terminal set's distance to F_∞ (10 001 terms) in the certificate; "
+            "costs seconds (add --force if the cache file exists).",
+        ),
+    ] = False,
 ) -> None:
     """Compute the sets, the certificate and the compiled MPC problems into one HDF5 file.
 
@@ -76,7 +84,7 @@ def build(
                 console.print(f"[green]✓[/green] {stage:<8} {seconds:9.3f} s")
 
         try:
-            report = run_build(spec, mode, cache_dir, force, progress)
+            report = run_build(spec, mode, cache_dir, force, progress, compare_finf)
         except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
             fail(err)
     if report.cache_hit:

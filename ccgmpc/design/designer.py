@@ -1,4 +1,17 @@
-"""The offline design: terminal set, backward sequence, handover rule and certificate of a spec."""
+"""The offline design: terminal set, backward sequence, handover rule and certificate of a spec.
+
+:func:`make_design` runs five timed steps, and the times it stores add up to
+the design stage (apart from bookkeeping of a few microseconds):
+
+``checks``        the drift check of :mod:`ccgmpc.design.drift`;
+``terminal set``  the terminal set and its claims (RPI, F ⊆ X, −K F ⊆ U);
+``sequence``      the robust (or thesis) backward sequence and its claim;
+``certificate``   the region of attraction is non-empty;
+``handover``      the precomputed tests of the LQR handover;
+
+plus ``F∞ comparison`` when asked for (``compare_finf``): the distance of the
+terminal set to F_∞ with 10 001 terms, which costs seconds and feeds one note.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +24,7 @@ import numpy as np
 
 from ccgmpc.data.certificate import Certificate, Claim
 from ccgmpc.data.design import Design, Handover, Mode
+from ccgmpc.design.drift import DRIFT_CLAIM, drift_claim
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -18,6 +32,10 @@ if TYPE_CHECKING:
     from ccgmpc.design.model import Model
 
 SOLVER_MARGIN = 1e-6
+"""ε of the robust step: the successor may miss Ŝ_j by ε per coordinate (solver error)."""
+
+SequenceResult = tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]
+"""(sequence, tightened sets, the claim the sequence carries, the disturbance in words)."""
 
 
 class NoRobustDesign(ValueError):
@@ -29,6 +47,7 @@ def make_design(
     mode: Mode = "robust",
     terminal_method: Method | None = None,
     terms: int | None = None,
+    compare_finf: bool = False,
 ) -> Design:
     """Terminal set, sequence X_0 … X_{n_horizons·N} and certificate for ``model``.
 
@@ -36,38 +55,30 @@ def make_design(
     raises :class:`NoRobustDesign` with the reason in plain words when the
     spec admits none.  ``thesis``: F_s of eq. 4.17 and Algorithm 2 untouched;
     the certificate is marked as holding without disturbance only.
+    ``compare_finf`` adds a note with max_l h_F(l)/h_{F∞}(l) − 1 (module docstring).
     """
-    from ccgmpc.design import invariance
-
     method: Method = terminal_method or ("certified" if mode == "robust" else "thesis")
     timings: dict[str, float] = {}
-    steps = model.N * model.n_horizons
+    with _timed(timings, "checks"):
+        drift = drift_claim(model)
     with _timed(timings, "terminal set"):
-        term = _terminal(model, method, terms)
-        claims = list(
-            invariance.check_terminal(term, model.A_cl, model.K, model.X, model.U, model.D)
+        term, terminal_claims = _terminal_with_claims(
+            model, method, model.terminal_terms if terms is None else terms
         )
-    drift = _drift_claim(model)
-    if drift is not None:
-        claims.insert(0, drift)
+    claims = ([drift] if drift is not None else []) + terminal_claims
     if mode == "robust":
         _require_robust(claims)
     with _timed(timings, "sequence"):
         build = _robust_sequence if mode == "robust" else _nominal_sequence
-        sequence, tightened, claim, disturbance = build(model, term)
-    claims.append(claim)
+        sequence, tightened, sequence_claim, disturbance = build(model, term)
     with _timed(timings, "certificate"):
-        depth = sequence[-1].depth()[0]
-        claims.append(
-            Claim.from_margin(
-                "roa.nonempty",
-                f"region of attraction X_{steps} is non-empty",
-                "min over ξ of the largest block norm (conic program)",
-                1.0 - depth,
-            )
-        )
-    handover = _handover(model, term, claims)
-    notes = (_finf_note(model, term),) if model.D.n_generators else ()
+        claims += [sequence_claim, _roa_claim(sequence[-1], len(sequence) - 1)]
+    with _timed(timings, "handover"):
+        handover = _handover(model, term, claims)
+    notes: tuple[str, ...] = ()
+    if compare_finf and model.D.n_generators:
+        with _timed(timings, "F∞ comparison"):
+            notes += (_finf_note(model, term),)
     if mode == "thesis":
         notes += ("thesis mode: the guarantee holds without disturbance only",)
     cert = Certificate(mode, disturbance, tuple(claims), notes)
@@ -76,9 +87,32 @@ def make_design(
     )
 
 
-def _robust_sequence(
-    model: Model, term: TerminalSet
-) -> tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]:
+def _terminal_with_claims(
+    model: Model, method: Method, terms: int | None
+) -> tuple[TerminalSet, list[Claim]]:
+    """The terminal set and its claims RPI, F ⊆ X, −K F ⊆ U."""
+    from ccgmpc.design import invariance
+
+    term = _terminal(model, method, terms)
+    claims = invariance.check_terminal(term, model.A_cl, model.K, model.X, model.U, model.D)
+    return term, list(claims)
+
+
+def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
+    from ccgmpc.design import invariance
+
+    if model.terminal is not None and method == "thesis":
+        return invariance.TerminalSet(model.terminal, "given", 0)
+    if method == "certified" and terms is None:
+        return invariance.admissible_certified_rpi(
+            model.A_cl, model.P, model.K, model.X, model.U, model.D
+        )
+    return invariance.terminal_set(
+        method, model.A_cl, model.P, model.D, model.N * model.n_horizons - 1, terms
+    )
+
+
+def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
     """Robust backward sets from the terminal set, the claim they carry, and D in words."""
     from ccgmpc.design import reachability
 
@@ -103,9 +137,7 @@ def _robust_sequence(
     return rs.sets, rs.tightened, claim, f"every disturbance sequence in D ({_describe(model.D)})"
 
 
-def _nominal_sequence(
-    model: Model, term: TerminalSet
-) -> tuple[tuple[CCG, ...], tuple[CCG, ...], Claim, str]:
+def _nominal_sequence(model: Model, term: TerminalSet) -> SequenceResult:
     """Algorithm 2 from the terminal set, untouched, and its disturbance-free claim."""
     from ccgmpc.design import reachability
 
@@ -123,22 +155,18 @@ def _nominal_sequence(
     return sequence, (), claim, "none"
 
 
-def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
-    from ccgmpc.design import invariance
-
-    if model.terminal is not None and method == "thesis":
-        return invariance.TerminalSet(model.terminal, "given", 0)
-    if method == "certified" and terms is None:
-        return invariance.admissible_certified_rpi(
-            model.A_cl, model.P, model.K, model.X, model.U, model.D
-        )
-    return invariance.terminal_set(
-        method, model.A_cl, model.P, model.D, model.N * model.n_horizons - 1, terms
+def _roa_claim(region: CCG, index: int) -> Claim:
+    """X_J ≠ ∅ iff min over A ξ = b of the largest block norm of ξ is ≤ 1."""
+    return Claim.from_margin(
+        "roa.nonempty",
+        f"region of attraction X_{index} is non-empty",
+        "min over ξ of the largest block norm (conic program)",
+        1.0 - region.depth()[0],
     )
 
 
 def _finf_note(model: Model, term: TerminalSet) -> str:
-    """How far the terminal set is from F_∞ (F_10000), max over sampled l of h_F/h_F∞ − 1."""
+    """How far the terminal set is from F_∞ (10 001 terms): max over sampled l of h_F/h_F∞ − 1."""
     from ccgmpc.design import invariance
 
     gap = invariance.distance_to_finf(term.set, invariance.finf(model.A_cl, model.D))
@@ -147,35 +175,12 @@ def _finf_note(model: Model, term: TerminalSet) -> str:
     )
 
 
-def _drift_claim(model: Model) -> Claim | None:
-    """Per-step acceleration balance of a triple integrator (DESIGN §4c).
-
-    The acceleration obeys a⁺ = a + Ts u + d_a.  If some vertex of D_a is not in
-    Ts·U, an adversary pushes lᵀa up by h_{D_a}(l) − Ts h_U(l) > 0 every step in
-    some direction l and no controller keeps the state bounded.
-    """
-    acc = model.groups.get("acceleration")
-    if acc is None or model.D.n_generators == 0:
-        return None
-    Da = model.D.project(list(acc))
-    worst = max(float(np.linalg.norm(v)) for v in _box_vertices(Da))
-    authority = model.Ts * model.r_U
-    return Claim.from_margin(
-        "spec.drift",
-        "the input can undo the disturbance on the acceleration each step (D_a ⊆ Ts·U)",
-        "vertex enumeration of D_a against the ball Ts·U",
-        (authority - worst) / authority,
-        f"disturbance moves the acceleration by up to {worst:.3f} m/s² per step; "
-        f"the input moves it back by at most Ts·r_U = {authority:.3f} m/s²",
-    )
-
-
 def _require_robust(claims: list[Claim]) -> None:
     failed = [c for c in claims if not c.passed]
     if not failed:
         return
     first = failed[0]
-    if first.name == "spec.drift":
+    if first.name == DRIFT_CLAIM:
         reason = (
             f"no robust design exists: {first.detail}, so the acceleration drifts without bound"
         )
@@ -193,7 +198,8 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
     For the certified set the membership tolerance is sound: x = Gξ with
     ‖ξ‖ ≤ 1 + τ lies within τ·max_i Σ_j |G_ij| of F in ∞-norm, A_cl moves that
     offset by at most ‖A_cl‖∞ times, and F absorbs δ (``rpi_tolerance``), so
-    τ = δ / (‖A_cl‖∞ · max_i Σ_j |G_ij|) keeps the next state in F.
+    τ = δ / (‖A_cl‖∞ · max_i Σ_j |G_ij|) keeps the next state in F
+    (docs/design.md, "Handover tolerance").
     """
     from ccgmpc.design.invariance import rpi_tolerance
 
@@ -218,12 +224,6 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
         inner_map=inner,
         tol=tol,
     )
-
-
-def _box_vertices(Z: CCG) -> list[np.ndarray]:
-    from itertools import product
-
-    return [Z.G @ np.array(s) + Z.c for s in product((-1.0, 1.0), repeat=Z.n_generators)]
 
 
 def _describe(D: CCG) -> str:
