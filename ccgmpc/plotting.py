@@ -2,7 +2,7 @@
 
 A set is drawn by its exact projection Z_P = (G[P], c[P], A, b, C) onto two (or
 three) coordinates and by tracing the outline of Z_P from support points
-x*(l) ∈ argmax {lᵀx : x ∈ Z_P} in many directions l (DESIGN §2).  Since every
+x*(l) ∈ argmax {lᵀx : x ∈ Z_P} in many directions l (docs/design.md, "CCG sets").  Since every
 boundary point with a unique normal is such a support point, curved ℓ2 faces
 come out round, and polytopic faces exact at their vertices.  The figures set
 beside thesis Fig. 5.2–5.4 (admissible sets) and 5.11/5.13 (sequences and

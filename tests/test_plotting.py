@@ -61,12 +61,59 @@ def test_surface_on_sphere() -> None:
     np.testing.assert_allclose(np.linalg.norm(pts, axis=1), 3.0, atol=1e-6)
 
 
+def _drawn_figure(monkeypatch: pytest.MonkeyPatch) -> list[object]:
+    """Collects every matplotlib Figure saved while the test runs."""
+    from matplotlib.figure import Figure
+
+    saved: list[object] = []
+    original = Figure.savefig
+
+    def keep(self: Figure, *args: object, **kwargs: object) -> None:
+        saved.append(self)
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return saved
+
+
+def assert_outline_is_the_boundary(xy: np.ndarray, Z: CCG, dims: tuple[int, int]) -> None:
+    """Drawn points lie on the boundary of the projection: for l_k the direction that point k
+    was computed for, l_kᵀp_k = h(l_k); and no point is outside: max_k lᵀp_k ≤ h(l) for all l."""
+    from ccgmpc.sets import sphere_directions
+
+    Zp = Z.project(dims)
+    L = sphere_directions(2, len(xy))
+    h = np.asarray(Zp.support(L))
+    scale = 1.0 + np.abs(h).max()
+    np.testing.assert_allclose(np.einsum("ij,ij->i", L, xy), h, atol=1e-6 * scale)
+    assert np.all((xy @ L.T).max(axis=0) <= h + 1e-6 * scale)
+
+
 @pytest.mark.parametrize("name", ["phantom4pro", "thesis_planar", "thesis_toy2d"])
-def test_figure_sets_writes_png(tmp_path: Path, name: str) -> None:
+def test_figure_sets_draws_the_sets(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str
+) -> None:
+    from matplotlib.image import imread
+
+    from ccgmpc.plotting import _panels
+
+    saved = _drawn_figure(monkeypatch)
     m = build_model(load_spec(CONFIGS / f"{name}.yaml"))
     out = figure_sets(m, tmp_path / "sub" / f"{name}.png", n_dirs=60)
-    data = out.read_bytes()
-    assert data.startswith(PNG_MAGIC) and len(data) > 10_000
+    assert out.read_bytes().startswith(PNG_MAGIC)
+    (fig,) = saved
+    panels = _panels(m)
+    axes = fig.get_axes()
+    assert len(axes) == len(panels)
+    for ax, (title, Z, dims, names, _) in zip(axes, panels, strict=True):
+        assert ax.get_title() == title and (ax.get_xlabel(), ax.get_ylabel()) == names
+        xy = ax.get_lines()[0].get_xydata()[:-1]  # the closing point repeats the first
+        assert xy.shape == (60, 2)
+        assert_outline_is_the_boundary(xy, Z, dims)
+    pixels = imread(out)
+    width, height = fig.get_size_inches() * 110
+    assert pixels.shape[:2] == (round(height), round(width))
+    assert pixels[..., :3].std() > 0.05, "the image is not blank"
 
 
 def test_projection_and_trajectories_on_one_axes(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from ccgmpc.data.hdf5 import Limits, read_record, write_record
 from ccgmpc.sets import CCG, _conic, sphere_directions
 
 SETTINGS = settings(
@@ -369,9 +370,9 @@ def test_hdf5_round_trip_is_exact(
     Z = [d.Z, CCG.point(d.Z.c), d.Z.intersect(d.Z), d.Z.as_cz()][which]
     path = tmp_path_factory.mktemp("h5") / "set.h5"
     with h5py.File(path, "w") as f:
-        Z.to_hdf5(f.create_group("Z"))
+        write_record(f.create_group("Z"), Z)
     with h5py.File(path, "r") as f:
-        back = CCG.from_hdf5(f["Z"])
+        back = read_record(f["Z"], CCG, Limits(path.stat().st_size))
     assert back.equals(Z)
     for name in ("G", "c", "A", "b"):
         assert getattr(back, name).shape == getattr(Z, name).shape
@@ -381,7 +382,7 @@ def test_hdf5_refuses_other_groups(tmp_path) -> None:
     with h5py.File(tmp_path / "x.h5", "w") as f:
         g = f.create_group("not_a_set")
         with pytest.raises(ValueError):
-            CCG.from_hdf5(g)
+            read_record(g, CCG, Limits(1 << 20))
 
 
 # ---------------------------------------------------------------------- closed forms
@@ -444,11 +445,20 @@ def test_contains_boundary_and_outside() -> None:
 @SETTINGS
 @given(ccgs(), seeds)
 def test_scale_generators_shrinks(d: Drawn, seed: int) -> None:
-    s = np.random.default_rng(seed).uniform(0.0, 1.0, d.Z.n_generators)
-    S = d.Z.scale_generators(s)
+    """Factors s ∈ [½, 1] keep G ξ0 + c: ζ = ξ0 / s is in the blocks (‖ξ0_b‖ ≤ ½) and
+    A diag(s) ζ = A ξ0 = b.  Factors in [0, 1] may empty the set; then every support is −∞."""
+    rng = np.random.default_rng(seed)
     L = directions(d.Z.dim)
-    if not S.is_empty():
-        assert_le(S.support(L), d.Z.support(L))
+    S = d.Z.scale_generators(rng.uniform(0.5, 1.0, d.Z.n_generators))
+    assert not S.is_empty() and S.contains(point_of(d), tol=1e-6)
+    assert_le(S.support(L), d.Z.support(L))
+    T = d.Z.scale_generators(rng.uniform(0.0, 1.0, d.Z.n_generators))
+    h_T = np.asarray(T.support(L))
+    if T.is_empty():
+        assert np.all(h_T == -np.inf)
+    else:
+        assert np.all(np.isfinite(h_T))
+        assert_le(h_T, d.Z.support(L))
 
 
 # ---------------------------------------------------------------------- validation
@@ -509,3 +519,37 @@ def test_import_does_not_load_cvxpy() -> None:
     code = "import sys, ccgmpc.sets; print('cvxpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# ---------------------------------------------------------------------- pycvxset
+def _pycvxset_pair(seed: int, dim: int) -> tuple[CCG, object]:
+    """A random non-empty ℓ∞ constrained zonotope as a CCG and as a pycvxset object."""
+    from pycvxset import ConstrainedZonotope
+
+    n_gen = dim + 2
+    Z = make_ccg(seed, dim, [("linf", n_gen)], n_con=1).Z
+    return Z, ConstrainedZonotope(G=Z.G, c=Z.c, Ae=Z.A, be=Z.b)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_constrained_zonotope_operations_match_pycvxset(seed: int) -> None:
+    """Minkowski sum, affine map and intersection: support values agree with pycvxset's
+    (its own cvxpy programs), and its containment test accepts our support points."""
+    pytest.importorskip(
+        "pycvxset", reason="pycvxset is not on this machine's package index (pip finds no version)"
+    )
+    rng = np.random.default_rng(seed)
+    Z, Zp = _pycvxset_pair(seed, 2)
+    W, Wp = _pycvxset_pair(seed + 100, 2)
+    R = rng.standard_normal((2, 2))
+    shift = Z.center_point() - W.center_point()  # W moved onto Z so the intersection is not empty
+    pairs = [
+        (Z + W, Zp + Wp),
+        (Z.affine_map(R), R @ Zp),
+        (Z.intersect(W + shift), Zp.intersection(Wp + shift)),
+    ]
+    L = sphere_directions(2, 16)
+    for ours, theirs in pairs:
+        assert_close(ours.support(L), theirs.support(L)[0], rtol=1e-5)
+        for d in L[::4]:
+            assert theirs.contains(ours.support_point(d) * (1 - 1e-6) + 1e-6 * ours.center_point())

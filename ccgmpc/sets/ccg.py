@@ -392,8 +392,8 @@ class CCG:
     def depth(self) -> tuple[float, np.ndarray]:
         """min over ξ of the largest block norm subject to A ξ = b, and the minimiser.
 
-        The set is non-empty iff the minimum is ≤ 1 (DESIGN §2); G ξ* + c is a
-        "central" point of Z whenever the minimum is < 1.
+        The set is non-empty iff the minimum is ≤ 1 (docs/design.md, "CCG sets"); G ξ* + c
+        is a "central" point of Z whenever the minimum is < 1.
         """
         if self.is_unconstrained:
             return 0.0, np.zeros(self.n_generators)
