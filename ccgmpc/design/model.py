@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ccgmpc.design.spec import LinearSystem, Spec
+from ccgmpc.design.spec import LinearSystem, Spec, SpecError
 from ccgmpc.sets import CCG
 
 AXIS_NAMES = ("x", "y", "z")
@@ -140,8 +140,7 @@ def build_model(spec: Spec) -> Model:
         state_labels = (*names, *(f"v{a}" for a in names), *(f"a{a}" for a in names))
         input_labels = tuple(f"u{a}" for a in names)
     Q, R = np.array(c.Q, dtype=float), np.array(c.R, dtype=float)
-    K, P = dlqr(A, B, Q, R)
-    A_cl = A - B @ K
+    K, P, A_cl = _stabilising_lqr(A, B, Q, R)
     for arr in (A, B, Q, R, K, P, A_cl):
         arr.setflags(write=False)
     return Model(
@@ -151,6 +150,24 @@ def build_model(spec: Spec) -> Model:
         state_labels=state_labels, input_labels=input_labels,
         terminal_terms=c.terminal_terms,
     )  # fmt: skip
+
+
+def _stabilising_lqr(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, P, A − B K) of :func:`dlqr`; a :class:`SpecError` unless ρ(A − B K) < 1."""
+    fix = "weight every unstable or marginally stable mode in Q, e.g. positive diagonal entries"
+    try:
+        K, P = dlqr(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        problem = f"the LQR Riccati equation has no stabilising solution ({err})"
+        raise SpecError("controller.Q", problem, fix) from None
+    A_cl = A - B @ K
+    rho = float(np.abs(np.linalg.eigvals(A_cl)).max()) if np.all(np.isfinite(A_cl)) else np.inf
+    if not rho < 1.0 - 1e-9:
+        problem = f"the LQR u = −K x does not stabilise the system (ρ(A − B K) = {rho:.6g})"
+        raise SpecError("controller.Q", problem, fix)
+    return K, P, A_cl
 
 
 def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:

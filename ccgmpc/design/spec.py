@@ -36,7 +36,14 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
-from ccgmpc.design.spec_errors import FieldError, bounded, load_yaml_document, show, validate
+from ccgmpc.design.spec_errors import (
+    FieldError,
+    bounded,
+    load_yaml_document,
+    number,
+    show,
+    validate,
+)
 from ccgmpc.sets import CCG
 
 SYSTEM_KINDS = ("triple_integrator", "linear")
@@ -61,15 +68,23 @@ def _refuse_long(value: Any, limit: int, what: str) -> None:
 
 def _scalar_to_list(value: Any) -> Any:
     _refuse_long(value, MAX_STATES, f"a system has at most {MAX_STATES} states")
+    if isinstance(value, bool):
+        raise SpecError("", f"expected a number, got the boolean {value}", "write a number")
     return [value] if _is_number(value) else value
 
 
 def _diagonal_to_matrix(value: Any) -> Any:
     """A flat list of numbers is read as the diagonal of a square matrix."""
     value = _scalar_to_list(value)
-    if isinstance(value, list) and value and all(_is_number(v) for v in value):
-        return np.diag(np.asarray(value, dtype=float)).tolist()
-    return value
+    if not isinstance(value, list) or not value or isinstance(value[0], list):
+        return value
+    for i, entry in enumerate(value):
+        if not _is_number(entry):
+            what = "the boolean " if isinstance(entry, bool) else ""
+            raise SpecError(
+                f"[{i}]", f"expected a number, got {what}{show(entry)}", "write a number"
+            )
+    return np.diag(np.asarray(value, dtype=float)).tolist()
 
 
 def _rows(value: Any) -> Any:
@@ -151,6 +166,7 @@ Horizon = Annotated[int, Field(ge=1, le=50)]
 TerminalTerms = Annotated[int, Field(ge=1, le=100)]
 MAX_THRUST_TO_WEIGHT = 20.0
 MAX_JERK = 1e5
+MIN_WEIGHT_RATIO = 1e-12
 
 
 class _Section(BaseModel):
@@ -561,6 +577,17 @@ class Spec(_Section):
                     f"is not {kind} (smallest eigenvalue {low:.3g})",
                     f"use a {kind} matrix, e.g. positive diagonal entries",
                 )
+        Q, R = (np.asarray(getattr(self.controller, k), dtype=float) for k in ("Q", "R"))
+        spread = max(np.linalg.eigvalsh(Q).max(), np.linalg.eigvalsh(R).max())
+        smallest = float(np.linalg.eigvalsh(R).min())
+        if smallest < MIN_WEIGHT_RATIO * spread:
+            raise SpecError(
+                "controller.R",
+                f"smallest eigenvalue {number(smallest)} is below {number(MIN_WEIGHT_RATIO)} "
+                f"times the largest weight {number(spread)} (the Riccati solve would be "
+                "ill-conditioned)",
+                "raise R or lower Q",
+            )
 
 
 def load_spec(path: str | Path) -> Spec:

@@ -142,7 +142,7 @@ class _Loader(yaml.SafeLoader):
                 ) from None
             if first is not key_node:
                 raise _Refused(
-                    f"duplicate key {key!r} (also at line {first.start_mark.line + 1})",
+                    f"duplicate key {key!r} (first given at line {first.start_mark.line + 1})",
                     "keep one of them",
                     key_node.start_mark,
                 )
@@ -207,9 +207,10 @@ def load_yaml_document(
             "check that this is the right file",
         )
     text = _decode(raw, name, error_cls)
-    loader = _Loader(text)
-    loader.max_depth = max_depth
+    loader: _Loader | None = None
     try:
+        loader = _Loader(text)
+        loader.max_depth = max_depth
         return loader.get_single_data()
     except yaml.YAMLError as err:
         raise _yaml_error(err, name, error_cls) from None
@@ -218,7 +219,8 @@ def load_yaml_document(
             name, "nested too deeply to parse", f"flatten the document (≤ {max_depth} levels)"
         ) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def _decode(raw: bytes, name: str, error_cls: type[FieldError]) -> str:
@@ -244,7 +246,8 @@ def _yaml_error(err: yaml.YAMLError, name: str, error_cls: type[FieldError]) -> 
     if isinstance(err, yaml.reader.ReaderError):
         return error_cls(
             name,
-            f"contains the non-printable character {err.character!r} at byte {err.position}",
+            f"contains the non-printable character U+{err.character:04X} at position "
+            f"{err.position}",
             "give a YAML text file",
         )
     mark = getattr(err, "problem_mark", None)
@@ -289,8 +292,8 @@ def _translate(
     ctx = error.get("ctx") or {}
     cause = ctx.get("error")
     if isinstance(cause, FieldError):
-        field = ".".join(p for p in (_dotted(loc), cause.field) if p)
-        return error_cls(field or "input", cause.problem, cause.fix)
+        field = _dotted(loc) + ("." if loc and cause.field[:1] not in ("", "[") else "")
+        return error_cls(field + cause.field or "input", cause.problem, cause.fix)
     kind, got = error["type"], show(error.get("input"))
     field = _dotted(loc) or "input"
     if kind == "missing":
