@@ -1,0 +1,232 @@
+"""The controller on rotorpy's nonlinear multirotor: a plant in model coordinates.
+
+One tick of length Ts, from the estimate x_k handed to the controller:
+
+1. u_k = the controller's jerk; :func:`~ccgmpc.flight.vehicle.command_from_jerk`
+   turns it into a CTBR command (collective thrust T_cmd at the end of the tick,
+   its rate Ṫ = m z_Bᵀu, body rates ω_cmd);
+2. rotorpy integrates its rigid-body, rotor and drag dynamics over the tick in
+   n ≥ Ts·``sim_rate`` sub-steps with its ``cmd_ctbr`` abstraction: the body
+   rates are held (zero-order hold) and the thrust command is ramped,
+   T(t) = T_cmd − Ṫ (Ts − t), sampled at each sub-step's midpoint; the wind is
+   updated every sub-step;
+3. the true state is mapped to model coordinates by
+   :func:`~ccgmpc.flight.vehicle.state_from_estimate` (position and velocity in
+   NED, attitude body FRD → NED, the rotors' collective thrust k_η Σ ω_i²).
+
+rotorpy's world is east-north-up with a forward-left-up body; the conversions
+are those of :mod:`ccgmpc.flight.vehicle` (R_NED,FRD = M R_ENU,FLU F), and body
+rates map as ω_FLU = diag(1, −1, −1) ω_FRD.  The heading that completes the body
+frame of the command is the vehicle's own (its true attitude).
+
+Estimate options, so users can see what breaks: ``noise`` σ adds zero-mean
+Gaussian noise of σ times the unit of each state (m, m/s, m/s²) to the estimate;
+``delay`` = 1 hands the controller the previous tick's estimate.  The
+mismatch d_k is always computed on the true states.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc.sim.vehicles import SimVehicle
+from ccgmpc.sim.wind import WindSpec
+
+ROTORPY_INSTALL = "the rotorpy simulator is an extra: pip install 'ccgmpc[sim]'"
+MIN_SIM_RATE = 100.0
+
+
+def require_rotorpy() -> None:
+    """Raise :class:`ImportError` with the one-line install hint when rotorpy is missing."""
+    try:
+        import rotorpy.vehicles.multirotor  # noqa: F401
+    except ImportError:
+        raise ImportError(ROTORPY_INSTALL) from None
+
+
+@dataclass(frozen=True, eq=False)
+class Telemetry:
+    """What the plant recorded: one row per tick k (``true_states`` has T+1 rows).
+
+    ``thrust`` the rotors' collective thrust at the end of each tick (N),
+    ``thrust_cmd`` the largest commanded thrust over the tick, ``rates`` the
+    largest roll/pitch rate ‖(ω_x, ω_y)‖ over the tick's sub-steps (rad/s),
+    ``rates_cmd`` the commanded ‖(ω_x, ω_y)‖.
+    ``min_thrust`` the smallest rotor thrust over the tick's sub-steps (N).
+    """
+
+    true_states: np.ndarray
+    thrust: np.ndarray
+    thrust_cmd: np.ndarray
+    rates: np.ndarray
+    rates_cmd: np.ndarray
+    min_thrust: np.ndarray
+
+
+class RotorpyPlant:
+    """rotorpy's ``Multirotor`` driven by CTBR commands from the jerk (module docstring)."""
+
+    def __init__(
+        self,
+        vehicle: SimVehicle,
+        model_vehicle: object,
+        Ts: float,
+        wind: WindSpec | None = None,
+        sim_rate: float = 200.0,
+        noise: float = 0.0,
+        delay: int = 0,
+        seed: int | None = None,
+    ) -> None:
+        require_rotorpy()
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        if sim_rate < MIN_SIM_RATE:
+            raise ValueError(f"sim_rate must be ≥ {MIN_SIM_RATE:g} Hz, got {sim_rate}")
+        if delay not in (0, 1):
+            raise ValueError(f"delay must be 0 or 1 ticks, got {delay}")
+        if not (math.isfinite(noise) and noise >= 0):
+            raise ValueError(f"noise must be a non-negative number, got {noise}")
+        self.vehicle = vehicle
+        self.model_vehicle = model_vehicle
+        self.Ts = float(Ts)
+        self.substeps = max(1, math.ceil(self.Ts * sim_rate - 1e-9))
+        self.dt = self.Ts / self.substeps
+        self.noise = float(noise)
+        self.delay = int(delay)
+        self.rng = np.random.default_rng(seed)
+        if seed is not None:
+            np.random.seed(seed)  # rotorpy's Dryden filter draws from numpy's global generator
+        self.wind_spec = wind or WindSpec("none")
+        self._params = dict(vehicle.params)
+        self._sim = Multirotor(self._params, control_abstraction="cmd_ctbr", aero=True)
+        self._wind = None
+        self._state: dict | None = None
+        self.t = 0.0
+
+    # ------------------------------------------------------------------ frames
+    def _attitude_ned(self, state: dict) -> np.ndarray:
+        from scipy.spatial.transform import Rotation
+
+        from ccgmpc.flight.vehicle import enu_to_ned_attitude
+
+        return enu_to_ned_attitude(Rotation.from_quat(state["q"]).as_matrix())
+
+    def _thrust(self, state: dict) -> float:
+        return float(self._params["k_eta"] * np.sum(state["rotor_speeds"] ** 2))
+
+    def model_state(self, state: dict) -> np.ndarray:
+        """x ∈ R⁹ (model coordinates) of a rotorpy state dict."""
+        from scipy.spatial.transform import Rotation
+
+        from ccgmpc.flight.vehicle import state_from_estimate
+
+        R = Rotation.from_quat(state["q"]).as_matrix()
+        return state_from_estimate(
+            state["x"], state["v"], R, self._thrust(state), self.model_vehicle, frame="enu"
+        )
+
+    def _initial_state(self, x0: np.ndarray) -> dict:
+        """The rotorpy state, body rates zero and yaw 0, whose model state is x0."""
+        from scipy.spatial.transform import Rotation
+
+        from ccgmpc.flight.vehicle import body_frame, ned_to_enu, ned_to_enu_attitude
+
+        v = self.model_vehicle
+        thrust = v.mass * float(np.linalg.norm(x0[6:9] - np.array([0.0, 0.0, v.g])))
+        R = ned_to_enu_attitude(body_frame(x0, v))
+        w = self.vehicle.rotor_speed(thrust)
+        return {
+            "x": ned_to_enu(x0[0:3]),
+            "v": ned_to_enu(x0[3:6]),
+            "q": Rotation.from_matrix(R).as_quat(),
+            "w": np.zeros(3),
+            "wind": np.zeros(3),
+            "rotor_speeds": np.full(self._params["num_rotors"], w),
+        }
+
+    # ------------------------------------------------------------------ loop
+    def reset(self, x0: npt.ArrayLike) -> np.ndarray:
+        """Place the vehicle at model state x0; returns the first estimate."""
+        x = np.asarray(x0, dtype=float)
+        if x.shape != (9,) or not np.isfinite(x).all():
+            raise ValueError(f"x0 must be a finite vector of length 9, got {x0!r}")
+        self.t = 0.0
+        altitude = max(float(-x[2]), 0.5)
+        self._wind = self.wind_spec.rotorpy(self.dt, altitude)
+        self._state = self._initial_state(x)
+        true = self.model_state(self._state)
+        self._true = [true]
+        self._estimates = [self._noisy(true)]
+        self._thrusts = []
+        self._thrust_cmd = []
+        self._rates = []
+        self._rates_cmd = []
+        self._min_thrust = []
+        return self._estimates[-1]
+
+    def _noisy(self, x: np.ndarray) -> np.ndarray:
+        if self.noise == 0.0:
+            return x.copy()
+        return x + self.noise * self.rng.standard_normal(x.shape)
+
+    def estimate(self) -> np.ndarray:
+        """The estimate handed to the controller: the latest, or the previous one with delay 1."""
+        if self._state is None:
+            raise RuntimeError("call reset(x0) before estimate()")
+        return (
+            self._estimates[-1 - self.delay]
+            if len(self._estimates) > self.delay
+            else (self._estimates[0])
+        )
+
+    def step(self, u: npt.ArrayLike, x_used: npt.ArrayLike) -> np.ndarray:
+        """Fly one tick with jerk ``u`` commanded from estimate ``x_used``; the next estimate."""
+        from ccgmpc.flight.vehicle import command_from_jerk
+
+        if self._state is None or self._wind is None:
+            raise RuntimeError("call reset(x0) before step()")
+        cmd = command_from_jerk(
+            np.asarray(u, dtype=float), np.asarray(x_used, dtype=float),
+            self.model_vehicle, self.Ts, attitude=self._attitude_ned(self._state),
+        )  # fmt: skip
+        rates_flu = np.asarray(cmd.body_rates, dtype=float) * np.array([1.0, -1.0, -1.0])
+        state = self._state
+        peak_rate, low_thrust, peak_cmd = 0.0, math.inf, -math.inf
+        for i in range(self.substeps):
+            t_mid = (i + 0.5) * self.dt
+            thrust = float(cmd.thrust - cmd.thrust_rate * (self.Ts - t_mid))
+            state["wind"] = np.asarray(self._wind.update(self.t, state["x"]), dtype=float)
+            control = {"cmd_thrust": thrust, "cmd_w": rates_flu}
+            state = self._sim.step(state, control, self.dt)
+            self.t += self.dt
+            peak_rate = max(peak_rate, float(np.linalg.norm(state["w"][:2])))
+            low_thrust = min(low_thrust, self._thrust(state))
+            peak_cmd = max(peak_cmd, thrust)
+        self._state = state
+        true = self.model_state(state)
+        if not np.isfinite(true).all():
+            raise RuntimeError(f"the simulated vehicle diverged at t = {self.t:.2f} s")
+        self._true.append(true)
+        self._estimates.append(self._noisy(true))
+        self._thrusts.append(self._thrust(state))
+        self._thrust_cmd.append(peak_cmd)
+        self._rates.append(peak_rate)
+        self._rates_cmd.append(float(np.linalg.norm(np.asarray(cmd.body_rates)[:2])))
+        self._min_thrust.append(low_thrust)
+        return self.estimate()
+
+    @property
+    def true_state(self) -> np.ndarray:
+        """The current true state in model coordinates."""
+        return self._true[-1].copy()
+
+    def telemetry(self) -> Telemetry:
+        """Everything recorded since the last :meth:`reset`."""
+        return Telemetry(
+            np.array(self._true), np.array(self._thrusts), np.array(self._thrust_cmd),
+            np.array(self._rates), np.array(self._rates_cmd), np.array(self._min_thrust),
+        )  # fmt: skip
