@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ccgmpc.design.model import Model, build_model
-from ccgmpc.design.spec import load_spec
+from ccgmpc.design.spec import load_spec, parse_spec
 from ccgmpc.sets import sphere_directions
 
 
@@ -149,3 +149,64 @@ def test_model_is_immutable(phantom: Model) -> None:
         phantom.K[0, 0] = 1.0
     with pytest.raises(AttributeError):
         phantom.N = 5  # type: ignore[misc]
+
+
+BOX = "box: {position: 0.005, velocity: [0.01, 0.01, 0.02], acceleration: 0.1}"
+
+
+def _phantom_variant(configs: Path, old: str, new: str) -> Model:
+    text = (configs / "phantom4pro.yaml").read_text(encoding="utf-8")
+    assert old in text
+    return build_model(parse_spec(text.replace(old, new), "variant"))
+
+
+def test_disturbance_box_on_the_whole_state(configs: Path) -> None:
+    m = _phantom_variant(configs, "Dmax: 0.2", "box: {position: 0.01, velocity: [0, 0.02, 0.03]}")
+    h = np.array([0.01, 0.01, 0.01, 0.0, 0.02, 0.03, 0.0, 0.0, 0.0])
+    L = np.random.default_rng(1).standard_normal((40, 9))
+    np.testing.assert_allclose(m.D.support(L), np.abs(L) @ h)
+    assert m.D.n_generators == 5, "zero half-widths add no generator"
+    lo, hi = m.D.interval_hull()
+    np.testing.assert_allclose(hi, h)
+    np.testing.assert_allclose(lo, -h)
+
+
+def test_box_disturbance_admits_a_robust_design(configs: Path) -> None:
+    from ccgmpc.design.designer import make_design
+
+    m = _phantom_variant(configs, "Dmax: 0.2", BOX)
+    design = make_design(m)
+    claims = {c.name: c for c in design.certificate.claims}
+    assert all(c.passed for c in claims.values()), claims
+    worst = np.linalg.norm([0.1, 0.1, 0.1])  # the farthest vertex of the acceleration box
+    authority = m.Ts * 3.0 * 2 * np.pi / 1.375
+    assert claims["spec.drift"].margin == pytest.approx(1 - worst / authority)
+    # the terminal set absorbs D: sampled x in F, d at vertices of D, A_cl x + d stays in F
+    F = design.terminal
+    rng = np.random.default_rng(2)
+    xs = F.sample(20, rng)
+    signs = rng.choice([-1.0, 1.0], size=(20, 9))
+    h = np.array([0.005] * 3 + [0.01, 0.01, 0.02] + [0.1] * 3)
+    for x, s in zip(xs, signs, strict=True):
+        assert F.contains(m.A_cl @ x + s * h, tol=1e-6)
+
+
+def test_box_disturbance_without_a_design_is_one_line(configs: Path) -> None:
+    from ccgmpc.design.designer import NoRobustDesign, make_design
+
+    m = _phantom_variant(configs, "Dmax: 0.2", "box: {acceleration: [1.0, 1.0, 1.0]}")
+    with pytest.raises(NoRobustDesign) as info:
+        make_design(m)
+    assert "\n" not in str(info.value) and "drift" in str(info.value)
+
+
+def test_terminal_terms_reach_the_design(configs: Path) -> None:
+    from ccgmpc.design.designer import make_design
+    from ccgmpc.design.invariance import certified_rpi
+
+    m = _phantom_variant(configs, "R: [0.1, 0.1, 0.1]", "R: [0.1, 0.1, 0.1]\n  terminal_terms: 3")
+    assert m.terminal_terms == 3
+    design = make_design(m, mode="thesis", terminal_method="certified")
+    expected = certified_rpi(m.A_cl, m.P, m.D, 3).set
+    assert design.terminal.equals(expected)
+    assert not design.terminal.equals(certified_rpi(m.A_cl, m.P, m.D, 4).set)
