@@ -52,7 +52,7 @@ def require_rotorpy() -> None:
 class Telemetry:
     """What the plant recorded: one row per tick k (``true_states`` has T+1 rows).
 
-    ``thrust`` the rotors' collective thrust at the end of each tick (N),
+    ``thrust`` the largest collective rotor thrust over each tick's sub-steps (N),
     ``thrust_cmd`` the largest commanded thrust over the tick, ``rates`` the
     largest roll/pitch rate ‖(ω_x, ω_y)‖ over the tick's sub-steps (rad/s),
     ``rates_cmd`` the commanded ‖(ω_x, ω_y)‖.
@@ -195,7 +195,7 @@ class RotorpyPlant:
         )  # fmt: skip
         rates_flu = np.asarray(cmd.body_rates, dtype=float) * np.array([1.0, -1.0, -1.0])
         state = self._state
-        peak_rate, low_thrust, peak_cmd = 0.0, math.inf, -math.inf
+        peak_rate, peak_thrust, low_thrust, peak_cmd = 0.0, 0.0, math.inf, -math.inf
         for i in range(self.substeps):
             t_mid = (i + 0.5) * self.dt
             thrust = float(cmd.thrust - cmd.thrust_rate * (self.Ts - t_mid))
@@ -204,7 +204,8 @@ class RotorpyPlant:
             state = self._sim.step(state, control, self.dt)
             self.t += self.dt
             peak_rate = max(peak_rate, float(np.linalg.norm(state["w"][:2])))
-            low_thrust = min(low_thrust, self._thrust(state))
+            now = self._thrust(state)
+            low_thrust, peak_thrust = min(low_thrust, now), max(peak_thrust, now)
             peak_cmd = max(peak_cmd, thrust)
         self._state = state
         true = self.model_state(state)
@@ -212,7 +213,7 @@ class RotorpyPlant:
             raise RuntimeError(f"the simulated vehicle diverged at t = {self.t:.2f} s")
         self._true.append(true)
         self._estimates.append(self._noisy(true))
-        self._thrusts.append(self._thrust(state))
+        self._thrusts.append(peak_thrust)
         self._thrust_cmd.append(peak_cmd)
         self._rates.append(peak_rate)
         self._rates_cmd.append(float(np.linalg.norm(np.asarray(cmd.body_rates)[:2])))
@@ -230,3 +231,126 @@ class RotorpyPlant:
             np.array(self._true), np.array(self._thrusts), np.array(self._thrust_cmd),
             np.array(self._rates), np.array(self._rates_cmd), np.array(self._min_thrust),
         )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """A closed-loop flight: true states x_0 … x_T (model coordinates, absolute),
+    the inputs u_0 … u_{T−1}, the setpoint r_k held at each tick (T+1 rows, the
+    last repeated), the plant's telemetry and the sampling time."""
+
+    states: np.ndarray
+    inputs: np.ndarray
+    setpoints: np.ndarray
+    telemetry: Telemetry
+    Ts: float
+    modes: tuple[str, ...]
+
+    def errors(self) -> np.ndarray:
+        """x_k − x_ref,k with x_ref = [r_k; 0; 0]: the coordinates the controller regulates."""
+        out = self.states.copy()
+        out[:, 0:3] -= self.setpoints
+        return out
+
+
+def hold(
+    controller: object,
+    plant: RotorpyPlant,
+    x0: npt.ArrayLike,
+    setpoint: npt.ArrayLike,
+    steps: int,
+) -> Flight:
+    """Hover at r for ``steps`` ticks: u_k = controller.step(x̂_k − [r; 0; 0], k).
+
+    The guarantee covers the flight when x0 − [r; 0; 0] lies in the region of
+    attraction and every d_k ∈ D; longer hops need the reference governor.
+    """
+    r = np.asarray(setpoint, dtype=float)
+    ref = np.concatenate([r, np.zeros(6)])
+    x = plant.reset(x0)
+    inputs, modes = [], []
+    for k in range(steps):
+        res = controller.step(x - ref, k)  # type: ignore[attr-defined]
+        inputs.append(res.u)
+        modes.append(res.mode)
+        x = plant.step(res.u, x)
+    tel = plant.telemetry()
+    return Flight(
+        tel.true_states, np.array(inputs).reshape(-1, 3), np.tile(r, (steps + 1, 1)), tel,
+        plant.Ts, tuple(modes),
+    )  # fmt: skip
+
+
+GOAL_RADIUS = 0.1
+"""The goal is reached when ‖p − goal‖ ≤ 0.1 m and ‖v‖ ≤ 0.1 m/s for the rest of the flight."""
+
+
+def time_to_goal(
+    positions: np.ndarray, velocities: np.ndarray, goal: np.ndarray, dt: float
+) -> float | None:
+    """The first time after which ‖p − goal‖ ≤ GOAL_RADIUS and ‖v‖ ≤ GOAL_RADIUS hold to the end."""
+    inside = (np.linalg.norm(positions - goal, axis=1) <= GOAL_RADIUS) & (
+        np.linalg.norm(velocities, axis=1) <= GOAL_RADIUS
+    )
+    if not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return float((outside[-1] + 1 if len(outside) else 0) * dt)
+
+
+def limit_figures(
+    velocities: np.ndarray,
+    thrust: np.ndarray,
+    rates: np.ndarray,
+    vehicle: object,
+    velocity_max: npt.ArrayLike,
+) -> dict:
+    """Largest |v_i|, thrust and roll/pitch rate against the spec's limits, and how often each is
+    exceeded (samples with |v_i| > v_max,i, T > Tmax, ‖(ω_x, ω_y)‖ > Ω)."""
+    vmax = np.asarray(velocity_max, dtype=float)
+    v = vehicle
+    return {
+        "max_abs_velocity": np.abs(velocities).max(axis=0).tolist(),
+        "velocity_limit": vmax.tolist(),
+        "velocity_exceeded": int((np.abs(velocities) > vmax * (1 + 1e-6)).any(axis=1).sum()),
+        "max_thrust": float(thrust.max(initial=0.0)),
+        "thrust_limit": float(v.max_thrust),  # type: ignore[attr-defined]
+        "thrust_exceeded": int((thrust > v.max_thrust * (1 + 1e-6)).sum()),  # type: ignore[attr-defined]
+        "min_thrust": float(thrust.min(initial=np.inf)),
+        "rate_thrust": float(v.rate_thrust),  # type: ignore[attr-defined]
+        "max_rate": float(rates.max(initial=0.0)),
+        "rate_limit": float(v.max_rate),  # type: ignore[attr-defined]
+        "rate_exceeded": int((rates > v.max_rate * (1 + 1e-6)).sum()),  # type: ignore[attr-defined]
+    }
+
+
+def summarize(
+    flight: Flight, controller: object, vehicle: object, velocity_max: npt.ArrayLike
+) -> dict:
+    """The per-run figures: mismatch against D, X and U violations by the true state, limits,
+    goal reached and time to goal, RMS tracking error ‖p − r‖ (module docstrings)."""
+    from ccgmpc.sim import mismatch
+
+    c = controller
+    err = flight.errors()
+    d = mismatch.realised(err, flight.inputs, c.A, c.B)  # type: ignore[attr-defined]
+    report = mismatch.measure(d, c.D, getattr(c, "groups", None))  # type: ignore[attr-defined]
+    tol = 1e-6
+    x_viol = sum(not c.X.contains(e, tol) for e in err)  # type: ignore[attr-defined]
+    u_viol = sum(not c.U.contains(u, tol) for u in flight.inputs)  # type: ignore[attr-defined]
+    tel = flight.telemetry
+    goal = flight.setpoints[-1]
+    ttg = time_to_goal(flight.states[:, 0:3], flight.states[:, 3:6], goal, flight.Ts)
+    rms = float(np.sqrt(np.mean(np.sum(err[:, 0:3] ** 2, axis=1))))
+    return {
+        "ticks": len(flight.inputs),
+        "goal_reached": ttg is not None,
+        "time_to_goal": ttg,
+        "rms_tracking_error": rms,
+        "violations_X": int(x_viol),
+        "violations_U": int(u_viol),
+        "limits": limit_figures(
+            flight.states[:, 3:6], tel.thrust, tel.rates, vehicle, velocity_max
+        ),
+        "mismatch": report.as_dict(),
+    }

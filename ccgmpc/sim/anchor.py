@@ -1,0 +1,119 @@
+"""The anchor: rotorpy's own SE3 geometric controller along its own minimum-snap trajectory.
+
+It flies the same vehicle, wind and waypoints as the MPC, so the two can be
+compared side by side (``scripts/compare_anchor.py``).  The controller is
+rotorpy's ``SE3Control`` with its default gains (position kp = (6.5, 6.5, 15),
+kd = (4, 4, 9); attitude gains from the vehicle parameters), commanding rotor
+speeds at every simulator step; the reference is rotorpy's ``MinSnap``
+polynomial through the start and the waypoints, with its default time
+allocation at ``v_avg`` = 1 m/s.  Neither knows the spec's limits: the figures
+report the largest velocity, thrust and rate against them.
+
+The recorded states are in model coordinates (NED, a from the rotors' thrust and
+the attitude), sampled every Ts, so the figures are computed as for the MPC.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc.sim.rotorpy_plant import limit_figures, require_rotorpy, time_to_goal
+from ccgmpc.sim.vehicles import SimVehicle
+from ccgmpc.sim.wind import WindSpec
+
+
+@dataclass(frozen=True, eq=False)
+class AnchorFlight:
+    """States x_0 … x_T every Ts (model coordinates), the min-snap reference positions at the
+    same instants, the largest thrust and roll/pitch rate over each tick's sub-steps."""
+
+    states: np.ndarray
+    reference: np.ndarray
+    thrust: np.ndarray
+    rates: np.ndarray
+    Ts: float
+    duration: float
+
+
+def fly_anchor(
+    vehicle: SimVehicle,
+    model_vehicle: object,
+    start: npt.ArrayLike,
+    waypoints: npt.ArrayLike,
+    Ts: float,
+    steps: int,
+    wind: WindSpec | None = None,
+    sim_rate: float = 200.0,
+    v_avg: float = 1.0,
+    seed: int | None = None,
+) -> AnchorFlight:
+    """Fly SE3Control along MinSnap(start, waypoints…) for ``steps`` ticks of Ts (NED inputs)."""
+    require_rotorpy()
+    from rotorpy.controllers.quadrotor_control import SE3Control
+    from rotorpy.trajectories.minsnap import MinSnap
+    from rotorpy.vehicles.multirotor import Multirotor
+    from scipy.spatial.transform import Rotation
+
+    from ccgmpc.flight.vehicle import enu_to_ned, ned_to_enu, state_from_estimate
+
+    if seed is not None:
+        np.random.seed(seed)
+    p0 = np.asarray(start, dtype=float)
+    points = np.vstack([p0, np.atleast_2d(np.asarray(waypoints, dtype=float))])
+    traj = MinSnap(ned_to_enu(points), v_avg=v_avg, verbose=False)
+    params = dict(vehicle.params)
+    sim = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=True)
+    ctrl = SE3Control(params)
+    substeps = max(1, int(np.ceil(Ts * sim_rate - 1e-9)))
+    dt = Ts / substeps
+    hover = vehicle.rotor_speed(vehicle.mass * 9.81)
+    state = {
+        "x": ned_to_enu(p0), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
+        "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(4, hover),
+    }  # fmt: skip
+    blow = (wind or WindSpec("none")).rotorpy(dt, max(float(-p0[2]), 0.5))
+
+    def model(s: dict) -> np.ndarray:
+        T = float(params["k_eta"] * np.sum(s["rotor_speeds"] ** 2))
+        R = Rotation.from_quat(s["q"]).as_matrix()
+        return state_from_estimate(s["x"], s["v"], R, T, model_vehicle, frame="enu")
+
+    states, ref, thrust, rates = [model(state)], [enu_to_ned(traj.update(0.0)["x"])], [], []
+    t = 0.0
+    for _ in range(steps):
+        peak_T, peak_w = 0.0, 0.0
+        for _ in range(substeps):
+            state["wind"] = np.asarray(blow.update(t, state["x"]), dtype=float)
+            control = ctrl.update(t, state, traj.update(t))
+            state = sim.step(state, control, dt)
+            t += dt
+            peak_T = max(peak_T, float(params["k_eta"] * np.sum(state["rotor_speeds"] ** 2)))
+            peak_w = max(peak_w, float(np.linalg.norm(state["w"][:2])))
+        states.append(model(state))
+        ref.append(enu_to_ned(traj.update(t)["x"]))
+        thrust.append(peak_T)
+        rates.append(peak_w)
+    duration = float(np.sum(getattr(traj, "delta_t", [0.0])))
+    return AnchorFlight(
+        np.array(states), np.array(ref), np.array(thrust), np.array(rates), Ts, duration
+    )
+
+
+def anchor_summary(flight: AnchorFlight, model_vehicle: object, velocity_max: npt.ArrayLike,
+                   goal: npt.ArrayLike) -> dict:  # fmt: skip
+    """Time to goal, RMS error against the min-snap reference, limits (as for the MPC)."""
+    x = flight.states
+    ttg = time_to_goal(x[:, 0:3], x[:, 3:6], np.asarray(goal, dtype=float), flight.Ts)
+    rms = float(np.sqrt(np.mean(np.sum((x[:, 0:3] - flight.reference) ** 2, axis=1))))
+    return {
+        "ticks": len(x) - 1,
+        "goal_reached": ttg is not None,
+        "time_to_goal": ttg,
+        "rms_tracking_error": rms,
+        "limits": limit_figures(
+            x[:, 3:6], flight.thrust, flight.rates, model_vehicle, velocity_max
+        ),
+    }
