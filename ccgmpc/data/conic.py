@@ -40,6 +40,11 @@ class ConicProblem:
     ``role``: the terminal-set index j in thesis mode, the state index m in
     robust mode).  ``u_slice`` covers u(0..N−1) stacked, ``x_slice`` covers
     x(0..N) stacked; u(0) is the first ``n_u`` entries of ``u_slice``.
+
+    A compact problem (:mod:`ccgmpc.build.compact`) solves for a smaller vector
+    y; then ``lift``, ``lift_x`` and ``lift_0`` map it back to the original
+    layout, z = lift·y + lift_x·x + lift_0, and the slices refer to that z.
+    They are ``None`` for a problem in its compiled layout (z = y).
     """
 
     index: int
@@ -54,10 +59,20 @@ class ConicProblem:
     x_slice: tuple[int, int]
     n_u: int
     n_x: int
+    lift: sp.csc_matrix | None = None
+    lift_x: np.ndarray | None = None
+    lift_0: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n_z = self.q.size
         m = self.b0.size
+        lifts = (self.lift, self.lift_x, self.lift_0)
+        if any(v is not None for v in lifts):
+            if any(v is None for v in lifts):
+                raise ValueError("lift, lift_x and lift_0 must be given together")
+            n_full = self.lift_0.size  # type: ignore[union-attr]
+            if self.lift.shape != (n_full, n_z) or self.lift_x.shape != (n_full, self.n_x):  # type: ignore[union-attr]
+                raise ValueError(f"lift must be {n_full}×{n_z} and lift_x {n_full}×{self.n_x}")
         if self.P.shape != (n_z, n_z):
             raise ValueError(f"P must be {n_z}×{n_z}, got {self.P.shape}")
         if self.A.shape != (m, n_z):
@@ -83,73 +98,39 @@ class ConicProblem:
         """b(x) = b₀ + B_x x."""
         return self.b0 + self.Bx @ x
 
+    @property
+    def is_compact(self) -> bool:
+        """True when the solution vector must be lifted to the compiled layout."""
+        return self.lift is not None
+
+    def full(self, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """The solution in the compiled layout: z itself, or lift·z + lift_x·x + lift_0.
+
+        x is the measured state; it is needed only to recover x(0) of a compact
+        problem (the inputs never depend on it, so ``None`` reads as 0 there).
+        """
+        if self.lift is None:
+            return np.asarray(z)
+        out = self.lift @ z + self.lift_0  # type: ignore[operator]
+        return out if x is None else out + self.lift_x @ x  # type: ignore[operator]
+
     def first_input(self, z: np.ndarray) -> np.ndarray:
         """u(0) from a solution vector z."""
         start = self.u_slice[0]
-        return z[start : start + self.n_u]
+        if self.lift is None:
+            return z[start : start + self.n_u]
+        rows = slice(start, start + self.n_u)
+        return self.lift[rows] @ z + self.lift_0[rows]  # type: ignore[index]
 
     def inputs(self, z: np.ndarray) -> np.ndarray:
         """u(0..N−1) as an (N, n_u) array."""
-        return z[self.u_slice[0] : self.u_slice[1]].reshape(-1, self.n_u)
+        return self.full(z)[self.u_slice[0] : self.u_slice[1]].reshape(-1, self.n_u)
 
-    def states(self, z: np.ndarray) -> np.ndarray:
-        """x(0..N) as an (N+1, n_x) array."""
-        return z[self.x_slice[0] : self.x_slice[1]].reshape(-1, self.n_x)
-
-    # ------------------------------------------------------------------ HDF5
-    def to_hdf5(self, group: Any) -> None:
-        """Write into an h5py group (sparse matrices as CSC triplets)."""
-        for name in ("P", "A"):
-            mat: sp.csc_matrix = getattr(self, name).tocsc()
-            sub = group.create_group(name)
-            sub.create_dataset("data", data=mat.data)
-            sub.create_dataset("indices", data=mat.indices.astype(np.int64))
-            sub.create_dataset("indptr", data=mat.indptr.astype(np.int64))
-            sub.attrs["shape"] = np.asarray(mat.shape, dtype=np.int64)
-        for name in ("q", "b0", "Bx"):
-            group.create_dataset(name, data=getattr(self, name))
-        group.create_dataset("cone_kinds", data=np.array([k for k, _ in self.cones], dtype="S6"))
-        group.create_dataset("cone_dims", data=np.array([d for _, d in self.cones], dtype=np.int64))
-        group.attrs.update(
-            {
-                "kind": "ConicProblem",
-                "index": self.index,
-                "role": self.role,
-                "u_slice": np.asarray(self.u_slice, dtype=np.int64),
-                "x_slice": np.asarray(self.x_slice, dtype=np.int64),
-                "n_u": self.n_u,
-                "n_x": self.n_x,
-            }
-        )
-
-    @classmethod
-    def from_hdf5(cls, group: Any) -> ConicProblem:
-        """Read a problem written by :meth:`to_hdf5`."""
-        if group.attrs.get("kind") != "ConicProblem":
-            raise ValueError(f"HDF5 group {group.name} does not hold a ConicProblem")
-
-        def csc(name: str) -> sp.csc_matrix:
-            sub = group[name]
-            shape = tuple(int(s) for s in sub.attrs["shape"])
-            return sp.csc_matrix((sub["data"][()], sub["indices"][()], sub["indptr"][()]), shape)
-
-        kinds = [k.decode() for k in group["cone_kinds"][()]]
-        dims = [int(d) for d in group["cone_dims"][()]]
-        a = group.attrs
-        return cls(
-            index=int(a["index"]),
-            role=str(a["role"]),  # type: ignore[arg-type]
-            P=csc("P"),
-            q=group["q"][()],
-            A=csc("A"),
-            b0=group["b0"][()],
-            Bx=group["Bx"][()],
-            cones=tuple(zip(kinds, dims, strict=True)),  # type: ignore[arg-type]
-            u_slice=(int(a["u_slice"][0]), int(a["u_slice"][1])),
-            x_slice=(int(a["x_slice"][0]), int(a["x_slice"][1])),
-            n_u=int(a["n_u"]),
-            n_x=int(a["n_x"]),
-        )
+    def states(self, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """x(0..N) as an (N+1, n_x) array (a compact problem needs the measured x)."""
+        if self.lift is not None and x is None:
+            raise ValueError("the states of a compact problem need the measured state x")
+        return self.full(z, x)[self.x_slice[0] : self.x_slice[1]].reshape(-1, self.n_x)
 
 
 def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[Any]:
