@@ -19,6 +19,7 @@ runtime verifies before any ``dlopen``.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import os
@@ -46,6 +47,7 @@ from ccgmpc.runtime.generated import (
     platform_tag,
     problem_digest,
     qoco_rows,
+    verify_generated,
 )
 
 OPT_FLAGS = ("-O1", "-fPIC", "-shared", "-DDISABLE_PRINTING")
@@ -249,15 +251,47 @@ def generate_solvers(
     return CodegenReport(target, compiler, gen_s, comp_s, digest)
 
 
+def run_codegen(
+    cache_file: str | Path, problems: Sequence[ConicProblem], required: bool = False
+) -> str:
+    """The build's codegen step, as one line for the user; never raises a CodegenError.
+
+    Up-to-date verified solvers are kept.  Without qocogen or a compiler the portable
+    backend is used (said as such; ``required`` only changes the wording), and so
+    after a failed generation or compilation.
+    """
+    done, why = verify_generated(cache_file, problems)
+    if done is not None:
+        return f"generated solvers up to date: {why}"
+    missing = codegen_available()
+    if missing is not None:
+        lead = "--codegen not possible" if required else "no generated solvers"
+        return f"{lead}: {missing}; the portable backend (Clarabel) will be used"
+    try:
+        report = generate_solvers(cache_file, problems)
+    except (CodegenError, OSError, ValueError) as err:
+        detail = " ".join(str(err).split())[:300]
+        return f"generated solvers failed ({detail}); the portable backend (Clarabel) will be used"
+    worst = max(report.compile_seconds.values(), default=0.0)
+    total = sum(report.compile_seconds.values())
+    return (
+        f"generated solvers: {len(report.compile_seconds)} compiled by {report.compiler} "
+        f"({' '.join(OPT_FLAGS[:1])}) in {total:.1f} s, longest {worst:.1f} s, "
+        f"in {report.directory}"
+    )
+
+
 def record_manifest_digest(cache_file: str | Path, manifest: bytes) -> str:
     """Store sha256(manifest) in ``/codegen`` attrs under this platform's tag.
 
     The cache file is copied, updated and renamed over itself, so a reader sees
-    either the old or the new file, never a partial one.
+    either the old or the new file, never a partial one.  When the file carries the
+    cache checksum (``/meta`` ``part_digests``, ``checksum``), it is verified first
+    and then recomputed with ``/codegen`` included, so the manifest digest is itself
+    covered by the cache file's integrity check.
     """
-    import hashlib
-
     digest = hashlib.sha256(manifest).hexdigest()
+    tag = platform_tag()
     path = Path(cache_file)
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
@@ -265,8 +299,7 @@ def record_manifest_digest(cache_file: str | Path, manifest: bytes) -> str:
     try:
         shutil.copyfile(path, tmp)
         with h5py.File(tmp, "a") as f:
-            group = f.require_group(CODEGEN_GROUP)
-            group.attrs[platform_tag()] = digest
+            _reseal(f, lambda: f.require_group(CODEGEN_GROUP).attrs.__setitem__(tag, digest))
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         shutil.copymode(path, tmp)
@@ -275,6 +308,29 @@ def record_manifest_digest(cache_file: str | Path, manifest: bytes) -> str:
         tmp.unlink(missing_ok=True)
         raise
     return digest
+
+
+def _reseal(f: h5py.File, change: Callable[[], None]) -> None:
+    """Apply ``change`` to an open cache file, keeping its checksum valid (see above).
+
+    Raises :class:`CodegenError` when the stored checksum does not match the file
+    before the change: a damaged file is never re-sealed.
+    """
+    meta = f["meta"]
+    if "checksum" not in meta.attrs:
+        change()
+        return
+    from ccgmpc.data import hdf5
+
+    limits = hdf5.Limits(1 << 62)
+    before = hdf5.part_digests(f, limits)
+    if hdf5.checksum(before) != str(meta.attrs["checksum"]):
+        raise CodegenError(f"{f.filename}: the cache checksum does not match; rebuild with --force")
+    change()
+    f.flush()
+    parts = hdf5.part_digests(f, limits)
+    meta.attrs["part_digests"] = json.dumps(parts, sort_keys=True)
+    meta.attrs["checksum"] = hdf5.checksum(parts)
 
 
 def _version(package: str) -> str:

@@ -60,6 +60,8 @@ class BuildReport:
     rebuilt_because: str | None
     timings: dict[str, float]
     parity: tuple[tuple[int, float, int], ...] = ()
+    codegen: str = ""
+    """One line on the generated solvers (:mod:`ccgmpc.build.codegen`); empty if not asked."""
 
 
 def _ignore(stage: str, seconds: float | None) -> None:
@@ -73,6 +75,7 @@ def build(
     force: bool = False,
     progress: Progress = _ignore,
     compare_finf: bool = False,
+    codegen: bool | None = False,
 ) -> BuildReport:
     """Run the pipeline of the module docstring for the spec at ``spec_path``.
 
@@ -80,6 +83,9 @@ def build(
     :class:`BuildError` for an unreadable path, an unknown mode or failed
     verification.  ``compare_finf`` adds the terminal set's distance to F_∞ as a
     certificate note (seconds more; see :func:`~ccgmpc.design.designer.make_design`).
+    ``codegen``: after the cache file is written (or hit), generate and compile the
+    fast solvers (True), do so when qocogen and a C compiler are found (None), or
+    not (False); a failure there is one line in ``BuildReport.codegen``, never an error.
     """
     from ccgmpc.build import compile as cc
     from ccgmpc.design.designer import make_design
@@ -105,7 +111,9 @@ def build(
         except CacheError as err:
             rebuilt_because = str(err)
         else:
-            return BuildReport(path, artifacts, True, None, timings)
+            return _with_codegen(
+                BuildReport(path, artifacts, True, None, timings), codegen, progress
+            )
 
     with stage("model"):
         model = build_model(spec)
@@ -134,7 +142,24 @@ def build(
     artifacts = assemble_artifacts(model, spec_text, design, problems, dict(timings))
     with stage("write"):
         write_artifacts(path, artifacts)
-    return BuildReport(path, artifacts, False, rebuilt_because, timings, tuple(parity))
+    report = BuildReport(path, artifacts, False, rebuilt_because, timings, tuple(parity))
+    return _with_codegen(report, codegen, progress)
+
+
+def _with_codegen(report: BuildReport, codegen: bool | None, progress: Progress) -> BuildReport:
+    """``report`` with the outcome of :func:`ccgmpc.build.codegen.run_codegen`."""
+    if codegen is False:
+        return report
+    from dataclasses import replace
+
+    from ccgmpc.build.codegen import run_codegen
+
+    start = time.perf_counter()
+    progress("codegen", None)
+    note = run_codegen(report.path, report.artifacts.problems, required=codegen is True)
+    report.timings["codegen"] = time.perf_counter() - start
+    progress("codegen", report.timings["codegen"])
+    return replace(report, codegen=note)
 
 
 def assemble_artifacts(

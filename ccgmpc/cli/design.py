@@ -59,6 +59,15 @@ def build(
             "costs seconds (add --force if the cache file exists).",
         ),
     ] = False,
+    codegen: Annotated[
+        bool | None,
+        typer.Option(
+            "--codegen/--no-codegen",
+            help="Compile a generated C solver per problem (needs qocogen and a C compiler). "
+            "Default: when both are found.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Compute the sets, the certificate and the compiled MPC problems into one HDF5 file.
 
@@ -84,7 +93,7 @@ def build(
                 console.print(f"[green]✓[/green] {stage:<8} {seconds:9.3f} s")
 
         try:
-            report = run_build(spec, mode, cache_dir, force, progress, compare_finf)
+            report = run_build(spec, mode, cache_dir, force, progress, compare_finf, codegen)
         except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
             fail(err)
     if report.cache_hit:
@@ -92,6 +101,8 @@ def build(
     elif report.rebuilt_because:
         console.print(f"rebuilt ({report.rebuilt_because})", markup=False, highlight=False)
     print_summary(console, summary(report.artifacts))
+    if report.codegen:
+        console.print(report.codegen, markup=False, highlight=False)
     typer.echo(str(report.path))
 
 
@@ -123,13 +134,16 @@ def info(
 
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.runtime.cache import read_artifacts, summary
+    from ccgmpc.runtime.generated import backend_status
 
     try:
-        facts = summary(read_artifacts(file))
+        artifacts = read_artifacts(file)
     except CacheError as err:
         fail(err)
+    facts = {**summary(artifacts), "backend": backend_status(file, artifacts.problems)}
     if as_json:
         typer.echo(json.dumps({**facts, "path": str(file)}, indent=2, ensure_ascii=False))
         return
     print_summary(Console(), facts)
+    typer.echo(f"backend: {facts['backend']}")
     typer.echo(str(file))

@@ -16,7 +16,7 @@ QOCO has no infeasibility certificate, so :class:`LadderBackend` tries the
 generated solver first and asks Clarabel whenever it does not report "solved":
 Clarabel then decides feasibility for that index as it does on the portable path.
 
-Loading (:func:`load_generated`) checks, before any ``dlopen``, that the manifest's
+Loading (:func:`generated_factory`) checks, before any ``dlopen``, that the manifest's
 own SHA-256 matches the digest stored in the cache file, that the manifest was
 made from exactly these problems (a digest of their data), and that every shared
 object's SHA-256 matches; any mismatch returns a one-line reason instead of solvers,
@@ -30,8 +30,8 @@ import hashlib
 import json
 import sys
 import sysconfig
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -213,15 +213,6 @@ class LadderBackend:
         return ok2, f"{words2} (Clarabel; the generated solver: {words})", z2, its + its2
 
 
-@dataclass(frozen=True)
-class GeneratedLoad:
-    """Outcome of :func:`load_generated`: ``solvers`` by index, or ``None`` and ``reason``."""
-
-    solvers: dict[int, GeneratedSolver] | None
-    reason: str
-    directory: Path
-
-
 def stored_manifest_digest(cache_file: str | Path, tag: str | None = None) -> str | None:
     """The manifest SHA-256 recorded in the cache file for ``tag`` (this platform)."""
     try:
@@ -235,49 +226,88 @@ def stored_manifest_digest(cache_file: str | Path, tag: str | None = None) -> st
     return None if value is None else str(value)
 
 
-def load_generated(
-    cache_file: str | Path,
-    problems: Sequence[ConicProblem],
-    settings: Mapping[str, float] | None = None,
-) -> GeneratedLoad:
-    """The verified generated solvers of ``cache_file``'s problems (module docstring).
+def verify_generated(
+    cache_file: str | Path, problems: Sequence[ConicProblem]
+) -> tuple[dict[int, Path] | None, str]:
+    """The verified shared object of every problem by index, or ``None`` and the reason.
 
-    Never raises for missing, stale or damaged files: ``solvers`` is then ``None`` and
-    ``reason`` says why in one line.
+    Checks, in order and without loading anything: the manifest exists, its SHA-256
+    equals the digest the cache file records for this platform, it lists every
+    problem with the digest of exactly this problem's data, and every shared
+    object's SHA-256 matches its entry.
     """
     directory = codegen_dir(cache_file)
     manifest_path = directory / MANIFEST
-
-    def refuse(why: str) -> GeneratedLoad:
-        return GeneratedLoad(None, why, directory)
-
     if not manifest_path.is_file():
-        return refuse(f"no generated solvers for {platform_tag()} (build with --codegen)")
+        return None, f"no generated solvers for {platform_tag()} (build with --codegen)"
     raw = manifest_path.read_bytes()
     expected = stored_manifest_digest(cache_file)
     if expected is None:
-        return refuse("the cache file records no generated solvers for this platform")
+        return None, "the cache file records no generated solvers for this platform"
     if hashlib.sha256(raw).hexdigest() != expected:
-        return refuse(f"{manifest_path} does not match the digest in the cache file")
+        return None, f"{manifest_path} does not match the digest in the cache file"
     try:
-        manifest = json.loads(raw)
-        entries = {int(e["index"]): e for e in manifest["libraries"]}
+        entries = {int(e["index"]): e for e in json.loads(raw)["libraries"]}
     except (ValueError, KeyError, TypeError) as err:
-        return refuse(f"{manifest_path} is unreadable ({err})")
-    solvers: dict[int, GeneratedSolver] = {}
+        return None, f"{manifest_path} is unreadable ({err})"
+    libraries: dict[int, Path] = {}
     for problem in problems:
         entry = entries.get(problem.index)
         if entry is None:
-            return refuse(f"no generated solver for index {problem.index}")
+            return None, f"no generated solver for index {problem.index}"
         if entry.get("problem_sha256") != problem_digest(problem):
-            return refuse(f"the generated solver for index {problem.index} is for other data")
+            return None, f"the generated solver for index {problem.index} is for other data"
         lib = directory / library_name(problem.index)
         if not lib.is_file():
-            return refuse(f"{lib} is missing")
+            return None, f"{lib} is missing"
         if file_sha256(lib) != entry.get("sha256"):
-            return refuse(f"{lib} fails its SHA-256 check")
+            return None, f"{lib} fails its SHA-256 check"
+        libraries[problem.index] = lib
+    return libraries, f"{len(libraries)} generated solvers verified ({platform_tag()})"
+
+
+def generated_factory(
+    cache_file: str | Path,
+    problems: Sequence[ConicProblem],
+    fallback: Callable[[ConicProblem], Any],
+    settings: Mapping[str, float] | None = None,
+    warn: bool = False,
+) -> tuple[Callable[[ConicProblem], LadderBackend] | None, str]:
+    """A backend factory for the controller: per problem a :class:`LadderBackend` with a
+    fresh workspace of the verified generated solver and ``fallback(problem)`` behind it.
+
+    Returns ``(None, reason)`` when the portable backend must be used: files missing,
+    stale or failing their SHA-256 checks, or a library that cannot be loaded (every
+    one is loaded once here).  Never raises for such files; with ``warn`` a refusal
+    also emits a RuntimeWarning.  The second item is the one-line backend note.
+    """
+    libraries, reason = verify_generated(cache_file, problems)
+    if libraries is not None:
         try:
-            solvers[problem.index] = GeneratedSolver(lib, settings)
-        except (OSError, AttributeError) as err:
-            return refuse(f"{lib} cannot be loaded ({' '.join(str(err).split())})")
-    return GeneratedLoad(solvers, "generated solvers verified", directory)
+            for problem in problems:
+                _GeneratedBackend(problem, GeneratedSolver(libraries[problem.index], settings))
+        except (OSError, AttributeError, ValueError) as err:
+            libraries, reason = (
+                None,
+                f"a generated solver cannot be used ({' '.join(str(err).split())})",
+            )
+    if libraries is None:
+        if warn:
+            warnings.warn(f"generated backend not used: {reason}", RuntimeWarning, stacklevel=3)
+        return None, f"portable (Clarabel): {reason}"
+    found = libraries
+
+    def make(problem: ConicProblem) -> LadderBackend:
+        solver = GeneratedSolver(found[problem.index], settings)
+        return LadderBackend(_GeneratedBackend(problem, solver), fallback(problem))
+
+    return make, f"generated (QOCOGEN, Clarabel behind it): {reason}"
+
+
+def backend_status(cache_file: str | Path, problems: Sequence[ConicProblem]) -> str:
+    """Which backend :meth:`Controller.load` would use for ``cache_file``, in one line
+    (checks the files only; loads nothing)."""
+    libraries, reason = verify_generated(cache_file, problems)
+    if libraries is None:
+        return f"portable (Clarabel): {reason}"
+    return f"generated (QOCOGEN, Clarabel behind it): {reason}"
