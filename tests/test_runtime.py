@@ -123,7 +123,7 @@ def test_bad_inputs_are_refused(ctrl: Controller) -> None:
     ]:
         with pytest.raises(ValueError, match=words):
             ctrl.step(bad, 0)
-    for k in (-1, 1.5, True, "0", None):
+    for k in (-1, 1.5, True, "0"):
         with pytest.raises(ValueError, match="tick"):
             ctrl.step(x, k)  # type: ignore[arg-type]
     assert ctrl.step(x, np.int64(3)).index == ctrl.sequence_length - 3
@@ -134,13 +134,17 @@ def test_infeasible_state_falls_back_inside_U(model: Model, robust: tuple[Design
     far = np.full(model.n_x, 50.0)
     res = c.step(far, 0)
     assert res.mode == "fallback" and res.index is None
-    assert "all 12 problems failed" in res.status and "infeasible" in res.status
-    assert c.U.contains(res.u, 1e-9)
+    assert "outside the interval hull of all 12 problem regions" in res.status
+    assert res.solve_time == 0.0 and c.U.contains(res.u, 1e-9)
     np.testing.assert_allclose(np.linalg.norm(res.u), 10.0)  # −K x is far outside: radial pull
     assert res.predicted_states is None
     strict = controller(model, *robust, strict=True)
     with pytest.raises(RuntimeError, match="no MPC problem solved"):
         strict.step(far, 0)
+    _, hi = model.X.interval_hull()
+    edge = np.r_[0.98 * hi[: model.n_x // 2], np.zeros(model.n_x - model.n_x // 2)]
+    res = c.step(edge, 0)  # inside the hull of S_J = X, but no input keeps it in X
+    assert res.mode == "fallback" and "infeasible" in res.status and c.U.contains(res.u, 1e-9)
 
 
 def test_lqr_handover_is_exact(model: Model) -> None:
@@ -149,7 +153,9 @@ def test_lqr_handover_is_exact(model: Model) -> None:
     for x in small_states(model, 3, seed=0):  # inside X_0 = 0.1·X
         res = c.step(x, 0)
         assert res.mode == "lqr" and res.index is None and res.solve_time == 0.0
-        assert np.array_equal(res.u, -(model.K @ x))
+        u = -(model.K @ x)  # the synthetic K F is not inside U: the input is Π_U(−K x)
+        rho = float(np.linalg.norm(u)) / 10.0
+        np.testing.assert_allclose(res.u, u / max(rho, 1.0), rtol=1e-12)
     _, hi = model.X.interval_hull()
     outside = 0.15 * hi
     assert c.step(outside, 0).mode == "mpc"  # outside the hull of X_0
@@ -172,9 +178,9 @@ def test_ladder_climbs_to_a_feasible_index(ctrl: Controller, model: Model) -> No
     _, hi = model.X.interval_hull()
     x = np.zeros(model.n_x)
     x[0] = 0.5 * hi[0]  # inside S_J, outside the smaller sets
-    res = ctrl.step(x, ctrl.sequence_length - 1)  # first choice m = 1 is infeasible
+    res = ctrl.step(x, ctrl.sequence_length - 1)  # first choice m = 1: x outside S_1's hull
     assert res.mode == "mpc" and res.index > 1
-    assert "index 1 infeasible" in res.status
+    assert "index 1" not in res.status and "infeasible" in res.status
     assert ctrl.X.contains(res.predicted_states[1], 1e-6)
 
 
@@ -190,13 +196,15 @@ def test_index_rules_both_modes(model: Model, ctrl: Controller) -> None:
     assert res.mode == "mpc" and res.index == J - N - 2
 
 
-def test_time_budget_is_reported(model: Model, robust: tuple[Design, list]) -> None:
+def test_time_budget_stops_the_ladder(model: Model, robust: tuple[Design, list]) -> None:
     x = small_states(model, 1, seed=1)[0]
     tight = controller(model, *robust, time_budget=1e-9)
     res = tight.step(x, 0)
-    assert res.mode == "mpc" and res.budget_exceeded and "exceeded the budget" in res.reason
+    assert res.mode == "fallback" and res.budget_exceeded and "time budget" in res.status
+    assert res.iterations == 0 and tight._project.contains(res.u)
     loose = controller(model, *robust, time_budget=10.0)
     assert not loose.step(x, 0).budget_exceeded
+    assert controller(model, *robust).time_budget == pytest.approx(0.5 * model.Ts)
     with pytest.raises(ValueError, match="time_budget"):
         controller(model, *robust, time_budget=-1.0)
 
@@ -222,7 +230,7 @@ def test_load_round_trip_and_refusal(
 ) -> None:
     design, problems = robust
     art = Artifacts(
-        name=model.name, spec_text="synthetic", spec_hash="0" * 64, mode="robust",
+        name=model.name, spec_text=CONFIG.read_text(), spec_hash="0" * 64, mode="robust",
         A=model.A, B=model.B, K=model.K, P=model.P, Q=model.Q, R=model.R, A_cl=model.A_cl,
         Ts=model.Ts, N=model.N, n_horizons=model.n_horizons, X=model.X, U=model.U, D=model.D,
         design=design,

@@ -1,22 +1,27 @@
 """Solver backends: one solver per compiled problem, built once; per tick only b changes.
 
 Each backend takes a :class:`~ccgmpc.data.conic.ConicProblem` and answers
-``solve(b) -> (usable, words, z, iterations)``.
+``solve(b) -> (usable, words, z, iterations)`` (the :class:`Backend` protocol).
+"Usable" is only the solver's opinion: the controller decides with its own
+certificate whether an answer is applied.  A backend object is not shared
+between threads; the controller builds one set per thread.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any, Literal
+from collections.abc import Callable, Mapping
+from typing import Any, Literal, Protocol
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.data.conic import ConicProblem, clarabel_cones
+from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 
-SolverName = Literal["clarabel", "qoco", "osqp"]
-SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp")
+SolverName = Literal["clarabel", "qoco", "osqp", "generated"]
+SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp", "generated")
+"""``"generated"``: the build's compiled solvers with Clarabel behind them
+(:mod:`ccgmpc.runtime.generated`); only :meth:`Controller.load` can attach them."""
 
 # Clarabel statuses: (usable solution, plain words).
 _CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
@@ -42,6 +47,52 @@ _QOCO_STATUS: dict[str, tuple[bool, str]] = {
     "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
     "QOCO_UNSOLVED": (False, "not solved"),
 }
+
+
+class Backend(Protocol):
+    """A solver for one compiled problem: ``solve(b)`` for b = b₀ + B_x x.
+
+    Returns (usable, words, z, iterations): whether the solver claims a
+    solution, its status in plain words, the solution vector z (any length-n_z
+    sequence of floats) and the iteration count.
+    """
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, Any, int]: ...
+
+
+BackendFactory = Callable[[ConicProblem], Backend]
+"""Builds the backend of one problem (called once per problem and thread)."""
+
+PRECISE_CLARABEL: dict[str, Any] = {
+    "static_regularization_constant": 1e-10,
+    "tol_gap_abs": 1e-10,
+    "tol_gap_rel": 1e-10,
+    "tol_feas": 1e-10,
+    "tol_ktratio": 1e-8,
+    "max_iter": 400,
+}
+"""Clarabel settings of the retry when a default answer fails the certificate: the
+default static regularisation (1e-8) leaves answers that violate their constraints by a
+few 1e-7 near the boundary of the region; 1e-10 with 1e-10 tolerances does not."""
+
+
+def is_panic(exc: BaseException) -> bool:
+    """True for a Rust panic surfaced by pyo3 (``PanicException``, a BaseException)."""
+    return type(exc).__name__ == "PanicException"
+
+
+def backend_factory(
+    solver: SolverName, settings: Mapping[str, Any] | None = None
+) -> BackendFactory:
+    """The factory of the named backend with ``settings`` (solver-specific overrides)."""
+    if solver == "clarabel":
+        cs = clarabel_settings(settings)
+        return lambda problem: _ClarabelBackend(problem, cs)
+    if solver == "generated":
+        raise ValueError("the generated backend needs its cache file: use Controller.load")
+    make = _QocoBackend if solver == "qoco" else _OsqpBackend
+    options = dict(settings or {})
+    return lambda problem: make(problem, options)
 
 
 class _ClarabelBackend:
@@ -166,9 +217,6 @@ class _OsqpBackend:
         res = self._solver.solve(raise_error=False)
         ok, words = _OSQP_STATUS.get(res.info.status, (False, res.info.status))
         return ok, words, np.asarray(res.x), int(res.info.iter)
-
-
-Backend = _ClarabelBackend | _QocoBackend | _OsqpBackend
 
 
 def _int32(M: sp.csc_matrix) -> sp.csc_matrix:

@@ -1,4 +1,11 @@
-"""Runtime checks: the solution check, the input projection Π_U and the membership test."""
+"""Runtime checks: the input projection Π_U, membership tests and the successor certificate.
+
+The successor certificate (:class:`SuccessorCertificate`) is what makes a
+solver answer count in robust mode: it does not trust the solver's residuals,
+it recomputes the true successor x(1) = A x + B u from the input actually
+applied and bounds, in exact terms, how far x(1) is from the tightened set
+Ŝ_{m−1}.  The proof is in docs/runtime.md ("The successor certificate").
+"""
 
 from __future__ import annotations
 
@@ -8,44 +15,98 @@ from ccgmpc.data.conic import ConicProblem
 from ccgmpc.sets import CCG
 from ccgmpc.sets._conic import BlockNormProblem
 
+_EPS = float(np.finfo(float).eps)
+
+
+def _block_gauge(xi: np.ndarray, blocks: tuple[tuple[str, slice], ...]) -> float:
+    """max over blocks of ‖ξ_b‖ (ℓ∞ or ℓ2 per block); 0 for no blocks."""
+    worst = 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for kind, sl in blocks:
+            part = xi[sl]
+            if part.size:
+                norm = float(np.abs(part).max()) if kind == "linf" else float(np.linalg.norm(part))
+                worst = max(worst, norm)
+    return worst if not np.isnan(worst) else np.inf
+
 
 class InputProjector:
-    """Π_U: pull an input radially back into U, used only by the fallback.
+    """Π_U: pull an input radially back into U toward a centre point of U.
 
-    * If U is an ellipsoid {c + G ξ : ‖ξ‖₂ ≤ 1} (one ℓ2 block, no equality rows,
-      G square and invertible — the jerk ball of eq. 4.9 is G = r_U I), then with
-      ρ = ‖G⁻¹(u − c)‖₂ the result is c + (u − c)/max(ρ, 1): for the ball this is
-      radial scaling to radius r_U, the exact Euclidean projection.
+    * If U = {c + G ξ : ξ ∈ C} is unconstrained with G square and invertible
+      (a box, a ball, an ellipsoid, a product of them — the jerk ball of eq. 4.9
+      is G = r_U I), the gauge ρ(u) = max_b ‖(G⁻¹(u − c))_b‖ decides membership
+      exactly (u ∈ U ⇔ ρ ≤ 1) and the result is c + (u − c)/max(ρ, 1), shrunk
+      by a few ulps until the recomputed gauge is ≤ 1, so the returned input
+      passes the exact test in floating point.  For the ball this is the
+      Euclidean projection.
     * Otherwise, bisection on t ∈ [0, 1] for the largest t with
-      c₀ + t (u − c₀) ∈ U, c₀ the set's central point (a conic membership test
-      per step; slow but only on the fallback path).  The result lies in U.
+      c₀ + t (u − c₀) ∈ U (a conic membership test per step, c₀ a central
+      point of U); slow, and exact only up to that test's tolerance.
+
+    Huge or non-finite arguments are handled without overflow: the direction
+    is computed from u / max|u|, so any u with a finite direction gives a
+    finite result on the boundary, and a NaN argument gives the centre.
     """
 
     def __init__(self, U: CCG) -> None:
         self.U = U
-        self._ellipsoid = (
+        self._exact = (
             U.is_unconstrained
-            and len(U.cones) == 1
-            and U.cones[0][0] == "l2"
             and U.G.shape[0] == U.G.shape[1]
             and np.linalg.matrix_rank(U.G) == U.dim
         )
-        if self._ellipsoid:
-            self._center = U.c
+        if self._exact:
+            self._center = np.array(U.c, dtype=float)
             self._Ginv = np.linalg.inv(U.G)
+            self._blocks = tuple(U.blocks())
         else:
             self._center = U.center_point()
 
+    def gauge(self, u: np.ndarray) -> float:
+        """ρ(u) with u ∈ U ⇔ ρ ≤ 1 (exact form of U only; see the class docstring)."""
+        return _block_gauge(self._Ginv @ (u - self._center), self._blocks)
+
+    def contains(self, u: np.ndarray) -> bool:
+        """u ∈ U, by the exact gauge where available, else the conic test with tol 0."""
+        if not np.isfinite(u).all():
+            return False
+        if self._exact:
+            return self.gauge(u) <= 1.0
+        return bool(self.U.contains(u, tol=0.0))
+
     def __call__(self, u: np.ndarray) -> np.ndarray:
         """The input u if it lies in U, else its radial pull-back onto U."""
-        w = u - self._center
-        if self._ellipsoid:
-            rho = float(np.linalg.norm(self._Ginv @ w))
-            return u.copy() if rho <= 1.0 else self._center + w / rho
-        if self.U.contains(u, tol=0.0):
+        u = np.asarray(u, dtype=float)
+        if np.isnan(u).any():
+            return self._center.copy()
+        if np.isfinite(u).all() and self.contains(u):
             return u.copy()
-        lo, hi = 0.0, 1.0
-        for _ in range(40):
+        with np.errstate(over="ignore", invalid="ignore"):
+            scale = float(np.abs(u).max())
+            if np.isinf(scale):
+                return self.saturate(np.where(np.isinf(u), np.sign(u), 0.0), np.inf)
+            return self.saturate(u / scale, scale)
+
+    def saturate(self, direction: np.ndarray, scale: float) -> np.ndarray:
+        """Π_U(scale · direction) without forming the product (which may overflow).
+
+        ``direction`` must be finite; ``scale`` may be any positive number or inf.
+        """
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = scale * direction
+        if np.isfinite(u).all() and self.contains(u):
+            return u
+        w = direction - self._center / scale
+        if not np.isfinite(w).all() or not w.any():
+            return self._center.copy()
+        if self._exact:
+            v = self._center + w / self.gauge(self._center + w)
+            while self.gauge(v) > 1.0:
+                v = self._center + (v - self._center) * (1.0 - 4 * _EPS)
+            return v
+        lo, hi = 0.0, self._reach(w)
+        for _ in range(60):
             mid = 0.5 * (lo + hi)
             if self.U.contains(self._center + mid * w, tol=0.0):
                 lo = mid
@@ -53,15 +114,23 @@ class InputProjector:
                 hi = mid
         return self._center + lo * w
 
+    def _reach(self, w: np.ndarray) -> float:
+        """A t with c₀ + t w ∉ U (the bisection's upper end)."""
+        t = 1.0
+        while self.U.contains(self._center + t * w, tol=0.0) and t < 1e300:
+            t *= 2.0
+        return t
+
 
 class SolutionCheck:
     """How far a returned solution z violates its own constraints: b − A z ∈ K.
 
     violation(z, b) = max( max |(b − A z)_zero|, max −(b − A z)_nonneg,
-    max over second-order blocks of ‖s₁:‖ − s₀ ).  A violation v in these rows
-    moves the true successor A x + B u(0) at most v·κ (∞-norm) away from the
-    constrained set, κ = ‖A‖∞ + 2 + max_i Σ_j |G_ij| (x(0) row, dynamics row,
-    membership rows), which the robust sets absorb while v·κ ≤ ε.
+    max over second-order blocks of ‖s₁:‖ − s₀ ).  This is a diagnostic: it is
+    *not* a bound on the true successor (the equality rows of a constrained
+    set are not preserved by rescaling, see docs/runtime.md), so robust mode
+    decides with :class:`SuccessorCertificate` instead.  Thesis mode, which
+    certifies nothing under disturbance, uses it as a sanity check.
     """
 
     def __init__(self, problem: ConicProblem) -> None:
@@ -83,7 +152,7 @@ class SolutionCheck:
         if self._heads.size:
             norms = np.sqrt(np.add.reduceat(s[self._tails] ** 2, self._segments))
             v = max(v, float((norms - s[self._heads]).max()))
-        return v
+        return v if np.isfinite(v) else np.inf
 
 
 class MembershipSolver:
@@ -102,5 +171,97 @@ class MembershipSolver:
 
     def depth(self, x: np.ndarray) -> float:
         """min max-block-norm of ξ representing x; ``inf`` when infeasible or unsolved."""
+        return self.solve(x)[0]
+
+    def solve(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """(depth, ξ): the depth of :meth:`depth` and the solver's minimiser."""
         np.subtract(x, self._c, out=self._rhs[: self._n])
-        return self._problem.minimise(self._rhs, strict=False)[0]
+        return self._problem.minimise(self._rhs, strict=False)
+
+
+class SuccessorCertificate:
+    """A certified upper bound on dist∞(y, Z) for Z = {G ξ + c : A ξ = b, ξ ∈ C}.
+
+    ``miss(y)`` takes any candidate ξ (the membership solver's answer) and
+    turns it into an exact representation ξ* of a point of Z, then returns
+    ‖y − G ξ* − c‖∞ plus a floating-point allowance:
+
+    1. ξ' = ξ − A⁺(A ξ − b): the exact projection onto {A ξ = b} (A⁺ the
+       precomputed pseudo-inverse; A has full row rank after the build's
+       reduction, which :meth:`__init__` checks via A A⁺ = I).
+    2. μ = max block norm of ξ'.  With ξ_c an interior representation
+       (A ξ_c = b, μ_c = max block norm < 1, from Z's depth problem and the
+       same projection), ξ* = (1 − t) ξ' + t ξ_c with
+       t = max(0, (μ − (1 − γ)) / (μ − μ_c)) satisfies A ξ* = b and every block
+       norm ≤ 1 − γ by convexity of the norms.
+    3. The rounding residual r = A ξ* − b is removed by ξ** = ξ* − A⁺ r; its
+       block norms grow by at most ‖A⁺‖₂‖r‖₂, which must be ≤ γ, and G ξ**
+       moves by at most ‖G‖∞·‖A⁺‖₂‖r‖₂, which is added to the bound.
+
+    So miss(y) ≥ ‖y − G ξ** − c‖∞ with ξ** a valid representation: y lies
+    within miss(y) of Z in the ∞-norm.  ``inf`` when no bound is available
+    (the solver failed, or Z has no interior representation and ξ' is outside).
+    """
+
+    GAMMA = 1e-9
+
+    def __init__(self, Z: CCG) -> None:
+        self._G = np.ascontiguousarray(Z.G, dtype=float)
+        self._c = np.ascontiguousarray(Z.c, dtype=float)
+        self._Aeq = np.ascontiguousarray(Z.A, dtype=float)
+        self._beq = np.ascontiguousarray(Z.b, dtype=float)
+        self._blocks = tuple(Z.blocks())
+        self._solver = MembershipSolver(Z)
+        self._g_norm = float(np.abs(self._G).sum(axis=1).max(initial=0.0))
+        self._abs_G = np.abs(self._G)
+        if self._Aeq.shape[0]:
+            self._pinv = np.linalg.pinv(self._Aeq)
+            if not np.allclose(self._Aeq @ self._pinv, np.eye(self._Aeq.shape[0]), atol=1e-9):
+                raise ValueError("the set's equality rows are rank deficient")
+            self._pinv_norm = float(np.linalg.norm(self._pinv, 2))
+        else:
+            self._pinv = np.zeros((self._G.shape[1], 0))
+            self._pinv_norm = 0.0
+        _, xi_c = Z.depth()
+        self._xi_c = self._project(np.asarray(xi_c, dtype=float))
+        self._mu_c = _block_gauge(self._xi_c, self._blocks)
+
+    def _project(self, xi: np.ndarray) -> np.ndarray:
+        if not self._Aeq.shape[0]:
+            return xi
+        return xi - self._pinv @ (self._Aeq @ xi - self._beq)
+
+    def representation(self, xi: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """(ξ*, allowance): steps 1–3 of the class docstring, or None if impossible."""
+        xi = self._project(xi)
+        mu = _block_gauge(xi, self._blocks)
+        target = 1.0 - self.GAMMA
+        if mu > target:
+            if self._mu_c >= target:
+                return None
+            t = (mu - target) / (mu - self._mu_c)
+            xi = (1.0 - t) * xi + t * self._xi_c
+        if self._Aeq.shape[0]:
+            drift = self._pinv_norm * float(np.linalg.norm(self._Aeq @ xi - self._beq))
+            if drift > self.GAMMA:
+                return None
+        else:
+            drift = 0.0
+        return xi, self._g_norm * drift
+
+    def miss(self, y: np.ndarray) -> float:
+        """Certified ∞-norm distance bound from y to Z (class docstring); ``inf`` if none."""
+        if not np.isfinite(y).all():
+            return np.inf
+        depth, xi = self._solver.solve(y)
+        if not np.isfinite(depth):
+            return np.inf
+        found = self.representation(np.asarray(xi, dtype=float))
+        if found is None:
+            return np.inf
+        xi_s, allowance = found
+        image = self._G @ xi_s + self._c
+        rounding = 4 * (self._G.shape[1] + 2) * _EPS * float(
+            (np.abs(y) + self._abs_G @ np.abs(xi_s) + np.abs(self._c)).max()
+        )
+        return float(np.abs(y - image).max()) + allowance + rounding

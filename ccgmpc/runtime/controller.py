@@ -1,53 +1,68 @@
 """The online controller: load a compiled cache file, then one conic solve per tick.
 
 `Controller.load(path)` reads the artifacts written by ``ccgmpc build`` and
-creates one solver per compiled problem, once.  Each problem is held in
-Clarabel form (see :mod:`ccgmpc.data.conic`)
+creates one solver per compiled problem, once (per thread, see below).  Each
+problem is held in Clarabel form (see :mod:`ccgmpc.data.conic`)
 
     min ½ zᵀ P z + qᵀ z   s.t.   A z + s = b(x),   s ∈ K,   b(x) = b₀ + B_x x,
 
 so a tick only computes b(x) into a preallocated buffer, hands it to the solver
 (``update(b=…)``) and solves; P, q, A and the cones never change.
 
-Control law at tick k with measured state x:
+Control law at tick k with measured state x (docs/runtime.md has the proofs):
 
-1. **LQR handover.**  If the certificate allows it (``design.handover``) and
+1. **Tick.**  ``step(x)`` uses the controller's own tick counter (0 after
+   :meth:`Controller.load` and :meth:`Controller.reset`, +1 per step);
+   ``step(x, k)`` overrides it and the counter continues from k + 1.
+2. **LQR handover.**  If the certificate allows it (``design.handover``) and
    x ∈ X_0, the input is the LQR law u = −K x.  Membership is decided in three
    stages (:class:`~ccgmpc.data.design.Handover`) so the common cases cost
    microseconds: outside the interval hull [box_lo, box_hi] → no; else, when
    an inner map G⁺ is stored, ξ = G⁺(x − c) with every block norm ≤ 1 → yes
    (sufficient, since G ξ + c = x); else the exact conic membership test
    (:class:`MembershipSolver`; a solver failure counts as "not inside", so
-   MPC keeps control).
-   (Thesis convention §4.2.2: K is the dlqr gain and the closed loop is
-   A_cl = A − B K.)  If the handover is not allowed, MPC keeps control and the
-   step's ``reason`` says why.
-2. **Index rule.**  Thesis mode: problems j = 0 … (n_horizons−1)·N, first choice
-   j = max((n_horizons−1)·N − k, 0).  Robust mode: problems m = 1 … J with J = n_horizons·N,
-   first choice m = max(J − k, 1).
-3. **Solution check.**  A solution counts only if it satisfies its own
-   constraints to ``solution_tol`` (:class:`SolutionCheck`): then the true
-   successor A x + B u(0) misses the robust constraint set by at most the
-   ε = 10⁻⁶ that the tightened sets absorb, so the certificate covers the
-   input actually applied, whatever accuracy the solver reported.
-4. **Ladder.**  If the first choice is not solved (infeasible or a solver
-   failure), the larger indices are tried in increasing order up to the last,
-   then the smaller ones in decreasing order.  Guarantee (robust mode): the
-   problem at m is feasible for every x ∈ S_m, so if x ∈ S_m for *some*
-   m ∈ 1 … J, some problem in the ladder is feasible, whatever tick count the
-   caller passes.  In thesis mode the same holds for the nominal sets without
-   disturbance.
-5. **Fallback.**  If every problem fails: with ``strict=True`` a RuntimeError;
-   otherwise u = Π_U(−K x), the LQR input pulled radially back into U (see
-   :class:`InputProjector`), with ``mode="fallback"``.
+   MPC keeps control).  (Thesis convention §4.2.2: K is the dlqr gain and the
+   closed loop is A_cl = A − B K.)  If the handover is not allowed, MPC keeps
+   control and the step's ``reason`` says why.
+3. **Index rule.**  Thesis mode: problems j = 0 … (n_horizons−1)·N, first choice
+   j = max((n_horizons−1)·N − k, 0).  Robust mode: problems m = 1 … J with
+   J = n_horizons·N, first choice m = max(J − k, 1).
+4. **Ladder.**  The first choice, then the larger indices ascending, then the
+   smaller ones descending — skipping every problem whose region (S_m in
+   robust mode, X_{min(j+N,J)} in thesis mode) has an interval hull that
+   excludes x, so a state outside every region costs microseconds.  Guarantee
+   (robust mode): the problem at m is feasible for every x ∈ S_m, so if
+   x ∈ S_m for *some* m, some problem in the ladder is feasible.
+5. **Successor certificate** (robust mode).  An answer counts only if its
+   u(0), pulled exactly into U (:class:`InputProjector`), gives a true
+   successor A x + B u(0) that :class:`SuccessorCertificate` places within the
+   certificate's margin ε of Ŝ_{m−1}; Ŝ_{m−1} ⊕ ε·B∞ ⊕ D ⊆ S_{m−1} then gives
+   x⁺ ∈ S_{m−1} for every d ∈ D, whatever accuracy the solver reported.  An
+   answer that fails is solved again once with tighter Clarabel settings
+   (:data:`~ccgmpc.runtime.backends.PRECISE_CLARABEL`).  Thesis mode checks
+   the answer's own constraints only (:class:`SolutionCheck`).
+6. **Time budget.**  Before each solve the elapsed time is compared with the
+   budget (default half of Ts); once it is spent the ladder stops.
+7. **Fallback.**  If no problem gives an accepted answer: with ``strict=True``
+   a RuntimeError; otherwise u = Π_U(−K x), the LQR input pulled radially
+   into U without overflow (finite for every finite x), ``mode="fallback"``.
 
-The runtime imports only numpy, scipy, the solvers and the data layer; it never
-imports cvxpy (importing it costs about a second).
+Every returned u is finite and lies in U (by U's exact gauge test when U is
+a box, a ball or an ellipsoid).  A Rust panic inside a solver is a
+:class:`~ccgmpc.data.artifacts.CacheError` at load and a failed problem at a
+tick.  **Threads:** :meth:`Controller.step` may be called from several threads
+at once; each thread gets its own solver workspace (built on its first step),
+so results are those of a sequential run.  The tick counter is shared: with
+several threads, pass k.
+
+The runtime imports only numpy, scipy, the solvers and the data and set layers;
+it never imports cvxpy (importing it costs about a second).
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from time import perf_counter
@@ -56,18 +71,25 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.data.artifacts import CacheError
 from ccgmpc.data.certificate import Certificate
-from ccgmpc.data.conic import ConicProblem, clarabel_settings
+from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.runtime.backends import (
+    PRECISE_CLARABEL,
     SOLVERS,
     Backend,
+    BackendFactory,
     SolverName,
-    _ClarabelBackend,
-    _OsqpBackend,
-    _QocoBackend,
+    backend_factory,
+    is_panic,
 )
-from ccgmpc.runtime.checks import InputProjector, MembershipSolver, SolutionCheck
+from ccgmpc.runtime.checks import (
+    InputProjector,
+    MembershipSolver,
+    SolutionCheck,
+    SuccessorCertificate,
+)
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -75,21 +97,35 @@ if TYPE_CHECKING:
 
 StepMode = Literal["lqr", "mpc", "fallback"]
 
+BUDGET_FRACTION = 0.5
+"""Default time budget of a tick as a fraction of the sampling time Ts."""
+
+REGION_TOL = 1e-9
+"""x is accepted in S_m when its membership depth is ≤ 1 + REGION_TOL (:meth:`in_region`)."""
+
+HULL_SLACK = 1e-6
+"""Relative widening of each region's interval hull in the ladder's pre-screen, so that
+support values computed to solver accuracy never exclude a state of the region."""
+
 
 @dataclass(frozen=True, eq=False)
 class StepResult:
     """What one :meth:`Controller.step` did.
 
-    ``u`` is the input to apply, shape (n_u,).  ``mode`` is ``"lqr"`` (u = −K x),
-    ``"mpc"`` (u = u(0) of problem ``index``) or ``"fallback"`` (every problem
-    failed; u = Π_U(−K x)).  ``solve_time`` is the wall time spent inside the
-    solver calls of this step (b update plus solve, summed over the ladder);
-    ``step_time`` is the whole step.  ``iterations`` sums the interior-point
-    iterations.  ``predicted_states`` (N+1, n_x) and ``predicted_inputs``
-    (N, n_u) are the solved plan, ``None`` unless ``mode == "mpc"``.
-    ``budget_exceeded`` is True when ``solve_time`` exceeded the controller's
-    time budget.  ``status`` says what the solver(s) reported and ``reason``
-    why this mode and index were used.
+    ``u`` is the input to apply, shape (n_u,), always finite and in U.
+    ``mode`` is ``"lqr"`` (u = −K x), ``"mpc"`` (u = u(0) of problem ``index``,
+    pulled exactly into U) or ``"fallback"`` (no problem gave an accepted
+    answer, or the time budget ran out; u = Π_U(−K x)).  ``solve_time`` is the
+    wall time spent inside the solver calls of this step (b update plus solve,
+    summed over the ladder); ``step_time`` is the whole step.  ``iterations``
+    sums the interior-point iterations.  ``predicted_states`` (N+1, n_x) and
+    ``predicted_inputs`` (N, n_u) are the solved plan, ``None`` unless
+    ``mode == "mpc"``.  ``budget_exceeded`` is True when the time budget ran
+    out during the step (the ladder was stopped, or the accepted answer came
+    late).  ``status`` says what the solver(s) reported and ``reason`` why this
+    mode and index were used.  ``tick`` is the k the step used, and
+    ``successor_miss`` (robust MPC steps only) the certified bound on the
+    ∞-distance of A x + B u from Ŝ_{index−1} (≤ the certificate's margin).
     """
 
     u: np.ndarray
@@ -103,6 +139,46 @@ class StepResult:
     predicted_inputs: np.ndarray | None
     budget_exceeded: bool
     reason: str
+    tick: int = 0
+    successor_miss: float | None = None
+
+
+class _Workspace:
+    """Everything a tick mutates, one per thread: solvers, b buffers, membership solvers."""
+
+    def __init__(self, ctrl: Controller) -> None:
+        self.ctrl = ctrl
+        self.backends: dict[int, Backend | None] = {
+            i: ctrl._make(p) for i, p in ctrl.problems.items()
+        }
+        self.precise: dict[int, Backend | None] = {}
+        self.bbuf = {i: np.empty_like(b0) for i, b0 in ctrl._b0.items()}
+        self.successors = (
+            {m: SuccessorCertificate(ctrl.design.tightened[m - 1]) for m in ctrl.indices}
+            if ctrl.mode == "robust"
+            else {}
+        )
+        self.handover = MembershipSolver(ctrl.terminal)
+        self.regions: dict[int, MembershipSolver] = {}
+
+    def backend(self, idx: int, precise: bool) -> Backend | None:
+        table = self.precise if precise else self.backends
+        if idx not in table or table[idx] is None:
+            make = self.ctrl._make_precise if precise else self.ctrl._make
+            try:
+                table[idx] = make(self.ctrl.problems[idx])
+            except Exception:
+                table[idx] = None
+            except BaseException as exc:
+                if not is_panic(exc):
+                    raise
+                table[idx] = None
+        return table[idx]
+
+    def region(self, m: int) -> MembershipSolver:
+        if m not in self.regions:
+            self.regions[m] = MembershipSolver(self.ctrl.sequence[m])
+        return self.regions[m]
 
 
 class Controller:
@@ -110,13 +186,24 @@ class Controller:
 
     Attributes (read-only by convention): ``A, B`` the model x⁺ = A x + B u + d;
     ``K`` the LQR gain with u = −K x and A_cl = A − B K (thesis §4.2.2);
-    ``Q, R, P`` the stage and terminal weights; ``N`` the horizon and ``n_horizons`` the
-    number of horizons in the sequence; ``X, U, D`` the state, input and
-    disturbance sets; ``terminal`` = X_0; ``sequence`` the list X_0 … X_J
-    (robust: S_0 … S_J) with J = n_horizons·N; ``certificate`` what the build proved;
-    ``mode`` ``"robust"`` or ``"thesis"``; ``handover`` the LQR handover rule;
-    ``indices`` the problem indices in ascending order; ``state_labels`` and
-    ``groups`` (quantity → state indices, e.g. ``"position"``) for display.
+    ``Q, R, P`` the stage and terminal weights; ``N`` the horizon and
+    ``n_horizons`` the number of horizons in the sequence; ``X, U, D`` the
+    state, input and disturbance sets; ``terminal`` = X_0; ``sequence`` the
+    list X_0 … X_J (robust: S_0 … S_J) with J = ``sequence_length`` =
+    n_horizons·N; ``certificate`` what the build proved; ``mode`` ``"robust"``
+    or ``"thesis"``; ``handover`` the LQR handover rule; ``indices`` the
+    problem indices in ascending order; ``state_labels`` and ``groups``
+    (quantity → state indices, e.g. ``"position"``) for display;
+    ``successor_tol`` the ε within which a successor may miss Ŝ_{m−1} (the
+    margin of the certificate's ``sequence.robust`` claim); ``time_budget`` the
+    hard budget of a tick in seconds (None: unbounded); ``tick`` the counter
+    ``step(x)`` uses.
+
+    ``backend`` replaces the named solver by any factory of
+    :class:`~ccgmpc.runtime.backends.Backend` objects (one per problem and
+    thread).  An answer the successor certificate rejects is solved once more by
+    Clarabel with :data:`~ccgmpc.runtime.backends.PRECISE_CLARABEL`, whatever
+    the backend.  Thread safety: see the module docstring.
     """
 
     def __init__(
@@ -143,6 +230,7 @@ class Controller:
         time_budget: float | None = None,
         strict: bool = False,
         settings: Mapping[str, Any] | None = None,
+        backend: BackendFactory | None = None,
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -167,6 +255,9 @@ class Controller:
         )
         self.groups = {g: tuple(int(i) for i in idx) for g, idx in (groups or {}).items()}
         self.solver = solver
+        self.backend_note = f"{solver} on every problem"
+        if time_budget is None and np.isfinite(self.Ts) and self.Ts > 0:
+            time_budget = BUDGET_FRACTION * self.Ts
         self.time_budget = time_budget
         self.strict = strict
         self.n_x, self.n_u = self.B.shape
@@ -188,17 +279,16 @@ class Controller:
             raise ValueError(
                 f"the sequence has {len(self.sequence)} sets, expected J + 1 = {J + 1}"
             )
+        if self.mode == "robust" and len(design.tightened) < J:
+            raise ValueError(f"robust mode needs {J} tightened sets, has {len(design.tightened)}")
         for p in problems:
             if (p.n_x, p.n_u) != (self.n_x, self.n_u):
                 raise ValueError(f"problem {p.index} has n_x={p.n_x}, n_u={p.n_u}")
         self.indices: tuple[int, ...] = tuple(expected)
         self.problems: dict[int, ConicProblem] = {i: by_index[i] for i in expected}
 
-        # Everything a tick touches is precomputed: dense b₀, B_x and a b buffer per
-        # problem, slices of u(0), the ladder for every first choice.
         self._b0 = {i: np.ascontiguousarray(p.b0, dtype=float) for i, p in self.problems.items()}
         self._Bx = {i: np.ascontiguousarray(p.Bx, dtype=float) for i, p in self.problems.items()}
-        self._bbuf = {i: np.empty_like(b0) for i, b0 in self._b0.items()}
         self._u0 = {i: slice(p.u_slice[0], p.u_slice[0] + p.n_u) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
         self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
@@ -206,20 +296,28 @@ class Controller:
         self.solution_tol = design.solver_margin / (
             float(np.abs(self.A).sum(axis=1).max()) + 2 + spread
         )
-        if solver == "clarabel":
-            cs = clarabel_settings(settings)
-            self._backends: dict[int, Backend] = {
-                i: _ClarabelBackend(p, cs) for i, p in self.problems.items()
-            }
+        robust_claim = [c for c in design.certificate.claims if c.name == "sequence.robust"]
+        self.successor_tol = (
+            min(design.solver_margin, robust_claim[0].margin)
+            if robust_claim
+            else design.solver_margin
+        )
+        self._hulls = {i: self._hull(self._region_index(i)) for i in expected}
+
+        budget = {} if time_budget is None else {"time_limit": float(time_budget)}
+        if backend is not None:
+            self._make: BackendFactory = backend
         else:
-            make = _QocoBackend if solver == "qoco" else _OsqpBackend
-            self._backends = {i: make(p, settings or {}) for i, p in self.problems.items()}
+            extra = budget if solver == "clarabel" else {}
+            self._make = backend_factory(solver, {**extra, **(settings or {})})
+        self._make_precise: BackendFactory = backend_factory(
+            "clarabel", {**budget, **PRECISE_CLARABEL}
+        )
 
         h = self.handover
         self._box_lo = np.ascontiguousarray(h.box_lo, dtype=float)
         self._box_hi = np.ascontiguousarray(h.box_hi, dtype=float)
         self._inner_map = self._checked_inner_map(h.inner_map)
-        self._membership = MembershipSolver(self.terminal)
         F = self.terminal
         self._linf = np.concatenate(
             [np.arange(sl.start, sl.stop) for kind, sl in F.blocks() if kind == "linf"] or [[]]
@@ -231,31 +329,55 @@ class Controller:
             if h.lqr_allowed
             else f"MPC keeps control, the LQR handover is off: {h.reason}"
         )
+        self._tick = 0
+        self._tick_lock = threading.Lock()
+        self._local = threading.local()
+        self._workspace()
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def load(
         cls,
         path: str | os.PathLike[str],
-        solver: SolverName = "clarabel",
+        solver: SolverName | Literal["auto"] = "auto",
         time_budget: float | None = None,
         strict: bool = False,
         settings: Mapping[str, Any] | None = None,
+        backend: BackendFactory | None = None,
     ) -> Controller:
         """Read a cache file written by ``ccgmpc build`` and set up the solvers.
 
-        Raises :class:`ccgmpc.data.artifacts.CacheError` for a file the cache refuses and
-        ValueError for artifacts that are inconsistent with the runtime's rules.
+        ``time_budget`` (seconds) defaults to ``BUDGET_FRACTION``·Ts.  Raises
+        :class:`ccgmpc.data.artifacts.CacheError` for a file the cache refuses
+        or whose problems make a solver panic, and ValueError for artifacts
+        that are inconsistent with the runtime's rules.  ``solver="auto"`` (and
+        ``"generated"``) uses the build's generated solvers, Clarabel behind each,
+        when they exist for this platform and pass their SHA-256 checks, else
+        Clarabel; ``backend_note`` says which and why (``"generated"`` also warns).
         """
         from ccgmpc.runtime.cache import read_artifacts
 
-        return cls.from_artifacts(
-            read_artifacts(path),
-            solver=solver,
+        artifacts = read_artifacts(path)
+        note = f"{solver} on every problem"
+        if backend is None and solver in ("auto", "generated"):
+            from ccgmpc.runtime.generated import generated_factory
+
+            fallback = backend_factory("clarabel", settings)
+            backend, note = generated_factory(
+                path, artifacts.problems, fallback, warn=solver == "generated"
+            )
+            solver = "clarabel" if backend is None else "generated"
+        controller = cls.from_artifacts(
+            artifacts,
+            solver=solver,  # type: ignore[arg-type]
             time_budget=time_budget,
             strict=strict,
             settings=settings,
+            backend=backend,
+            source=str(path),
         )
+        controller.backend_note = note
+        return controller
 
     @classmethod
     def from_artifacts(
@@ -265,6 +387,8 @@ class Controller:
         time_budget: float | None = None,
         strict: bool = False,
         settings: Mapping[str, Any] | None = None,
+        backend: BackendFactory | None = None,
+        source: str = "artifacts",
     ) -> Controller:
         """A controller from artifacts already in memory (see :meth:`load`)."""
         a = artifacts
@@ -272,20 +396,59 @@ class Controller:
             raise ValueError(
                 f"artifacts mode {a.mode!r} differs from design mode {a.design.mode!r}"
             )
-        return cls(
-            A=a.A, B=a.B, K=a.K, Q=a.Q, R=a.R, P=a.P, N=a.N, n_horizons=a.n_horizons,
-            X=a.X, U=a.U, D=a.D,
-            design=a.design, problems=a.problems, Ts=a.Ts, name=a.name,
-            state_labels=a.state_labels, groups=a.groups,
-            solver=solver, time_budget=time_budget, strict=strict, settings=settings,
-        )  # fmt: skip
+        try:
+            return cls(
+                A=a.A, B=a.B, K=a.K, Q=a.Q, R=a.R, P=a.P, N=a.N, n_horizons=a.n_horizons,
+                X=a.X, U=a.U, D=a.D,
+                design=a.design, problems=a.problems, Ts=a.Ts, name=a.name,
+                state_labels=a.state_labels, groups=a.groups,
+                solver=solver, time_budget=time_budget, strict=strict, settings=settings,
+                backend=backend,
+            )  # fmt: skip
+        except BaseException as exc:
+            if is_panic(exc):
+                raise CacheError(
+                    f"{source}: a solver panicked while reading the problems ({exc}); "
+                    "rebuild with `ccgmpc build --force`"
+                ) from None
+            raise
+
+    def _workspace(self) -> _Workspace:
+        """This thread's workspace, built on first use (the constructor builds the first)."""
+        ws = getattr(self._local, "ws", None)
+        if ws is None:
+            ws = _Workspace(self)
+            if any(b is None for b in ws.backends.values()):
+                raise ValueError("a solver could not be set up for every problem")
+            self._local.ws = ws
+        return ws
 
     def _ladder(self, first: int) -> tuple[int, ...]:
         """first, then larger indices ascending, then smaller ones descending."""
         lo, hi = self.indices[0], self.indices[-1]
         return (first, *range(first + 1, hi + 1), *range(first - 1, lo - 1, -1))
 
+    def _region_index(self, idx: int) -> int:
+        """The sequence index of the set on which problem ``idx`` is feasible."""
+        if self.mode == "thesis":
+            return min(idx + self.N, self.sequence_length)
+        return idx
+
+    def _hull(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self.sequence[m].interval_hull()
+        pad = HULL_SLACK * (hi - lo) + REGION_TOL * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
+        return np.asarray(lo - pad, dtype=float), np.asarray(hi + pad, dtype=float)
+
     # ------------------------------------------------------------------ rules
+    @property
+    def tick(self) -> int:
+        """The k that ``step(x)`` will use next."""
+        return self._tick
+
+    def reset(self, k: int = 0) -> None:
+        """Restart the tick counter at k (0: a new flight from the start of the sequence)."""
+        self._tick = self._tick_value(k)
+
     def index_for_tick(self, k: int) -> int:
         """First-choice problem index at tick k.
 
@@ -320,15 +483,37 @@ class Controller:
                 float(np.linalg.norm(xi[sl])) <= 1.0 for sl in self._l2
             ):
                 return True
-        return self._membership.depth(x) <= 1.0 + self.handover.tol
+        return self._workspace().handover.depth(x) <= 1.0 + self.handover.tol
+
+    def region_depth(self, x: npt.ArrayLike, m: int) -> float:
+        """The membership depth of x in S_m (X_m in thesis mode): x ∈ S_m iff ≤ 1."""
+        xv = self._state(x)
+        if not 0 <= m <= self.sequence_length:
+            raise ValueError(f"m must be in 0..{self.sequence_length}, got {m}")
+        return self._workspace().region(m).depth(xv)
+
+    def in_region(self, x: npt.ArrayLike, m: int) -> bool:
+        """The runtime's membership test x ∈ S_m: depth ≤ 1 + ``REGION_TOL``."""
+        return self.region_depth(x, m) <= 1.0 + REGION_TOL
 
     def lqr(self, x: np.ndarray) -> np.ndarray:
         """The LQR input u = −K x."""
         return -(self.K @ x)
 
-    def _check(self, x: npt.ArrayLike, k: int) -> np.ndarray:
+    def fallback_input(self, x: np.ndarray) -> np.ndarray:
+        """Π_U(−K x), computed from x / max|x| so that no product overflows."""
+        scale = float(np.abs(x).max())
+        if scale == 0.0:
+            return self._project(np.zeros(self.n_u))
+        return self._project.saturate(-(self.K @ (x / scale)), scale)
+
+    @staticmethod
+    def _tick_value(k: object) -> int:
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 0:
             raise ValueError(f"the tick k must be a non-negative integer, got {k!r}")
+        return int(k)
+
+    def _state(self, x: npt.ArrayLike) -> np.ndarray:
         try:
             xv = np.asarray(x, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -340,65 +525,128 @@ class Controller:
         return xv
 
     # ------------------------------------------------------------------ the tick
-    def step(self, x: npt.ArrayLike, k: int) -> StepResult:
+    def step(self, x: npt.ArrayLike, k: int | None = None) -> StepResult:
         """The input for state x at tick k (rules in the module docstring).
 
-        Raises ValueError for a state of the wrong shape or with non-finite
-        entries and for a tick that is not a non-negative integer; RuntimeError
-        when every problem fails and the controller is strict.
+        Without k the controller's own counter is used; either way the counter
+        continues from k + 1.  Raises ValueError for a state of the wrong shape
+        or with non-finite entries and for a tick that is not a non-negative
+        integer; RuntimeError when every problem fails and the controller is
+        strict.
         """
         t0 = perf_counter()
-        xv = self._check(x, k)
+        xv = self._state(x)
+        with self._tick_lock:
+            tick = self._tick if k is None else self._tick_value(k)
+            self._tick = tick + 1
+        ws = self._workspace()
         if self.handover.lqr_allowed and self.in_handover_set(xv):
-            u = -(self.K @ xv)
+            u = self._project(-(self.K @ xv))
             return StepResult(
                 u, "lqr", None, "LQR u = -K x", 0.0, perf_counter() - t0, 0, None, None, False,
-                "x inside the LQR handover set",
+                "x inside the LQR handover set", tick,
             )  # fmt: skip
 
-        first = self.index_for_tick(int(k))
+        first = self.index_for_tick(tick)
         solve_time = 0.0
         iterations = 0
         failures: list[str] = []
+        over = False
+        skipped = 0
         for idx in self._ladders[first]:
-            b = self._bbuf[idx]
-            np.dot(self._Bx[idx], xv, out=b)
-            b += self._b0[idx]
-            ts = perf_counter()
-            ok, words, z, its = self._backends[idx].solve(b)
-            solve_time += perf_counter() - ts
-            iterations += its
-            zv = np.asarray(z)
-            if ok and (v := self._checks[idx].violation(zv, b)) > self.solution_tol:
-                ok, words = False, f"solution violates its constraints by {v:.1e}"
-            if ok:
+            lo, hi = self._hulls[idx]
+            if (xv < lo).any() or (xv > hi).any():
+                skipped += 1
+                continue
+            b = ws.bbuf[idx]
+            with np.errstate(over="ignore", invalid="ignore"):
+                np.dot(self._Bx[idx], xv, out=b)
+                b += self._b0[idx]
+            if not np.isfinite(b).all():
+                failures.append(f"index {idx} data overflow at this state")
+                continue
+            for precise in (False, True):
+                if self.time_budget is not None and perf_counter() - t0 > self.time_budget:
+                    over = True
+                    break
+                backend = ws.backend(idx, precise)
+                if backend is None:
+                    failures += [] if precise else [f"index {idx} has no working solver"]
+                    break
+                ts = perf_counter()
+                ok, words, z, its = self._solve(backend, b)
+                solve_time += perf_counter() - ts
+                iterations += its
+                if not ok:
+                    failures.append(f"index {idx}{' (precise retry)' * precise} {words}")
+                    break
+                answer = self._accept(idx, xv, b, z, ws)
+                if isinstance(answer, str):
+                    failures.append(f"index {idx}{' (precise retry)' * precise} {answer}")
+                    continue
+                u, miss, zv = answer
+                late = self.time_budget is not None and perf_counter() - t0 > self.time_budget
+                status = words + (f" at index {idx}; " + "; ".join(failures) if failures else "")
+                reason = self._mpc_reason + ("; the answer came after the budget" if late else "")
                 problem = self.problems[idx]
-                status = (
-                    words if not failures else f"{words} at index {idx}; " + "; ".join(failures)
-                )
-                reason = self._mpc_reason
-                over = self.time_budget is not None and solve_time > self.time_budget
-                if over:
-                    reason += f"; solve time {solve_time * 1e3:.3g} ms exceeded the budget"
                 return StepResult(
-                    zv[self._u0[idx]].copy(), "mpc", idx, status, solve_time,
-                    perf_counter() - t0, iterations, problem.states(zv), problem.inputs(zv),
-                    over, reason,
+                    u, "mpc", idx, status, solve_time, perf_counter() - t0, iterations,
+                    problem.states(zv), problem.inputs(zv), late, reason, tick, miss,
                 )  # fmt: skip
-            failures.append(f"index {idx} {words}")
+            if over:
+                break
 
-        status = f"all {len(failures)} problems failed (" + "; ".join(failures) + ")"
-        if self.strict:
-            raise RuntimeError(f"no MPC problem solved at tick {k}: {status}")
-        reason = "fallback u = Π_U(-K x): no problem in the ladder was solved"
-        over = self.time_budget is not None and solve_time > self.time_budget
         if over:
-            reason += f"; solve time {solve_time * 1e3:.3g} ms exceeded the budget"
-        u = self._project(-(self.K @ xv))
+            status = (
+                f"time budget of {self.time_budget * 1e3:.3g} ms spent: ladder stopped after "
+                f"{len(failures)} attempt(s)" + ("; " + "; ".join(failures) if failures else "")
+            )
+        elif not failures:
+            status = f"x outside the interval hull of all {skipped} problem regions"
+        else:
+            status = f"all {len(failures)} attempts failed (" + "; ".join(failures) + ")"
+        if self.strict:
+            raise RuntimeError(f"no MPC problem solved at tick {tick}: {status}")
+        u = self.fallback_input(xv)
         return StepResult(
             u, "fallback", None, status, solve_time, perf_counter() - t0, iterations, None, None,
-            over, reason,
+            over, "fallback u = Π_U(-K x): no problem gave an accepted answer", tick,
         )  # fmt: skip
+
+    @staticmethod
+    def _solve(backend: Backend, b: np.ndarray) -> tuple[bool, str, Any, int]:
+        """backend.solve(b) with every solver error, Rust panics included, as a failure."""
+        try:
+            return backend.solve(b)
+        except Exception as exc:
+            return False, f"solver error ({type(exc).__name__}: {exc})", None, 0
+        except BaseException as exc:
+            if not is_panic(exc):
+                raise
+            return False, f"solver panicked ({exc})", None, 0
+
+    def _accept(
+        self, idx: int, x: np.ndarray, b: np.ndarray, z: Any, ws: _Workspace
+    ) -> tuple[np.ndarray, float | None, np.ndarray] | str:
+        """(u, successor miss, z) if the answer z of problem ``idx`` is accepted, else why not.
+
+        u is u(0) pulled exactly into U; robust mode accepts iff the certified miss of
+        A x + B u from Ŝ_{idx−1} is ≤ ``successor_tol``, thesis mode iff z violates its own
+        constraints by at most ``solution_tol``.
+        """
+        zv = np.asarray(z, dtype=float)
+        if zv.shape != (self.problems[idx].n_variables,) or not np.isfinite(zv).all():
+            return "answer is not a finite vector of the problem's size"
+        u = self._project(zv[self._u0[idx]])
+        if self.mode == "thesis":
+            v = self._checks[idx].violation(zv, b)
+            if v > self.solution_tol:
+                return f"solution violates its constraints by {v:.1e}"
+            return u, None, zv
+        miss = ws.successors[idx].miss(self.A @ x + self.B @ u)
+        if miss > self.successor_tol:
+            return f"successor misses Ŝ_{idx - 1} by {miss:.1e} > {self.successor_tol:.1e}"
+        return u, miss, zv
 
     def __repr__(self) -> str:
         return (
