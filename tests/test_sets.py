@@ -553,3 +553,31 @@ def test_constrained_zonotope_operations_match_pycvxset(seed: int) -> None:
         assert_close(ours.support(L), theirs.support(L)[0], rtol=1e-5)
         for d in L[::4]:
             assert theirs.contains(ours.support_point(d) * (1 - 1e-6) + 1e-6 * ours.center_point())
+
+
+# ---------------------------------------------------------------------- zonotopes, norms
+def test_zonotope_vertices_and_the_zero_generator_case() -> None:
+    from ccgmpc.sets.zonotope import require_zonotope, zonotope_vertices
+
+    V = zonotope_vertices(CCG.box([1.0, 2.0], [0.5, 0.0]))
+    assert {tuple(v) for v in V} == {(-0.5, -2.0), (-0.5, 2.0), (1.5, -2.0), (1.5, 2.0)}
+    np.testing.assert_array_equal(zonotope_vertices(CCG.point([1.0, 2.0])), [[1.0, 2.0]])
+    with pytest.raises(ValueError, match="zonotope"):
+        require_zonotope(CCG.ball(1.0, 2))
+    with pytest.raises(ValueError, match="limited to 16"):
+        require_zonotope(CCG(np.ones((1, 17)), [0.0]))
+
+
+def test_norm_blocks_read_a_product_of_box_and_ball() -> None:
+    from ccgmpc.sets.norms import containment_margin, is_norm_product, norm_blocks
+
+    Z = CCG.box([2.0], [1.0]).cartesian(CCG.ball(3.0, 2, [0.0, 1.0]))
+    blocks = norm_blocks(Z)
+    assert [b.kind for b in blocks] == ["linf", "l2"]
+    x = np.array([2.5, 1.0, -1.0])
+    norms = [np.abs(M @ (x - c)).max() if k == "linf" else np.linalg.norm(M @ (x - c))
+             for k, M, c in blocks]  # fmt: skip
+    np.testing.assert_allclose(norms, [0.75, np.sqrt(5) / 3])
+    assert not is_norm_product(Z.intersect(CCG.box([5.0, 5.0, 5.0])))
+    margin, _ = containment_margin(CCG.box([1.0, 1.0, 1.0], [1.0, 0.0, 1.0]), Z)
+    assert margin == pytest.approx(0.5)  # the x-box [0, 2] fills half of [-1, 3]

@@ -116,16 +116,22 @@ def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
     """Robust backward sets from the terminal set, the claim they carry, and D in words."""
     from ccgmpc.design import reachability
 
-    rs = reachability.robust_sequence(
-        model.A,
-        model.B,
-        model.X,
-        model.U,
-        model.D,
-        term.set,
-        model.N * model.n_horizons,
-        SOLVER_MARGIN,
-    )
+    try:
+        rs = reachability.robust_sequence(
+            model.A,
+            model.B,
+            model.X,
+            model.U,
+            model.D,
+            term.set,
+            model.N * model.n_horizons,
+            SOLVER_MARGIN,
+        )
+    except ValueError as err:
+        raise NoRobustDesign(
+            f"no robust design found: the robust backward step failed ({err}); "
+            "reduce the disturbance or build with --mode thesis"
+        ) from None
     claim = Claim.from_margin(
         "sequence.robust",
         "x ∈ S_j ⇒ ∃u ∈ U: A x + B u + d ∈ S_{j−1} for all d ∈ D (j = 1 … J)",
@@ -199,7 +205,8 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
     ‖ξ‖ ≤ 1 + τ lies within τ·max_i Σ_j |G_ij| of F in ∞-norm, A_cl moves that
     offset by at most ‖A_cl‖∞ times, and F absorbs δ (``rpi_tolerance``), so
     τ = δ / (‖A_cl‖∞ · max_i Σ_j |G_ij|) keeps the next state in F
-    (docs/design.md, "Handover tolerance").
+    (docs/design.md, "Handover tolerance").  When F is a point (no disturbance, so
+    ρ = 0) every τ is sound and the default 1e-9 stays.
     """
     from ccgmpc.design.invariance import rpi_tolerance
 
@@ -207,8 +214,9 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
     lo, hi = F.interval_hull()
     inner = np.linalg.pinv(F.G) if F.is_unconstrained and F.n_generators else None
     tol = 1e-9
-    if term.ellipsoid is not None:
-        spread = float(np.abs(F.G).sum(axis=1).max()) * float(np.abs(model.A_cl).sum(axis=1).max())
+    spread = float(np.abs(F.G).sum(axis=1).max(initial=0.0))
+    spread *= float(np.abs(model.A_cl).sum(axis=1).max())
+    if term.ellipsoid is not None and spread > 0:
         tol = rpi_tolerance(term, model.A_cl) / spread
     failed = [c for c in claims if c.name.startswith("terminal.") and not c.passed]
     if failed:

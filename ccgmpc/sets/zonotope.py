@@ -33,5 +33,5 @@ def zonotope_vertices(Z: CCG) -> np.ndarray:
     """The 2^m points G θ + c, θ ∈ {±1}^m, as rows (a superset of the vertices of Z)."""
     require_zonotope(Z)
     m = Z.n_generators
-    thetas = np.array(list(product((-1.0, 1.0), repeat=m))).reshape(-1, m)
+    thetas = np.array(list(product((-1.0, 1.0), repeat=m)), dtype=float).reshape(2**m, m)
     return thetas @ Z.G.T + Z.c
