@@ -1,0 +1,236 @@
+"""``ccgmpc calibrate``: measure the model mismatch in flight and recommend D honestly.
+
+It flies ``--runs`` flights of ``--steps`` ticks, each from a state drawn in
+the region of attraction S_J around a hover setpoint 2 m up, on the chosen
+plant, and collects the realised d_k = x_{k+1} − A x_k − B u_k of every tick
+(:mod:`ccgmpc.sim.mismatch`).  It then reports
+
+* per quantity, the largest |d_k| and the fraction of ticks with d_k ∉ D (the spec's D);
+* the centred box holding the ``--quantile`` (default 99.9 %) of the d_k jointly
+  (:func:`~ccgmpc.sim.mismatch.quantile_box`), written as a ``disturbance.box``;
+* the smallest Dmax of eq. 4.11 (acceleration only) holding that quantile of
+  the acceleration parts, with the position and velocity parts it leaves out;
+* whether a robust design exists at that Dmax, and at that box (``make_design``).
+
+It never changes the spec: a user copies the recommendation in, or not.  On the
+linear plant (``--sim linear``) d_k is drawn uniformly in the spec's D, so the
+recommendation recovers D (the check of the implementation).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from ccgmpc.cli.app import EXIT_BAD_INPUT, SpecPath, app, fail
+
+HOVER_ALTITUDE = 2.0
+SIMS = ("linear", "rotorpy")
+
+
+def design_exists(spec_text: str, disturbance: dict[str, Any]) -> tuple[bool, str]:
+    """(True, "") if ``make_design`` finds a robust design for the spec with ``disturbance``;
+    (False, the reason in one line) if it raises NoRobustDesign or the spec refuses it."""
+    import yaml
+
+    from ccgmpc.design.designer import NoRobustDesign, make_design
+    from ccgmpc.design.model import build_model
+    from ccgmpc.design.spec import SpecError, parse_spec
+
+    data = yaml.safe_load(spec_text)
+    data["disturbance"] = disturbance
+    try:
+        make_design(build_model(parse_spec(yaml.safe_dump(data), "calibrated")))
+    except (NoRobustDesign, SpecError) as err:
+        return False, " ".join(str(err).split())
+    return True, ""
+
+
+def fly_calibration(
+    controller: Any,
+    spec_text: str,
+    sim: str,
+    runs: int,
+    steps: int,
+    seed: int,
+    vehicle: str = "phantom",
+    wind: str = "none",
+) -> np.ndarray:
+    """The realised d_k of ``runs`` flights (rows), from starts drawn in S_J (module docstring)."""
+    from ccgmpc.sim import mismatch
+    from ccgmpc.sim.linear import simulate, start_state
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    if sim == "linear":
+        for _ in range(runs):
+            x0 = start_state(controller, "interior", rng)
+            traj = simulate(controller, x0, steps, "random", rng)
+            rows.append(mismatch.realised(traj.states, traj.inputs, controller.A, controller.B))
+        return np.vstack(rows)
+    from ccgmpc.flight.vehicle import Vehicle
+    from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold
+    from ccgmpc.sim.vehicles import load_vehicle
+    from ccgmpc.sim.wind import parse_wind
+
+    model_vehicle = Vehicle.from_spec_text(spec_text)
+    sim_vehicle = load_vehicle(vehicle)
+    r = np.array([0.0, 0.0, -HOVER_ALTITUDE])
+    ref = np.concatenate([r, np.zeros(6)])
+    for run in range(runs):
+        plant = RotorpyPlant(
+            sim_vehicle, model_vehicle, controller.Ts, parse_wind(wind), seed=seed + run
+        )
+        x0 = ref + start_state(controller, "interior", rng)
+        flight = hold(controller, plant, x0, r, steps)
+        rows.append(mismatch.realised(flight.errors(), flight.inputs, controller.A, controller.B))
+    return np.vstack(rows)
+
+
+def recommend(d: np.ndarray, controller: Any, spec_text: str, quantile: float) -> dict[str, Any]:
+    """The figures of the module docstring for the mismatch sample ``d``."""
+    from ccgmpc.sim import mismatch
+
+    slices = mismatch.component_slices(controller.n_x, controller.groups)
+    report = mismatch.measure(d, controller.D, controller.groups)
+    h = mismatch.quantile_box(d, quantile)
+    box = {q: [float(v) for v in h[list(idx)]] for q, idx in slices.items()}
+    acc = slices["acceleration"]
+    dmax = mismatch.quantile_dmax(d, quantile, acc)
+    left_out = {
+        q: float(np.abs(d[:, list(idx)]).max(initial=0.0))
+        for q, idx in slices.items()
+        if q != "acceleration"
+    }
+    dmax_ok, dmax_why = design_exists(spec_text, {"Dmax": max(dmax, 0.0)})
+    box_ok, box_why = design_exists(spec_text, {"box": box})
+    return {
+        "samples": len(d),
+        "quantile": quantile,
+        "spec_D": report.as_dict(),
+        "box": box,
+        "box_design_exists": box_ok,
+        "box_design_reason": box_why,
+        "Dmax": dmax,
+        "Dmax_leaves_out_max_abs": left_out,
+        "Dmax_design_exists": dmax_ok,
+        "Dmax_design_reason": dmax_why,
+    }
+
+
+def _print(result: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    spec_d = result["spec_D"]
+    table = Table(title=f"realised mismatch d_k, {result['samples']} ticks")
+    for col in ("quantity", "max |d|", f"{100 * result['quantile']:g} % box", "spec D"):
+        table.add_column(col, justify="right")
+    widths = spec_d["D_half_widths"] or {}
+    for q, worst in spec_d["max_abs"].items():
+        table.add_row(
+            q, f"{worst:.4g}", ", ".join(f"{v:.4g}" for v in result["box"][q]),
+            ", ".join(f"{v:.4g}" for v in widths.get(q, [])) or "not a box",
+        )  # fmt: skip
+    console.print(table)
+    console.print(
+        f"ticks with d ∉ D (spec): {100 * spec_d['outside_D_fraction']:.1f} %"
+        + (
+            f"; acceleration part alone outside: "
+            f"{100 * spec_d['outside_D_acceleration_fraction']:.1f} %"
+            if spec_d["outside_D_acceleration_fraction"] is not None
+            else ""
+        )
+    )
+    box = result["box"]
+    console.print(
+        "recommended disturbance.box: {"
+        + ", ".join(f"{q}: [{', '.join(f'{v:.3g}' for v in box[q])}]" for q in box)
+        + "}  robust design: "
+        + ("exists" if result["box_design_exists"] else f"none ({result['box_design_reason']})")
+    )
+    left = ", ".join(f"{q} up to {v:.3g}" for q, v in result["Dmax_leaves_out_max_abs"].items())
+    console.print(
+        f"acceleration only: Dmax = {result['Dmax']:.4g} (leaves out {left})  robust design: "
+        + ("exists" if result["Dmax_design_exists"] else f"none ({result['Dmax_design_reason']})")
+    )
+
+
+@app.command()
+def calibrate(
+    spec: SpecPath,
+    sim: Annotated[
+        str, typer.Option("--sim", help="Plant: linear (d uniform in D) or rotorpy.")
+    ] = ("rotorpy"),
+    vehicle: Annotated[
+        str, typer.Option("--vehicle", help="rotorpy vehicle: phantom, hummingbird, crazyflie.")
+    ] = "phantom",
+    wind: Annotated[
+        str,
+        typer.Option(
+            "--wind", help="none | const:X,Y,Z | sine:A,F | dryden-light | dryden-moderate."
+        ),
+    ] = "none",
+    runs: Annotated[int, typer.Option("--runs", help="Flights to fly.")] = 5,
+    steps: Annotated[int, typer.Option("--steps", help="Ticks per flight.")] = 100,
+    quantile: Annotated[
+        float, typer.Option("--quantile", help="Fraction of the d_k the bounds must hold.")
+    ] = 0.999,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of starts, d and wind.")] = 0,
+    out: Annotated[Path | None, typer.Option("--out", help="Write the result as JSON here.")] = (
+        None
+    ),
+) -> None:
+    """Fly missions, measure the realised mismatch d_k and recommend D (nothing is changed).
+
+    Reports the smallest per-component box holding the quantile of d_k, the
+    smallest acceleration-only Dmax, and whether a robust design exists at each.
+    """
+    from ccgmpc.cli.design import cached_build
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.runtime import Controller
+    from ccgmpc.runtime.cache import read_artifacts
+
+    if sim not in SIMS:
+        fail(ValueError(f"--sim must be one of {', '.join(SIMS)}, got {sim!r}"))
+    if runs < 1 or steps < 1:
+        fail(ValueError(f"--runs and --steps must be positive, got {runs} and {steps}"))
+    if not 0.0 < quantile <= 1.0:
+        fail(ValueError(f"--quantile must be in (0, 1], got {quantile}"))
+    if sim == "rotorpy":
+        from ccgmpc.sim.rotorpy_plant import require_rotorpy
+        from ccgmpc.sim.vehicles import VEHICLES
+        from ccgmpc.sim.wind import WindError, parse_wind
+
+        if vehicle not in VEHICLES:
+            fail(ValueError(f"--vehicle must be one of {', '.join(VEHICLES)}, got {vehicle!r}"))
+        try:
+            require_rotorpy()
+            parse_wind(wind).rotorpy(0.01)
+        except (ImportError, WindError) as err:
+            fail(err)
+    path = cached_build(spec)
+    try:
+        controller = Controller.load(path)
+        spec_text = read_artifacts(path).spec_text
+    except (CacheError, ValueError) as err:
+        fail(err)
+    try:
+        d = fly_calibration(controller, spec_text, sim, runs, steps, seed, vehicle, wind)
+    except (ValueError, RuntimeError) as err:
+        fail(err)
+    result = recommend(d, controller, spec_text, quantile)
+    result.update({"sim": sim, "vehicle": vehicle if sim == "rotorpy" else None, "wind": wind})
+    _print(result)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2))
+        typer.echo(f"wrote {out}")
+
+
+__all__ = ["EXIT_BAD_INPUT", "calibrate", "design_exists", "fly_calibration", "recommend"]
