@@ -27,7 +27,7 @@ def designs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Replace make_design by the hand-made nominal design; record the modes asked for."""
     calls: list[str] = []
 
-    def fake(model: Model, mode: str = "robust") -> Design:
+    def fake(model: Model, mode: str = "robust", **options: object) -> Design:
         calls.append(mode)
         return hand_design(model, mode)
 

@@ -15,6 +15,7 @@ from test_compile import hand_design, small_model, small_spec_text
 from ccgmpc.build.cache_writer import cache_path, write_artifacts
 from ccgmpc.build.compile import problem_family
 from ccgmpc.build.pipeline import assemble_artifacts
+from ccgmpc.data import hdf5
 from ccgmpc.data.artifacts import SCHEMA_VERSION, Artifacts, CacheError
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.runtime.cache import read_artifacts, summary
@@ -162,7 +163,7 @@ def test_incomplete_is_refused(written: Path) -> None:
 def test_damaged_content_is_refused(written: Path) -> None:
     with h5py.File(written, "r+") as f:
         del f["design/sequence/003"]
-    with pytest.raises(CacheError, match="damaged ccgmpc file"):
+    with pytest.raises(CacheError, match="checksum mismatch in design/sequence/003 "):
         read_artifacts(written)
 
 
@@ -170,13 +171,16 @@ def test_interrupted_write_leaves_nothing(
     tmp_path: Path, artifacts: Artifacts, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     calls = []
+    write = hdf5.write_record
 
-    def explode(self: ConicProblem, group: h5py.Group) -> None:
-        calls.append(self.index)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
+    def explode(group: h5py.Group, record: object) -> None:
+        if isinstance(record, ConicProblem):
+            calls.append(record.index)
+            if len(calls) == 3:
+                raise KeyboardInterrupt
+        write(group, record)
 
-    monkeypatch.setattr(ConicProblem, "to_hdf5", explode)
+    monkeypatch.setattr(hdf5, "write_record", explode)
     target = tmp_path / "out" / "a.h5"
     with pytest.raises(KeyboardInterrupt):
         write_artifacts(target, artifacts)
@@ -189,11 +193,11 @@ def test_interrupted_overwrite_keeps_the_old_file(
 ) -> None:
     before = written.read_bytes()
 
-    def explode(self: ConicProblem, group: h5py.Group) -> None:
+    def explode(group: h5py.Group, record: object) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr(ConicProblem, "to_hdf5", explode)
-    with pytest.raises(OSError, match="disk full"):
+    monkeypatch.setattr(hdf5, "write_record", explode)
+    with pytest.raises(CacheError, match=r"writing the cache file failed \(disk full\)"):
         write_artifacts(written, artifacts)
     assert written.read_bytes() == before
     assert list(written.parent.iterdir()) == [written]

@@ -6,22 +6,36 @@ certificate), ``compile`` (the problem family as conic data), ``verify`` (the
 conic data solved by Clarabel directly against cvxpy's solve of the same
 problem: first inputs must agree to ``PARITY_TOL``·max(1, r_U), r_U a sound upper
 bound on ‖u‖ over U, and feasibility must agree) and ``write``
-(the atomic HDF5 file).  An existing readable file for the same spec text,
-mode, schema and package version is a cache hit unless ``force`` is set.
+(the atomic HDF5 file).
+
+Cache hit (unless ``force``): the file at :func:`cache_path` of the spec text
+and mode passes every check of :func:`read_artifacts` (checksum and
+validation), and its stored spec digest, mode and code fingerprint equal the
+requested ones.  The fingerprint (:func:`code_fingerprint`) is SHA-256 over
+the build-side sources (``ccgmpc/sets``, ``data``, ``design``, ``build``, read
+from the installed package) and :func:`build_constants`, so changed code or a
+changed margin rebuilds; ``BuildReport.rebuilt_because`` says why.  The cache
+directory is probed for writing before the model stage, and temporary files of
+writers that died are removed then.
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import json
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ccgmpc.build.cache_writer import cache_path, write_artifacts
+import ccgmpc
+from ccgmpc.build.cache_writer import cache_path, prepare_directory, write_artifacts
 from ccgmpc.data.artifacts import Artifacts, CacheError, spec_digest
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Mode
@@ -35,6 +49,9 @@ PARITY_TOL = 1e-6
 """Largest admitted ‖Δu(0)‖∞ between the conic data and cvxpy, relative to max(1, r_U)."""
 SAMPLES_PER_PROBLEM = 2
 """Random states of the problem's region checked besides its central point."""
+
+FINGERPRINT_PACKAGES = ("sets", "data", "design", "build")
+"""Subpackages of ccgmpc whose sources enter the code fingerprint."""
 
 Progress = Callable[[str, "float | None"], None]
 """Called as ``progress(stage, None)`` when a stage starts and ``progress(stage, seconds)``
@@ -100,10 +117,12 @@ def build(
     timings: dict[str, float] = {}
     stage = _stages(timings, progress)
 
+    started = time.time()
     with stage("spec"):
         spec = load_spec(source)
         spec_text = source.read_text(encoding="utf-8")
     path = cache_path(spec.name, spec_text, mode, cache_dir)
+    fingerprint = code_fingerprint()
     rebuilt_because = "--force" if force and path.exists() else None
     if path.exists() and not force:
         try:
@@ -111,9 +130,12 @@ def build(
         except CacheError as err:
             rebuilt_because = str(err)
         else:
-            return _with_codegen(
-                BuildReport(path, artifacts, True, None, timings), codegen, progress
-            )
+            rebuilt_because = _mismatch(artifacts, spec_digest(spec_text, mode), mode, fingerprint)
+            if rebuilt_because is None:
+                return _with_codegen(
+                    BuildReport(path, artifacts, True, None, timings), codegen, progress
+                )
+    prepare_directory(path.parent, started)
 
     with stage("model"):
         model = build_model(spec)
@@ -139,7 +161,9 @@ def build(
         if problems and not any(n for _, _, n in parity):
             raise BuildError("verification found no feasible state in any problem's region")
 
-    artifacts = assemble_artifacts(model, spec_text, design, problems, dict(timings))
+    artifacts = assemble_artifacts(
+        model, spec_text, design, problems, dict(timings), fingerprint
+    )
     with stage("write"):
         write_artifacts(path, artifacts)
     report = BuildReport(path, artifacts, False, rebuilt_because, timings, tuple(parity))
@@ -168,8 +192,12 @@ def assemble_artifacts(
     design: Design,
     problems: Sequence[ConicProblem],
     timings: dict[str, float],
+    fingerprint: str | None = None,
 ) -> Artifacts:
-    """The :class:`~ccgmpc.data.artifacts.Artifacts` of one build (mode from the design)."""
+    """The :class:`~ccgmpc.data.artifacts.Artifacts` of one build (mode from the design).
+
+    ``fingerprint`` defaults to :func:`code_fingerprint` of the running code.
+    """
     return Artifacts(
         name=model.name,
         spec_text=spec_text,
@@ -194,7 +222,57 @@ def assemble_artifacts(
         state_labels=model.state_labels,
         input_labels=model.input_labels,
         timings=timings,
+        code_fingerprint=code_fingerprint() if fingerprint is None else fingerprint,
+        build_constants=build_constants(),
     )
+
+
+def build_constants() -> dict[str, float]:
+    """The margins and tolerances of the build, by name; stored in every cache file.
+
+    ``solver_margin`` ε of the robust tightening, ``admissibility_margin`` the X
+    and U margin the certified terminal set must leave, ``parity_tol`` of the
+    verify stage, ``samples_per_problem`` of the verify stage, ``empty_tol`` and
+    ``inflate`` of the set queries.
+    """
+    from ccgmpc.design.designer import SOLVER_MARGIN
+    from ccgmpc.design.invariance import admissible_certified_rpi
+    from ccgmpc.sets._conic import EMPTY_TOL, INFLATE
+
+    margin = inspect.signature(admissible_certified_rpi).parameters["margin"].default
+    return {
+        "solver_margin": float(SOLVER_MARGIN),
+        "admissibility_margin": float(margin),
+        "parity_tol": float(PARITY_TOL),
+        "samples_per_problem": float(SAMPLES_PER_PROBLEM),
+        "empty_tol": float(EMPTY_TOL),
+        "inflate": float(INFLATE),
+    }
+
+
+@cache
+def code_fingerprint() -> str:
+    """SHA-256 over the sources of :data:`FINGERPRINT_PACKAGES` (path and bytes of every
+    ``.py`` file, sorted) and :func:`build_constants`; computed once per process."""
+    root = Path(ccgmpc.__file__).resolve().parent
+    h = hashlib.sha256()
+    for package in FINGERPRINT_PACKAGES:
+        for source in sorted((root / package).rglob("*.py")):
+            h.update(source.relative_to(root).as_posix().encode() + b"\0")
+            h.update(hashlib.sha256(source.read_bytes()).digest())
+    h.update(json.dumps(build_constants(), sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _mismatch(artifacts: Artifacts, digest: str, mode: Mode, fingerprint: str) -> str | None:
+    """Why a readable file at the cache path is not this build, or None for a hit."""
+    if artifacts.mode != mode:
+        return f"the file holds a {artifacts.mode}-mode build, {mode} was asked for"
+    if artifacts.spec_hash != digest:
+        return f"the file was built from another spec ({artifacts.name!r})"
+    if artifacts.code_fingerprint != fingerprint:
+        return "the file was built by other code or build constants (fingerprint differs)"
+    return None
 
 
 def _check_states(region: CCG, index: int) -> np.ndarray:

@@ -71,8 +71,10 @@ def build(
 ) -> None:
     """Compute the sets, the certificate and the compiled MPC problems into one HDF5 file.
 
-    The file is cache/<name>-<hash>.h5, keyed by the spec text, the mode, the
-    schema and the package version; its path is printed on the last line.
+    The file is cache/<name>-<hash>.h5, named by the spec text, the mode, the
+    schema and the package version.  An existing file is reused only if its
+    checksum, spec, mode and code fingerprint match (docs/cache.md); otherwise
+    the reason is printed and it is rebuilt.  Its path is printed on the last line.
     """
     from rich.console import Console
 
@@ -97,7 +99,9 @@ def build(
         except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
             fail(err)
     if report.cache_hit:
-        console.print(f"cache hit: {report.path} matches the spec, mode and version")
+        console.print(
+            f"cache hit: {report.path} (spec, mode, code fingerprint and checksum match)"
+        )
     elif report.rebuilt_because:
         console.print(f"rebuilt ({report.rebuilt_because})", markup=False, highlight=False)
     print_summary(console, summary(report.artifacts))
@@ -118,6 +122,8 @@ def cached_build(spec: Path) -> Path:
         report = run_build(spec, "robust", Path("cache"), False)
     except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
         fail(err)
+    if report.rebuilt_because:
+        typer.echo(f"rebuilt ({report.rebuilt_because})")
     typer.echo(f"{'cache hit' if report.cache_hit else 'built'}: {report.path}")
     return report.path
 

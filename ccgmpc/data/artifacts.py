@@ -1,31 +1,34 @@
 """The build's artifacts and the layout of the HDF5 cache file that holds them.
 
-Layout (``NNN`` are zero-padded indices)::
+Layout (``NNN`` are zero-padded indices; records are encoded by
+:mod:`ccgmpc.data.hdf5`)::
 
     /meta                 attrs format="ccgmpc", schema_version, package_version,
-                          name, mode, spec_hash, complete (written last)
+                          name, mode, spec_hash, code_fingerprint, build_constants
+                          (JSON), part_digests (JSON), checksum, complete (written last)
     /spec                 the spec file text
     /model                datasets A, B, K, P, Q, R, A_cl; attrs Ts, N, n_horizons and
                           groups, state_labels, input_labels (JSON)
-    /sets/X, /sets/U, /sets/D                         CCGs (CCG.to_hdf5)
-    /design               attrs mode, terminal_method, timings (JSON)
+    /sets/X, /sets/U, /sets/D                         CCG records
+    /design               attrs mode, terminal_method, timings (JSON), solver_margin
     /design/sequence/NNN  sequence[j]; /design/tightened/NNN  tightened[j]
-    /design/handover      the Handover fields: arrays as datasets, scalars as attrs,
-                          None fields left out
+    /design/handover      the Handover record
     /design/certificate   the certificate as a JSON string
-    /problems/NNN         ConicProblems (ConicProblem.to_hdf5), in family order
+    /problems/NNN         ConicProblem records, in family order
     /timings              attrs: seconds per build stage
 
-The file is written to a temporary file in the target directory, fsynced and
-renamed over the final name, so a reader never sees a partial file under that
-name; ``complete`` is set last as a second guard.  The writer lives in
+``checksum`` is SHA-256 over ``part_digests``, the SHA-256 of every object at
+depth one or two of the file (see :func:`ccgmpc.data.hdf5.part_digests`), so a
+mismatch names the damaged part.  docs/cache.md describes the checks made on
+reading and the atomic write.  The writer lives in
 :mod:`ccgmpc.build.cache_writer`, the reader in :mod:`ccgmpc.runtime.cache`.
 """
 
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,7 +37,7 @@ from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Mode
 from ccgmpc.sets import CCG
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 FORMAT = "ccgmpc"
 MATRICES = ("A", "B", "K", "P", "Q", "R", "A_cl")
 SETS = ("X", "U", "D")
@@ -74,6 +77,10 @@ class Artifacts:
     timings: dict[str, float]
     package_version: str = __version__
     schema_version: int = SCHEMA_VERSION
+    code_fingerprint: str = ""
+    """SHA-256 of the build-side sources and ``build_constants`` (see ccgmpc.build.pipeline)."""
+    build_constants: Mapping[str, float] = field(default_factory=dict)
+    """The margins and tolerances the build used, by name (``solver_margin``, …)."""
 
 
 def spec_digest(spec_text: str, mode: Mode) -> str:

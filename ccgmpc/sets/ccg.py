@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -454,30 +454,6 @@ class CCG:
         if RZ.dim <= 3:
             bounds.append(_polytope_vertex_bound(RZ, ctr))
         return float(min(bounds))
-
-    # ------------------------------------------------------------------ serialisation
-    def to_hdf5(self, group: Any) -> None:
-        """Write the tuple into an h5py group (datasets G, c, A, b and the cone list)."""
-        for name in ("G", "c", "A", "b"):
-            group.create_dataset(name, data=getattr(self, name))
-        group.create_dataset("cone_kinds", data=np.array([k for k, _ in self.cones], dtype="S4"))
-        group.create_dataset("cone_dims", data=np.array([d for _, d in self.cones], dtype=np.int64))
-        group.attrs["kind"] = "CCG"
-
-    @classmethod
-    def from_hdf5(cls, group: Any) -> CCG:
-        """Read a set written by :meth:`to_hdf5`; refuse groups that are not CCGs."""
-        if group.attrs.get("kind") != "CCG":
-            raise ValueError(f"HDF5 group {group.name} does not hold a CCG")
-        kinds = [k.decode() for k in group["cone_kinds"][()]]
-        dims = [int(d) for d in group["cone_dims"][()]]
-        return cls(
-            group["G"][()],
-            group["c"][()],
-            group["A"][()],
-            group["b"][()],
-            list(zip(kinds, dims, strict=True)),
-        )
 
     def equals(self, other: CCG) -> bool:
         """Identical representation (not set equality)."""
