@@ -739,7 +739,7 @@ def study_regulator(
                 pct(s.reached, s.runs),
                 f"{s.runs_violating} ({s.violations})",
                 f"{s.runs_fallback} ({s.fallback_ticks})",
-                f"{s.runs_infeasible}",
+                f"{s.runs_first_choice_missed}",
                 "—" if s.ticks_to_reach_median is None else f"{s.ticks_to_reach_median:g}",
                 ms(s.solve_time_p50),
                 ms(s.solve_time_p99),
@@ -747,7 +747,7 @@ def study_regulator(
         )
         log(
             f"  {cfg_key:24s} {start:9s} {dist:6s}: reached {s.reached}/{s.runs}, violating {s.runs_violating}, "
-            f"fallback runs {s.runs_fallback}, ladder/fallback runs {s.runs_infeasible}  ({time.perf_counter() - ts:.1f} s)"
+            f"fallback runs {s.runs_fallback}, ladder/fallback runs {s.runs_first_choice_missed}  ({time.perf_counter() - ts:.1f} s)"
         )
 
     def cell(key: str) -> Any:

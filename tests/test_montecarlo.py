@@ -58,7 +58,7 @@ def test_same_seed_same_records_whatever_the_worker_count(
 def test_boundary_starts_keep_the_robust_guarantee(pooled: Campaign) -> None:
     s = pooled.summary
     assert s.runs == s.reached == RUNS
-    assert (s.infeasible_ticks, s.violations, s.fallback_ticks) == (0, 0, 0)
+    assert (s.first_choice_missed_ticks, s.violations, s.fallback_ticks) == (0, 0, 0)
     assert s.ticks_to_reach_max is not None and s.ticks_to_reach_max <= 12
     assert s.solve_time_p50 is not None and s.solve_time_p99 is not None
     assert 0 < s.solve_time_p50 <= s.solve_time_p99
@@ -79,8 +79,8 @@ def test_summary_counts_recomputed_from_runs_csv(tmp_path: Path, cache_file: Pat
     expected = {
         "runs": len(rows),
         "reached": len(reach),
-        "runs_infeasible": sum(int(r["infeasible_ticks"]) > 0 for r in rows),
-        "infeasible_ticks": sum(int(r["infeasible_ticks"]) for r in rows),
+        "runs_first_choice_missed": sum(int(r["first_choice_missed_ticks"]) > 0 for r in rows),
+        "first_choice_missed_ticks": sum(int(r["first_choice_missed_ticks"]) for r in rows),
         "runs_violating": sum(int(r["violations"]) > 0 for r in rows),
         "violations": sum(int(r["violations"]) for r in rows),
         "runs_fallback": sum(int(r["fallback_ticks"]) > 0 for r in rows),
@@ -108,7 +108,8 @@ def test_outside_starts_report_fallback_honestly(cache_file: Path) -> None:
     assert s.runs == 8
     # Outside S_J no problem is feasible at the first tick: every run falls back.
     assert s.runs_fallback == 8 and s.fallback_ticks >= 8
-    assert s.runs_infeasible >= s.runs_fallback and s.infeasible_ticks >= s.fallback_ticks
+    assert s.runs_first_choice_missed >= s.runs_fallback
+    assert s.first_choice_missed_ticks >= s.fallback_ticks
     assert all(r.last_status for r in campaign.records)
 
 
@@ -174,3 +175,111 @@ def test_runs_without_solver_ticks_have_no_solve_times() -> None:
     r = RunRecord(0, 1, "boundary", "none", 3, (0.0,), None, 0, 0, 0, "solved", ())
     assert (r.max_solve_time, r.p50_solve_time) == (None, None)
     assert Summary.from_records([r]).solve_time_p50 is None
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _untimed(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    timed = ("max_solve_time_s", "p50_solve_time_s", "solve_times_s")
+    return [{k: v for k, v in r.items() if k not in timed} for r in rows]
+
+
+class _StopAfter:
+    """A progress callback that presses Ctrl-C once ``n`` runs have finished."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.seen = n, []
+
+    def __call__(self, done: int, total: int) -> None:
+        self.seen.append(done)
+        if done == self.n:
+            raise KeyboardInterrupt
+
+
+def test_interrupted_campaign_keeps_its_runs_and_resumes_identically(
+    tmp_path: Path, cache_file: Path, pooled: Campaign
+) -> None:
+    out = tmp_path / "mc"
+    args = (cache_file, RUNS, SEED, "boundary", "random", STEPS)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(*args, workers=1, out=out, progress=_StopAfter(5))
+    rows = _rows(out / "runs.csv")
+    assert [int(r["run"]) for r in rows] == [0, 1, 2, 3, 4]
+    document = json.loads((out / "summary.json").read_text())
+    assert (document["complete"], document["runs_done"]) == (False, 5)
+    assert document["summary"]["reached"] == sum(bool(r["reached_at"]) for r in rows) == 5
+    assert document["settings"]["seed"] == SEED
+    # a kill in the middle of a write leaves a cut line; resuming drops it
+    with (out / "runs.csv").open("a") as fh:
+        fh.write("5,7,boundary,ran")
+
+    progress = _StopAfter(-1)
+    resumed = run_campaign(*args, workers=2, out=out, resume=True, progress=progress)
+    assert progress.seen[0] == 6 and sorted(progress.seen) == list(range(6, RUNS + 1))
+    assert resumed.records == pooled.records
+    assert resumed.summary == pooled.summary
+    reference = tmp_path / "reference"
+    pooled.write(reference)
+    assert _untimed(_rows(out / "runs.csv")) == _untimed(_rows(reference / "runs.csv"))
+    final = json.loads((out / "summary.json").read_text())
+    expected = json.loads((reference / "summary.json").read_text())
+    assert final["complete"] is True and final["runs_done"] == RUNS
+    untimed = {"solve_time_p50", "solve_time_p99"}
+    assert {k: v for k, v in final["summary"].items() if k not in untimed} == {
+        k: v for k, v in expected["summary"].items() if k not in untimed
+    }
+    # resuming a finished campaign runs nothing and changes nothing
+    again = run_campaign(*args, workers=1, out=out, resume=True)
+    assert again.records == pooled.records
+
+
+def test_resume_checks_the_settings(tmp_path: Path, cache_file: Path) -> None:
+    from ccgmpc.sim.montecarlo import CampaignDirError
+
+    out = tmp_path / "mc"
+    run_campaign(cache_file, 2, 1, "terminal", "none", 3, workers=1, out=out)
+    with pytest.raises(CampaignDirError, match=r"seed 1 \(asked: 2\)"):
+        run_campaign(cache_file, 2, 2, "terminal", "none", 3, workers=1, out=out, resume=True)
+    with pytest.raises(CampaignDirError, match="already holds a campaign"):
+        run_campaign(cache_file, 2, 1, "terminal", "none", 3, workers=1, out=out)
+    with pytest.raises(CampaignDirError, match="holds no campaign"):
+        run_campaign(cache_file, 2, 1, "terminal", "none", 3, out=tmp_path / "new", resume=True)
+    with (out / "runs.csv").open("a") as fh:
+        fh.write("1,1,terminal,none,3,not-a-number\n")
+    with pytest.raises(CampaignDirError, match="line 4 is not a run record"):
+        run_campaign(cache_file, 2, 1, "terminal", "none", 3, workers=1, out=out, resume=True)
+
+
+def test_cli_interrupt_then_resume(
+    tmp_path: Path, cache_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import ccgmpc.sim.montecarlo as mc
+
+    out = tmp_path / "mc"
+    args = ["montecarlo", str(cache_file), "--runs", "4", "--seed", "3", "--steps", "8"]
+    args += ["--workers", "1", "--out", str(out)]
+    real, calls = mc.run_one, []
+
+    def interrupted(*task: object) -> RunRecord:
+        calls.append(task)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*task)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(mc, "run_one", interrupted)
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 130, result.output
+    assert "--resume" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert len(_rows(out / "runs.csv")) == 2
+    monkeypatch.setattr(mc, "run_one", real)
+    fresh = CliRunner().invoke(app, args)
+    assert fresh.exit_code == 2 and "--resume" in fresh.stderr
+    resumed = CliRunner().invoke(app, [*args, "--resume"])
+    assert resumed.exit_code == 0, resumed.output
+    assert [int(r["run"]) for r in _rows(out / "runs.csv")] == [0, 1, 2, 3]
+    assert json.loads((out / "summary.json").read_text())["complete"] is True
+    other = CliRunner().invoke(app, [*args[:-2], "--seed", "4", "--out", str(out), "--resume"])
+    assert other.exit_code == 2 and len(other.stderr.strip().splitlines()) == 1

@@ -23,7 +23,7 @@ from ccgmpc.sim.linear import disturbance_vertices, next_set, simulate, start_st
 
 @pytest.fixture(scope="session")
 def ctrl(cache_file: Path) -> Controller:
-    return Controller.load(cache_file)
+    return Controller.load(cache_file, time_budget=3600.0)  # records independent of CPU load
 
 
 @pytest.mark.parametrize("start", ["boundary", "interior"])
@@ -34,7 +34,7 @@ def test_closed_loop_reaches_terminal_set(
 ) -> None:
     x0 = start_state(ctrl, start, seed)  # type: ignore[arg-type]
     traj = simulate(ctrl, x0, ctrl.sequence_length + 5, disturbance, rng=seed)  # type: ignore[arg-type]
-    assert traj.violations == 0 and traj.infeasible_ticks == 0
+    assert traj.violations == 0 and traj.fallback_ticks == traj.first_choice_missed_ticks == 0
     assert traj.reached_terminal_at is not None and traj.reached_terminal_at <= ctrl.sequence_length
     # the first-choice problem is always feasible: no ladder step is ever needed
     assert all(r.index == ctrl.index_for_tick(r.k) for r in traj.records if r.mode == "mpc")
@@ -47,7 +47,7 @@ def test_closed_loop_reaches_terminal_set(
 def test_worst_case_disturbance_from_the_boundary(ctrl: Controller) -> None:
     x0 = start_state(ctrl, "boundary", 7)
     traj = simulate(ctrl, x0, ctrl.sequence_length + 2, "worst")
-    assert traj.violations == 0 and traj.infeasible_ticks == 0
+    assert traj.violations == 0 and traj.fallback_ticks == traj.first_choice_missed_ticks == 0
     assert traj.reached_terminal_at is not None
     # tick 0: the chosen vertex maximises the depth of x⁺ in S_{J−1}
     res = ctrl.step(x0, 0)
@@ -104,7 +104,9 @@ def test_cli_run(cache_file: Path, tmp_path: Path) -> None:
     assert out.exit_code == 0, out.output
     assert re.search(r"reached the terminal set at tick \d+", out.output)
     assert (
-        "constraint violations: 0" in out.output and "infeasible (fallback) ticks: 0" in out.output
+        "constraint violations: 0" in out.output
+        and "fallback ticks (no problem solved): 0" in out.output
+        and "first choice missed (ladder or fallback): 0" in out.output
     )
     far = ",".join(["30"] + ["0"] * 8)
     out = runner.invoke(app, ["run", str(cache_file), "--x0", far, "--steps", "2"])

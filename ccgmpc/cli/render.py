@@ -79,7 +79,8 @@ def run_summary(traj: Trajectory) -> list[str]:
     lines = [
         "reached the terminal set at tick " + (str(at) if at is not None else "— never"),
         f"constraint violations: {traj.violations}",
-        f"infeasible (fallback) ticks: {traj.infeasible_ticks}",
+        f"fallback ticks (no problem solved): {traj.fallback_ticks}",
+        f"first choice missed (ladder or fallback): {traj.first_choice_missed_ticks}",
     ]
     if times.size:
         lines.append(f"solve time: max {times.max():.2f} ms, median {np.median(times):.2f} ms")
@@ -134,7 +135,10 @@ def campaign_table(campaign: Campaign) -> object:
     rows = [
         ("runs", str(s.runs)),
         ("reached terminal set", f"{s.reached} ({100 * s.reached / s.runs:.1f} %)"),
-        ("infeasible (first choice not solved)", ticks(s.runs_infeasible, s.infeasible_ticks)),
+        (
+            "first choice missed (ladder or fallback)",
+            ticks(s.runs_first_choice_missed, s.first_choice_missed_ticks),
+        ),
         ("constraint violations", ticks(s.runs_violating, s.violations)),
         ("fallback ticks", ticks(s.runs_fallback, s.fallback_ticks)),
         ("ticks to reach (median / max)", f"{median} / {longest}"),

@@ -11,6 +11,8 @@ from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, app
 from ccgmpc.cli.design import cached_build
 from ccgmpc.cli.render import campaign_table, plot_run, run_summary, run_table
 
+EXIT_INTERRUPTED = 130
+
 
 @app.command()
 def run(
@@ -29,7 +31,7 @@ def run(
         typer.Option(
             "--start",
             help="Start when --x0 is not given: boundary, interior (of the region of "
-            "attraction) or terminal.",
+            "attraction), terminal, or outside (the boundary point pushed 5 % outwards).",
         ),
     ] = "boundary",
     seed: Annotated[
@@ -158,17 +160,26 @@ def montecarlo(
     out: Annotated[
         Path, typer.Option("--out", help="Directory for runs.csv and summary.json.")
     ] = Path("montecarlo"),
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume",
+            help="Continue the campaign in --out: same settings (checked), finished runs kept.",
+        ),
+    ] = False,
 ) -> None:
     """Run a Monte Carlo campaign of closed-loop runs and summarise it.
 
-    Writes one row per run to OUT/runs.csv and the summary to OUT/summary.json.
-    Exit code 0 when the campaign completes, whatever its outcome (the table and
-    the files report it); 2 for a refused file or bad input.
+    Appends one row per run to OUT/runs.csv as the run finishes and writes the
+    summary to OUT/summary.json at the end, or when interrupted (Ctrl-C keeps
+    the finished runs; --resume continues).  Exit code 0 when the campaign
+    completes, whatever its outcome (the table and the files report it); 2 for
+    a refused file or bad input; 130 when interrupted.
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
-    from ccgmpc.sim.montecarlo import run_campaign
+    from ccgmpc.sim.montecarlo import RUNS_CSV, SUMMARY_JSON, run_campaign
 
     if file.suffix in (".yaml", ".yml"):
         file = cached_build(file)
@@ -182,10 +193,17 @@ def montecarlo(
             campaign = run_campaign(
                 file, runs, seed, start, disturbance, steps, workers, executor, scheduler,  # type: ignore[arg-type]
                 progress=lambda done, total: bar.update(task, completed=done),
+                out=out, resume=resume,
             )  # fmt: skip
         except ValueError as err:
-            typer.echo(f"error: {err}", err=True)
+            typer.echo(f"error: {' '.join(str(err).split())}", err=True)
             raise typer.Exit(EXIT_BAD_INPUT) from None
+        except KeyboardInterrupt:
+            typer.echo(
+                f"interrupted: the finished runs are in {out / RUNS_CSV}; continue with "
+                "the same command and --resume",
+                err=True,
+            )
+            raise typer.Exit(EXIT_INTERRUPTED) from None
     console.print(campaign_table(campaign))
-    csv_path, json_path = campaign.write(out)
-    console.print(f"wrote {csv_path} and {json_path}")
+    console.print(f"wrote {out / RUNS_CSV} and {out / SUMMARY_JSON}")

@@ -38,13 +38,15 @@ from ccgmpc.sets.zonotope import require_zonotope
 from ccgmpc.sets.zonotope import zonotope_vertices as disturbance_vertices
 
 DisturbanceKind = Literal["none", "random", "vertex", "worst"]
-StartKind = Literal["boundary", "interior", "terminal"]
+StartKind = Literal["boundary", "interior", "terminal", "outside"]
 DISTURBANCES: tuple[DisturbanceKind, ...] = ("none", "random", "vertex", "worst")
-STARTS: tuple[StartKind, ...] = ("boundary", "interior", "terminal")
+STARTS: tuple[StartKind, ...] = ("boundary", "interior", "terminal", "outside")
 MEMBERSHIP_TOL = 1e-6
 """Tolerance of the constraint checks: x ∈ X and u ∈ U up to a relative 1e-6 on block norms."""
 BOUNDARY_PULL = 1e-6
 """Boundary starts are pulled this fraction of the way towards the set's centre."""
+OUTSIDE_PUSH = 0.05
+"""``outside`` starts lie this fraction of (x* − c₀) beyond the boundary point x*."""
 
 
 @dataclass(frozen=True)
@@ -69,7 +71,10 @@ class Trajectory:
     ``records`` one :class:`TickRecord` per tick.  ``reached_terminal_at`` is the
     first t ∈ 0..T with x(t) ∈ X_0, or None.  ``violations`` counts the ticks with
     x(t) ∉ X or u(t) ∉ U, plus one if the final state x(T) ∉ X.
-    ``infeasible_ticks`` counts the fallback ticks (no problem was solved).
+    ``fallback_ticks`` counts the ticks on which no problem was solved;
+    ``first_choice_missed_ticks`` the ticks on which the index rule's
+    first-choice problem was not solved (recovered by the ladder, or fallen
+    back), so it is at least ``fallback_ticks``.
     """
 
     states: np.ndarray
@@ -78,7 +83,8 @@ class Trajectory:
     records: tuple[TickRecord, ...]
     reached_terminal_at: int | None
     violations: int
-    infeasible_ticks: int
+    fallback_ticks: int
+    first_choice_missed_ticks: int
     disturbance: DisturbanceKind
 
     @property
@@ -160,9 +166,13 @@ def simulate(
     )
     violations = sum(not (r.in_X and r.in_U) for r in records)
     violations += int(not c.X.contains(states[-1], MEMBERSHIP_TOL))
+    missed = sum(
+        r.mode == "fallback" or (r.mode == "mpc" and r.index != c.index_for_tick(r.k))
+        for r in records
+    )
     return Trajectory(
         states, inputs, dist, tuple(records), reached, violations,
-        sum(r.mode == "fallback" for r in records), disturbance,
+        sum(r.mode == "fallback" for r in records), missed, disturbance,
     )  # fmt: skip
 
 
@@ -181,14 +191,18 @@ def start_state(
       despite the solver's ~1e-8 error on x*, so the guarantee applies to it.
     * ``"interior"``: one point of ``sequence[J].sample`` (or ``sequence[index]``).
     * ``"terminal"``: one point of ``terminal.sample``.
+    * ``"outside"``: that support point pushed outwards, c₀ + (1 + 0.05)(x* − c₀):
+      a point strictly outside the region, where no guarantee applies and
+      fallback ticks are expected.
     """
     gen = np.random.default_rng(rng)
     region = controller.sequence[controller.sequence_length if index is None else index]
-    if kind == "boundary":
+    if kind in ("boundary", "outside"):
         direction = gen.standard_normal(controller.n_x)
         x_star = region.support_point(direction / np.linalg.norm(direction))
         centre = region.center_point()
-        return centre + (1.0 - BOUNDARY_PULL) * (x_star - centre)
+        scale = 1.0 - BOUNDARY_PULL if kind == "boundary" else 1.0 + OUTSIDE_PUSH
+        return centre + scale * (x_star - centre)
     if kind == "interior":
         return region.sample(1, gen)[0]
     if kind == "terminal":
