@@ -1,0 +1,56 @@
+"""The realised mismatch d_k = x_{k+1} − A x_k − B u_k and its membership in D."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ccgmpc.runtime import Controller
+from ccgmpc.sets import CCG
+from ccgmpc.sim import mismatch
+from ccgmpc.sim.linear import simulate, start_state
+
+
+@pytest.fixture(scope="module")
+def controller(cache_file) -> Controller:
+    return Controller.load(cache_file)
+
+
+@pytest.mark.parametrize("law", ["random", "vertex", "none"])
+def test_linear_plant_mismatch_is_the_injected_disturbance(controller, law):
+    x0 = start_state(controller, "interior", 3)
+    traj = simulate(controller, x0, 40, law, 7)
+    d = mismatch.realised(traj.states, traj.inputs, controller.A, controller.B)
+    assert np.abs(d - traj.disturbances).max() <= 1e-12
+    report = mismatch.measure(d, controller.D, controller.groups)
+    assert report.outside_fraction == 0.0
+    assert report.outside_acceleration == 0.0
+    acc = controller.groups["acceleration"]
+    assert report.max_norm["acceleration"] == pytest.approx(
+        np.abs(traj.disturbances[:, list(acc)]).max(), abs=1e-12
+    )
+    assert report.max_norm["position"] <= 1e-12
+
+
+def test_box_membership_is_exact_against_brute_force_count():
+    rng = np.random.default_rng(0)
+    h = np.array([0.0, 0.0, 0.0, 0.1, 0.1, 0.1, 0.3, 0.2, 0.1])
+    D = CCG.box(h)
+    d = rng.uniform(-0.35, 0.35, (500, 9))
+    d[:250, :3] = 0.0
+    expected = [bool((np.abs(r[3:]) > h[3:]).any() or (r[:3] != 0).any()) for r in d]
+    assert mismatch.box_of(D) is not None
+    assert mismatch.outside(d, D).tolist() == expected
+    # the conic test of a general CCG agrees away from the boundary
+    conic = [not D.contains(r, 1e-9) for r in d[:40]]
+    assert conic == expected[:40]
+
+
+def test_quantile_box_holds_the_quantile_jointly():
+    rng = np.random.default_rng(1)
+    d = rng.standard_normal((4000, 9)) * np.array([1e-3] * 3 + [1e-2] * 3 + [0.3] * 3)
+    for q in (0.5, 0.9, 0.999):
+        h = mismatch.quantile_box(d, q)
+        held = (np.abs(d) <= h + 1e-15).all(axis=1).mean()
+        assert held >= q
+        assert held <= q + 5 / len(d)
