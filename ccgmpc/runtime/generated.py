@@ -54,7 +54,7 @@ _STATUS: dict[int, tuple[bool, str]] = {
     4: (False, "iteration limit reached (likely infeasible)"),
 }
 DEFAULT_SETTINGS: dict[str, float] = {
-    "max_iters": 100,
+    "max_iters": 50,
     "abstol": 1e-8,
     "reltol": 1e-8,
     "abstol_inacc": 1e-6,
