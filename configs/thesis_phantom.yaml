@@ -1,4 +1,4 @@
-# The thesis' 3-D configuration exactly (DESIGN §3, thesis §4.2.1 and §5).
+# The thesis' 3-D configuration exactly (thesis §4.2.1 and §5).
 #
 # Dmax = 1 admits NO robust design: per step D can move the acceleration by
 # √3·Dmax = 1.73 m/s² in the (1, 1, 1) direction, but the jerk can move it back

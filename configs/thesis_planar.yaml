@@ -1,4 +1,4 @@
-# The thesis' planar triple integrator (DESIGN §3): states (x, y, vx, vy, ax, ay),
+# The thesis' planar triple integrator: states (x, y, vx, vy, ax, ay),
 # X = box(10, 10, 7, 7, 13, 13), U = ℓ2 ball of radius 10, D = unit box on the
 # accelerations.  The acceleration box and the input radius are given directly,
 # so no mass or thrust is needed.

@@ -1,4 +1,4 @@
-# The CZ-vs-CCG toy of thesis Fig. 5.7 (DESIGN §3): an unstable 2-D system with
+# The CZ-vs-CCG toy of thesis Fig. 5.7: an unstable 2-D system with
 # a round input set, where a constrained zonotope (each ℓ2 ball read as a box)
 # is visibly more conservative than the CCG.  No disturbance.
 system:
