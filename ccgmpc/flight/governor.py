@@ -1,0 +1,301 @@
+"""A certified reference governor: the setpoint r moves along the waypoint path only when safe.
+
+The controller regulates the error e = x − x̄(r), x̄(r) = [r; 0; 0] (hover at r).
+Since A x̄ = x̄ for the triple integrator (eq. 4.3), e obeys the model itself:
+e⁺ = A e + B u + d, so the robust sequence S_0 = F ⊆ … S_J of the build applies
+to e unchanged: x ∈ S_m around r means the problem m is feasible and
+e⁺ ∈ S_{m−1} for every d ∈ D (``sequence.robust`` claim).
+
+**Rule.**  The governor keeps the path position s (arclength, r = r(s)) and a
+certified index m with e ∈ S_m (m = 0: e ∈ F).  Each tick, with state x:
+
+1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J}, one conic program
+   per path segment (:class:`LineProblem`) (the set of such σ on a segment is an interval: the
+   preimage of the convex S_J under an affine map), s_cap = the end of the path
+   or s + v_max·Ts.  The candidate is accepted only if the membership depth of
+   x − x̄(r(s′)) in S_J, recomputed by an independent conic program, is
+   ≤ 1 − 10⁻⁶; otherwise it is pulled towards s and re-checked.  On
+   acceptance s ← s′ and m ← J.
+2. *Keep.*  Otherwise r and m stay.
+3. The controller solves problem m first (tick k = J − m); after its step,
+   m ← i − 1 if it solved problem i, m ← 0 after an LQR step (e ∈ F, which F's
+   certified robust invariance keeps).
+
+**Invariant.**  At every tick e ∈ S_m with 0 ≤ m ≤ J, so some problem of the
+ladder is feasible (never the fallback) under every d ∈ D.  s never decreases,
+and once s = L (the final waypoint) at most J ticks pass before e ∈ F, where it
+stays.  The proof is in docs/flight.md.
+
+Build-free: numpy, the set layer and the runtime.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from ccgmpc.runtime import Controller, StepResult
+from ccgmpc.runtime.checks import MembershipSolver
+from ccgmpc.sets import CCG
+from ccgmpc.sets._conic import SOLVED, _block_rows
+from ccgmpc.sets.solver import clarabel_settings
+
+ACCEPT_DEPTH = 1.0 - 1e-6
+"""An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J (strictly inside)."""
+PULL_BACK = (1e-6, 1e-4, 1e-2, 0.1, 0.5)
+"""Fractions by which a rejected candidate is pulled back towards s before giving up."""
+
+
+@dataclass(frozen=True, eq=False)
+class ReferencePath:
+    """The polyline through ``points`` (rows, NED, m) parametrised by arclength s ∈ [0, L].
+
+    ``yaws`` (rad, NED) holds the heading of each point; the heading commanded
+    on segment i is ``yaws[i + 1]``, the heading of the point it leads to.
+    """
+
+    points: np.ndarray
+    yaws: np.ndarray
+
+    def __post_init__(self) -> None:
+        pts = np.array(self.points, dtype=float, copy=True)
+        yaws = np.array(self.yaws, dtype=float, copy=True)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1 or not np.isfinite(pts).all():
+            raise ValueError(f"points must be finite (n, 3) rows, got shape {pts.shape}")
+        if yaws.shape != (len(pts),) or not np.isfinite(yaws).all():
+            raise ValueError(f"yaws must be {len(pts)} finite numbers")
+        keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
+        pts, yaws = pts[keep], yaws[keep]
+        cumulative = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+        for name, arr in (("points", pts), ("yaws", yaws), ("cumulative", cumulative)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def length(self) -> float:
+        """L, the total arclength."""
+        return float(self.cumulative[-1])
+
+    def segment(self, s: float) -> int:
+        """The segment i with cumulative[i] ≤ s < cumulative[i + 1] (the last one at s = L)."""
+        if len(self.points) == 1:
+            return 0
+        return int(
+            np.clip(np.searchsorted(self.cumulative, s, side="right") - 1, 0, len(self.points) - 2)
+        )
+
+    def at(self, s: float) -> np.ndarray:
+        """r(s), the point at arclength s (clipped to [0, L])."""
+        if len(self.points) == 1:
+            return self.points[0].copy()
+        i = self.segment(s)
+        d = self.points[i + 1] - self.points[i]
+        t = (min(max(s, 0.0), self.length) - self.cumulative[i]) / np.linalg.norm(d)
+        return self.points[i] + t * d
+
+    def yaw_at(self, s: float) -> float:
+        """The heading commanded at arclength s."""
+        return float(self.yaws[min(self.segment(s) + 1, len(self.yaws) - 1)])
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the governor decided at one tick.
+
+    ``s`` the path position, ``reference`` r(s) (3,), ``index`` the certified
+    m with x − x̄(r) ∈ S_m, ``tick`` the k to pass to ``Controller.step`` so
+    that problem max(m, 1) is the first choice, ``advanced`` whether r moved,
+    ``depth`` the depth of x − x̄(r) in S_J when it moved (else nan).
+    """
+
+    s: float
+    reference: np.ndarray
+    index: int
+    tick: int
+    advanced: bool
+    depth: float
+
+
+class ReferenceGovernor:
+    """The rule of the module docstring for one controller and one path.
+
+    ``max_speed`` (m/s) caps the setpoint's speed: s′ ≤ s + max_speed·Ts.
+    Needs a robust-mode controller (the invariant uses the ``sequence.robust``
+    claim under every d ∈ D).
+    """
+
+    def __init__(
+        self, controller: Controller, path: ReferencePath, max_speed: float | None = None
+    ) -> None:
+        if controller.mode != "robust":
+            raise ValueError(
+                "the reference governor needs a robust build (its invariant holds under every "
+                "d ∈ D); build with --mode robust"
+            )
+        if controller.n_x != 9:
+            raise ValueError(f"the governor needs the 3-axis model (n_x = 9), got {controller.n_x}")
+        if max_speed is not None and not (np.isfinite(max_speed) and max_speed > 0):
+            raise ValueError(f"max_speed must be a positive number of m/s, got {max_speed}")
+        self.controller = controller
+        self.path = path
+        self.max_speed = max_speed
+        self.J = controller.sequence_length
+        self._region = controller.sequence[self.J]
+        self._depth = MembershipSolver(self._region)
+        self._lines: dict[int, LineProblem] = {}
+        self.s = 0.0
+        self.index = -1
+
+    @staticmethod
+    def setpoint(r: npt.ArrayLike) -> np.ndarray:
+        """x̄(r) = [r; 0; 0], hover at r."""
+        return np.concatenate([np.asarray(r, dtype=float), np.zeros(6)])
+
+    def error(self, x: npt.ArrayLike) -> np.ndarray:
+        """e = x − x̄(r) for the current reference."""
+        return np.asarray(x, dtype=float) - self.setpoint(self.path.at(self.s))
+
+    def region_depth(self, x: npt.ArrayLike, s: float) -> float:
+        """The membership depth of x − x̄(r(s)) in S_J (≤ 1 iff inside)."""
+        return self._depth.depth(np.asarray(x, dtype=float) - self.setpoint(self.path.at(s)))
+
+    def start(self, x0: npt.ArrayLike) -> Decision:
+        """Begin at s = 0; ValueError unless x0 − x̄(r(0)) lies in S_J (then m = J)."""
+        self.s, self.index = 0.0, -1
+        depth = self.region_depth(x0, 0.0)
+        if not depth <= ACCEPT_DEPTH:
+            raise ValueError(
+                f"start: x0 − x̄(r) is outside the region of attraction S_{self.J} (depth "
+                f"{depth:.3g} > 1); start nearer the first waypoint, at rest"
+            )
+        self.index = self.J
+        return self.decide(x0)
+
+    def decide(self, x: npt.ArrayLike) -> Decision:
+        """Steps 1–2 of the rule for state x: advance r if certified, else keep it."""
+        if self.index < 0:
+            raise RuntimeError("the certificate was lost (a fallback step); restart the governor")
+        xv = np.asarray(x, dtype=float)
+        s_new, depth = self._advance(xv)
+        advanced = s_new > self.s
+        if advanced:
+            self.s, self.index = s_new, self.J
+        return Decision(
+            self.s, self.path.at(self.s), self.index, self.J - max(self.index, 1), advanced,
+            depth if advanced else float("nan"),
+        )  # fmt: skip
+
+    def record(self, result: StepResult) -> None:
+        """Step 3: the certified index after the controller's step (−1 after a fallback)."""
+        if result.mode == "lqr":
+            self.index = 0
+        elif result.mode == "mpc" and result.index is not None:
+            self.index = int(result.index) - 1
+        else:
+            self.index = -1
+
+    def next_region(self, result: StepResult) -> CCG:
+        """The set the certificate puts e⁺ in after ``result``: F after LQR, S_{i−1} after i."""
+        if result.mode == "lqr":
+            return self.controller.terminal
+        i = result.index if result.index is not None else max(self.index, 1)
+        return self.controller.sequence[i - 1]
+
+    @property
+    def finished(self) -> bool:
+        """r is the final waypoint."""
+        return self.s >= self.path.length
+
+    # ------------------------------------------------------------------ the advance
+    def _advance(self, x: np.ndarray) -> tuple[float, float]:
+        path = self.path
+        cap = path.length
+        if self.max_speed is not None:
+            cap = min(cap, self.s + self.max_speed * self.controller.Ts)
+        best, best_depth = self.s, float("nan")
+        lo = self.s
+        while lo < cap:
+            i = path.segment(lo)
+            hi = min(cap, float(path.cumulative[i + 1]))
+            found = self._furthest_on_segment(x, i, lo, hi)
+            if found is None:
+                break
+            best, best_depth = found
+            if best < hi - 1e-9 * max(1.0, hi):
+                break
+            lo = hi
+        return best, best_depth
+
+    def _furthest_on_segment(
+        self, x: np.ndarray, i: int, lo: float, hi: float
+    ) -> tuple[float, float] | None:
+        """max {σ ∈ [lo, hi] : x − x̄(r(σ)) ∈ S_J}, checked by membership; None if none > lo."""
+        if i not in self._lines:
+            d = self.path.points[i + 1] - self.path.points[i]
+            self._lines[i] = LineProblem(self._region, self.setpoint(d / np.linalg.norm(d)))
+        offset = float(self.path.cumulative[i])
+        e_start = x - self.setpoint(self.path.points[i])
+        t_star = self._lines[i].furthest(e_start, lo - offset, hi - offset)
+        if t_star is None:
+            return None
+        candidate = min(max(t_star + offset, lo), hi)
+        for pull in (0.0, *PULL_BACK):
+            s = candidate - pull * (candidate - lo)
+            if s <= lo + 1e-12:
+                return None
+            depth = self.region_depth(x, s)
+            if depth <= ACCEPT_DEPTH:
+                return s, depth
+        return None
+
+
+class LineProblem:
+    """max t s.t. e − t·w ∈ S, t_lo ≤ t ≤ t_hi, as one reusable Clarabel program.
+
+    With S = {G ξ + c : A ξ = b, ξ ∈ C}: variables (ξ, t), rows G ξ + t w = e − c,
+    A ξ = b (zero cone), t ≤ t_hi, −t ≤ −t_lo (non-negative cone) and the unit
+    blocks of ξ; only the right-hand side changes between calls.  The set of
+    feasible t is an interval (the preimage of a convex set under an affine map).
+    """
+
+    def __init__(self, S: CCG, w: np.ndarray) -> None:
+        n_xi = S.n_generators
+        rows, rhs, cones = _block_rows(S.cones, n_xi, None)
+        pad = sp.csc_matrix((sum(r.shape[0] for r in rows), 1))
+        eq = sp.csc_matrix(
+            np.block([[S.G, w.reshape(-1, 1)], [S.A, np.zeros((S.n_constraints, 1))]])
+        )
+        bounds = sp.csc_matrix(np.r_[np.zeros((2, n_xi)).T, [[1.0, -1.0]]].T)
+        self._A = sp.vstack(
+            [sp.csc_matrix(eq), sp.csc_matrix(bounds), sp.hstack([sp.vstack(rows), pad])]
+        ).tocsc()
+        self._b = np.concatenate([np.zeros(S.dim), S.b, [0.0, 0.0], *rhs])
+        self._cones = [
+            clarabel.ZeroConeT(S.dim + S.n_constraints),
+            clarabel.NonnegativeConeT(2),
+            *cones,
+        ]
+        self._q = np.r_[np.zeros(n_xi), -1.0]
+        self._c, self._n, self._m = S.c, S.dim, S.dim + S.n_constraints
+        self._solver: clarabel.DefaultSolver | None = None
+
+    def furthest(self, e: np.ndarray, t_lo: float, t_hi: float) -> float | None:
+        """The largest feasible t, or None when no t in [t_lo, t_hi] is feasible or the
+        solver does not report a solution (the governor then keeps r)."""
+        np.subtract(e, self._c, out=self._b[: self._n])
+        self._b[self._m : self._m + 2] = (t_hi, -t_lo)
+        if self._solver is None:
+            P = sp.csc_matrix((self._q.size, self._q.size))
+            self._solver = clarabel.DefaultSolver(
+                P, self._q, self._A, self._b, self._cones, clarabel_settings()
+            )
+        else:
+            self._solver.update(b=self._b)
+        sol = self._solver.solve()
+        if sol.status not in SOLVED:
+            return None
+        return float(sol.x[-1])

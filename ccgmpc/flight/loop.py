@@ -1,0 +1,424 @@
+"""Fly a mission: the closed loop of governor, controller and vehicle interface on a plant.
+
+One tick k, with the plant's estimate (x, ψ):
+
+1. the :class:`~ccgmpc.flight.governor.ReferenceGovernor` decides r (and the
+   certified index m) from x;
+2. the controller computes u for e = x − x̄(r) at tick J − max(m, 1);
+3. :func:`~ccgmpc.flight.vehicle.command_from_jerk` turns u into a CTBR
+   command, with yaw rate ψ̇ = clip(ψ_ref − ψ, ±Ω) (1/s gain, wrapped error);
+4. the plant advances one Ts under :class:`Command` (u, CTBR, x̄(r) and the set
+   e⁺ must lie in).
+
+A plant is anything with ``reset(x0, yaw)``, ``advance(command)`` and
+``estimate()`` (:class:`Plant`).  Plants are made by name from
+:data:`PLANTS`: a factory ``f(context: PlantContext) -> Plant``, given as an
+object or as ``"module:function"`` (imported on first use, so optional
+simulators cost nothing until asked for).  :func:`register_plant` adds one.
+``"linear"`` is :class:`LinearPlant`, the design model x⁺ = A x + B u + d with
+the disturbance laws of ``ccgmpc run``.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc.flight.governor import ReferenceGovernor, ReferencePath
+from ccgmpc.flight.mission import Mission
+from ccgmpc.flight.vehicle import CTBR, Vehicle, command_from_jerk
+from ccgmpc.runtime import Controller
+from ccgmpc.runtime.checks import MembershipSolver
+from ccgmpc.sets import CCG
+from ccgmpc.sets.zonotope import require_zonotope, zonotope_vertices
+from ccgmpc.sim.linear import DISTURBANCES, MEMBERSHIP_TOL
+
+YAW_GAIN = 1.0
+"""1/s: the yaw rate commanded per radian of heading error (clipped to ±Ω)."""
+RATE_TOL = 1e-9
+"""Relative slack of the rate check ‖(p, q)‖ ≤ Ω."""
+
+
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """What a plant reports: the model state x (NED, [p; v; a]), the heading ψ (rad, NED)
+    and, when the plant has one, the attitude (body FRD → NED rotation matrix)."""
+
+    x: np.ndarray
+    yaw: float = 0.0
+    attitude: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """One tick's command: the jerk u (model), its CTBR realisation, the setpoint x̄(r)
+    (absolute, NED) and ``next_region``, the set the certificate puts e⁺ = x⁺ − x̄(r) in."""
+
+    u: np.ndarray
+    ctbr: CTBR
+    setpoint: np.ndarray
+    next_region: CCG
+    tick: int
+
+
+class Plant(Protocol):
+    """A vehicle to fly: the linear model, or a simulator behind the vehicle interface."""
+
+    def reset(self, x0: np.ndarray, yaw: float) -> None:
+        """Start at model state x0 (NED) with heading yaw."""
+
+    def advance(self, command: Command) -> None:
+        """Move on by one tick Ts under ``command``."""
+
+    def estimate(self) -> Estimate:
+        """The current state estimate."""
+
+
+@dataclass(frozen=True)
+class PlantContext:
+    """What a plant factory gets: the controller, the vehicle, the disturbance law of the
+    linear plant, a random generator and the plant options of the command line (name →
+    text or None, e.g. ``{"wind": "3,0,0", "noise": None}``)."""
+
+    controller: Controller
+    vehicle: Vehicle
+    disturbance: str = "none"
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
+    options: Mapping[str, str | None] = field(default_factory=dict)
+
+
+PlantFactory = Callable[[PlantContext], Plant]
+PLANTS: dict[str, PlantFactory | str] = {
+    "linear": "ccgmpc.flight.loop:linear_plant",
+    "rotorpy": "ccgmpc.sim.rotorpy_plant:make_plant",
+}
+"""Plant factories by name; a string ``"module:function"`` is imported on first use."""
+
+
+def register_plant(name: str, factory: PlantFactory | str) -> None:
+    """Make ``factory`` available as ``--sim name``."""
+    PLANTS[name] = factory
+
+
+def make_plant(name: str, context: PlantContext) -> Plant:
+    """The plant called ``name``; ValueError for an unknown or unavailable one."""
+    factory = PLANTS.get(name)
+    if factory is None:
+        raise ValueError(f"--sim must be one of {', '.join(sorted(PLANTS))}, got {name!r}")
+    if isinstance(factory, str):
+        module, _, attr = factory.partition(":")
+        try:
+            factory = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"--sim {name}: the plant is not available ({err})") from None
+        PLANTS[name] = factory
+    return factory(context)
+
+
+class LinearPlant:
+    """The design model x⁺ = A x + B u + d, d ∈ D drawn by ``disturbance`` (laws of
+    :mod:`ccgmpc.sim.linear`; ``worst`` maximises the depth of e⁺ in ``next_region``
+    over the vertices of D).  The heading integrates the commanded yaw rate."""
+
+    def __init__(
+        self,
+        controller: Controller,
+        disturbance: str = "none",
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        if disturbance not in DISTURBANCES:
+            raise ValueError(
+                f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}"
+            )
+        D = controller.D
+        if disturbance == "random":
+            require_zonotope(D, "D of the disturbance law")
+        self._vertices = zonotope_vertices(D) if disturbance in ("vertex", "worst") else None
+        self._c, self._law = controller, disturbance
+        self._rng = rng if rng is not None else np.random.default_rng()
+        self._solvers: dict[int, MembershipSolver] = {}
+        self._x = np.zeros(controller.n_x)
+        self._yaw = 0.0
+        self.disturbances: list[np.ndarray] = []
+
+    def reset(self, x0: np.ndarray, yaw: float) -> None:
+        self._x, self._yaw = np.array(x0, dtype=float), float(yaw)
+        self.disturbances = []
+
+    def advance(self, command: Command) -> None:
+        c = self._c
+        nominal = c.A @ self._x + c.B @ command.u
+        d = self._draw(nominal - command.setpoint, command.next_region)
+        self.disturbances.append(d)
+        self._x = nominal + d
+        self._yaw += c.Ts * float(command.ctbr.body_rates[2])
+
+    def estimate(self) -> Estimate:
+        return Estimate(self._x.copy(), self._yaw)
+
+    def _draw(self, e_nominal: np.ndarray, target: CCG) -> np.ndarray:
+        D, law = self._c.D, self._law
+        if law == "random":
+            return D.G @ self._rng.uniform(-1.0, 1.0, D.n_generators) + D.c
+        if law == "vertex":
+            assert self._vertices is not None
+            return self._vertices[self._rng.integers(len(self._vertices))]
+        if law == "worst":
+            assert self._vertices is not None
+            solver = self._solver(target)
+            depths = [solver.depth(e_nominal + v) for v in self._vertices]
+            return self._vertices[int(np.argmax(depths))]
+        return np.zeros(self._c.n_x)
+
+    def _solver(self, target: CCG) -> MembershipSolver:
+        key = id(target)
+        if key not in self._solvers:
+            self._solvers[key] = MembershipSolver(target)
+        return self._solvers[key]
+
+
+def linear_plant(context: PlantContext) -> LinearPlant:
+    """The ``linear`` factory; plant options (wind, noise, …) are refused, it has none."""
+    given = [name for name, value in context.options.items() if value is not None]
+    if given:
+        raise ValueError(f"--{given[0]}: not used by --sim linear; drop it or pick another --sim")
+    return LinearPlant(context.controller, context.disturbance, context.rng)
+
+
+@dataclass(frozen=True)
+class FlightTick:
+    """One tick of a flight (units: m, m/s, N, rad/s, s)."""
+
+    k: int
+    mode: str
+    index: int | None
+    certified_index: int
+    s: float
+    advanced: bool
+    reference: tuple[float, float, float]
+    position: tuple[float, float, float]
+    error_norm: float
+    speed: float
+    u_norm: float
+    thrust: float
+    roll_pitch_rate: float
+    yaw_rate: float
+    solve_time: float
+    in_X: bool
+    in_U: bool
+    in_geofence: bool
+    rate_ok: bool
+    status: str
+
+
+@dataclass(frozen=True, eq=False)
+class FlightLog:
+    """A flown mission: ``ticks``, ``states`` (T+1, 9), ``references`` (T+1, 3) with
+    ``decisions`` ``references[k]`` the r of tick k (the last row repeats it),
+    ``goal_reached_at`` the first tick with r at the final waypoint and
+    e ∈ F, or None."""
+
+    mission: str
+    plant: str
+    disturbance: str
+    ticks: tuple[FlightTick, ...]
+    states: np.ndarray
+    references: np.ndarray
+    goal_reached_at: int | None
+    path_length: float
+    Ts: float
+    rate_limit: float
+
+    @property
+    def goal_reached(self) -> bool:
+        """True iff the mission ended in the final waypoint's terminal set."""
+        return self.goal_reached_at is not None
+
+    @property
+    def violations(self) -> dict[str, int]:
+        """Ticks with e ∉ X, u ∉ U, p outside the geofence, ‖(p, q)‖ > Ω, fallback steps."""
+        t = self.ticks
+        return {
+            "state": sum(not r.in_X for r in t),
+            "input": sum(not r.in_U for r in t),
+            "geofence": sum(not r.in_geofence for r in t),
+            "rate": sum(not r.rate_ok for r in t),
+            "fallback": sum(r.mode == "fallback" for r in t),
+        }
+
+    @property
+    def constraint_violations(self) -> int:
+        """Ticks violating X, U or the geofence (the exit-1 criterion of ``ccgmpc fly``)."""
+        v = self.violations
+        return v["state"] + v["input"] + v["geofence"]
+
+    def solve_time_percentiles(self) -> dict[str, float | None]:
+        """p50, p90, p99 and max of the MPC solve times, in s (None without MPC ticks)."""
+        times = np.array([r.solve_time for r in self.ticks if r.mode != "lqr"])
+        keys = ("p50", "p90", "p99", "max")
+        if times.size == 0:
+            return dict.fromkeys(keys)
+        values = [*np.percentile(times, [50, 90, 99]), times.max()]
+        return {k: float(v) for k, v in zip(keys, values, strict=True)}
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON summary: goal flag, tick counts, violations, solve-time percentiles."""
+        at = self.goal_reached_at
+        return {
+            "mission": self.mission,
+            "plant": self.plant,
+            "disturbance": self.disturbance,
+            "goal_reached": self.goal_reached,
+            "goal_reached_at_tick": at,
+            "goal_reached_at_time": None if at is None else at * self.Ts,
+            "ticks": len(self.ticks),
+            "path_length": self.path_length,
+            "advances": sum(r.advanced for r in self.ticks),
+            "violations": self.violations,
+            "constraint_violations": self.constraint_violations,
+            "modes": {m: sum(r.mode == m for r in self.ticks) for m in ("mpc", "lqr", "fallback")},
+            "max_roll_pitch_rate": max((r.roll_pitch_rate for r in self.ticks), default=0.0),
+            "rate_limit": self.rate_limit,
+            "min_thrust": min((r.thrust for r in self.ticks), default=float("nan")),
+            "solve_time": self.solve_time_percentiles(),
+        }
+
+    def write(self, out: str | Path) -> tuple[Path, Path]:
+        """Write OUT/ticks.csv (one row per tick) and OUT/summary.json."""
+        directory = Path(out)
+        directory.mkdir(parents=True, exist_ok=True)
+        csv_path, json_path = directory / "ticks.csv", directory / "summary.json"
+        rows = [_flat(asdict(r)) for r in self.ticks]
+        with csv_path.open("w", newline="", encoding="utf-8") as f:
+            names = list(rows[0]) if rows else list(_flat(asdict(_EMPTY_TICK)))
+            writer = csv.DictWriter(f, fieldnames=names)
+            writer.writeheader()
+            writer.writerows(rows)
+        json_path.write_text(
+            json.dumps(self.summary(), indent=2, default=_plain) + "\n", encoding="utf-8"
+        )
+        return csv_path, json_path
+
+
+def _plain(value: Any) -> Any:
+    return value.item() if isinstance(value, np.generic) else str(value)
+
+
+def _flat(row: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in row.items():
+        if isinstance(value, tuple):
+            out.update({f"{key}_{axis}": v for axis, v in zip("xyz", value, strict=True)})
+        else:
+            out[key] = value
+    return out
+
+
+_EMPTY_TICK = FlightTick(
+    0, "", None, 0, 0.0, False, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+    True, True, True, True, "",
+)  # fmt: skip
+
+
+def mission_path(mission: Mission) -> ReferencePath:
+    """The governor's path (NED): start, then the waypoints, with their headings."""
+    yaws = mission.yaws_ned()
+    return ReferencePath(mission.path_ned(), np.r_[yaws[0], yaws])
+
+
+def fly(
+    controller: Controller,
+    vehicle: Vehicle,
+    mission: Mission,
+    plant: Plant,
+    *,
+    plant_name: str = "linear",
+    disturbance: str = "none",
+    max_ticks: int | None = None,
+    hold_ticks: int = 0,
+    x0: npt.ArrayLike | None = None,
+) -> FlightLog:
+    """Fly ``mission`` on ``plant`` (the tick of the module docstring).
+
+    Starts hovering at the mission start (or at ``x0``), stops ``hold_ticks``
+    after the goal (final waypoint, e ∈ F) or after ``max_ticks`` (default the
+    mission's).  ValueError if the start is outside the region of attraction.
+    """
+    c = controller
+    path = mission_path(mission)
+    governor = ReferenceGovernor(c, path, mission.max_speed)
+    fence_lo, fence_hi = mission.geofence_ned()
+    start = governor.setpoint(path.at(0.0)) if x0 is None else np.asarray(x0, dtype=float)
+    plant.reset(start, float(path.yaws[0]))
+    est = plant.estimate()
+    decision = governor.start(est.x)
+    limit = mission.max_ticks if max_ticks is None else max_ticks
+    in_X, in_U = MembershipSolver(c.X), MembershipSolver(c.U)
+    ticks: list[FlightTick] = []
+    states, refs = [est.x.copy()], []
+    goal_at: int | None = None
+    k = 0
+    while k < limit:
+        if k > 0:
+            decision = governor.decide(est.x)
+        e = est.x - governor.setpoint(decision.reference)
+        result = c.step(e, k=decision.tick)
+        yaw_rate = _yaw_rate(path.yaw_at(decision.s) - est.yaw, vehicle.max_rate)
+        ctbr = command_from_jerk(
+            result.u, est.x, vehicle, c.Ts, yaw_rate, yaw=est.yaw, attitude=est.attitude
+        )
+        next_region = governor.next_region(result)
+        certified = decision.index
+        governor.record(result)
+        p = est.x[:3]
+        ticks.append(
+            FlightTick(
+                k, result.mode, result.index, certified, decision.s, decision.advanced,
+                _triple(decision.reference), _triple(p), float(np.linalg.norm(e[:3])),
+                float(np.linalg.norm(est.x[3:6])), float(np.linalg.norm(result.u)), ctbr.thrust,
+                ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
+                in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
+                bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
+                ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + RATE_TOL), result.status,
+            )
+        )  # fmt: skip
+        refs.append(decision.reference)
+        if goal_at is None and governor.finished and _in_terminal(c, e, result.mode):
+            goal_at = k
+        if governor.index < 0:
+            k += 1
+            break
+        plant.advance(
+            Command(result.u, ctbr, governor.setpoint(decision.reference), next_region, k)
+        )
+        est = plant.estimate()
+        states.append(est.x.copy())
+        k += 1
+        if goal_at is not None and k > goal_at + hold_ticks:
+            break
+    refs.append(refs[-1] if refs else path.at(0.0))
+    return FlightLog(
+        mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
+        goal_at, path.length, c.Ts, vehicle.max_rate,
+    )  # fmt: skip
+
+
+def _in_terminal(controller: Controller, e: np.ndarray, mode: str) -> bool:
+    return mode == "lqr" or controller.terminal.contains(e, MEMBERSHIP_TOL)
+
+
+def _yaw_rate(error: float, limit: float) -> float:
+    wrapped = (error + np.pi) % (2 * np.pi) - np.pi
+    return float(np.clip(YAW_GAIN * wrapped, -limit, limit))
+
+
+def _triple(v: np.ndarray) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])

@@ -1,0 +1,10 @@
+# A 20 m square at 2 m altitude (ENU: x east, y north, z up), back to the start.
+frame: enu
+geofence: {min: [-6, -6, 0.5], max: [26, 26, 8]}
+waypoints:
+  - {position: [0, 0, 2]}
+  - {position: [20, 0, 2], yaw: 0}
+  - {position: [20, 20, 2], yaw: 1.5707963}
+  - {position: [0, 20, 2], yaw: 3.1415927}
+  - {position: [0, 0, 2], yaw: -1.5707963}
+max_ticks: 3000
