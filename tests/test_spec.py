@@ -517,3 +517,60 @@ def test_disturbance_box_and_terminal_terms_are_read() -> None:
     )
     assert spec.controller.terminal_terms == 3
     assert spec_from_dict({"name": "g", **GOOD}).controller.terminal_terms is None
+
+
+def test_spec_errors_serve_any_schema() -> None:
+    """The loader and translator know nothing of vehicles: a small mission-like schema."""
+    from typing import Annotated, Literal
+
+    from pydantic import BaseModel, ConfigDict, Field
+
+    from ccgmpc.design.spec_errors import (
+        FieldError,
+        bounded,
+        load_yaml_document,
+        validate_document,
+    )
+
+    class Strict(BaseModel):
+        model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+    class Hover(Strict):
+        kind: Literal["hover"]
+        seconds: Annotated[float, bounded(0.0, 600.0, "s", "a battery lasts minutes")]
+
+    class Goto(Strict):
+        kind: Literal["goto"]
+        at: list[float]
+
+    class Mission(Strict):
+        name: str
+        legs: list[Annotated[Hover | Goto, Field(discriminator="kind")]]
+
+    class MissionError(FieldError):
+        pass
+
+    def check(text: str) -> str:
+        with pytest.raises(MissionError) as info:
+            data = load_yaml_document(text, name="m", error_cls=MissionError)
+            validate_document(
+                Mission, data, MissionError, name="m", sections="write legs:",
+                renamed={"steps": "legs"},
+            )  # fmt: skip
+        return str(info.value)
+
+    assert check("legs: [{kind: hover, seconds: 1e4}]").startswith(
+        "legs[0].seconds: 1e4 s is outside [0, 600] s (a battery lasts minutes)"
+    )
+    assert check("legs: [{kind: jump}]") == (
+        "legs[0].kind: unknown kind 'jump'; use one of hover, goto"
+    )
+    assert check("legs: [{kind: goto, at: [1, true]}]").startswith(
+        "legs[0].at[1]: expected a number, got the boolean True"
+    )
+    assert check("steps: []") == "steps: renamed to legs; write legs: instead"
+    assert check("- 1") == "m: expected a mapping of sections, got [1]; write legs:"
+    assert check("legs: []\nlegs: []").startswith("m: duplicate key 'legs'")
+    data = load_yaml_document("legs: [{kind: hover, seconds: 2e1}]", name="m")
+    mission = validate_document(Mission, data, MissionError, name="m", sections="")
+    assert mission.name == "m" and mission.legs[0].seconds == 20.0  # type: ignore[union-attr]

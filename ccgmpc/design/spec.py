@@ -43,6 +43,7 @@ from ccgmpc.design.spec_errors import (
     number,
     show,
     validate,
+    validate_document,
 )
 from ccgmpc.sets import CCG
 
@@ -612,13 +613,8 @@ def parse_spec(text: str, name: str) -> Spec:
 
 
 def _from_document(data: Any, name: str) -> Spec:
-    if not isinstance(data, Mapping):
-        raise SpecError(
-            name,
-            f"expected a mapping of sections, got {show(data)}",
-            "write system:, vehicle:, controller:, disturbance: sections",
-        )
-    return spec_from_dict({"name": name, **data})
+    hint = "write system:, vehicle:, controller:, disturbance: sections"
+    return validate_document(Spec, data, SpecError, name=name, sections=hint, renamed=RENAMED)
 
 
 def spec_from_dict(data: Mapping[str, Any]) -> Spec:

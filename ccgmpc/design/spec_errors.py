@@ -10,7 +10,9 @@ input validated by a pydantic model can use it.
   :class:`FieldError`.
 * :func:`validate` runs ``model_cls.model_validate`` and turns the first
   pydantic error into one :class:`FieldError` line
-  ``<dotted.field>: <what is wrong>; <how to fix it>``.
+  ``<dotted.field>: <what is wrong>; <how to fix it>``;
+  :func:`validate_document` does the same for a parsed document, which must be
+  a mapping.
 
 A validator inside a schema raises :class:`FieldError` (with a field relative
 to the section it validates, or ``""``) to give its own problem and fix; the
@@ -36,6 +38,7 @@ __all__ = [
     "number",
     "show",
     "validate",
+    "validate_document",
 ]
 
 M = TypeVar("M", bound=BaseModel)
@@ -282,6 +285,27 @@ def validate(
     raise _translate(model_cls, errors[0], data, error_cls)
 
 
+def validate_document(
+    model_cls: type[M],
+    data: Any,
+    error_cls: type[E],
+    *,
+    name: str,
+    sections: str,
+    renamed: Mapping[str, str] | None = None,
+) -> M:
+    """:func:`validate` a parsed document that must be a mapping.
+
+    ``name`` fills the model's ``name`` field when the document sets none (and
+    names the document in the error for a non-mapping); ``sections`` is the
+    hint for that error, e.g. ``"write geofence: and waypoints: sections"``.
+    """
+    if not isinstance(data, Mapping):
+        raise error_cls(name, f"expected a mapping of sections, got {show(data)}", sections)
+    document = {"name": name, **data} if "name" in model_cls.model_fields else dict(data)
+    return validate(model_cls, document, error_cls, renamed=renamed)
+
+
 def _translate(
     model_cls: type[BaseModel], error: Mapping[str, Any], data: Any, error_cls: type[E]
 ) -> E:
@@ -345,23 +369,32 @@ def _lower(text: str) -> str:
 
 
 def _clean_location(model_cls: type[BaseModel], loc: tuple[Any, ...]) -> tuple[Any, ...]:
-    """Drop the tags pydantic inserts after a discriminated-union field."""
+    """Drop the tags pydantic inserts after a discriminated-union value."""
+    return _walk(model_cls, loc)[0]
+
+
+def _models_at(model_cls: type[BaseModel], loc: tuple[Any, ...]) -> list[type[BaseModel]]:
+    """The models a value at the raw pydantic location ``loc`` may be validated as."""
+    return _walk(model_cls, loc)[1]
+
+
+def _walk(
+    model_cls: type[BaseModel], loc: tuple[Any, ...]
+) -> tuple[tuple[Any, ...], list[type[BaseModel]]]:
+    """(``loc`` without union tags, the models the value at ``loc`` may be validated as)."""
     out: list[Any] = []
     models: list[type[BaseModel]] = [model_cls]
-    skip_next_tag = False
     for part in loc:
-        if skip_next_tag and isinstance(part, str):
+        if isinstance(part, str) and not any(part in m.model_fields for m in models):
             tagged = [m for m in models if _tag_of(m) == part]
             if tagged:
-                models, skip_next_tag = tagged, False
+                models = tagged
                 continue
-        skip_next_tag = False
         out.append(part)
         if isinstance(part, str):
-            found = [m.model_fields[part] for m in models if part in m.model_fields]
-            models = [t for f in found for t in _models_in(f.annotation)]
-            skip_next_tag = any(f.discriminator for f in found)
-    return tuple(out)
+            found = [m.model_fields[part].annotation for m in models if part in m.model_fields]
+            models = [t for a in found for t in _models_in(a)]
+    return tuple(out), models
 
 
 def _tag_of(model: type[BaseModel]) -> Any:
@@ -402,21 +435,6 @@ def show(value: Any) -> str:
 def _allowed_fields(model_cls: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
     """Field names of the section at the raw pydantic location ``loc``."""
     return sorted({f for m in _models_at(model_cls, loc) for f in m.model_fields})
-
-
-def _models_at(model_cls: type[BaseModel], loc: tuple[Any, ...]) -> list[type[BaseModel]]:
-    """The models a value at the raw pydantic location ``loc`` may be validated as."""
-    models: list[type[BaseModel]] = [model_cls]
-    for part in loc:
-        if not isinstance(part, str):
-            continue
-        tagged = [m for m in models if _tag_of(m) == part]
-        if tagged and not any(part in m.model_fields for m in models):
-            models = tagged
-            continue
-        found = [m.model_fields[part].annotation for m in models if part in m.model_fields]
-        models = [t for a in found for t in _models_in(a)]
-    return models
 
 
 def _models_in(annotation: Any) -> list[type[BaseModel]]:
