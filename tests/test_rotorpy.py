@@ -41,7 +41,8 @@ def test_reset_reproduces_the_start_state(setup):
     controller, vehicle, sim = setup
     x0 = np.array([1.0, -2.0, -3.0, 0.5, 0.2, -0.1, 1.5, -0.7, -2.0])
     plant = RotorpyPlant(sim, vehicle, controller.Ts)
-    assert np.abs(plant.reset(x0) - x0).max() < 1e-9
+    plant.reset(x0)
+    assert np.abs(plant.estimate().x - x0).max() < 1e-9
 
 
 @pytest.mark.parametrize("goal", [HOVER, np.array([1.0, 1.0, -2.5])], ids=["hover", "waypoint"])

@@ -87,7 +87,7 @@ def fly_calibration(
         )
         x0 = ref + start_state(controller, "interior", rng)
         flight = hold(controller, plant, x0, r, steps)
-        rows.append(mismatch.realised(flight.errors(), flight.inputs, controller.A, controller.B))
+        rows.append(mismatch.realised(flight.states, flight.inputs, controller.A, controller.B))
     return np.vstack(rows)
 
 

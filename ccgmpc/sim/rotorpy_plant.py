@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -52,6 +53,7 @@ def require_rotorpy() -> None:
 class Telemetry:
     """What the plant recorded: one row per tick k (``true_states`` has T+1 rows).
 
+    ``inputs`` the jerk u_k of each tick (for the mismatch d_k),
     ``thrust`` the largest collective rotor thrust over each tick's sub-steps (N),
     ``thrust_cmd`` the largest commanded thrust over the tick, ``rates`` the
     largest roll/pitch rate ‖(ω_x, ω_y)‖ over the tick's sub-steps (rad/s),
@@ -60,6 +62,7 @@ class Telemetry:
     """
 
     true_states: np.ndarray
+    inputs: np.ndarray
     thrust: np.ndarray
     thrust_cmd: np.ndarray
     rates: np.ndarray
@@ -129,15 +132,15 @@ class RotorpyPlant:
             state["x"], state["v"], R, self._thrust(state), self.model_vehicle, frame="enu"
         )
 
-    def _initial_state(self, x0: np.ndarray) -> dict:
-        """The rotorpy state, body rates zero and yaw 0, whose model state is x0."""
+    def _initial_state(self, x0: np.ndarray, yaw: float) -> dict:
+        """The rotorpy state, body rates zero and heading ``yaw``, whose model state is x0."""
         from scipy.spatial.transform import Rotation
 
         from ccgmpc.flight.vehicle import body_frame, ned_to_enu, ned_to_enu_attitude
 
         v = self.model_vehicle
         thrust = v.mass * float(np.linalg.norm(x0[6:9] - np.array([0.0, 0.0, v.g])))
-        R = ned_to_enu_attitude(body_frame(x0, v))
+        R = ned_to_enu_attitude(body_frame(x0, v, yaw))
         w = self.vehicle.rotor_speed(thrust)
         return {
             "x": ned_to_enu(x0[0:3]),
@@ -149,50 +152,48 @@ class RotorpyPlant:
         }
 
     # ------------------------------------------------------------------ loop
-    def reset(self, x0: npt.ArrayLike) -> np.ndarray:
-        """Place the vehicle at model state x0; returns the first estimate."""
+    def reset(self, x0: npt.ArrayLike, yaw: float = 0.0) -> None:
+        """Place the vehicle at model state x0 (NED) with heading ``yaw`` (rad), rates zero."""
         x = np.asarray(x0, dtype=float)
         if x.shape != (9,) or not np.isfinite(x).all():
             raise ValueError(f"x0 must be a finite vector of length 9, got {x0!r}")
         self.t = 0.0
         altitude = max(float(-x[2]), 0.5)
         self._wind = self.wind_spec.rotorpy(self.dt, altitude)
-        self._state = self._initial_state(x)
-        true = self.model_state(self._state)
-        self._true = [true]
-        self._estimates = [self._noisy(true)]
-        self._thrusts = []
-        self._thrust_cmd = []
-        self._rates = []
-        self._rates_cmd = []
-        self._min_thrust = []
-        return self._estimates[-1]
+        self._state = self._initial_state(x, float(yaw))
+        self._true = [self.model_state(self._state)]
+        self._estimates = [self._observe(self._state)]
+        self._inputs: list[np.ndarray] = []
+        self._thrusts: list[float] = []
+        self._thrust_cmd: list[float] = []
+        self._rates: list[float] = []
+        self._rates_cmd: list[float] = []
+        self._min_thrust: list[float] = []
 
-    def _noisy(self, x: np.ndarray) -> np.ndarray:
-        if self.noise == 0.0:
-            return x.copy()
-        return x + self.noise * self.rng.standard_normal(x.shape)
+    def _observe(self, state: dict) -> Any:
+        from ccgmpc.flight.loop import Estimate
 
-    def estimate(self) -> np.ndarray:
-        """The estimate handed to the controller: the latest, or the previous one with delay 1."""
+        x = self.model_state(state)
+        if self.noise:
+            x = x + self.noise * self.rng.standard_normal(x.shape)
+        R = self._attitude_ned(state)
+        return Estimate(x, float(np.arctan2(R[1, 0], R[0, 0])), R)
+
+    def estimate(self) -> Any:
+        """The estimate (x, heading, attitude) handed to the controller: the latest, or the
+        previous tick's with ``delay`` = 1."""
         if self._state is None:
             raise RuntimeError("call reset(x0) before estimate()")
-        return (
-            self._estimates[-1 - self.delay]
-            if len(self._estimates) > self.delay
-            else (self._estimates[0])
-        )
+        return self._estimates[max(0, len(self._estimates) - 1 - self.delay)]
 
-    def step(self, u: npt.ArrayLike, x_used: npt.ArrayLike) -> np.ndarray:
-        """Fly one tick with jerk ``u`` commanded from estimate ``x_used``; the next estimate."""
-        from ccgmpc.flight.vehicle import command_from_jerk
+    def advance(self, command: Any) -> None:
+        """Fly one tick under ``command`` (its CTBR; its jerk u is recorded for the mismatch)."""
+        self.fly_ctbr(command.ctbr, command.u)
 
+    def fly_ctbr(self, cmd: Any, u: npt.ArrayLike) -> None:
+        """Hold the body rates of the CTBR ``cmd`` and ramp its thrust over one tick."""
         if self._state is None or self._wind is None:
-            raise RuntimeError("call reset(x0) before step()")
-        cmd = command_from_jerk(
-            np.asarray(u, dtype=float), np.asarray(x_used, dtype=float),
-            self.model_vehicle, self.Ts, attitude=self._attitude_ned(self._state),
-        )  # fmt: skip
+            raise RuntimeError("call reset(x0) before advance()")
         rates_flu = np.asarray(cmd.body_rates, dtype=float) * np.array([1.0, -1.0, -1.0])
         state = self._state
         peak_rate, peak_thrust, low_thrust, peak_cmd = 0.0, 0.0, math.inf, -math.inf
@@ -212,13 +213,13 @@ class RotorpyPlant:
         if not np.isfinite(true).all():
             raise RuntimeError(f"the simulated vehicle diverged at t = {self.t:.2f} s")
         self._true.append(true)
-        self._estimates.append(self._noisy(true))
+        self._estimates.append(self._observe(state))
+        self._inputs.append(np.asarray(u, dtype=float).copy())
         self._thrusts.append(peak_thrust)
         self._thrust_cmd.append(peak_cmd)
         self._rates.append(peak_rate)
-        self._rates_cmd.append(float(np.linalg.norm(np.asarray(cmd.body_rates)[:2])))
+        self._rates_cmd.append(float(np.hypot(*np.asarray(cmd.body_rates)[:2])))
         self._min_thrust.append(low_thrust)
-        return self.estimate()
 
     @property
     def true_state(self) -> np.ndarray:
@@ -228,7 +229,8 @@ class RotorpyPlant:
     def telemetry(self) -> Telemetry:
         """Everything recorded since the last :meth:`reset`."""
         return Telemetry(
-            np.array(self._true), np.array(self._thrusts), np.array(self._thrust_cmd),
+            np.array(self._true), np.array(self._inputs).reshape(-1, 3),
+            np.array(self._thrusts), np.array(self._thrust_cmd),
             np.array(self._rates), np.array(self._rates_cmd), np.array(self._min_thrust),
         )  # fmt: skip
 
@@ -265,18 +267,27 @@ def hold(
     The guarantee covers the flight when x0 − [r; 0; 0] lies in the region of
     attraction and every d_k ∈ D; longer hops need the reference governor.
     """
+    from ccgmpc.flight.vehicle import command_from_jerk
+
     r = np.asarray(setpoint, dtype=float)
     ref = np.concatenate([r, np.zeros(6)])
-    x = plant.reset(x0)
-    inputs, modes = [], []
+    plant.reset(x0)
+    modes = []
     for k in range(steps):
-        res = controller.step(x - ref, k)  # type: ignore[attr-defined]
-        inputs.append(res.u)
+        est = plant.estimate()
+        res = controller.step(est.x - ref, k)  # type: ignore[attr-defined]
         modes.append(res.mode)
-        x = plant.step(res.u, x)
+        cmd = command_from_jerk(
+            res.u,
+            est.x,
+            plant.model_vehicle,
+            plant.Ts,
+            attitude=est.attitude,  # type: ignore[arg-type]
+        )
+        plant.fly_ctbr(cmd, res.u)
     tel = plant.telemetry()
     return Flight(
-        tel.true_states, np.array(inputs).reshape(-1, 3), np.tile(r, (steps + 1, 1)), tel,
+        tel.true_states, tel.inputs, np.tile(r, (steps + 1, 1)), tel,
         plant.Ts, tuple(modes),
     )  # fmt: skip
 
@@ -325,7 +336,7 @@ def limit_figures(
 
 
 def summarize(
-    flight: Flight, controller: object, vehicle: object, velocity_max: npt.ArrayLike
+    flight: Flight, controller: object, vehicle: object, velocity_max: npt.ArrayLike | None = None
 ) -> dict:
     """The per-run figures: mismatch against D, X and U violations by the true state, limits,
     goal reached and time to goal, RMS tracking error ‖p − r‖ (module docstrings)."""
@@ -333,7 +344,9 @@ def summarize(
 
     c = controller
     err = flight.errors()
-    d = mismatch.realised(err, flight.inputs, c.A, c.B)  # type: ignore[attr-defined]
+    # absolute states: A x̄ = x̄ for x̄ = [r; 0; 0], so d_k is the same in error coordinates
+    # with r_k held over the tick, and a moving setpoint adds nothing to it
+    d = mismatch.realised(flight.states, flight.inputs, c.A, c.B)  # type: ignore[attr-defined]
     report = mismatch.measure(d, c.D, getattr(c, "groups", None))  # type: ignore[attr-defined]
     tol = 1e-6
     x_viol = sum(not c.X.contains(e, tol) for e in err)  # type: ignore[attr-defined]
@@ -350,7 +363,66 @@ def summarize(
         "violations_X": int(x_viol),
         "violations_U": int(u_viol),
         "limits": limit_figures(
-            flight.states[:, 3:6], tel.thrust, tel.rates, vehicle, velocity_max
+            flight.states[:, 3:6],
+            tel.thrust,
+            tel.rates,
+            vehicle,
+            velocity_limits(c) if velocity_max is None else velocity_max,
         ),
         "mismatch": report.as_dict(),
     }
+
+
+def velocity_limits(controller: Any) -> np.ndarray:
+    """The velocity half-widths of X: its support function in ±e_i on the velocity axes."""
+    idx = controller.groups.get("velocity", (3, 4, 5))
+    E = np.eye(controller.n_x)[list(idx)]
+    return np.minimum(controller.X.support(E), controller.X.support(-E))
+
+
+def flight_of(plant: RotorpyPlant, references: npt.ArrayLike, modes: tuple[str, ...]) -> Flight:
+    """The :class:`Flight` a mission loop flew on ``plant``, with the setpoint r_k of each tick."""
+    tel = plant.telemetry()
+    T = len(tel.inputs)
+    refs = np.asarray(references, dtype=float)[: T + 1]
+    refs = np.vstack([refs, np.repeat(refs[-1:], T + 1 - len(refs), axis=0)])
+    return Flight(tel.true_states, tel.inputs, refs, tel, plant.Ts, tuple(modes[:T]))
+
+
+def make_plant(context: Any) -> RotorpyPlant:
+    """The ``rotorpy`` factory of ``ccgmpc fly --sim rotorpy``.
+
+    Options (text, None for the default): ``vehicle`` (phantom), ``wind`` (none),
+    ``noise`` σ (0), ``delay`` ticks (0), ``sim_rate`` Hz (200).  The seed comes
+    from the context's random generator.
+    """
+    from ccgmpc.sim.vehicles import VEHICLES, load_vehicle
+    from ccgmpc.sim.wind import parse_wind
+
+    require_rotorpy()
+    opts = {k: v for k, v in context.options.items() if v is not None}
+    unknown = sorted(set(opts) - {"vehicle", "wind", "noise", "delay", "sim_rate"})
+    if unknown:
+        raise ValueError(f"--{unknown[0]}: not an option of --sim rotorpy")
+    name = opts.get("vehicle", "phantom")
+    if name not in VEHICLES:
+        raise ValueError(f"--vehicle must be one of {', '.join(VEHICLES)}, got {name!r}")
+
+    def number(key: str, default: float) -> float:
+        try:
+            value = float(opts.get(key, default))
+        except ValueError:
+            raise ValueError(f"--{key} must be a number, got {opts[key]!r}") from None
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"--{key} must be a non-negative number, got {value}")
+        return value
+
+    delay = number("delay", 0)
+    if delay not in (0, 1):
+        raise ValueError(f"--delay must be 0 or 1 ticks, got {opts['delay']}")
+    return RotorpyPlant(
+        load_vehicle(name), context.vehicle, context.controller.Ts,
+        parse_wind(opts.get("wind", "none")), sim_rate=number("sim_rate", 200.0),
+        noise=number("noise", 0.0), delay=int(delay),
+        seed=int(context.rng.integers(2**31 - 1)),
+    )  # fmt: skip
