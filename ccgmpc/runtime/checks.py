@@ -9,9 +9,12 @@ applied and bounds, in exact terms, how far x(1) is from the tightened set
 
 from __future__ import annotations
 
+import clarabel
 import numpy as np
+import scipy.sparse as sp
 
-from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.conic import ConicProblem, clarabel_settings
+from ccgmpc.runtime.backends import is_panic
 from ccgmpc.sets import CCG
 from ccgmpc.sets._conic import BlockNormProblem
 
@@ -174,15 +177,81 @@ class MembershipSolver:
         return self.solve(x)[0]
 
     def solve(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """(depth, ξ): the depth of :meth:`depth` and the solver's minimiser."""
+        """(depth, ξ): the depth of :meth:`depth` and the solver's minimiser; a solver
+        error or panic reads as ``inf`` (not inside)."""
         np.subtract(x, self._c, out=self._rhs[: self._n])
-        return self._problem.minimise(self._rhs, strict=False)
+        try:
+            return self._problem.minimise(self._rhs, strict=False)
+        except Exception:
+            return np.inf, np.zeros(0)
+        except BaseException as exc:
+            if not is_panic(exc):
+                raise
+            return np.inf, np.zeros(0)
+
+
+class DistanceSolver:
+    """dist∞(y, Z) = min {t : ‖y − G ξ − c‖∞ ≤ t, A ξ = b, ξ ∈ C}, one reusable Clarabel solver.
+
+    Variables (ξ, t); rows in Clarabel form A z + s = b: A ξ = b (zero cone);
+    ±(G ξ − (y − c)) ≤ t (non-negative cone, the only rows that change with y);
+    −1 ≤ ξ_i ≤ 1 for ℓ∞ blocks (non-negative); (1, ξ_b) ∈ SOC for ℓ2 blocks.
+    The answer is only a candidate: :class:`SuccessorCertificate` certifies it.
+    """
+
+    def __init__(self, Z: CCG) -> None:
+        n, g = Z.dim, Z.n_generators
+        e = np.ones((n, 1))
+        rows = [np.hstack([Z.A, np.zeros((Z.n_constraints, 1))])]
+        rhs = [Z.b]
+        rows += [np.hstack([Z.G, -e]), np.hstack([-Z.G, -e])]
+        rhs += [np.zeros(n), np.zeros(n)]
+        cones: list[object] = [clarabel.ZeroConeT(Z.n_constraints)]
+        linf = [i for kind, sl in Z.blocks() if kind == "linf" for i in range(sl.start, sl.stop)]
+        E = np.eye(g + 1)[linf]
+        rows += [E, -E]
+        rhs += [np.ones(len(linf)), np.ones(len(linf))]
+        cones.append(clarabel.NonnegativeConeT(2 * n + 2 * len(linf)))
+        for kind, sl in Z.blocks():
+            if kind == "l2":
+                block = np.zeros((sl.stop - sl.start + 1, g + 1))
+                block[1:, sl] = -np.eye(sl.stop - sl.start)
+                rows.append(block)
+                rhs.append(np.r_[1.0, np.zeros(sl.stop - sl.start)])
+                cones.append(clarabel.SecondOrderConeT(sl.stop - sl.start + 1))
+        A = sp.csc_matrix(np.vstack(rows))
+        self._b = np.concatenate(rhs)
+        self._lo = Z.n_constraints
+        self._n = n
+        self._c = np.asarray(Z.c, dtype=float)
+        q = np.zeros(g + 1)
+        q[-1] = 1.0
+        P = sp.csc_matrix((g + 1, g + 1))
+        self._solver = clarabel.DefaultSolver(P, q, A, self._b, cones, clarabel_settings())
+
+    def solve(self, y: np.ndarray) -> np.ndarray | None:
+        """The candidate ξ, or None when the solver gives no solution (or fails)."""
+        w = y - self._c
+        self._b[self._lo : self._lo + self._n] = w
+        self._b[self._lo + self._n : self._lo + 2 * self._n] = -w
+        try:
+            self._solver.update(b=self._b)
+            sol = self._solver.solve()
+        except Exception:
+            return None
+        except BaseException as exc:
+            if not is_panic(exc):
+                raise
+            return None
+        if str(sol.status) not in ("Solved", "AlmostSolved"):
+            return None
+        return np.asarray(sol.x)[:-1]
 
 
 class SuccessorCertificate:
     """A certified upper bound on dist∞(y, Z) for Z = {G ξ + c : A ξ = b, ξ ∈ C}.
 
-    ``miss(y)`` takes any candidate ξ (the membership solver's answer) and
+    ``miss(y)`` takes any candidate ξ (the answer of :class:`DistanceSolver`) and
     turns it into an exact representation ξ* of a point of Z, then returns
     ‖y − G ξ* − c‖∞ plus a floating-point allowance:
 
@@ -211,7 +280,7 @@ class SuccessorCertificate:
         self._Aeq = np.ascontiguousarray(Z.A, dtype=float)
         self._beq = np.ascontiguousarray(Z.b, dtype=float)
         self._blocks = tuple(Z.blocks())
-        self._solver = MembershipSolver(Z)
+        self._solver = DistanceSolver(Z)
         self._g_norm = float(np.abs(self._G).sum(axis=1).max(initial=0.0))
         self._abs_G = np.abs(self._G)
         if self._Aeq.shape[0]:
@@ -253,15 +322,14 @@ class SuccessorCertificate:
         """Certified ∞-norm distance bound from y to Z (class docstring); ``inf`` if none."""
         if not np.isfinite(y).all():
             return np.inf
-        depth, xi = self._solver.solve(y)
-        if not np.isfinite(depth):
+        xi = self._solver.solve(y)
+        if xi is None or not np.isfinite(xi).all():
             return np.inf
-        found = self.representation(np.asarray(xi, dtype=float))
+        found = self.representation(xi)
         if found is None:
             return np.inf
         xi_s, allowance = found
         image = self._G @ xi_s + self._c
-        rounding = 4 * (self._G.shape[1] + 2) * _EPS * float(
-            (np.abs(y) + self._abs_G @ np.abs(xi_s) + np.abs(self._c)).max()
-        )
+        size = np.abs(y) + self._abs_G @ np.abs(xi_s) + np.abs(self._c)
+        rounding = 4 * (self._G.shape[1] + 2) * _EPS * float(size.max())
         return float(np.abs(y - image).max()) + allowance + rounding

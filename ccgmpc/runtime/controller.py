@@ -146,11 +146,14 @@ class StepResult:
 class _Workspace:
     """Everything a tick mutates, one per thread: solvers, b buffers, membership solvers."""
 
-    def __init__(self, ctrl: Controller) -> None:
+    def __init__(self, ctrl: Controller, first: bool) -> None:
         self.ctrl = ctrl
-        self.backends: dict[int, Backend | None] = {
-            i: ctrl._make(p) for i, p in ctrl.problems.items()
-        }
+        self.backends: dict[int, Backend | None] = {}
+        for i, p in ctrl.problems.items():
+            if first:
+                self.backends[i] = ctrl._make(p)
+            else:
+                self.backend(i, precise=False)
         self.precise: dict[int, Backend | None] = {}
         self.bbuf = {i: np.empty_like(b0) for i, b0 in ctrl._b0.items()}
         self.successors = (
@@ -232,10 +235,12 @@ class Controller:
         settings: Mapping[str, Any] | None = None,
         backend: BackendFactory | None = None,
     ) -> None:
-        if solver not in SOLVERS:
+        if backend is None and solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
-        if time_budget is not None and not (np.isfinite(time_budget) and time_budget > 0):
-            raise ValueError(f"time_budget must be a positive number of seconds, got {time_budget}")
+        if time_budget is not None and not time_budget > 0:
+            raise ValueError(
+                f"time_budget must be a positive number of seconds (inf: none), got {time_budget}"
+            )
         self.A = _frozen(A)
         self.B = _frozen(B)
         self.K = _frozen(K)
@@ -258,7 +263,8 @@ class Controller:
         self.backend_note = f"{solver} on every problem"
         if time_budget is None and np.isfinite(self.Ts) and self.Ts > 0:
             time_budget = BUDGET_FRACTION * self.Ts
-        self.time_budget = time_budget
+        self.time_budget = None if time_budget is None or np.isinf(time_budget) else time_budget
+        time_budget = self.time_budget
         self.strict = strict
         self.n_x, self.n_u = self.B.shape
         if self.A.shape != (self.n_x, self.n_x) or self.K.shape != (self.n_u, self.n_x):
@@ -347,7 +353,8 @@ class Controller:
     ) -> Controller:
         """Read a cache file written by ``ccgmpc build`` and set up the solvers.
 
-        ``time_budget`` (seconds) defaults to ``BUDGET_FRACTION``·Ts.  Raises
+        ``time_budget`` (seconds) defaults to ``BUDGET_FRACTION``·Ts; ``math.inf``
+        removes it.  Raises
         :class:`ccgmpc.data.artifacts.CacheError` for a file the cache refuses
         or whose problems make a solver panic, and ValueError for artifacts
         that are inconsistent with the runtime's rules.  ``solver="auto"`` (and
@@ -414,12 +421,15 @@ class Controller:
             raise
 
     def _workspace(self) -> _Workspace:
-        """This thread's workspace, built on first use (the constructor builds the first)."""
+        """This thread's workspace, built on first use.
+
+        The constructor builds the first one and lets a failing backend raise (a panic
+        becomes a CacheError at load); later threads mark a failing backend as missing,
+        and its problem then fails at every tick of that thread."""
         ws = getattr(self._local, "ws", None)
         if ws is None:
-            ws = _Workspace(self)
-            if any(b is None for b in ws.backends.values()):
-                raise ValueError("a solver could not be set up for every problem")
+            ws = _Workspace(self, first=not hasattr(self, "_first_workspace"))
+            self._first_workspace = True
             self._local.ws = ws
         return ws
 
@@ -534,12 +544,12 @@ class Controller:
         integer; RuntimeError when every problem fails and the controller is
         strict.
         """
+        ws = self._workspace()
         t0 = perf_counter()
         xv = self._state(x)
         with self._tick_lock:
             tick = self._tick if k is None else self._tick_value(k)
             self._tick = tick + 1
-        ws = self._workspace()
         if self.handover.lqr_allowed and self.in_handover_set(xv):
             u = self._project(-(self.K @ xv))
             return StepResult(
