@@ -48,6 +48,8 @@ ACCEPT_DEPTH = 1.0 - 1e-6
 """An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J (strictly inside)."""
 PULL_BACK = (1e-6, 1e-4, 1e-2, 0.1, 0.5)
 """Fractions by which a rejected candidate is pulled back towards s before giving up."""
+ENVELOPE_SLACK = 1e-6
+"""m added to the support values of the position envelope (their solver error is ~1e-8)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,3 +301,23 @@ class LineProblem:
         if sol.status not in SOLVED:
             return None
         return float(sol.x[-1])
+
+
+def position_envelope(controller: Controller) -> tuple[np.ndarray, np.ndarray]:
+    """[lo, hi] ⊇ the positions of S_0 ∪ … ∪ S_J: interval hulls of the position
+    projections (exact support values) widened by ENVELOPE_SLACK for solver error."""
+    hulls = [S.project(range(3)).interval_hull() for S in controller.sequence]
+    lo = np.min([h[0] for h in hulls], axis=0) - ENVELOPE_SLACK
+    hi = np.max([h[1] for h in hulls], axis=0) + ENVELOPE_SLACK
+    return lo, hi
+
+
+def geofence_margin(
+    controller: Controller, path: ReferencePath, fence_lo: np.ndarray, fence_hi: np.ndarray
+) -> float:
+    """min distance (m) by which path ⊕ envelope stays inside the geofence box; ≥ 0 means the
+    governor's invariant keeps every position p = r + e_p inside the geofence."""
+    lo, hi = position_envelope(controller)
+    reach_lo = path.points.min(axis=0) + lo
+    reach_hi = path.points.max(axis=0) + hi
+    return float(min((reach_lo - fence_lo).min(), (fence_hi - reach_hi).min()))

@@ -1,6 +1,8 @@
 # A 20 m square at 2 m altitude (ENU: x east, y north, z up), back to the start.
+# The geofence starts at the ground; with configs/phantom4pro.yaml it is certified sideways
+# but not vertically: the region of attraction allows 3.52 m of sag below the setpoint.
 frame: enu
-geofence: {min: [-6, -6, 0.5], max: [26, 26, 8]}
+geofence: {min: [-6, -6, 0], max: [26, 26, 8]}
 waypoints:
   - {position: [0, 0, 2]}
   - {position: [20, 0, 2], yaw: 0}

@@ -1,0 +1,217 @@
+"""The ``fly`` command: a waypoint mission through the reference governor on a plant."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, app
+
+if TYPE_CHECKING:
+    from ccgmpc.flight.loop import FlightLog
+
+PLANT_OPTIONS = ("vehicle", "wind", "noise", "delay")
+"""Options handed to the plant factory as text (``PlantContext.options``); plants that
+do not use one refuse it."""
+
+
+def _plant_option(name: str, help_text: str) -> object:
+    return typer.Option(f"--{name}", help=f"{help_text} (passed to the plant; not --sim linear).")
+
+
+@app.command()
+def fly(
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
+            "build is taken from cache/ (built first if missing)."
+        ),
+    ],
+    mission: Annotated[
+        Path, typer.Option("--mission", help="Mission YAML, e.g. configs/missions/square.yaml.")
+    ],
+    sim: Annotated[
+        str, typer.Option("--sim", help="Plant to fly: linear (the design model) or rotorpy.")
+    ] = "linear",
+    disturbance: Annotated[
+        str,
+        typer.Option(
+            "--disturbance", help="none, random, vertex or worst (d ∈ D; the linear plant)."
+        ),
+    ] = "none",
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the disturbance draws.")] = 0,
+    max_ticks: Annotated[
+        int | None,
+        typer.Option("--max-ticks", help="Stop after this many ticks (default: mission's)."),
+    ] = None,
+    hold: Annotated[
+        int, typer.Option("--hold", help="Ticks to keep flying after the goal is reached.")
+    ] = 10,
+    every: Annotated[
+        int, typer.Option("--every", help="Print every n-th tick in the table (0: no table).")
+    ] = 1,
+    plot: Annotated[
+        Path | None,
+        typer.Option("--plot", help="Write the 3-D path, waypoints and regions of attraction."),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Directory for ticks.csv and summary.json."),
+    ] = None,
+    vehicle: Annotated[str | None, _plant_option("vehicle", "Simulated airframe")] = None,
+    wind: Annotated[str | None, _plant_option("wind", "Wind model")] = None,
+    noise: Annotated[str | None, _plant_option("noise", "Estimate noise")] = None,
+    delay: Annotated[str | None, _plant_option("delay", "Command delay")] = None,
+) -> None:
+    """Fly a waypoint mission: the governor moves the setpoint only where the certificate holds.
+
+    Exit code 1 if a constraint (X, U or the geofence) was violated or the
+    certificate was lost (a fallback step), 2 for a refused file or bad input.
+    """
+    import numpy as np
+    from rich.console import Console
+
+    from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.flight.governor import geofence_margin, position_envelope
+    from ccgmpc.flight.loop import PlantContext, make_plant, mission_path
+    from ccgmpc.flight.loop import fly as fly_mission
+    from ccgmpc.flight.mission import MissionError, load_mission
+    from ccgmpc.flight.vehicle import Vehicle
+    from ccgmpc.runtime import Controller
+    from ccgmpc.runtime.cache import read_artifacts
+    from ccgmpc.sim.linear import DISTURBANCES
+
+    def refuse(message: str) -> typer.Exit:
+        typer.echo(f"error: {' '.join(str(message).split())}", err=True)
+        return typer.Exit(EXIT_BAD_INPUT)
+
+    if disturbance not in DISTURBANCES:
+        raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+    if max_ticks is not None and max_ticks < 1:
+        raise refuse(f"--max-ticks must be positive, got {max_ticks}")
+    for name, value in (("hold", hold), ("every", every)):
+        if value < 0:
+            raise refuse(f"--{name} must be non-negative, got {value}")
+    try:
+        plan = load_mission(mission)
+    except MissionError as err:
+        raise refuse(str(err)) from None
+    if file.suffix in (".yaml", ".yml"):
+        from ccgmpc.cli.design import cached_build
+
+        file = cached_build(file)
+    try:
+        artifacts = read_artifacts(file)
+        controller = Controller.from_artifacts(artifacts)
+        airframe = Vehicle.from_spec_text(artifacts.spec_text)
+        options = dict(zip(PLANT_OPTIONS, (vehicle, wind, noise, delay), strict=True))
+        context = PlantContext(
+            controller, airframe, disturbance, np.random.default_rng(seed), options
+        )
+        plant = make_plant(sim, context)
+        path = mission_path(plan)
+        fence_margin = geofence_margin(controller, path, *plan.geofence_ned())
+    except (CacheError, ValueError) as err:
+        raise refuse(str(err)) from None
+
+    console = Console()
+    console.print(f"{controller!r}\n{controller.certificate.summary()}", markup=False)
+    for claim in controller.certificate.claims:
+        if claim.name.startswith("thrust."):
+            mark = "PASS" if claim.passed else "FAIL"
+            console.print(f"  [{mark}] {claim.statement} ({claim.detail})", markup=False)
+    lo, hi = position_envelope(controller)
+    fence = "certified" if fence_margin >= 0 else "NOT certified"
+    console.print(
+        f"geofence {fence}: p = r + e_p with e_p in [{_vec(lo)}, {_vec(hi)}] m (NED; the "
+        f"position box is relative to r) keeps {fence_margin:+.3g} m inside the geofence",
+        markup=False,
+    )
+    try:
+        log = fly_mission(
+            controller, airframe, plan, plant, plant_name=sim, disturbance=disturbance,
+            max_ticks=max_ticks, hold_ticks=hold,
+        )  # fmt: skip
+    except ValueError as err:
+        raise refuse(str(err)) from None
+    if every:
+        console.print(flight_table(log, every))
+    for line in flight_summary(log):
+        console.print(line, markup=False)
+    if plot is not None:
+        from ccgmpc.flight.plot import plot_flight
+
+        console.print(f"wrote {plot_flight(controller, plan, log, plot)}", markup=False)
+    if out is not None:
+        csv_path, json_path = log.write(out)
+        console.print(f"wrote {csv_path} and {json_path}", markup=False)
+    if log.constraint_violations or log.violations["fallback"]:
+        raise typer.Exit(EXIT_VIOLATION)
+
+
+def _vec(v: object) -> str:
+    return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"  # type: ignore[attr-defined]
+
+
+def flight_table(log: FlightLog, every: int = 1) -> object:
+    """One row per ``every``-th tick (and the last): mode (+ when r advanced), certified
+    index m, path position s (m), ‖e_p‖ (m), speed (m/s), thrust T (N), roll/pitch rate
+    ‖(p, q)‖ (rad/s), solve time (ms) and the X, U and geofence checks."""
+    from rich.table import Table
+
+    table = Table(
+        title=f"{log.mission} on {log.plant}, disturbance: {log.disturbance} "
+        "(+: setpoint advanced; m: certified index; pq: roll/pitch rate)"
+    )
+    columns = ("k", "mode", "m", "s", "e_p", "|v|", "T", "pq", "ms")
+    for column in (*columns, "X", "U", "fence"):
+        table.add_column(column, justify="right")
+
+    def ok(flag: bool) -> str:
+        return "yes" if flag else "[red]NO[/red]"
+
+    last = len(log.ticks) - 1
+    for r in log.ticks:
+        if r.k % every and r.k != last:
+            continue
+        table.add_row(
+            str(r.k), r.mode + ("+" if r.advanced else ""), str(r.certified_index), f"{r.s:.1f}",
+            f"{r.error_norm:.2f}", f"{r.speed:.2f}", f"{r.thrust:.1f}", f"{r.roll_pitch_rate:.2f}",
+            "-" if r.mode == "lqr" else f"{r.solve_time * 1e3:.1f}",
+            ok(r.in_X), ok(r.in_U), ok(r.in_geofence),
+        )  # fmt: skip
+    return table
+
+
+def flight_summary(log: FlightLog) -> list[str]:
+    """The summary lines: goal, violations, rates and thrust, solve-time percentiles."""
+    s = log.summary()
+    at = s["goal_reached_at_tick"]
+    goal = (
+        f"goal reached at tick {at} ({s['goal_reached_at_time']:.1f} s): the final waypoint's "
+        "terminal set"
+        if at is not None
+        else f"goal NOT reached in {s['ticks']} ticks"
+    )
+    v = s["violations"]
+    times = s["solve_time"]
+    lines = [
+        goal,
+        f"path {s['path_length']:.1f} m, setpoint advanced on {s['advances']} ticks; "
+        + "modes: "
+        + ", ".join(f"{n} {m}" for m, n in s["modes"].items()),
+        f"violations: X {v['state']}, U {v['input']}, geofence {v['geofence']}, "
+        f"rate > Ω {v['rate']}",
+        f"max roll/pitch rate {s['max_roll_pitch_rate']:.3f} rad/s (Ω = {s['rate_limit']:.3f}), "
+        f"min thrust {s['min_thrust']:.2f} N",
+    ]
+    if times["p50"] is not None:
+        lines.append(
+            "solve time p50 / p90 / p99 / max: "
+            + " / ".join(f"{times[k] * 1e3:.2f}" for k in ("p50", "p90", "p99", "max"))
+            + " ms"
+        )
+    return lines
