@@ -81,6 +81,13 @@ def make_design(
             notes += (_finf_note(model, term),)
     if mode == "thesis":
         notes += ("thesis mode: the guarantee holds without disturbance only",)
+        if not handover.lqr_allowed:
+            notes += (
+                "thesis mode: not recursively feasible once j reaches 0 (tick ≥ "
+                f"{(model.n_horizons - 1) * model.N}): the LQR handover is off and X_0 is not "
+                "certified invariant, so problem 0 can become infeasible; the runtime then "
+                "tries the larger j and, if none solves, applies the fallback Π_U(−K x)",
+            )
     cert = Certificate(mode, disturbance, tuple(claims), notes)
     return Design(
         mode, method, tuple(sequence), tuple(tightened), handover, cert, timings, SOLVER_MARGIN
