@@ -1,13 +1,14 @@
 """Write a build's artifacts to one HDF5 file atomically (layout in :mod:`ccgmpc.data.artifacts`).
 
-The file is written to a temporary file ``.<name>.<random>.tmp`` in the target
-directory, sealed with its checksum, fsynced and renamed over the final name,
-so a reader never sees a partial file under that name; ``complete`` is set
-last as a second guard.  The writer holds an exclusive ``flock`` on its
-temporary file until after the rename, so :func:`prepare_directory` can tell
-a stale temporary file (its writer died) from one being written right now,
-and never removes a file that is about to be renamed (HDF5's own file
-locking is off for the private temporary file and for readers).
+The file is assembled in memory by HDF5 (so a full disk never reaches the HDF5
+library, which can crash on a failed write), sealed with its checksum, then
+written with plain writes to a temporary file ``.<name>.<random>.tmp`` in the
+target directory, fsynced and renamed over the final name, so a reader never
+sees a partial file under that name; ``complete`` is set last as a second
+guard.  The writer holds an exclusive ``flock`` on its temporary file until
+after the rename, so :func:`prepare_directory` can tell a stale temporary
+file (its writer died) from one being written right now, and never removes a
+file that is about to be renamed.
 Every failure is a one-line :class:`~ccgmpc.data.artifacts.CacheError` and
 leaves no temporary file behind.
 """
@@ -95,9 +96,12 @@ def write_artifacts(path: str | Path, artifacts: Artifacts) -> Path:
     tmp = Path(tmp_name)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
-        with h5py.File(tmp, "w", locking=False) as f:
+        with h5py.File(tmp.name, "w", driver="core", backing_store=False) as f:
             _write(f, artifacts)
             f.flush()
+            image = memoryview(f.id.get_file_image())
+        while image:
+            image = image[os.write(fd, image) :]
         os.fsync(fd)
         tmp.chmod(0o666 & ~_umask())
         os.replace(tmp, target)
