@@ -27,8 +27,10 @@ import shlex
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +54,8 @@ from ccgmpc.runtime.generated import (
 
 OPT_FLAGS = ("-O1", "-fPIC", "-shared", "-DDISABLE_PRINTING")
 SOURCES = ("qoco_custom.c", "cone.c", "utils.c", "ldl.c", "kkt.c")
+JOBS = min(2, os.cpu_count() or 1)
+"""Compilers run at once by default."""
 COMPILE_TIMEOUT = 900.0
 """Seconds one compile may take before it counts as failed."""
 
@@ -190,12 +194,14 @@ def generate_solvers(
     cache_file: str | Path,
     problems: Sequence[ConicProblem],
     progress: Callable[[int, float], None] | None = None,
+    jobs: int = JOBS,
 ) -> CodegenReport:
     """Generate, compile and record the solvers of ``problems`` next to ``cache_file``.
 
     Raises :class:`CodegenError` (one line) when qocogen or the compiler is missing or
     a compile fails; the cache file is then left as it was.  ``progress(index, seconds)``
-    is called after each compile.
+    is called after each compile.  Up to ``jobs`` compilers run at once while the next
+    sources are generated.
     """
     import qocogen
 
@@ -209,27 +215,30 @@ def generate_solvers(
     stage = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
     gen_s: dict[int, float] = {}
     comp_s: dict[int, float] = {}
-    libraries = []
-    try:
-        for problem in problems:
+    lock = threading.Lock()
+
+    def one(problem: ConicProblem) -> dict[str, object]:
+        with lock:  # QOCOGEN prints; stdout is redirected around it, one at a time
             t0 = time.perf_counter()
             src = generate_source(problem, stage / f"src_{problem.index:03d}")
             gen_s[problem.index] = time.perf_counter() - t0
-            lib = stage / library_name(problem.index)
-            comp_s[problem.index] = compile_library(src, lib, compiler)
-            shutil.rmtree(src.parent)
-            libraries.append(
-                {
-                    "index": problem.index,
-                    "file": lib.name,
-                    "sha256": file_sha256(lib),
-                    "problem_sha256": problem_digest(problem),
-                    "generate_seconds": round(gen_s[problem.index], 3),
-                    "compile_seconds": round(comp_s[problem.index], 3),
-                }
-            )
-            if progress is not None:
-                progress(problem.index, comp_s[problem.index])
+        lib = stage / library_name(problem.index)
+        comp_s[problem.index] = compile_library(src, lib, compiler)
+        shutil.rmtree(src.parent)
+        if progress is not None:
+            progress(problem.index, comp_s[problem.index])
+        return {
+            "index": problem.index,
+            "file": lib.name,
+            "sha256": file_sha256(lib),
+            "problem_sha256": problem_digest(problem),
+            "generate_seconds": round(gen_s[problem.index], 3),
+            "compile_seconds": round(comp_s[problem.index], 3),
+        }
+
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            libraries = list(pool.map(one, problems))
         manifest = {
             "generator": f"{GENERATOR} {getattr(qocogen, '__version__', _version('qocogen'))}",
             "compiler": compiler,
