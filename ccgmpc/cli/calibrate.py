@@ -34,10 +34,11 @@ SIMS = ("linear", "rotorpy")
 
 def design_exists(spec_text: str, disturbance: dict[str, Any]) -> tuple[bool, str]:
     """(True, "") if ``make_design`` finds a robust design for the spec with ``disturbance``;
-    (False, the reason in one line) if it raises NoRobustDesign or the spec refuses it."""
+    (False, the reason in one line) if it raises NoRobustDesign (or another ValueError of
+    the design, e.g. D not fitting inside a set) or the spec refuses it."""
     import yaml
 
-    from ccgmpc.design.designer import NoRobustDesign, make_design
+    from ccgmpc.design.designer import make_design
     from ccgmpc.design.model import build_model
     from ccgmpc.design.spec import SpecError, parse_spec
 
@@ -45,7 +46,7 @@ def design_exists(spec_text: str, disturbance: dict[str, Any]) -> tuple[bool, st
     data["disturbance"] = disturbance
     try:
         make_design(build_model(parse_spec(yaml.safe_dump(data), "calibrated")))
-    except (NoRobustDesign, SpecError) as err:
+    except (ValueError, SpecError) as err:  # NoRobustDesign is a ValueError
         return False, " ".join(str(err).split())
     return True, ""
 

@@ -5,9 +5,16 @@ compared side by side (``scripts/compare_anchor.py``).  The controller is
 rotorpy's ``SE3Control`` with its default gains (position kp = (6.5, 6.5, 15),
 kd = (4, 4, 9); attitude gains from the vehicle parameters), commanding rotor
 speeds at every simulator step; the reference is rotorpy's ``MinSnap``
-polynomial through the start and the waypoints, with its default time
-allocation at ``v_avg`` = 1 m/s.  Neither knows the spec's limits: the figures
-report the largest velocity, thrust and rate against them.
+polynomial through the start and the waypoints, with its time allocation at
+``v_avg`` (default 1 m/s, rotorpy's).  The straight path between waypoints is
+first cut into pieces of at most 5 m (:data:`MAX_SEGMENT`): on long segments
+rotorpy's min-snap QP is badly conditioned (coefficients of t⁷ over tens of
+seconds) and its solution strays far off the path — on
+``configs/missions/climb_traverse.yaml`` it climbs to 47 m between waypoints at
+8 m.  The extra keyframes lie on the path and leave the velocity free, so the
+trajectory is still rotorpy's minimum-snap polynomial through the waypoints.
+Neither knows the spec's limits: the figures report the largest velocity,
+thrust and rate against them.
 
 The recorded states are in model coordinates (NED, a from the rotors' thrust and
 the attitude), sampled every Ts, so the figures are computed as for the MPC.
@@ -16,6 +23,7 @@ the attitude), sampled every Ts, so the figures are computed as for the MPC.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +31,18 @@ import numpy.typing as npt
 from ccgmpc.sim.rotorpy_plant import limit_figures, require_rotorpy, time_to_goal
 from ccgmpc.sim.vehicles import SimVehicle
 from ccgmpc.sim.wind import WindSpec
+
+MAX_SEGMENT = 5.0
+"""m: the longest straight piece between min-snap keyframes (module docstring)."""
+
+
+def keyframes(points: np.ndarray, max_segment: float = MAX_SEGMENT) -> np.ndarray:
+    """The polyline through ``points`` (rows) with pieces of at most ``max_segment``."""
+    out = [points[0]]
+    for a, b in pairwise(points):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / max_segment)))
+        out += [a + (b - a) * (i / n) for i in range(1, n + 1)]
+    return np.array(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +83,7 @@ def fly_anchor(
         np.random.seed(seed)
     p0 = np.asarray(start, dtype=float)
     points = np.vstack([p0, np.atleast_2d(np.asarray(waypoints, dtype=float))])
-    traj = MinSnap(ned_to_enu(points), v_avg=v_avg, verbose=False)
+    traj = MinSnap(ned_to_enu(keyframes(points)), v_avg=v_avg, verbose=False)
     params = dict(vehicle.params)
     sim = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=True)
     ctrl = SE3Control(params)
