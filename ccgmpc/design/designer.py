@@ -25,6 +25,7 @@ import numpy as np
 from ccgmpc.data.certificate import Certificate, Claim
 from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.design.drift import DRIFT_CLAIM, drift_claim
+from ccgmpc.design.thrust import thrust_certificate
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -73,9 +74,11 @@ def make_design(
         sequence, tightened, sequence_claim, disturbance = build(model, term)
     with _timed(timings, "certificate"):
         claims += [sequence_claim, _roa_claim(sequence[-1], len(sequence) - 1)]
+        thrust_claims, thrust_notes = thrust_certificate(model, sequence)
+        claims += thrust_claims
     with _timed(timings, "handover"):
         handover = _handover(model, term, claims)
-    notes: tuple[str, ...] = ()
+    notes: tuple[str, ...] = thrust_notes
     if compare_finf and model.D.n_generators:
         with _timed(timings, "F∞ comparison"):
             notes += (_finf_note(model, term),)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ccgmpc.design.spec import LinearSystem, Spec, SpecError
+from ccgmpc.design.spec import LinearSystem, Spec, SpecError, Vehicle
 from ccgmpc.sets import CCG
 
 AXIS_NAMES = ("x", "y", "z")
@@ -44,7 +44,8 @@ class Model:
     ``terminal`` is the terminal set given by a ``linear`` spec (None otherwise);
     ``terminal_terms`` is the spec's number of terms k of the certified Ω_k
     (None: the designer picks the smallest admissible k); ``groups`` maps a
-    physical quantity to its state indices.
+    physical quantity to its state indices; ``vehicle`` is the spec's vehicle section
+    (mass, thrust and rate limits; None for a linear system).
     """
 
     name: str
@@ -66,6 +67,7 @@ class Model:
     state_labels: tuple[str, ...]
     input_labels: tuple[str, ...]
     terminal_terms: int | None = None
+    vehicle: Vehicle | None = None
 
     @property
     def n_x(self) -> int:
@@ -148,7 +150,7 @@ def build_model(spec: Spec) -> Model:
         n_horizons=c.n_horizons,
         X=X, U=U, D=D, terminal=terminal, groups=groups,
         state_labels=state_labels, input_labels=input_labels,
-        terminal_terms=c.terminal_terms,
+        terminal_terms=c.terminal_terms, vehicle=spec.vehicle,
     )  # fmt: skip
 
 
