@@ -29,7 +29,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
-from ccgmpc.design.spec_errors import FieldError, load_yaml_document, validate
+from ccgmpc.design.spec_errors import FieldError, load_yaml_document, validate_document
 from ccgmpc.flight.vehicle import enu_to_ned
 
 MAX_WAYPOINTS = 1000
@@ -145,13 +145,9 @@ def parse_mission(text: str, name: str = "mission") -> Mission:
 
 
 def _from_document(data: object, name: str) -> Mission:
-    if not isinstance(data, dict):
-        raise MissionError(
-            name,
-            f"expected a mapping, got {type(data).__name__}",
-            "write geofence: and waypoints: sections",
-        )
-    return validate(Mission, {"name": name, **data}, MissionError)
+    return validate_document(
+        Mission, data, MissionError, name=name, sections="write geofence: and waypoints: sections"
+    )
 
 
 def _point(p: list[float]) -> str:
