@@ -5,6 +5,8 @@
 # by at most Ts·r_U = 0.1 · 3·2π/1.375 = 1.37 m/s², so the acceleration drifts
 # without bound whatever the controller does.  Use it to reproduce the thesis
 # (nominal guarantees only); phantom4pro.yaml is the robust variant.
+#
+# Modes: thesis only; the default robust mode refuses in one line (exit 2).
 system:
   kind: triple_integrator
   axes: 3

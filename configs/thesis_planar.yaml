@@ -2,6 +2,11 @@
 # X = box(10, 10, 7, 7, 13, 13), U = ℓ2 ball of radius 10, D = unit box on the
 # accelerations.  The acceleration box and the input radius are given directly,
 # so no mass or thrust is needed.
+#
+# Modes: thesis only.  Dmax = 1 admits no robust design (D moves the acceleration
+# by up to √2 m/s² per step, the input moves it back by Ts·r_U = 0.5 m/s²), so
+# `ccgmpc build` in the default robust mode refuses in one line (exit 2); build
+# with `--mode thesis`.  With Dmax 0.2 the robust mode builds.
 system:
   kind: triple_integrator
   axes: 2

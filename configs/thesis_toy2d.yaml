@@ -1,6 +1,10 @@
 # The CZ-vs-CCG toy of thesis Fig. 5.7: an unstable 2-D system with
 # a round input set, where a constrained zonotope (each ℓ2 ball read as a box)
 # is visibly more conservative than the CCG.  No disturbance.
+#
+# Modes: thesis only.  With D = {0} the certified terminal set is the origin,
+# which leaves the robust sets no room for solver error: the default robust
+# mode refuses in one line (exit 2); build with `--mode thesis`.
 system:
   kind: linear
   A: [[2, 1], [0, 2]]

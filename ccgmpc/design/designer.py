@@ -150,6 +150,12 @@ def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
         f"margin = ε − residual: the successor may miss Ŝ by ε = {SOLVER_MARGIN:g} per "
         f"coordinate (solver error); equations of Γ hold to {rs.residual:.1e}",
     )
+    if claim.margin <= 0:
+        raise NoRobustDesign(
+            "no robust design: the robust sets leave no room for solver error "
+            f"(margin ε − residual = {claim.margin:.1e}, as when the terminal set is a point), "
+            "so the runtime could never accept an answer; build with --mode thesis"
+        )
     return rs.sets, rs.tightened, claim, f"every disturbance sequence in D ({_describe(model.D)})"
 
 
@@ -222,7 +228,8 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
 
     F = term.set
     lo, hi = F.interval_hull()
-    inner = np.linalg.pinv(F.G) if F.is_unconstrained and F.n_generators else None
+    full_rank = F.n_generators and np.linalg.matrix_rank(F.G) == F.dim
+    inner = np.linalg.pinv(F.G) if F.is_unconstrained and full_rank else None
     tol = 1e-9
     spread = float(np.abs(F.G).sum(axis=1).max(initial=0.0))
     spread *= float(np.abs(model.A_cl).sum(axis=1).max())
