@@ -85,3 +85,52 @@ def test_wind_strings():
     except ImportError:
         with pytest.raises(WindError, match="pip install"):
             parse_wind("dryden-light").rotorpy(0.005)
+
+
+MISSION = """\
+frame: ned
+geofence: {min: [-5, -5, -6], max: [5, 5, -0.5]}
+start: [0, 0, -2]
+waypoints:
+  - {position: [1, 1, -2.5]}
+max_ticks: 60
+"""
+
+
+def test_fly_on_rotorpy_writes_the_mismatch(cache_file, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from ccgmpc.cli import app
+
+    mission = tmp_path / "hop.yaml"
+    mission.write_text(MISSION)
+    out = tmp_path / "out"
+    args = ["fly", str(cache_file), "--mission", str(mission), "--sim", "rotorpy", "--every", "0"]
+    res = CliRunner().invoke(app, [*args, "--out", str(out), "--hold", "5"])
+    assert res.exit_code == 0, res.output
+    assert "mismatch max |d|" in res.output
+    sim = json.loads((out / "summary.json").read_text())["simulator"]
+    assert sim["violations_X"] == 0 and sim["goal_reached"]
+    assert set(sim["mismatch"]["max_abs"]) == {"position", "velocity", "acceleration"}
+    bad = CliRunner().invoke(app, [*args, "--wind", "gale"])
+    assert bad.exit_code == 2 and bad.output.strip().startswith("error: wind: unknown")
+
+
+def test_fly_without_rotorpy_says_how_to_install(cache_file, tmp_path, monkeypatch):
+    import sys
+
+    from typer.testing import CliRunner
+
+    from ccgmpc.cli import app
+
+    monkeypatch.setitem(sys.modules, "rotorpy.vehicles.multirotor", None)
+    mission = tmp_path / "hop.yaml"
+    mission.write_text(MISSION)
+    res = CliRunner().invoke(
+        app, ["fly", str(cache_file), "--mission", str(mission), "--sim", "rotorpy"]
+    )
+    assert res.exit_code == 2
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "pip install 'ccgmpc[sim]'" in lines[0]

@@ -141,12 +141,28 @@ def fly(
         console.print(flight_table(log, every))
     for line in flight_summary(log):
         console.print(line, markup=False)
+    plant_report = getattr(plant, "flight_report", None)  # rotorpy: true-state figures, mismatch
+    extra = plant_report(controller, log) if plant_report is not None else None
+    if extra is not None:
+        from ccgmpc.sim.rotorpy_plant import plot_traces, report_lines
+
+        for line in report_lines(extra[0]):
+            console.print(line, markup=False)
     if plot is not None:
         from ccgmpc.flight.plot import plot_flight
 
         console.print(f"wrote {plot_flight(controller, plan, log, plot)}", markup=False)
+        if extra is not None:
+            traces = plot.with_name(f"{plot.stem}-traces{plot.suffix or '.png'}")
+            console.print(f"wrote {plot_traces(extra[1], airframe, traces)}", markup=False)
     if out is not None:
         csv_path, json_path = log.write(out)
+        if extra is not None:
+            import json
+
+            summary = json.loads(json_path.read_text(encoding="utf-8"))
+            summary["simulator"] = extra[0]
+            json_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         console.print(f"wrote {csv_path} and {json_path}", markup=False)
     if log.constraint_violations or log.violations["fallback"]:
         raise typer.Exit(EXIT_VIOLATION)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -185,6 +186,11 @@ class RotorpyPlant:
         if self._state is None:
             raise RuntimeError("call reset(x0) before estimate()")
         return self._estimates[max(0, len(self._estimates) - 1 - self.delay)]
+
+    def flight_report(self, controller: Any, log: Any) -> tuple[dict, Flight]:
+        """(:func:`summarize` of the flight a mission loop flew, the flight) for ``ccgmpc fly``."""
+        flight = flight_of(self, log.references, tuple(t.mode for t in log.ticks))
+        return summarize(flight, controller, self.model_vehicle), flight
 
     def advance(self, command: Any) -> None:
         """Fly one tick under ``command`` (its CTBR; its jerk u is recorded for the mismatch)."""
@@ -399,7 +405,10 @@ def make_plant(context: Any) -> RotorpyPlant:
     from ccgmpc.sim.vehicles import VEHICLES, load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
-    require_rotorpy()
+    try:
+        require_rotorpy()
+    except ImportError as err:
+        raise ValueError(f"--sim rotorpy: {err}") from None
     opts = {k: v for k, v in context.options.items() if v is not None}
     unknown = sorted(set(opts) - {"vehicle", "wind", "noise", "delay", "sim_rate"})
     if unknown:
@@ -417,12 +426,68 @@ def make_plant(context: Any) -> RotorpyPlant:
             raise ValueError(f"--{key} must be a non-negative number, got {value}")
         return value
 
+    wind = parse_wind(opts.get("wind", "none"))
+    wind.rotorpy(0.01)  # fails now, not mid-flight, when Dryden's torch is missing
     delay = number("delay", 0)
     if delay not in (0, 1):
         raise ValueError(f"--delay must be 0 or 1 ticks, got {opts['delay']}")
     return RotorpyPlant(
         load_vehicle(name), context.vehicle, context.controller.Ts,
-        parse_wind(opts.get("wind", "none")), sim_rate=number("sim_rate", 200.0),
+        wind, sim_rate=number("sim_rate", 200.0),
         noise=number("noise", 0.0), delay=int(delay),
         seed=int(context.rng.integers(2**31 - 1)),
     )  # fmt: skip
+
+
+def report_lines(summary: dict) -> list[str]:
+    """The summary lines of :func:`summarize`: true-state checks, limits and the mismatch."""
+    lim, mm = summary["limits"], summary["mismatch"]
+    ttg = summary["time_to_goal"]
+    widths = mm["D_half_widths"] or {}
+    acc_out = mm["outside_D_acceleration_fraction"]
+    return [
+        f"true state: X violations {summary['violations_X']}, U violations "
+        f"{summary['violations_U']}; goal (‖p − goal‖, ‖v‖ ≤ {GOAL_RADIUS:g}) "
+        + (f"held from {ttg:.1f} s" if ttg is not None else "NOT reached")
+        + f"; RMS ‖p − r‖ {summary['rms_tracking_error']:.3f} m",
+        f"largest thrust {lim['max_thrust']:.2f} N (Tmax {lim['thrust_limit']:g}), smallest "
+        f"{lim['min_thrust']:.2f} N (T̃ {lim['rate_thrust']:g}), largest roll/pitch rate "
+        f"{lim['max_rate']:.3f} rad/s (Ω {lim['rate_limit']:.3f}); over a limit: "
+        f"v {lim['velocity_exceeded']}, T {lim['thrust_exceeded']}, rate {lim['rate_exceeded']}",
+        "mismatch max |d| "
+        + ", ".join(
+            f"{q} {v:.3g}" + (f" (D ±{max(widths[q]):.3g})" if q in widths else "")
+            for q, v in mm["max_abs"].items()
+        )
+        + f"; ticks with d ∉ D {100 * mm['outside_D_fraction']:.1f} %"
+        + (f" (acceleration part alone {100 * acc_out:.1f} %)" if acc_out is not None else ""),
+    ]
+
+
+def plot_traces(flight: Flight, vehicle: Any, path: str | Path) -> Path:
+    """Thrust and roll/pitch rate per tick against Tmax, T̃ and Ω (PNG at ``path``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tel = flight.telemetry
+    t = np.arange(1, len(tel.thrust) + 1) * flight.Ts
+    fig, (ax_t, ax_w) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax_t.plot(t, tel.thrust, label="largest thrust in the tick")
+    ax_t.plot(t, tel.min_thrust, label="smallest thrust in the tick")
+    ax_t.axhline(vehicle.max_thrust, color="r", lw=1, label="Tmax")
+    ax_t.axhline(vehicle.rate_thrust, color="r", lw=1, ls=":", label="T̃")
+    ax_t.set(ylabel="thrust (N)")
+    ax_t.legend(loc="best")
+    ax_w.plot(t, tel.rates, label="largest ‖(ω_x, ω_y)‖ in the tick")
+    ax_w.plot(t, tel.rates_cmd, "--", label="commanded")
+    ax_w.axhline(vehicle.max_rate, color="r", lw=1, label="Ω")
+    ax_w.set(xlabel="t (s)", ylabel="roll/pitch rate (rad/s)")
+    ax_w.legend(loc="best")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
