@@ -37,10 +37,11 @@ MAX_SEGMENT = 5.0
 
 
 def keyframes(points: np.ndarray, max_segment: float = MAX_SEGMENT) -> np.ndarray:
-    """The polyline through ``points`` (rows) with pieces of at most ``max_segment``."""
+    """The polyline through ``points`` (rows) with pieces of at most ``max_segment``; repeated
+    points (a mission starting at its first waypoint) are dropped."""
     out = [points[0]]
     for a, b in pairwise(points):
-        n = max(1, int(np.ceil(np.linalg.norm(b - a) / max_segment)))
+        n = int(np.ceil(np.linalg.norm(b - a) / max_segment))
         out += [a + (b - a) * (i / n) for i in range(1, n + 1)]
     return np.array(out)
 
