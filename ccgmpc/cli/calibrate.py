@@ -2,8 +2,9 @@
 
 It flies ``--runs`` flights of ``--steps`` ticks, each from a state drawn in
 the region of attraction S_J around a hover setpoint 2 m up, on the chosen
-plant, and collects the realised d_k = x_{k+1} − A x_k − B u_k of every tick
-(:mod:`ccgmpc.sim.mismatch`).  It then reports
+plant (or, with ``--mission``, ``--runs`` flights of each mission through the
+reference governor on rotorpy), and collects the realised
+d_k = x_{k+1} − A x_k − B u_k of every tick (:mod:`ccgmpc.sim.mismatch`).  It then reports
 
 * per quantity, the largest |d_k| and the fraction of ticks with d_k ∉ D (the spec's D);
 * the centred box holding the ``--quantile`` (default 99.9 %) of the d_k jointly
@@ -60,8 +61,10 @@ def fly_calibration(
     seed: int,
     vehicle: str = "phantom",
     wind: str = "none",
+    missions: list[Path] | None = None,
 ) -> np.ndarray:
-    """The realised d_k of ``runs`` flights (rows), from starts drawn in S_J (module docstring)."""
+    """The realised d_k of ``runs`` flights (rows), from starts drawn in S_J (module docstring),
+    or of ``runs`` flights of each mission file through the reference governor (rotorpy)."""
     from ccgmpc.sim import mismatch
     from ccgmpc.sim.linear import simulate, start_state
 
@@ -79,6 +82,8 @@ def fly_calibration(
     from ccgmpc.sim.wind import parse_wind
 
     model_vehicle = Vehicle.from_spec_text(spec_text)
+    if missions:
+        return _fly_missions(controller, model_vehicle, missions, runs, rng, vehicle, wind)
     sim_vehicle = load_vehicle(vehicle)
     r = np.array([0.0, 0.0, -HOVER_ALTITUDE])
     ref = np.concatenate([r, np.zeros(6)])
@@ -89,6 +94,28 @@ def fly_calibration(
         x0 = ref + start_state(controller, "interior", rng)
         flight = hold(controller, plant, x0, r, steps)
         rows.append(mismatch.realised(flight.states, flight.inputs, controller.A, controller.B))
+    return np.vstack(rows)
+
+
+def _fly_missions(
+    controller: Any, model_vehicle: Any, missions: list[Path], runs: int,
+    rng: np.random.Generator, vehicle: str, wind: str,
+) -> np.ndarray:  # fmt: skip
+    from ccgmpc.flight.loop import PlantContext, fly, make_plant
+    from ccgmpc.flight.mission import load_mission
+    from ccgmpc.sim import mismatch
+
+    rows = []
+    for path in missions:
+        plan = load_mission(path)
+        for _ in range(runs):
+            options = {"vehicle": vehicle, "wind": wind}
+            plant = make_plant(
+                "rotorpy", PlantContext(controller, model_vehicle, "none", rng, options)
+            )
+            fly(controller, model_vehicle, plan, plant, plant_name="rotorpy")
+            tel = plant.telemetry()
+            rows.append(mismatch.realised(tel.true_states, tel.inputs, controller.A, controller.B))
     return np.vstack(rows)
 
 
@@ -183,6 +210,14 @@ def calibrate(
         float, typer.Option("--quantile", help="Fraction of the d_k the bounds must hold.")
     ] = 0.999,
     seed: Annotated[int, typer.Option("--seed", help="Seed of starts, d and wind.")] = 0,
+    mission: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--mission",
+            help="Fly this mission (repeatable) --runs times through the governor instead of "
+            "hover flights from the region of attraction (rotorpy only).",
+        ),
+    ] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Write the result as JSON here.")] = (
         None
     ),
@@ -215,6 +250,16 @@ def calibrate(
             parse_wind(wind).rotorpy(0.01)
         except (ImportError, WindError) as err:
             fail(err)
+    if mission and sim != "rotorpy":
+        fail(ValueError("--mission: flies on rotorpy only; use --sim rotorpy or drop it"))
+    if mission:
+        from ccgmpc.flight.mission import MissionError, load_mission
+
+        for m in mission:
+            try:
+                load_mission(m)
+            except MissionError as err:
+                fail(err)
     path = cached_build(spec)
     try:
         controller = Controller.load(path)
@@ -222,7 +267,9 @@ def calibrate(
     except (CacheError, ValueError) as err:
         fail(err)
     try:
-        d = fly_calibration(controller, spec_text, sim, runs, steps, seed, vehicle, wind)
+        d = fly_calibration(
+            controller, spec_text, sim, runs, steps, seed, vehicle, wind, mission or None
+        )
     except (ValueError, RuntimeError) as err:
         fail(err)
     result = recommend(d, controller, spec_text, quantile)
