@@ -76,7 +76,7 @@ def fly(
 
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.flight.governor import geofence_margin, position_envelope
-    from ccgmpc.flight.loop import PlantContext, make_plant, mission_path
+    from ccgmpc.flight.loop import PLANTS, PlantContext, make_plant, mission_path
     from ccgmpc.flight.loop import fly as fly_mission
     from ccgmpc.flight.mission import MissionError, load_mission
     from ccgmpc.flight.vehicle import Vehicle
@@ -90,6 +90,8 @@ def fly(
 
     if disturbance not in DISTURBANCES:
         raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+    if sim not in PLANTS:
+        raise refuse(f"--sim must be one of {', '.join(sorted(PLANTS))}, got {sim!r}")
     if max_ticks is not None and max_ticks < 1:
         raise refuse(f"--max-ticks must be positive, got {max_ticks}")
     for name, value in (("hold", hold), ("every", every)):
