@@ -98,7 +98,7 @@ def test_bad_spec_fails_before_any_computation(tmp_path: Path, designs: list[str
 def test_cli_build_and_info(spec: Path, tmp_path: Path, designs: list[str]) -> None:
     runner = CliRunner()
     cache = tmp_path / "c"
-    args = ["build", str(spec), "--mode", "thesis", "--cache-dir", str(cache)]
+    args = ["build", str(spec), "--mode", "thesis", "--cache-dir", str(cache), "--no-codegen"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     out = result.output.strip().splitlines()

@@ -360,7 +360,9 @@ def test_changed_code_or_constants_rebuild(
 def test_cli_build_prints_why_it_rebuilt(fresh: tuple[Path, Path], thesis: Path) -> None:
     spec, path = fresh
     shutil.copyfile(thesis, path)
-    result = CliRunner().invoke(app, ["build", str(spec), "--cache-dir", str(path.parent)])
+    result = CliRunner().invoke(
+        app, ["build", str(spec), "--cache-dir", str(path.parent), "--no-codegen"]
+    )
     assert result.exit_code == 0, result.output
     assert "rebuilt (the file holds a thesis-mode build" in result.output
 
@@ -382,7 +384,9 @@ def no_design(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
 def _cli_build(spec: Path, cache: Path) -> tuple[int, list[str]]:
     """Exit code and the error lines of ``ccgmpc build`` (progress lines left out)."""
-    result = CliRunner().invoke(app, ["build", str(spec), "--cache-dir", str(cache)])
+    result = CliRunner().invoke(
+        app, ["build", str(spec), "--cache-dir", str(cache), "--no-codegen"]
+    )
     assert "Traceback" not in result.output
     lines = result.output.strip().splitlines()
     return result.exit_code, [line for line in lines if not line.startswith("✓")]
@@ -445,7 +449,16 @@ def test_full_disk_is_one_line_and_leaves_no_temporary_file(
     where = mount_tmpfs("size=64k")
     code = "from ccgmpc.cli import app; app()"
     proc = subprocess.run(
-        [sys.executable, "-c", code, "build", str(spec_file), "--cache-dir", str(where)],
+        [
+            sys.executable,
+            "-c",
+            code,
+            "build",
+            str(spec_file),
+            "--cache-dir",
+            str(where),
+            "--no-codegen",
+        ],
         capture_output=True,
         text=True,
         timeout=300,
@@ -479,7 +492,16 @@ def test_concurrent_builds_stay_correct(spec_file: Path, tmp_path: Path) -> None
     """Two processes build the same file at once: both succeed, the file is intact."""
     cache = tmp_path / "c"
     code = "from ccgmpc.cli import app; app()"
-    args = [sys.executable, "-c", code, "build", str(spec_file), "--cache-dir", str(cache)]
+    args = [
+        sys.executable,
+        "-c",
+        code,
+        "build",
+        str(spec_file),
+        "--cache-dir",
+        str(cache),
+        "--no-codegen",
+    ]
     procs = [
         subprocess.Popen([*args, "--force"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         for _ in range(2)
@@ -490,3 +512,32 @@ def test_concurrent_builds_stay_correct(spec_file: Path, tmp_path: Path) -> None
     assert len(paths) == 1
     assert read_artifacts(paths.pop()).name == "ti1"
     assert [p.name for p in cache.iterdir() if p.suffix == ".tmp"] == []
+
+
+def test_zero_order_hold_is_eq_4_3() -> None:
+    """The runtime's exp([[A_c, B_c], [0, 0]]·Ts) against the closed form of eq. 4.3."""
+    from ccgmpc.design.model import triple_integrator
+    from ccgmpc.runtime.validate import _zero_order_hold
+
+    for Ts in (0.02, 0.1, 0.37):
+        for axes in (2, 3):
+            A, B = triple_integrator(Ts, axes)
+            A_zoh, B_zoh = _zero_order_hold(Ts, axes)
+            assert np.allclose(A_zoh, A, rtol=0, atol=1e-15)
+            assert np.allclose(B_zoh, B, rtol=0, atol=1e-15)
+
+
+def test_triple_integrator_file_checks_A_and_B_against_Ts(cache_file: Path, tmp_path: Path) -> None:
+    """The phantom4pro build loads; a consistent change of Ts (model and spec facts) or one
+    entry of A is refused because A no longer is the zero-order hold at Ts."""
+    read_artifacts(cache_file)
+
+    def new_ts(f: h5py.File) -> None:
+        facts = json.loads(f["model"].attrs["spec_facts"])
+        f["model"].attrs["spec_facts"] = json.dumps({**facts, "Ts": 0.2})
+        f["model"].attrs["Ts"] = 0.2
+
+    for i, edit in enumerate((new_ts, _set_entry("model/A", (0, 3)))):
+        damaged = _variant(cache_file, tmp_path / f"ti{i}.h5", edit, reseal=True)
+        with pytest.raises(CacheError, match="model/A does not match the stored spec and Ts"):
+            read_artifacts(damaged)

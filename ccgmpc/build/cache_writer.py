@@ -150,6 +150,7 @@ def _write(f: h5py.File, a: Artifacts) -> None:
             "groups": json.dumps({k: list(v) for k, v in a.groups.items()}),
             "state_labels": json.dumps(list(a.state_labels)),
             "input_labels": json.dumps(list(a.input_labels)),
+            "spec_facts": json.dumps(dict(a.spec_facts), sort_keys=True),
         }
     )
     sets = f.create_group("sets")

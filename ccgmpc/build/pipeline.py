@@ -224,7 +224,23 @@ def assemble_artifacts(
         timings=timings,
         code_fingerprint=code_fingerprint() if fingerprint is None else fingerprint,
         build_constants=build_constants(),
+        spec_facts=spec_facts(spec_text, model.name),
     )
+
+
+def spec_facts(spec_text: str, name: str) -> dict[str, object]:
+    """What the model must match, read from the spec text by the spec parser (stored in the
+    file so the runtime can check A, B and Ts without a YAML parser)."""
+    from ccgmpc.design.spec import LinearSystem, parse_spec
+
+    spec = parse_spec(spec_text, name)
+    facts: dict[str, object] = {"kind": spec.system.kind, "Ts": float(spec.controller.Ts)}
+    if isinstance(spec.system, LinearSystem):
+        facts["A"] = [[float(v) for v in row] for row in spec.system.A]
+        facts["B"] = [[float(v) for v in row] for row in spec.system.B]
+    else:
+        facts["axes"] = int(spec.system.axes)
+    return facts
 
 
 def build_constants() -> dict[str, float]:

@@ -8,7 +8,7 @@ Layout (``NNN`` are zero-padded indices; records are encoded by
                           (JSON), part_digests (JSON), checksum, complete (written last)
     /spec                 the spec file text
     /model                datasets A, B, K, P, Q, R, A_cl; attrs Ts, N, n_horizons and
-                          groups, state_labels, input_labels (JSON)
+                          groups, state_labels, input_labels, spec_facts (JSON)
     /sets/X, /sets/U, /sets/D                         CCG records
     /design               attrs mode, terminal_method, timings (JSON), solver_margin
     /design/sequence/NNN  sequence[j]; /design/tightened/NNN  tightened[j]
@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -81,6 +82,9 @@ class Artifacts:
     """SHA-256 of the build-side sources and ``build_constants`` (see ccgmpc.build.pipeline)."""
     build_constants: Mapping[str, float] = field(default_factory=dict)
     """The margins and tolerances the build used, by name (``solver_margin``, …)."""
+    spec_facts: Mapping[str, Any] = field(default_factory=dict)
+    """What the build's spec parser read from ``spec_text`` that the model must match:
+    ``kind``, ``Ts`` and ``axes`` (triple integrator) or ``A``, ``B`` (linear)."""
 
 
 def spec_digest(spec_text: str, mode: Mode) -> str:

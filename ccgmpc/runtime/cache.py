@@ -138,6 +138,7 @@ def _read(f: h5py.File, meta: dict[str, Any], limits: hdf5.Limits) -> Artifacts:
         schema_version=int(meta["schema_version"]),
         code_fingerprint=str(meta["code_fingerprint"]),
         build_constants={k: float(v) for k, v in _json_dict(meta["build_constants"]).items()},
+        spec_facts=_json_dict(attrs["spec_facts"]),
     )
 
 

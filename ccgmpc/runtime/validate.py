@@ -8,11 +8,12 @@ damaged before it was sealed, or sealed by something else, is refused too:
   set of the sequence in Rⁿ, U in Rᵐ; the sequence has J + 1 = N·n_horizons + 1
   sets, the robust tightened sets J; handover box (n,), inner map (n_g×n);
   state groups index 0 … n−1; labels one per state and input.
-* **Model.**  Ts > 0 and, for ``triple_integrator`` specs, A and B equal the
-  zero-order hold of the chain ṗ = v, v̇ = a, ȧ = u over the stored Ts (eq. 4.3),
-  computed as exp([[A_c, B_c], [0, 0]]·Ts), a finite series because the matrix
-  is nilpotent; for ``linear`` specs A and B equal the stored spec's matrices.
-  Both to a relative :data:`MODEL_RTOL`.  Q = Qᵀ ⪰ 0, R = Rᵀ ≻ 0.
+* **Model.**  Ts > 0 equals the stored spec's (``spec_facts``: what the build's
+  spec parser read from the stored spec text) and, for ``triple_integrator``
+  specs, A and B equal the zero-order hold of the chain ṗ = v, v̇ = a, ȧ = u
+  over the stored Ts (eq. 4.3), computed as exp([[A_c, B_c], [0, 0]]·Ts), a
+  finite series because the matrix is nilpotent; for ``linear`` specs A and B
+  equal the stored spec's matrices.  Both to a relative :data:`MODEL_RTOL`.  Q = Qᵀ ⪰ 0, R = Rᵀ ≻ 0.
 * **LQR.**  With S = R + BᵀPB: ‖K − S⁻¹BᵀPA‖ ≤ :data:`RICCATI_RTOL`·‖K‖,
   ‖P − (AᵀPA − AᵀPB S⁻¹BᵀPA + Q)‖ ≤ RICCATI_RTOL·‖P‖ (the discrete Riccati
   equation, §4.2.2), P = Pᵀ, A_cl = A − BK to MODEL_RTOL, ρ(A_cl) < 1.
@@ -36,7 +37,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ccgmpc.data.artifacts import Artifacts
 from ccgmpc.data.conic import ConicProblem
@@ -132,24 +132,22 @@ def _sets(a: Artifacts, n: int, m: int) -> None:
 
 
 def _spec_matrices(a: Artifacts) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) the stored spec defines: its own matrices, or eq. 4.3 at its Ts."""
-    try:
-        doc = yaml.safe_load(a.spec_text)
-        system, controller = doc["system"], doc["controller"]
-        kind = system.get("kind")
-        Ts = float(controller["Ts"])
-    except (yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError):
-        raise ValueError("the stored spec has no readable system.kind and controller.Ts") from None
-    _fail_unless(Ts == a.Ts, f"model Ts = {a.Ts} differs from the stored spec's Ts = {Ts}")
+    """(A, B) the stored spec defines (``spec_facts``): its own matrices, or eq. 4.3 at its Ts."""
+    facts = a.spec_facts
+    kind, Ts = facts.get("kind"), facts.get("Ts")
+    _fail_unless(
+        isinstance(Ts, float) and Ts == a.Ts,
+        f"model Ts = {a.Ts} differs from the stored spec's Ts = {Ts!r}",
+    )
     if kind == "linear":
         try:
-            return np.array(system["A"], dtype=float), np.array(system["B"], dtype=float)
+            return np.array(facts["A"], dtype=float), np.array(facts["B"], dtype=float)
         except (KeyError, TypeError, ValueError):
             raise ValueError("the stored spec's system.A or system.B is unreadable") from None
     _fail_unless(kind == "triple_integrator", f"the stored spec has system.kind {kind!r}")
-    axes = system.get("axes", 3)
-    _fail_unless(axes in (2, 3), f"the stored spec has system.axes {axes!r}")
-    return _zero_order_hold(Ts, int(axes))
+    axes = facts.get("axes")
+    _fail_unless(axes in (2, 3) and _is_int(axes), f"the stored spec has system.axes {axes!r}")
+    return _zero_order_hold(a.Ts, int(axes))  # type: ignore[arg-type]
 
 
 def _zero_order_hold(Ts: float, axes: int) -> tuple[np.ndarray, np.ndarray]:
