@@ -64,8 +64,8 @@ class Removal:
     """Removed original rows ``rows`` on x(stage), implied with ``margin``.
 
     ``kind`` is ``"box"`` (one row aᵀx ≤ β; margin β − h_{R_i}(a)) or ``"ball"``
-    (a second-order block ‖M x − m‖ ≤ 1; margin 1 − an upper bound of
-    max_{x∈R_i} ‖M x − m‖, :meth:`CCG.norm_bound`).
+    (a second-order block ‖M x − m‖ ≤ 1; margin 1 − ‖w‖₂, w_k the largest
+    |M_k x − m_k| over R_i from two support functions, so ‖w‖₂ bounds ‖M x − m‖₂).
     """
 
     rows: tuple[int, ...]
@@ -323,14 +323,16 @@ def _implied_rows(
             margin = float(p.b0[rows[0]]) - hk
             if np.isfinite(margin) and margin >= 0.0:
                 out.append(Removal(rows, i, margin, "box"))
-    reach: dict[int, CCG] = {}
     for _, rows, i, M in (c for c in _state_rows(p, s) if c[0] == "ball"):
-        if i not in reach:
-            R = S.affine_map(powers[i - s])
-            for j in range(s, i):
-                R = R.minkowski_sum(U.affine_map(powers[i - 1 - j] @ B))
-            reach[i] = R
-        margin = 1.0 - reach[i].norm_bound(center=p.b0[list(rows[1:])], R=M)
+        # max_{x∈R_i} ‖M x − m‖₂ ≤ ‖(max_{x∈R_i} |M_k x − m_k|)_k‖₂, each entry by two
+        # support functions of R_i (decomposed as for the box rows)
+        m = p.b0[list(rows[1:])]
+        L = np.vstack([M, -M])
+        h = np.asarray(S._support_upper(L @ powers[i - s]))
+        for j in range(s, i):
+            h = h + np.asarray(U._support_upper(L @ powers[i - 1 - j] @ B))
+        widest = np.maximum(h[: len(M)] - m, h[len(M) :] + m)
+        margin = 1.0 - float(np.linalg.norm(widest))
         if np.isfinite(margin) and margin >= 0.0:
             out.append(Removal(rows, i, margin, "ball"))
     return tuple(out)
@@ -385,7 +387,7 @@ def _claim(index: int, removals: Sequence[Removal], stage_sets: Sequence[StageSe
         f"problem {index}: {len(removals)} state constraints at stages {stages} are implied by "
         f"x({s}) in its stage set and u in U, and were removed",
         "reachable set R_i = A^(i-s) S + sum_j A^(i-1-j) B U: exact support functions "
-        "(sound upper bounds) for box rows, a sound norm bound for ball blocks",
+        "(sound upper bounds) for box rows, the interval hull of M R_i for ball blocks",
         min(r.margin for r in removals),
         detail,
     )

@@ -127,10 +127,15 @@ class ConicProblem:
         return self.full(z)[self.u_slice[0] : self.u_slice[1]].reshape(-1, self.n_u)
 
     def states(self, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
-        """x(0..N) as an (N+1, n_x) array (a compact problem needs the measured x)."""
+        """x(0..N) as an (N+1, n_x) array.
+
+        A compact problem has substituted x(0) = x; without the measured x its
+        row 0 is NaN (rows 1..N never depend on it).
+        """
+        out = self.full(z, x)[self.x_slice[0] : self.x_slice[1]].reshape(-1, self.n_x)
         if self.lift is not None and x is None:
-            raise ValueError("the states of a compact problem need the measured state x")
-        return self.full(z, x)[self.x_slice[0] : self.x_slice[1]].reshape(-1, self.n_x)
+            out[0] = np.nan
+        return out
 
 
 def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[Any]:

@@ -1,0 +1,277 @@
+"""Exact answers: an active-set polish of the interior-point solution and a KKT check.
+
+For one problem in Clarabel form (:mod:`ccgmpc.data.conic`)
+
+    min ½ zᵀ P z + qᵀ z   s.t.   A z + s = b,   s ∈ K = {0}ᵐᵉ × ℝ₊ᵐⁿ × SOC × …,
+
+a point (z, y) is optimal iff the KKT conditions hold: s = b − A z ∈ K
+(primal feasibility), y ∈ K* = ℝᵐᵉ × ℝ₊ᵐⁿ × SOC × … (dual feasibility),
+sᵀy = 0 cone by cone (complementarity) and P z + q + Aᵀ y = 0 (stationarity).
+
+**Polish.**  From the interior-point z the active set is read off the slacks
+(threshold ``ACTIVE_TOL``): a non-negative row with s_i ≈ 0 is an equality;
+a second-order block with s ≈ 0 is pinned at the apex (all its rows are
+equalities, its dual free inside K*); a block with s₀ ≈ ‖s₁‖ is on the
+boundary, where complementarity forces y = α J s with J = diag(1, −I), α ≥ 0,
+and the block contributes φ(z) = ½ sᵀJ s = 0.  Newton's method then solves
+
+    Nᵀ (P z + q + A_Nᵀ y_N + A_0ᵀ y_0 + Σ_K α_K A_Kᵀ J s_K) = 0,
+    s_N = 0,  s_0 = 0,  ½ s_Kᵀ J s_K = 0,
+
+over z = z_p + N w, where the columns of N span the null space of the
+equality rows A_E (precomputed, orthonormal) and z_p = A_E⁺ b_E, so A_E z = b_E
+holds exactly at every iterate.  The Hessian of the Lagrangian is
+P − Σ α_K A_Kᵀ J A_K.  The equality duals are y_E = −(A_Eᵀ)⁺ (P z + q + …)
+afterwards.  Everything that does not depend on the active set (A N, Nᵀ P N,
+A_E⁺, (A_Eᵀ)⁺) is factored once per problem; a tick solves one small dense
+system per Newton step (a few dozen unknowns, LAPACK).
+
+**Check.**  The polished pair counts as *certified* only if every KKT residual
+is within its tolerance (:class:`KKTTolerances`).  Otherwise the polish
+reports failure and the caller keeps the interior-point answer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as la
+
+from ccgmpc.data.conic import ConicProblem
+
+ACTIVE_TOL = 1e-5
+"""Slack below which a row or a cone counts as active (and violation that adds it)."""
+NEWTON_STEPS = 6
+STEP_TOL = 1e-13
+REG = 1e-9
+"""Proximal regularisation of the Newton system (quasi-definite; Newton becomes iterative
+refinement, which converges to the same active-set KKT point)."""
+ACTIVE_SET_ROUNDS = 3
+"""Active-set corrections: rows with a negative multiplier leave, violated rows join."""
+
+
+@dataclass(frozen=True)
+class KKTTolerances:
+    """Absolute tolerances of the KKT check, each scaled by max(1, ‖data‖∞).
+
+    ``primal`` on the cone violation of s = b − A z (scaled by ‖b‖∞),
+    ``dual`` on the cone violation of y, ``complementarity`` on |sᵀy| per cone
+    and ``stationarity`` on ‖P z + q + Aᵀy‖∞ (scaled by ‖q‖∞).
+    """
+
+    primal: float = 1e-9
+    dual: float = 1e-9
+    complementarity: float = 1e-9
+    stationarity: float = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class KKTReport:
+    """Residuals of the KKT conditions at (z, y) and whether all are within tolerance."""
+
+    primal: float
+    dual: float
+    complementarity: float
+    stationarity: float
+    certified: bool
+
+
+@dataclass(frozen=True, eq=False)
+class PolishResult:
+    """The polished (z, y), its KKT report, and ``certified`` = the report passed."""
+
+    z: np.ndarray
+    y: np.ndarray
+    kkt: KKTReport | None
+    certified: bool
+    reason: str
+
+
+class Polisher:
+    """Active-set polish and KKT check for one problem (module docstring)."""
+
+    def __init__(self, problem: ConicProblem, tolerances: KKTTolerances | None = None) -> None:
+        self.tol = tolerances or KKTTolerances()
+        P = problem.P.toarray()
+        self._P = np.triu(P) + np.triu(P, 1).T
+        self._q = np.asarray(problem.q, dtype=float)
+        self._A = problem.A.toarray()
+        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
+        self._eq = np.flatnonzero(kinds == "zero")
+        self._nn = np.flatnonzero(kinds == "nonneg")
+        starts = np.cumsum([0] + [d for _, d in problem.cones])[:-1]
+        soc = [(int(st), d) for (k, d), st in zip(problem.cones, starts, strict=True) if k == "soc"]
+        self._soc_start = np.array([st for st, _ in soc], dtype=int)
+        self._soc_dim = np.array([d for _, d in soc], dtype=int)
+        n = self._q.size
+        AE = self._A[self._eq]
+        if self._eq.size:
+            _, sv, Vt = la.svd(AE, full_matrices=True)
+            rank = int((sv > sv.max() * 1e-12).sum()) if sv.size else 0
+            self._N = Vt[rank:].T
+            self._AE_pinv = la.pinv(AE)
+            self._AEt_pinv = la.pinv(AE.T)
+        else:
+            self._N = np.eye(n)
+            self._AE_pinv = np.zeros((n, 0))
+            self._AEt_pinv = np.zeros((0, n))
+        self._AN = self._A @ self._N
+        self._NPN = self._N.T @ self._P @ self._N
+        self._Nt = np.ascontiguousarray(self._N.T)
+
+    # ------------------------------------------------------------------ check
+    def kkt(self, z: np.ndarray, y: np.ndarray, b: np.ndarray) -> KKTReport:
+        """Residuals of the four KKT conditions (module docstring) at (z, y)."""
+        s = b - self._A @ z
+        primal = float(np.abs(s[self._eq]).max(initial=0.0))
+        primal = max(primal, float((-s[self._nn]).max(initial=0.0)))
+        dual = float((-y[self._nn]).max(initial=0.0))
+        comp = float(np.abs(s[self._nn] * y[self._nn]).max(initial=0.0))
+        for st, d in zip(self._soc_start, self._soc_dim, strict=True):
+            sk, yk = s[st : st + d], y[st : st + d]
+            primal = max(primal, float(np.linalg.norm(sk[1:]) - sk[0]))
+            dual = max(dual, float(np.linalg.norm(yk[1:]) - yk[0]))
+            comp = max(comp, abs(float(sk @ yk)))
+        stat = float(np.abs(self._P @ z + self._q + self._A.T @ y).max(initial=0.0))
+        t = self.tol
+        ok = (
+            primal <= t.primal * max(1.0, float(np.abs(b).max(initial=0.0)))
+            and dual <= t.dual
+            and comp <= t.complementarity
+            and stat <= t.stationarity * max(1.0, float(np.abs(self._q).max(initial=0.0)))
+        )
+        return KKTReport(primal, dual, comp, stat, bool(ok))
+
+    # ------------------------------------------------------------------ polish
+    def polish(self, z: np.ndarray, b: np.ndarray, y: np.ndarray | None = None) -> PolishResult:
+        """Newton on the active set read from z (and the duals y when given: a row is
+        active when its dual exceeds its slack), then the KKT check; never raises."""
+        try:
+            return self._polish(np.asarray(z, dtype=float), b, y)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {exc}")
+
+    def _polish(self, z0: np.ndarray, b: np.ndarray, y0: np.ndarray | None) -> PolishResult:
+        z = z0
+        zp = self._AE_pinv @ b[self._eq]
+        w0 = self._Nt @ (z - zp)
+        s = b - self._A @ (zp + self._N @ w0)
+        apex: list[int] = []
+        bound: list[int] = []
+        if y0 is None:
+            lin = self._nn[s[self._nn] <= ACTIVE_TOL]
+        else:
+            lin = self._nn[s[self._nn] < y0[self._nn]]
+        for k, (st, d) in enumerate(zip(self._soc_start, self._soc_dim, strict=True)):
+            sk = s[st : st + d]
+            if y0 is not None:
+                yk = y0[st : st + d]
+                if sk[0] < yk[0] - np.linalg.norm(yk[1:]):
+                    apex.append(k)
+                elif yk[0] > sk[0] - np.linalg.norm(sk[1:]):
+                    bound.append(k)
+            elif np.linalg.norm(sk) <= ACTIVE_TOL:
+                apex.append(k)
+            elif sk[0] - np.linalg.norm(sk[1:]) <= ACTIVE_TOL:
+                bound.append(k)
+        for _ in range(ACTIVE_SET_ROUNDS):
+            z, y = self._newton(w0, zp, b, lin, apex, bound, y0)
+            s = b - self._A @ z
+            drop_nn = lin[y[lin] < 0.0]
+            drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
+            inactive = np.setdiff1d(self._nn, lin)
+            add_nn = inactive[s[inactive] < -ACTIVE_TOL]
+            add_k = [
+                k
+                for k in range(self._soc_start.size)
+                if k not in bound and k not in apex and self._cone_gap(s, k) < -ACTIVE_TOL
+            ]
+            if not (drop_nn.size or drop_k or add_nn.size or add_k):
+                break
+            lin = np.union1d(np.setdiff1d(lin, drop_nn), add_nn).astype(int)
+            bound = sorted(set(bound) - set(drop_k) | set(add_k))
+        report = self.kkt(z, y, b)
+        if not report.certified and y0 is not None:
+            z0 = np.asarray(z0, dtype=float)
+            own = self.kkt(z0, np.asarray(y0, dtype=float), b)
+            if own.certified:
+                return PolishResult(z0, y0, own, True, "interior-point answer passes the KKT check")
+        reason = "KKT conditions hold" if report.certified else "KKT check failed"
+        return PolishResult(z, y, report, report.certified, reason)
+
+    def _cone_gap(self, s: np.ndarray, k: int) -> float:
+        st, d = self._soc_start[k], self._soc_dim[k]
+        return float(s[st] - np.linalg.norm(s[st + 1 : st + d]))
+
+    def _newton(
+        self,
+        w: np.ndarray,
+        zp: np.ndarray,
+        b: np.ndarray,
+        nn_rows: np.ndarray,
+        apex: list[int],
+        bound: list[int],
+        y0: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Newton on the active set (module docstring); returns (z, y) with the full dual."""
+        A, N = self._A, self._N
+        starts, dims = self._soc_start, self._soc_dim
+        lin = np.concatenate(
+            [nn_rows, *(np.arange(starts[k], starts[k] + dims[k]) for k in apex)]
+        ).astype(int)
+        brows = np.concatenate(
+            [np.zeros(0, dtype=int), *(np.arange(starts[k], starts[k] + dims[k]) for k in bound)]
+        ).astype(int)
+        bdims = [int(dims[k]) for k in bound]
+        seg = np.repeat(np.arange(len(bound)), bdims).astype(int)
+        heads = np.cumsum([0, *bdims])[:-1].astype(int)
+        sign = np.ones(brows.size)
+        tails = np.ones(brows.size, dtype=bool)
+        tails[heads] = False
+        sign[tails] = -1.0
+        n_w, n_l, n_k = w.size, lin.size, len(bound)
+        AN_l, AN_k = self._AN[lin], self._AN[brows]
+        z = zp + N @ w
+        if y0 is None:
+            ylin, alpha = np.zeros(n_l), np.zeros(n_k)
+        else:
+            ylin = y0[lin].copy()
+            s_heads = (b - A @ z)[starts[bound]] if n_k else np.zeros(0)
+            alpha = y0[starts[bound]] / np.maximum(s_heads, 1e-300) if n_k else np.zeros(0)
+        size = n_w + n_l + n_k
+        K = np.zeros((size, size))
+        F = np.zeros(size)
+        for _ in range(NEWTON_STEPS):
+            sk = b[brows] - A[brows] @ z
+            Js = sign * sk
+            Ck = np.zeros((n_k, n_w))
+            if n_k:
+                np.add.at(Ck, seg, AN_k * Js[:, None])
+            grad = self._P @ z + self._q + A[lin].T @ ylin
+            if n_k:
+                grad += A[brows].T @ (alpha[seg] * Js)
+            F[:n_w] = self._Nt @ grad
+            F[n_w : n_w + n_l] = b[lin] - A[lin] @ z
+            if n_k:
+                F[n_w + n_l :] = 0.5 * np.add.reduceat(Js * sk, heads)
+            K[:n_w, :n_w] = self._NPN
+            if n_k:
+                K[:n_w, :n_w] -= (AN_k.T * (alpha[seg] * sign)) @ AN_k
+            K[:n_w, n_w : n_w + n_l] = AN_l.T
+            K[:n_w, n_w + n_l :] = Ck.T
+            K[n_w : n_w + n_l, :n_w] = -AN_l
+            K[n_w + n_l :, :n_w] = -Ck
+            step = la.solve(K, -F, check_finite=False)
+            w = w + step[:n_w]
+            ylin = ylin + step[n_w : n_w + n_l]
+            alpha = alpha + step[n_w + n_l :]
+            z = zp + N @ w
+            if np.abs(step).max() <= STEP_TOL:
+                break
+        y = np.zeros(b.size)
+        y[lin] = ylin
+        if n_k:
+            y[brows] = alpha[seg] * sign * (b[brows] - A[brows] @ z)
+        y[self._eq] = -(self._AEt_pinv @ (self._P @ z + self._q + A.T @ y))
+        return z, y
