@@ -27,7 +27,7 @@ import json
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -43,6 +43,7 @@ from ccgmpc.runtime.cache import read_artifacts
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
+    from ccgmpc.build.compile import FamilyMember
     from ccgmpc.design.model import Model
 
 PARITY_TOL = 1e-6
@@ -160,6 +161,8 @@ def build(
             parity.append((member.index, result.du0, result.compared))
         if problems and not any(n for _, _, n in parity):
             raise BuildError("verification found no feasible state in any problem's region")
+    with stage("compact"):
+        problems, design = compact_family(model, design, problems, [m for _, m in compiled])
 
     artifacts = assemble_artifacts(
         model, spec_text, design, problems, dict(timings), fingerprint
@@ -184,6 +187,32 @@ def _with_codegen(report: BuildReport, codegen: bool | None, progress: Progress)
     report.timings["codegen"] = time.perf_counter() - start
     progress("codegen", report.timings["codegen"])
     return replace(report, codegen=note)
+
+
+def compact_family(
+    model: Model,
+    design: Design,
+    problems: Sequence[ConicProblem],
+    members: Sequence[FamilyMember],
+) -> tuple[tuple[ConicProblem, ...], Design]:
+    """The compact form of every problem (:mod:`ccgmpc.build.compact`) and the design with
+    one certificate claim per problem that had implied rows removed; a problem whose rows
+    do not have the expected structure stays as compiled (a certificate note says so)."""
+    from ccgmpc.build.compact import CompactError, compact
+
+    out, claims, notes = [], [], []
+    for problem, member in zip(problems, members, strict=True):
+        try:
+            result = compact(problem, model.A, model.B, model.U, member.stage_sets)
+        except CompactError as err:
+            out.append(problem)
+            notes.append(f"problem {problem.index} kept in compiled form: {err}")
+            continue
+        out.append(result.problem)
+        claims += [result.claim] if result.claim is not None else []
+    cert = design.certificate
+    cert = replace(cert, claims=cert.claims + tuple(claims), notes=cert.notes + tuple(notes))
+    return tuple(out), replace(design, certificate=cert)
 
 
 def assemble_artifacts(

@@ -98,9 +98,11 @@ def backend_factory(
 class _ClarabelBackend:
     """One Clarabel DefaultSolver for one problem, created once; per tick only b changes."""
 
-    __slots__ = ("_solver",)
+    __slots__ = ("_solver", "dual")
 
     def __init__(self, problem: ConicProblem, settings: clarabel.DefaultSettings) -> None:
+        self.dual: list[float] | None = None
+        """The dual vector y of the last solve (read by the active-set polish)."""
         cones = clarabel_cones(problem.cones)
         P = sp.triu(problem.P, format="csc")
         self._solver = clarabel.DefaultSolver(
@@ -112,6 +114,7 @@ class _ClarabelBackend:
     def solve(self, b: np.ndarray) -> tuple[bool, str, list[float], int]:
         self._solver.update(b=b)
         sol = self._solver.solve()
+        self.dual = sol.z
         ok, words = _CLARABEL_STATUS.get(str(sol.status), (False, str(sol.status)))
         return ok, words, sol.x, sol.iterations
 

@@ -90,6 +90,7 @@ from ccgmpc.runtime.checks import (
     SolutionCheck,
     SuccessorCertificate,
 )
+from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -141,6 +142,9 @@ class StepResult:
     reason: str
     tick: int = 0
     successor_miss: float | None = None
+    polished: bool = False
+    """True when u(0) comes from the active-set polish and passed the KKT check
+    (:mod:`ccgmpc.runtime.polish`); False when the interior-point answer is applied."""
 
 
 class _Workspace:
@@ -298,6 +302,9 @@ class Controller:
         self._u0 = {i: slice(p.u_slice[0], p.u_slice[0] + p.n_u) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
         self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
+        self._polishers = {i: Polisher(p) for i, p in self.problems.items()}
+        self.polish = True
+        """Polish every interior-point answer and apply it when certified (see StepResult)."""
         spread = max(float(np.abs(S.G).sum(axis=1).max(initial=0.0)) for S in design.sets)
         self.solution_tol = design.solver_margin / (
             float(np.abs(self.A).sum(axis=1).max()) + 2 + spread
@@ -309,6 +316,7 @@ class Controller:
             else design.solver_margin
         )
         self._hulls = {i: self._hull(self._region_index(i)) for i in expected}
+        self._xi: dict[int, slice | None] = {}
 
         budget = {} if time_budget is None else {"time_limit": float(time_budget)}
         if backend is not None:
@@ -339,6 +347,8 @@ class Controller:
         self._tick_lock = threading.Lock()
         self._local = threading.local()
         self._workspace()
+        if self.mode == "robust":
+            self._locate_generators()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -432,6 +442,27 @@ class Controller:
             self._first_workspace = True
             self._local.ws = ws
         return ws
+
+    def _locate_generators(self) -> None:
+        """Find, once, where each robust problem's solution holds the generator vector ξ of
+        its stage set Ŝ_{m−1} (x(1) = G ξ + c), by solving it at a central point of S_m.
+
+        The slice is only a hint: :meth:`SuccessorCertificate.miss` certifies any ξ it is
+        given, and a tick whose hint does not certify solves for a candidate instead."""
+        ws = self._workspace()
+        for m, problem in self.problems.items():
+            self._xi[m] = None
+            backend = ws.backends.get(m)
+            try:
+                x = self.sequence[m].center_point()
+            except ValueError:
+                continue
+            if backend is None or not np.isfinite(x).all():
+                continue
+            ok, _, z, _ = self._solve(backend, problem.b(x))
+            zv = np.asarray(z, dtype=float) if ok else np.zeros(0)
+            if zv.shape == (problem.n_variables,) and np.isfinite(zv).all():
+                self._xi[m] = ws.successors[m].locate(zv, problem.states(zv)[1])
 
     def _ladder(self, first: int) -> tuple[int, ...]:
         """first, then larger indices ascending, then smaller ones descending."""
@@ -590,6 +621,7 @@ class Controller:
                 if not ok:
                     failures.append(f"index {idx}{' (precise retry)' * precise} {words}")
                     break
+                z, polished = self._polish(idx, backend, b, z) if ok else (z, False)
                 answer = self._accept(idx, xv, b, z, ws)
                 if isinstance(answer, str):
                     failures.append(f"index {idx}{' (precise retry)' * precise} {answer}")
@@ -601,7 +633,8 @@ class Controller:
                 problem = self.problems[idx]
                 return StepResult(
                     u, "mpc", idx, status, solve_time, perf_counter() - t0, iterations,
-                    problem.states(zv), problem.inputs(zv), late, reason, tick, miss,
+                    problem.states(zv, xv), problem.inputs(zv), late, reason, tick, miss,
+                    polished,
                 )  # fmt: skip
             if over:
                 break
@@ -622,6 +655,15 @@ class Controller:
             u, "fallback", None, status, solve_time, perf_counter() - t0, iterations, None, None,
             over, "fallback u = Π_U(-K x): no problem gave an accepted answer", tick,
         )  # fmt: skip
+
+    def _polish(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> tuple[Any, bool]:
+        """(polished z, True) when the polish of problem ``idx`` passes the KKT check, else
+        (z, False): the interior-point answer is kept."""
+        polisher = self._polishers.get(idx)
+        if polisher is None or not self.polish:
+            return z, False
+        result = polisher.polish(np.asarray(z, dtype=float), b, getattr(backend, "dual", None))
+        return (result.z, True) if result.certified else (z, False)
 
     @staticmethod
     def _solve(backend: Backend, b: np.ndarray) -> tuple[bool, str, Any, int]:
@@ -647,13 +689,17 @@ class Controller:
         zv = np.asarray(z, dtype=float)
         if zv.shape != (self.problems[idx].n_variables,) or not np.isfinite(zv).all():
             return "answer is not a finite vector of the problem's size"
-        u = self._project(zv[self._u0[idx]])
+        u = self._project(self.problems[idx].first_input(zv))
         if self.mode == "thesis":
             v = self._checks[idx].violation(zv, b)
             if v > self.solution_tol:
                 return f"solution violates its constraints by {v:.1e}"
             return u, None, zv
-        miss = ws.successors[idx].miss(self.A @ x + self.B @ u)
+        y = self.A @ x + self.B @ u
+        hint = self._xi.get(idx)
+        miss = ws.successors[idx].miss(y, zv[hint]) if hint is not None else np.inf
+        if miss > self.successor_tol:
+            miss = ws.successors[idx].miss(y)
         if miss > self.successor_tol:
             return f"successor misses Ŝ_{idx - 1} by {miss:.1e} > {self.successor_tol:.1e}"
         return u, miss, zv
