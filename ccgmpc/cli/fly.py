@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, app
+from ccgmpc.cli.app import EXIT_VIOLATION, app, fail
 
 if TYPE_CHECKING:
     from ccgmpc.flight.loop import FlightLog
@@ -84,23 +84,23 @@ def fly(
     from ccgmpc.runtime.cache import read_artifacts
     from ccgmpc.sim.linear import DISTURBANCES
 
-    def refuse(message: str) -> typer.Exit:
-        typer.echo(f"error: {' '.join(str(message).split())}", err=True)
-        return typer.Exit(EXIT_BAD_INPUT)
-
     if disturbance not in DISTURBANCES:
-        raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+        fail(
+            ValueError(
+                f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}"
+            )
+        )
     if sim not in PLANTS:
-        raise refuse(f"--sim must be one of {', '.join(sorted(PLANTS))}, got {sim!r}")
+        fail(ValueError(f"--sim must be one of {', '.join(sorted(PLANTS))}, got {sim!r}"))
     if max_ticks is not None and max_ticks < 1:
-        raise refuse(f"--max-ticks must be positive, got {max_ticks}")
+        fail(ValueError(f"--max-ticks must be positive, got {max_ticks}"))
     for name, value in (("hold", hold), ("every", every)):
         if value < 0:
-            raise refuse(f"--{name} must be non-negative, got {value}")
+            fail(ValueError(f"--{name} must be non-negative, got {value}"))
     try:
         plan = load_mission(mission)
     except MissionError as err:
-        raise refuse(str(err)) from None
+        fail(err)
     if file.suffix in (".yaml", ".yml"):
         from ccgmpc.cli.design import cached_build
 
@@ -117,7 +117,7 @@ def fly(
         path = mission_path(plan)
         fence_margin = geofence_margin(controller, path, *plan.geofence_ned())
     except (CacheError, ValueError) as err:
-        raise refuse(str(err)) from None
+        fail(err)
 
     console = Console()
     console.print(f"{controller!r}\n{controller.certificate.summary()}", markup=False)
@@ -138,7 +138,7 @@ def fly(
             max_ticks=max_ticks, hold_ticks=hold,
         )  # fmt: skip
     except ValueError as err:
-        raise refuse(str(err)) from None
+        fail(err)
     if every:
         console.print(flight_table(log, every))
     for line in flight_summary(log):
