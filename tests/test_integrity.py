@@ -141,8 +141,9 @@ def _variant(src: Path, dst: Path, edit: Callable[[h5py.File], None], reseal: bo
 
 
 def test_bit_flip_fuzz_is_refused_or_identical(robust: Path, tmp_path: Path) -> None:
-    """~30 seeded one-bit flips in datasets and attributes, plus 8 flips of raw dataset
-    bytes in the file: each variant is refused with CacheError or flies bitwise alike."""
+    """30 seeded one-bit flips in datasets and attributes, 8 in the stored bytes of
+    datasets and 12 anywhere in the file (HDF5 metadata, free space): each variant is
+    refused with CacheError or flies bitwise alike."""
     rng = np.random.default_rng(11)
     objects = _objects(robust)
     picks = rng.choice(len(objects), size=30, replace=False)
@@ -160,8 +161,11 @@ def test_bit_flip_fuzz_is_refused_or_identical(robust: Path, tmp_path: Path) -> 
             if a is None and f[n].id.get_offset() is not None and f[n].id.get_storage_size()
         ]
     data = robust.read_bytes()
-    for i in range(8):
-        offset, size = stored[int(rng.integers(len(stored)))]
+    for i in range(20):
+        if i < 8:
+            offset, size = stored[int(rng.integers(len(stored)))]
+        else:
+            offset, size = 0, len(data)
         raw = bytearray(data)
         raw[offset + int(rng.integers(size))] ^= 1 << int(rng.integers(8))
         dst = tmp_path / f"raw{i}.h5"
