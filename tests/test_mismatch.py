@@ -54,3 +54,30 @@ def test_quantile_box_holds_the_quantile_jointly():
         held = (np.abs(d) <= h + 1e-15).all(axis=1).mean()
         assert held >= q
         assert held <= q + 5 / len(d)
+
+
+BOX = {"position": [0.002] * 3, "velocity": [0.02] * 3, "acceleration": [0.1] * 3}
+
+
+def test_robust_design_handles_a_per_component_box(configs, tmp_path):
+    """A D on position, velocity and acceleration: the build certifies it, and on the linear
+    plant with d at vertices of that box the true mismatch lies in D and nothing is violated."""
+    import yaml
+
+    from ccgmpc.build.pipeline import build
+
+    data = yaml.safe_load((configs / "phantom4pro.yaml").read_text())
+    data["disturbance"] = {"box": BOX}
+    spec = tmp_path / "boxed.yaml"
+    spec.write_text(yaml.safe_dump(data))
+    controller = Controller.load(build(spec, "robust", tmp_path / "cache").path)
+    h = np.concatenate([BOX["position"], BOX["velocity"], BOX["acceleration"]])
+    assert np.allclose(mismatch.box_of(controller.D)[1], h)
+    for seed in range(3):
+        x0 = start_state(controller, "boundary", seed)
+        traj = simulate(controller, x0, 30, "vertex", seed)
+        assert traj.violations == 0 and traj.fallback_ticks == 0
+        d = mismatch.realised(traj.states, traj.inputs, controller.A, controller.B)
+        report = mismatch.measure(d, controller.D, controller.groups)
+        assert report.outside_fraction == 0.0
+        assert report.max_norm["velocity"] == pytest.approx(0.02, abs=1e-12)
