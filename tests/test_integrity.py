@@ -14,6 +14,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -101,12 +102,14 @@ def _objects(path: Path) -> list[tuple[str, str | None]]:
 
 
 def _flip_value(value: object, rng: np.random.Generator) -> object:
-    """``value`` with one bit flipped (strings stay ASCII)."""
+    """``value`` with one bit flipped (strings stay ASCII, booleans are negated)."""
     if isinstance(value, bytes | str):
         raw = bytearray(value.encode() if isinstance(value, str) else value)
         raw[int(rng.integers(len(raw)))] ^= 1 << int(rng.integers(7))
         return raw.decode("latin-1") if isinstance(value, str) else bytes(raw)
     arr = np.array(value)
+    if arr.dtype == bool:
+        return ~arr
     flat = arr.reshape(-1).view(np.uint8)
     flat[int(rng.integers(flat.size))] ^= np.uint8(1 << int(rng.integers(8)))
     return arr.reshape(np.shape(value))
@@ -140,44 +143,60 @@ def _variant(src: Path, dst: Path, edit: Callable[[h5py.File], None], reseal: bo
     return dst
 
 
-def test_bit_flip_fuzz_is_refused_or_identical(robust: Path, tmp_path: Path) -> None:
-    """30 seeded one-bit flips in datasets and attributes, 8 in the stored bytes of
-    datasets and 12 anywhere in the file (HDF5 metadata, free space): each variant is
-    refused with CacheError or flies bitwise alike."""
-    rng = np.random.default_rng(11)
-    objects = _objects(robust)
-    picks = rng.choice(len(objects), size=30, replace=False)
-    paths = []
+def _fuzz(src: Path, out: Path, seed: int, n_logical: int, n_stored: int, n_raw: int) -> Counter:
+    """``n_logical`` one-bit flips of datasets and attributes (through h5py), ``n_stored``
+    in the stored bytes of datasets and ``n_raw`` anywhere in the file; every variant must
+    be refused with one CacheError line or fly bitwise like ``src``.  Returns the outcomes
+    by kind ("logical refused", "raw identical", …)."""
+    rng = np.random.default_rng(seed)
+    objects = _objects(src)
+    picks = rng.choice(len(objects), size=n_logical, replace=n_logical > len(objects))
+    paths: list[tuple[str, Path]] = []
     for i, pick in enumerate(sorted(picks)):
         name, attr = objects[pick]
-        dst = tmp_path / f"flip{i:02d}.h5"
-        shutil.copyfile(robust, dst)
+        dst = out / f"flip{i:03d}.h5"
+        shutil.copyfile(src, dst)
         _flip(dst, name, attr, rng)
-        paths.append(dst)
-    with h5py.File(robust, "r") as f:
+        paths.append(("logical", dst))
+    with h5py.File(src, "r") as f:
         stored = [
             (f[n].id.get_offset(), f[n].id.get_storage_size())
             for n, a in objects
             if a is None and f[n].id.get_offset() is not None and f[n].id.get_storage_size()
         ]
-    data = robust.read_bytes()
-    for i in range(20):
-        if i < 8:
-            offset, size = stored[int(rng.integers(len(stored)))]
-        else:
-            offset, size = 0, len(data)
+    data = src.read_bytes()
+    for i in range(n_stored + n_raw):
+        kind = "stored" if i < n_stored else "raw"
+        offset, size = stored[int(rng.integers(len(stored)))] if i < n_stored else (0, len(data))
         raw = bytearray(data)
         raw[offset + int(rng.integers(size))] ^= 1 << int(rng.integers(8))
-        dst = tmp_path / f"raw{i}.h5"
+        dst = out / f"{kind}{i:03d}.h5"
         dst.write_bytes(bytes(raw))
-        paths.append(dst)
-    intact, *variants = _load_all([robust, *paths])
+        paths.append((kind, dst))
+    intact, *variants = _load_all([src, *(p for _, p in paths)])
     assert "u" in intact
-    for path, out in zip(paths, variants, strict=True):
-        assert out.get("u") == intact["u"] or "refused" in out, (path.name, out)
-        if "refused" in out:
-            assert "\n" not in str(out["refused"])
-    assert sum("refused" in out for out in variants) >= 30
+    outcomes: Counter = Counter()
+    for (kind, path), result in zip(paths, variants, strict=True):
+        assert result.get("u") == intact["u"] or "refused" in result, (path.name, result)
+        if "refused" in result:
+            assert "\n" not in str(result["refused"])
+        outcomes[f"{kind} {'refused' if 'refused' in result else 'identical'}"] += 1
+    return outcomes
+
+
+def test_bit_flip_fuzz_is_refused_or_identical(robust: Path, tmp_path: Path) -> None:
+    """30 seeded one-bit flips in datasets and attributes, 8 in the stored bytes of
+    datasets and 12 anywhere in the file (HDF5 metadata, free space)."""
+    outcomes = _fuzz(robust, tmp_path, 11, 30, 8, 12)
+    assert outcomes["logical refused"] == 30
+
+
+@pytest.mark.slow
+def test_bit_flip_fuzz_large(cache_file: Path, tmp_path: Path) -> None:
+    """The same on the phantom4pro build, 200 + 100 + 200 flips; prints the outcomes."""
+    outcomes = _fuzz(cache_file, tmp_path, 12, 200, 100, 200)
+    print(dict(sorted(outcomes.items())))
+    assert outcomes["logical refused"] == 200
 
 
 def _set_attr(name: str, attr: str, value: object) -> Callable[[h5py.File], None]:
