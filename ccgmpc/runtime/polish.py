@@ -152,8 +152,7 @@ class Polisher:
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {exc}")
 
-    def _polish(self, z0: np.ndarray, b: np.ndarray, y0: np.ndarray | None) -> PolishResult:
-        z = z0
+    def _polish(self, z: np.ndarray, b: np.ndarray, y0: np.ndarray | None) -> PolishResult:
         zp = self._AE_pinv @ b[self._eq]
         w0 = self._Nt @ (z - zp)
         s = b - self._A @ (zp + self._N @ w0)
@@ -192,11 +191,6 @@ class Polisher:
             lin = np.union1d(np.setdiff1d(lin, drop_nn), add_nn).astype(int)
             bound = sorted(set(bound) - set(drop_k) | set(add_k))
         report = self.kkt(z, y, b)
-        if not report.certified and y0 is not None:
-            z0 = np.asarray(z0, dtype=float)
-            own = self.kkt(z0, np.asarray(y0, dtype=float), b)
-            if own.certified:
-                return PolishResult(z0, y0, own, True, "interior-point answer passes the KKT check")
         reason = "KKT conditions hold" if report.certified else "KKT check failed"
         return PolishResult(z, y, report, report.certified, reason)
 
@@ -262,7 +256,7 @@ class Polisher:
             K[:n_w, n_w + n_l :] = Ck.T
             K[n_w : n_w + n_l, :n_w] = -AN_l
             K[n_w + n_l :, :n_w] = -Ck
-            step = la.solve(K, -F, check_finite=False)
+            step = np.linalg.solve(K, -F)
             w = w + step[:n_w]
             ylin = ylin + step[n_w : n_w + n_l]
             alpha = alpha + step[n_w + n_l :]
