@@ -303,8 +303,9 @@ class Controller:
         self._ladders = {i: self._ladder(i) for i in expected}
         self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
         self._polishers = {i: Polisher(p) for i, p in self.problems.items()}
-        self.polish = True
-        """Polish every interior-point answer and apply it when certified (see StepResult)."""
+        self.polish = False
+        """Opt-in: polish every interior-point answer and apply it when certified (see
+        StepResult.polished); off by default until the polish runs in compiled code."""
         spread = max(float(np.abs(S.G).sum(axis=1).max(initial=0.0)) for S in design.sets)
         self.solution_tol = design.solver_margin / (
             float(np.abs(self.A).sum(axis=1).max()) + 2 + spread
@@ -621,8 +622,11 @@ class Controller:
                 if not ok:
                     failures.append(f"index {idx}{' (precise retry)' * precise} {words}")
                     break
-                z, polished = self._polish(idx, backend, b, z) if ok else (z, False)
-                answer = self._accept(idx, xv, b, z, ws)
+                polished_z = self._polish(idx, backend, b, z)
+                answer = self._accept(idx, xv, b, polished_z, ws) if polished_z is not None else ""
+                polished = not isinstance(answer, str)
+                if not polished:
+                    answer = self._accept(idx, xv, b, z, ws)
                 if isinstance(answer, str):
                     failures.append(f"index {idx}{' (precise retry)' * precise} {answer}")
                     continue
@@ -656,14 +660,19 @@ class Controller:
             over, "fallback u = Π_U(-K x): no problem gave an accepted answer", tick,
         )  # fmt: skip
 
-    def _polish(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> tuple[Any, bool]:
-        """(polished z, True) when the polish of problem ``idx`` passes the KKT check, else
-        (z, False): the interior-point answer is kept."""
+    def _polish(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> Any:
+        """The polished z when the polish of problem ``idx`` passes its KKT check, else None.
+
+        A polished answer is applied only if it also passes :meth:`_accept`; otherwise
+        (and when the polish fails or raises) the interior-point answer is judged."""
         polisher = self._polishers.get(idx)
         if polisher is None or not self.polish:
-            return z, False
-        result = polisher.polish(np.asarray(z, dtype=float), b, getattr(backend, "dual", None))
-        return (result.z, True) if result.certified else (z, False)
+            return None
+        try:
+            result = polisher.polish(np.asarray(z, dtype=float), b, getattr(backend, "dual", None))
+        except Exception:
+            return None
+        return result.z if result.certified else None
 
     @staticmethod
     def _solve(backend: Backend, b: np.ndarray) -> tuple[bool, str, Any, int]:

@@ -148,8 +148,9 @@ class Polisher:
         """Newton on the active set read from z (and the duals y when given: a row is
         active when its dual exceeds its slack), then the KKT check; never raises."""
         try:
-            return self._polish(np.asarray(z, dtype=float), b, y)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            y0 = None if y is None else np.asarray(y, dtype=float)
+            return self._polish(np.asarray(z, dtype=float), b, y0)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError, TypeError) as exc:
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {exc}")
 
     def _polish(self, z: np.ndarray, b: np.ndarray, y0: np.ndarray | None) -> PolishResult:
