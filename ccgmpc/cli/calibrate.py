@@ -30,6 +30,7 @@ import typer
 from ccgmpc.cli.app import EXIT_BAD_INPUT, SpecPath, app, fail
 
 HOVER_ALTITUDE = 2.0
+HOVER_STEPS = 100
 SIMS = ("linear", "rotorpy")
 
 
@@ -57,7 +58,7 @@ def fly_calibration(
     spec_text: str,
     sim: str,
     runs: int,
-    steps: int,
+    steps: int | None,
     seed: int,
     vehicle: str = "phantom",
     wind: str = "none",
@@ -83,7 +84,7 @@ def fly_calibration(
 
     model_vehicle = Vehicle.from_spec_text(spec_text)
     if missions:
-        return _fly_missions(controller, model_vehicle, missions, runs, rng, vehicle, wind)
+        return _fly_missions(controller, model_vehicle, missions, runs, steps, rng, vehicle, wind)
     sim_vehicle = load_vehicle(vehicle)
     r = np.array([0.0, 0.0, -HOVER_ALTITUDE])
     ref = np.concatenate([r, np.zeros(6)])
@@ -98,7 +99,7 @@ def fly_calibration(
 
 
 def _fly_missions(
-    controller: Any, model_vehicle: Any, missions: list[Path], runs: int,
+    controller: Any, model_vehicle: Any, missions: list[Path], runs: int, steps: int | None,
     rng: np.random.Generator, vehicle: str, wind: str,
 ) -> np.ndarray:  # fmt: skip
     from ccgmpc.flight.loop import PlantContext, fly, make_plant
@@ -113,7 +114,8 @@ def _fly_missions(
             plant = make_plant(
                 "rotorpy", PlantContext(controller, model_vehicle, "none", rng, options)
             )
-            fly(controller, model_vehicle, plan, plant, plant_name="rotorpy")
+            fly(controller, model_vehicle, plan, plant, plant_name="rotorpy",
+                max_ticks=steps, hold_ticks=10)  # fmt: skip
             tel = plant.telemetry()
             rows.append(mismatch.realised(tel.true_states, tel.inputs, controller.A, controller.B))
     return np.vstack(rows)
@@ -205,7 +207,10 @@ def calibrate(
         ),
     ] = "none",
     runs: Annotated[int, typer.Option("--runs", help="Flights to fly.")] = 5,
-    steps: Annotated[int, typer.Option("--steps", help="Ticks per flight.")] = 100,
+    steps: Annotated[
+        int | None,
+        typer.Option("--steps", help="Ticks per flight (hover 100; a mission: its max_ticks)."),
+    ] = None,
     quantile: Annotated[
         float, typer.Option("--quantile", help="Fraction of the d_k the bounds must hold.")
     ] = 0.999,
@@ -234,7 +239,7 @@ def calibrate(
 
     if sim not in SIMS:
         fail(ValueError(f"--sim must be one of {', '.join(SIMS)}, got {sim!r}"))
-    if runs < 1 or steps < 1:
+    if runs < 1 or (steps is not None and steps < 1):
         fail(ValueError(f"--runs and --steps must be positive, got {runs} and {steps}"))
     if not 0.0 < quantile <= 1.0:
         fail(ValueError(f"--quantile must be in (0, 1], got {quantile}"))
@@ -267,8 +272,9 @@ def calibrate(
     except (CacheError, ValueError) as err:
         fail(err)
     try:
+        ticks = steps if steps is not None or mission else HOVER_STEPS
         d = fly_calibration(
-            controller, spec_text, sim, runs, steps, seed, vehicle, wind, mission or None
+            controller, spec_text, sim, runs, ticks, seed, vehicle, wind, mission or None
         )
     except (ValueError, RuntimeError) as err:
         fail(err)
