@@ -46,6 +46,9 @@ from ccgmpc.sets.solver import clarabel_settings
 
 ACCEPT_DEPTH = 1.0 - 1e-6
 """An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J (strictly inside)."""
+LINE_RADIUS = 1.0 - 2e-6
+"""The line search looks for the furthest point of depth ≤ this, so that its candidate
+usually passes the acceptance check at once."""
 PULL_BACK = (1e-6, 1e-4, 1e-2, 0.1, 0.5)
 """Fractions by which a rejected candidate is pulled back towards s before giving up."""
 ENVELOPE_SLACK = 1e-6
@@ -238,7 +241,8 @@ class ReferenceGovernor:
         """max {σ ∈ [lo, hi] : x − x̄(r(σ)) ∈ S_J}, checked by membership; None if none > lo."""
         if i not in self._lines:
             d = self.path.points[i + 1] - self.path.points[i]
-            self._lines[i] = LineProblem(self._region, self.setpoint(d / np.linalg.norm(d)))
+            w = self.setpoint(d / np.linalg.norm(d))
+            self._lines[i] = LineProblem(self._region, w, LINE_RADIUS)
         offset = float(self.path.cumulative[i])
         e_start = x - self.setpoint(self.path.points[i])
         t_star = self._lines[i].furthest(e_start, lo - offset, hi - offset)
@@ -256,26 +260,27 @@ class ReferenceGovernor:
 
 
 class LineProblem:
-    """max t s.t. e − t·w ∈ S, t_lo ≤ t ≤ t_hi, as one reusable Clarabel program.
+    """max t s.t. e − t·w ∈ S_ρ, t_lo ≤ t ≤ t_hi, as one reusable Clarabel program.
 
     With S = {G ξ + c : A ξ = b, ξ ∈ C}: variables (ξ, t), rows G ξ + t w = e − c,
-    A ξ = b (zero cone), t ≤ t_hi, −t ≤ −t_lo (non-negative cone) and the unit
-    blocks of ξ; only the right-hand side changes between calls.  The set of
+    A ξ = b (zero cone), t ≤ t_hi, −t ≤ −t_lo (non-negative cone) and the blocks
+    ‖ξ_b‖ ≤ ρ (``radius``; S_ρ ⊆ S for ρ ≤ 1, the points of depth ≤ ρ); only the
+    right-hand side changes between calls.  The set of
     feasible t is an interval (the preimage of a convex set under an affine map).
     """
 
-    def __init__(self, S: CCG, w: np.ndarray) -> None:
+    def __init__(self, S: CCG, w: np.ndarray, radius: float = 1.0) -> None:
         n_xi = S.n_generators
         rows, rhs, cones = _block_rows(S.cones, n_xi, None)
         pad = sp.csc_matrix((sum(r.shape[0] for r in rows), 1))
-        eq = sp.csc_matrix(
-            np.block([[S.G, w.reshape(-1, 1)], [S.A, np.zeros((S.n_constraints, 1))]])
-        )
-        bounds = sp.csc_matrix(np.r_[np.zeros((2, n_xi)).T, [[1.0, -1.0]]].T)
+        eq = np.block([[S.G, w.reshape(-1, 1)], [S.A, np.zeros((S.n_constraints, 1))]])
+        bounds = np.zeros((2, n_xi + 1))
+        bounds[:, -1] = (1.0, -1.0)
         self._A = sp.vstack(
             [sp.csc_matrix(eq), sp.csc_matrix(bounds), sp.hstack([sp.vstack(rows), pad])]
         ).tocsc()
-        self._b = np.concatenate([np.zeros(S.dim), S.b, [0.0, 0.0], *rhs])
+        blocks = radius * np.concatenate(rhs)
+        self._b = np.concatenate([np.zeros(S.dim), S.b, [0.0, 0.0], blocks])
         self._cones = [
             clarabel.ZeroConeT(S.dim + S.n_constraints),
             clarabel.NonnegativeConeT(2),
