@@ -278,7 +278,7 @@ class FlightLog:
             "disturbance": self.disturbance,
             "goal_reached": self.goal_reached,
             "goal_reached_at_tick": at,
-            "goal_reached_at_time": None if at is None else at * self.Ts,
+            "goal_reached_at_time": None if at is None else round(at * self.Ts, 9),
             "ticks": len(self.ticks),
             "path_length": self.path_length,
             "advances": sum(r.advanced for r in self.ticks),
