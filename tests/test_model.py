@@ -210,3 +210,23 @@ def test_terminal_terms_reach_the_design(configs: Path) -> None:
     expected = certified_rpi(m.A_cl, m.P, m.D, 3).set
     assert design.terminal.equals(expected)
     assert not design.terminal.equals(certified_rpi(m.A_cl, m.P, m.D, 4).set)
+
+
+@pytest.mark.slow
+def test_box_disturbance_build_flies_under_worst_case_disturbance(
+    configs: Path, tmp_path: Path
+) -> None:
+    """End to end: build the box-D spec, then worst-vertex runs from the boundary of S_J."""
+    from ccgmpc.build.pipeline import build
+    from ccgmpc.runtime import Controller
+    from ccgmpc.sim.linear import simulate, start_state
+
+    spec = tmp_path / "box.yaml"
+    text = (configs / "phantom4pro.yaml").read_text(encoding="utf-8")
+    spec.write_text(text.replace("Dmax: 0.2", BOX), encoding="utf-8")
+    c = Controller.load(build(spec, "robust", tmp_path).path, time_budget=3600.0)
+    for seed in range(4):
+        traj = simulate(c, start_state(c, "boundary", seed), c.sequence_length + 3, "worst", seed)
+        assert (traj.violations, traj.fallback_ticks, traj.first_choice_missed_ticks) == (0, 0, 0)
+        assert traj.reached_terminal_at is not None
+        assert traj.reached_terminal_at <= c.sequence_length
