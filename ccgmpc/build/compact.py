@@ -276,21 +276,20 @@ def _eliminate(
             j = int(np.flatnonzero(eligible)[np.argmax(np.abs(A[r, eligible]))])
         else:
             break
-        keep_cols = np.delete(np.arange(A.shape[1]), j)
-        # y = E y' + e + e_x x̂ with y_j = (b₀[r] + B_x[r] x̂ − A[r, others] y')/A[r, j]
-        E = np.zeros((A.shape[1], keep_cols.size))
-        E[keep_cols, np.arange(keep_cols.size)] = 1.0
-        E[j] = -A[r, keep_cols] / A[r, j]
-        e = np.zeros(A.shape[1])
-        e[j] = b0[r] / A[r, j]
-        ex = np.zeros((A.shape[1], n_x))
-        ex[j] = Bx[r] / A[r, j]
-        b0, Bx = b0 - A @ e, Bx - A @ ex
-        A = A @ E
-        H = E.T @ H @ E
-        s0, Sx = S @ e + s0, S @ ex + Sx
-        S = S @ E
-        eligible = eligible[keep_cols]
+        o = np.delete(np.arange(A.shape[1]), j)
+        # y_j = (b₀[r] + B_x[r] x̂ − A[r, o] y_o)/A[r, j], as rank-one updates
+        g = -A[r, o] / A[r, j]
+        e, ex = b0[r] / A[r, j], Bx[r] / A[r, j]
+        col = A[:, j].copy()
+        b0 = b0 - col * e
+        Bx = Bx - np.outer(col, ex)
+        A = A[:, o] + np.outer(col, g)
+        Hjo = H[j, o]
+        H = H[np.ix_(o, o)] + np.outer(Hjo, g) + np.outer(g, Hjo) + H[j, j] * np.outer(g, g)
+        Sj = S[:, j].copy()
+        s0, Sx = s0 + Sj * e, Sx + np.outer(Sj, ex)
+        S = S[:, o] + np.outer(Sj, g)
+        eligible = eligible[o]
         alive[r] = False
     return step1.then(_Affine(sp.csc_matrix(S), s0, Sx))
 
