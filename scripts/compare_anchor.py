@@ -4,7 +4,7 @@ Usage::
 
     python scripts/compare_anchor.py [--spec configs/phantom4pro.yaml]
         [--mission configs/missions/climb_traverse.yaml ...] [--vehicle phantom]
-        [--wind none] [--seed 0] [--anchor-speed V] [--plot FILE] [--json FILE]
+        [--wind none] [--seed 0] [--anchor-speed V] [--max-ticks N] [--plot FILE] [--json FILE]
 
 For each mission, the MPC flies it on rotorpy through the reference governor
 (``ccgmpc fly --sim rotorpy``), and the anchor (:mod:`ccgmpc.sim.anchor`:
@@ -34,7 +34,13 @@ DEFAULT_MISSIONS = [ROOT / "configs" / "missions" / "climb_traverse.yaml"]
 
 
 def fly_both(
-    spec: Path, mission_file: Path, vehicle: str, wind: str, seed: int, speed: float | None
+    spec: Path,
+    mission_file: Path,
+    vehicle: str,
+    wind: str,
+    seed: int,
+    speed: float | None,
+    max_ticks: int | None = None,
 ) -> dict[str, Any]:
     """Fly one mission with the MPC and the anchor; their summaries and traces."""
     from ccgmpc.build.pipeline import build
@@ -55,7 +61,8 @@ def fly_both(
     options = {"vehicle": vehicle, "wind": wind}
     context = PlantContext(controller, model_vehicle, "none", np.random.default_rng(seed), options)
     plant = make_plant("rotorpy", context)
-    log = fly(controller, model_vehicle, mission, plant, plant_name="rotorpy", hold_ticks=10)
+    log = fly(controller, model_vehicle, mission, plant, plant_name="rotorpy", hold_ticks=10,
+              max_ticks=max_ticks)  # fmt: skip
     flight = flight_of(plant, log.references, tuple(t.mode for t in log.ticks))
     mpc = summarize(flight, controller, model_vehicle)
     path = mission.path_ned()
@@ -183,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--wind", default="none")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--anchor-speed", type=float, default=None)
+    parser.add_argument("--max-ticks", type=int, default=None, help="default: the mission's")
     parser.add_argument("--plot", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
@@ -194,7 +202,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     results = [
-        fly_both(args.spec, m, args.vehicle, args.wind, args.seed, args.anchor_speed)
+        fly_both(
+            args.spec, m, args.vehicle, args.wind, args.seed, args.anchor_speed, args.max_ticks
+        )
         for m in (args.mission or DEFAULT_MISSIONS)
     ]
     for res in results:
