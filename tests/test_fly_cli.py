@@ -128,6 +128,7 @@ def test_a_registered_plant_flies_and_a_broken_certificate_exits_1(
     )
     mission = _mission(tmp_path, SHORT)
     args = ["fly", str(cache_file), "--mission", str(mission), "--sim", "kicked", "--every", "0"]
+    args += ["--max-ticks", "30"]
     result = runner.invoke(app, args)
     assert result.exit_code == 1, result.output
     assert "goal NOT reached" in result.output

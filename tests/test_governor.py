@@ -116,6 +116,11 @@ def test_start_outside_the_region_and_a_speed_cap(cache_file) -> None:
     first = governor.start(np.zeros(9))
     assert first.advanced and first.s == pytest.approx(controller.Ts * 1.0)
     assert first.index == controller.sequence_length
+    governor.index = -1  # as after a fallback step: no advance until x − x̄(r) ∈ S_J again
+    lost = governor.decide(np.r_[5.0, np.zeros(8)])
+    assert (lost.index, lost.tick, lost.advanced, lost.s) == (-1, 0, False, first.s)
+    back = governor.decide(np.r_[first.s, np.zeros(8)])
+    assert back.index == controller.sequence_length and back.advanced
 
 
 def test_reference_path_geometry() -> None:

@@ -181,18 +181,26 @@ class ReferenceGovernor:
         return self.decide(x0)
 
     def decide(self, x: npt.ArrayLike) -> Decision:
-        """Steps 1–2 of the rule for state x: advance r if certified, else keep it."""
-        if self.index < 0:
-            raise RuntimeError("the certificate was lost (a fallback step); restart the governor")
+        """Steps 1–2 of the rule for state x: advance r if certified, else keep it.
+
+        After a fallback (m = −1: a plant outside the model broke the invariant) r
+        stays until x − x̄(r) is back in S_J, which restores the invariant with m = J.
+        """
         xv = np.asarray(x, dtype=float)
-        s_new, depth = self._advance(xv)
+        if self.index < 0 and self.region_depth(xv, self.s) <= ACCEPT_DEPTH:
+            self.index = self.J
+        s_new, depth = self._advance(xv) if self.index >= 0 else (self.s, float("nan"))
         advanced = s_new > self.s
         if advanced:
             self.s, self.index = s_new, self.J
         return Decision(
-            self.s, self.path.at(self.s), self.index, self.J - max(self.index, 1), advanced,
+            self.s, self.path.at(self.s), self.index, self._tick(), advanced,
             depth if advanced else float("nan"),
         )  # fmt: skip
+
+    def _tick(self) -> int:
+        """k = J − m puts problem m first; without a certificate (m < 0) problem J."""
+        return self.J - max(self.index, 1) if self.index >= 0 else 0
 
     def record(self, result: StepResult) -> None:
         """Step 3: the certified index after the controller's step (−1 after a fallback)."""

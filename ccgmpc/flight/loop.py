@@ -221,10 +221,9 @@ class FlightTick:
 
 @dataclass(frozen=True, eq=False)
 class FlightLog:
-    """A flown mission: ``ticks``, ``states`` (T+1, 9), ``references`` (T+1, 3) with
-    ``decisions`` ``references[k]`` the r of tick k (the last row repeats it),
-    ``goal_reached_at`` the first tick with r at the final waypoint and
-    e ∈ F, or None."""
+    """A flown mission of T ticks: ``ticks``, ``states`` (T+1, 9) the estimates,
+    ``references`` (T+1, 3) the setpoint r of each tick (the last row repeats it),
+    ``goal_reached_at`` the first tick with r at the final waypoint and e ∈ F, or None."""
 
     mission: str
     plant: str
@@ -350,7 +349,10 @@ def fly(
 
     Starts hovering at the mission start (or at ``x0``), stops ``hold_ticks``
     after the goal (final waypoint, e ∈ F) or after ``max_ticks`` (default the
-    mission's).  ValueError if the start is outside the region of attraction.
+    mission's).  A fallback tick (the certificate lost, e.g. by a plant outside
+    the model) is recorded and the flight goes on; the governor holds r until
+    x − x̄(r) is back in S_J.  ValueError if the start is outside the region of
+    attraction.
     """
     c = controller
     path = mission_path(mission)
@@ -393,9 +395,6 @@ def fly(
         refs.append(decision.reference)
         if goal_at is None and governor.finished and _in_terminal(c, e, result.mode):
             goal_at = k
-        if governor.index < 0:
-            k += 1
-            break
         plant.advance(
             Command(result.u, ctbr, governor.setpoint(decision.reference), next_region, k)
         )
