@@ -44,6 +44,7 @@ ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active (and violation that adds it)."""
 NEWTON_STEPS = 6
 STEP_TOL = 1e-13
+RESIDUAL_TOL = 1e-14
 REG = 1e-9
 """Proximal regularisation of the Newton system (quasi-definite; Newton becomes iterative
 refinement, which converges to the same active-set KKT point)."""
@@ -104,6 +105,9 @@ class Polisher:
         soc = [(int(st), d) for (k, d), st in zip(problem.cones, starts, strict=True) if k == "soc"]
         self._soc_start = np.array([st for st, _ in soc], dtype=int)
         self._soc_dim = np.array([d for _, d in soc], dtype=int)
+        tails = [np.arange(st + 1, st + d) for st, d in soc]
+        self._tails = np.concatenate(tails).astype(int) if soc else np.zeros(0, dtype=int)
+        self._seg = np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int)
         n = self._q.size
         AE = self._A[self._eq]
         if self._eq.size:
@@ -128,11 +132,11 @@ class Polisher:
         primal = max(primal, float((-s[self._nn]).max(initial=0.0)))
         dual = float((-y[self._nn]).max(initial=0.0))
         comp = float(np.abs(s[self._nn] * y[self._nn]).max(initial=0.0))
-        for st, d in zip(self._soc_start, self._soc_dim, strict=True):
-            sk, yk = s[st : st + d], y[st : st + d]
-            primal = max(primal, float(np.linalg.norm(sk[1:]) - sk[0]))
-            dual = max(dual, float(np.linalg.norm(yk[1:]) - yk[0]))
-            comp = max(comp, abs(float(sk @ yk)))
+        if self._soc_start.size:
+            primal = max(primal, float(-self._gaps(s).min()))
+            dual = max(dual, float(-self._gaps(y).min()))
+            sy = np.add.reduceat(s[self._tails] * y[self._tails], self._seg)
+            comp = max(comp, float(np.abs(s[self._soc_start] * y[self._soc_start] + sy).max()))
         stat = float(np.abs(self._P @ z + self._q + self._A.T @ y).max(initial=0.0))
         t = self.tol
         ok = (
@@ -163,18 +167,17 @@ class Polisher:
             lin = self._nn[s[self._nn] <= ACTIVE_TOL]
         else:
             lin = self._nn[s[self._nn] < y0[self._nn]]
-        for k, (st, d) in enumerate(zip(self._soc_start, self._soc_dim, strict=True)):
-            sk = s[st : st + d]
+        if self._soc_start.size:
+            gap_s = self._gaps(s)
             if y0 is not None:
-                yk = y0[st : st + d]
-                if sk[0] < yk[0] - np.linalg.norm(yk[1:]):
-                    apex.append(k)
-                elif yk[0] > sk[0] - np.linalg.norm(sk[1:]):
-                    bound.append(k)
-            elif np.linalg.norm(sk) <= ACTIVE_TOL:
-                apex.append(k)
-            elif sk[0] - np.linalg.norm(sk[1:]) <= ACTIVE_TOL:
-                bound.append(k)
+                at_apex = s[self._soc_start] < self._gaps(y0)
+                on_bound = ~at_apex & (y0[self._soc_start] > gap_s)
+            else:
+                tail = np.add.reduceat(s[self._tails] ** 2, self._seg)
+                at_apex = np.sqrt(tail + s[self._soc_start] ** 2) <= ACTIVE_TOL
+                on_bound = ~at_apex & (gap_s <= ACTIVE_TOL)
+            apex = [int(k) for k in np.flatnonzero(at_apex)]
+            bound = [int(k) for k in np.flatnonzero(on_bound)]
         for _ in range(ACTIVE_SET_ROUNDS):
             z, y = self._newton(w0, zp, b, lin, apex, bound, y0)
             s = b - self._A @ z
@@ -182,11 +185,8 @@ class Polisher:
             drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
             inactive = np.setdiff1d(self._nn, lin)
             add_nn = inactive[s[inactive] < -ACTIVE_TOL]
-            add_k = [
-                k
-                for k in range(self._soc_start.size)
-                if k not in bound and k not in apex and self._cone_gap(s, k) < -ACTIVE_TOL
-            ]
+            violated = np.flatnonzero(self._gaps(s) < -ACTIVE_TOL)
+            add_k = [int(k) for k in violated if k not in bound and k not in apex]
             if not (drop_nn.size or drop_k or add_nn.size or add_k):
                 break
             lin = np.union1d(np.setdiff1d(lin, drop_nn), add_nn).astype(int)
@@ -195,9 +195,11 @@ class Polisher:
         reason = "KKT conditions hold" if report.certified else "KKT check failed"
         return PolishResult(z, y, report, report.certified, reason)
 
-    def _cone_gap(self, s: np.ndarray, k: int) -> float:
-        st, d = self._soc_start[k], self._soc_dim[k]
-        return float(s[st] - np.linalg.norm(s[st + 1 : st + d]))
+    def _gaps(self, v: np.ndarray) -> np.ndarray:
+        """v₀ − ‖v₁:‖ for every second-order block (≥ 0 inside the cone)."""
+        if not self._soc_start.size:
+            return np.zeros(0)
+        return v[self._soc_start] - np.sqrt(np.add.reduceat(v[self._tails] ** 2, self._seg))
 
     def _newton(
         self,
@@ -250,6 +252,8 @@ class Polisher:
             F[n_w : n_w + n_l] = b[lin] - A[lin] @ z
             if n_k:
                 F[n_w + n_l :] = 0.5 * np.add.reduceat(Js * sk, heads)
+            if np.abs(F).max() <= RESIDUAL_TOL:
+                break
             K[:n_w, :n_w] = self._NPN
             if n_k:
                 K[:n_w, :n_w] -= (AN_k.T * (alpha[seg] * sign)) @ AN_k
