@@ -32,6 +32,8 @@ COUNTEREXAMPLE = np.array(
     ]
 )  # fmt: skip
 """A state of S_12 (phantom4pro, robust) at which an earlier runtime fell back."""
+# The controllers here run without a time budget: the machine's load must not decide a
+# test (the budget is tested with a sleeping backend).
 pytestmark = pytest.mark.filterwarnings("ignore:Solution may be inaccurate")
 TIGHT = {
     "verbose": False,
@@ -44,7 +46,7 @@ TIGHT = {
 
 @pytest.fixture(scope="module")
 def phantom(cache_file: Path) -> Controller:
-    return Controller.load(cache_file, solver="clarabel")
+    return Controller.load(cache_file, solver="clarabel", time_budget=np.inf)
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +59,7 @@ def planar(configs: Path, tmp_path_factory: pytest.TempPathFactory) -> Controlle
     assert "Dmax: 0.2" in text
     spec = tmp / "planar_d02.yaml"
     spec.write_text(text)
-    return Controller.load(build(spec, "robust", tmp).path, solver="clarabel")
+    return Controller.load(build(spec, "robust", tmp).path, solver="clarabel", time_budget=np.inf)
 
 
 def distance(Z: CCG, y: np.ndarray) -> float:
@@ -149,23 +151,28 @@ def test_successor_certificate_is_sound_and_tight(phantom: Controller) -> None:
 
 
 class _Perturbed:
-    """Clarabel for one problem, with u(0) of its answer moved by ``offset``."""
+    """Clarabel for one problem, with u(0) of its answer moved by ``offset`` (through the
+    least-norm change of the solution vector when the problem is in compact form)."""
 
     def __init__(self, problem, offset: dict[str, np.ndarray]) -> None:  # type: ignore[no-untyped-def]
         self._inner = backend_factory("clarabel")(problem)
-        self._u0 = slice(problem.u_slice[0], problem.u_slice[0] + problem.n_u)
+        rows = slice(problem.u_slice[0], problem.u_slice[0] + problem.n_u)
+        L = (
+            problem.lift.toarray()[rows]
+            if problem.is_compact
+            else np.eye(problem.n_variables)[rows]
+        )
+        self._pinv = np.linalg.pinv(L)
         self._offset = offset
 
     def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
         ok, words, z, its = self._inner.solve(b)
-        z = np.array(z)
-        z[self._u0] += self._offset["u"]
-        return ok, words, z, its
+        return ok, words, np.array(z) + self._pinv @ self._offset["u"], its
 
 
 def test_perturbed_solutions_on_both_sides_of_the_tolerance(cache_file: Path) -> None:
     offset = {"u": np.zeros(3)}
-    c = Controller.load(cache_file, backend=lambda p: _Perturbed(p, offset))
+    c = Controller.load(cache_file, backend=lambda p: _Perturbed(p, offset), time_budget=np.inf)
     J = c.sequence_length
     S = c.sequence[J]
     centre = S.center_point()
@@ -195,7 +202,7 @@ def test_perturbed_solutions_on_both_sides_of_the_tolerance(cache_file: Path) ->
         res = c.step(x, 0)
         assert res.mode == "mpc" and res.index == J
         if accepted:
-            np.testing.assert_array_equal(res.u, u_star + s * v)
+            np.testing.assert_allclose(res.u, u_star + s * v, rtol=0, atol=1e-12)
             assert "precise" not in res.status
         else:  # the perturbed answer is refused; the precise Clarabel retry is used
             assert "successor misses" in res.status

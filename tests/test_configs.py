@@ -66,7 +66,7 @@ def test_config_builds_or_refuses(
             return
         assert result.exit_code == 0, result.output
         built = Path(result.output.strip().splitlines()[-1])
-    c = Controller.load(built, solver="clarabel")
+    c = Controller.load(built, solver="clarabel", time_budget=np.inf)
     S = c.sequence[c.sequence_length]
     x = S.center_point() + 0.5 * (S.support_point(np.ones(c.n_x)) - S.center_point())
     res = c.step(x, 0)

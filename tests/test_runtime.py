@@ -20,7 +20,7 @@ import pytest
 
 from ccgmpc.build import compile as cc
 from ccgmpc.build.cache_writer import write_artifacts
-from ccgmpc.build.pipeline import build
+from ccgmpc.build.pipeline import build, spec_facts
 from ccgmpc.data.artifacts import Artifacts, CacheError
 from ccgmpc.data.certificate import Certificate
 from ccgmpc.data.conic import ConicProblem
@@ -54,6 +54,9 @@ def synthetic_design(model: Model, mode: str, lqr_allowed: bool = False) -> Desi
 
 
 def controller(model: Model, design: Design, problems: list, **kwargs: object) -> Controller:
+    """The controller of a synthetic design; no time budget unless asked (load must not
+    decide a test)."""
+    kwargs.setdefault("time_budget", np.inf)
     return Controller(
         A=model.A, B=model.B, K=model.K, Q=model.Q, R=model.R, P=model.P, N=model.N,
         n_horizons=model.n_horizons, X=model.X, U=model.U, D=model.D, design=design,
@@ -204,7 +207,7 @@ def test_time_budget_stops_the_ladder(model: Model, robust: tuple[Design, list])
     assert res.iterations == 0 and tight._project.contains(res.u)
     loose = controller(model, *robust, time_budget=10.0)
     assert not loose.step(x, 0).budget_exceeded
-    assert controller(model, *robust).time_budget == pytest.approx(0.5 * model.Ts)
+    assert controller(model, *robust, time_budget=None).time_budget == pytest.approx(0.5 * model.Ts)
     with pytest.raises(ValueError, match="time_budget"):
         controller(model, *robust, time_budget=-1.0)
 
@@ -236,6 +239,7 @@ def test_load_round_trip_and_refusal(
         design=design,
         problems=tuple(problems), groups=model.groups, state_labels=model.state_labels,
         input_labels=model.input_labels, timings={},
+        spec_facts=spec_facts(CONFIG.read_text(), model.name),
     )  # fmt: skip
     path = write_artifacts(tmp_path / "toy.h5", art)
     loaded = Controller.load(path)

@@ -318,12 +318,17 @@ class SuccessorCertificate:
             drift = 0.0
         return xi, self._g_norm * drift
 
-    def miss(self, y: np.ndarray) -> float:
-        """Certified ∞-norm distance bound from y to Z (class docstring); ``inf`` if none."""
+    def miss(self, y: np.ndarray, candidate: np.ndarray | None = None) -> float:
+        """Certified ∞-norm distance bound from y to Z (class docstring); ``inf`` if none.
+
+        With ``candidate`` (any ξ, e.g. the MPC solution's own generator vector for
+        this set) the bound is computed from it without a solve; otherwise the
+        candidate comes from :class:`DistanceSolver`.
+        """
         if not np.isfinite(y).all():
             return np.inf
-        xi = self._solver.solve(y)
-        if xi is None or not np.isfinite(xi).all():
+        xi = self._solver.solve(y) if candidate is None else candidate
+        if xi is None or xi.shape != (self._G.shape[1],) or not np.isfinite(xi).all():
             return np.inf
         found = self.representation(xi)
         if found is None:
@@ -333,3 +338,23 @@ class SuccessorCertificate:
         size = np.abs(y) + self._abs_G @ np.abs(xi_s) + np.abs(self._c)
         rounding = 4 * (self._G.shape[1] + 2) * _EPS * float(size.max())
         return float(np.abs(y - image).max()) + allowance + rounding
+
+    def locate(self, z: np.ndarray, y: np.ndarray, tol: float = 1e-6) -> slice | None:
+        """Where a solution vector z holds a generator vector of Z for the point y: the
+        contiguous slice s minimising ‖G z[s] + c − y‖∞ among those with that residual,
+        ‖A z[s] − b‖∞ and the block norms' excess over 1 all ≤ tol·(1 + ‖y‖∞); None if
+        none.  Only a hint for :meth:`miss`, which certifies whatever it is given."""
+        n = self._G.shape[1]
+        scale = tol * (1.0 + float(np.abs(y).max(initial=0.0)))
+        best, where = np.inf, None
+        for start in range(z.size - n + 1):
+            xi = z[start : start + n]
+            err = float(np.abs(self._G @ xi + self._c - y).max(initial=0.0))
+            if err >= min(best, scale):
+                continue
+            if self._Aeq.shape[0] and float(np.abs(self._Aeq @ xi - self._beq).max()) > scale:
+                continue
+            if _block_gauge(xi, self._blocks) > 1.0 + scale:
+                continue
+            best, where = err, slice(start, start + n)
+        return where
