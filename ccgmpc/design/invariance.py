@@ -39,6 +39,8 @@ from ccgmpc.sets.zonotope import require_zonotope, zonotope_vertices
 
 Method = Literal["thesis", "inner", "finf", "certified"]
 METHODS: tuple[Method, ...] = ("thesis", "inner", "finf", "certified")
+TerminalKind = Literal["thesis", "inner", "finf", "certified", "given"]
+"""How a terminal set was obtained: one of :data:`METHODS`, or ``"given"`` by the spec."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,7 +70,7 @@ class TerminalSet:
     """A terminal-set candidate and how it was built."""
 
     set: CCG
-    method: Method
+    method: TerminalKind
     terms: int
     ellipsoid: LyapunovEllipsoid | None = None
 
