@@ -1,26 +1,29 @@
-"""Time ``Controller.step`` against the bare solver and against cvxpy, in one process.
+"""Time ``Controller.step`` against the original problem form and cvxpy, in one process.
 
 Usage::
 
     python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
-        [--json out.json] [--no-qoco]
+        [--backend clarabel|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
+        [--no-cvxpy]
 
 States: for every problem index, boundary points (support points pulled in by
 1e-6, as in :func:`ccgmpc.sim.linear.start_state`) and interior samples of the
-set on which that problem is feasible — S_m in robust mode, X_{min(j+N, J)} in
-thesis mode — each stepped at the tick whose first-choice index is that
-problem; plus samples of the terminal set (the LQR path).  For every MPC state
-the script also times
+set on which that problem is feasible, each stepped at the tick whose first
+choice is that problem; plus samples of the terminal set (the LQR path).
+On every MPC state the script times, all in this process:
 
-* the **bare solver**: a separate Clarabel ``DefaultSolver`` on the same conic
-  data, timed around ``update(b=b(x))`` + ``solve()`` only;
-* the **cvxpy DPP re-solve**: the same problem built by :mod:`ccgmpc.build.compile`
-  (this script may import cvxpy; the runtime may not), timed around
-  ``problem.solve(solver=CLARABEL)`` after setting the parameter;
-* optionally **QOCO** through the runtime (``solver="qoco"``).
+* ``step``: the controller as loaded (compact form, ``--backend``), polish off;
+* ``step + polish``: the same with ``controller.polish = True``, and whether the
+  polish certified u(0) by the KKT check;
+* ``original form``: a Clarabel solver on the problem as compiled (before the
+  compact form), timed around ``update(b)`` + ``solve()`` only;
+* ``cvxpy DPP``: the problem rebuilt by :mod:`ccgmpc.build.compile` and re-solved
+  by cvxpy (Clarabel) after setting the parameter.
 
-Overhead is step time / bare solver time − 1 (median of the per-state ratios);
-the speed-up is cvxpy time / step time.  The garbage collector is off while timing.
+Accuracy: the reference u(0) is the original form solved by Clarabel at 1e-9
+and polished, kept only where the KKT check certifies it; every method's
+max |Δu(0)| against it is reported.  Ratios are per-state medians of
+other time / step time.  The garbage collector is off while timing.
 """
 
 from __future__ import annotations
@@ -39,11 +42,13 @@ import scipy.sparse as sp
 from rich.console import Console
 from rich.table import Table
 
-from ccgmpc.data.conic import clarabel_settings
+from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime import Controller
+from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sim.linear import start_state
 
 PERCENTILES = (50, 90, 99)
+REFERENCE_TOL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
 
 
 def sample_states(
@@ -61,32 +66,23 @@ def sample_states(
     return out
 
 
-def bare_solvers(c: Controller) -> dict[int, Any]:
-    """One Clarabel solver per problem, as the runtime creates them, driven directly."""
-    settings = clarabel_settings()
-    return {
-        i: clarabel.DefaultSolver(
-            sp.triu(p.P, format="csc"), p.q, p.A, p.b0, [_cone(k, d) for k, d in p.cones], settings
-        )
-        for i, p in c.problems.items()
-    }
-
-
-def _cone(kind: str, dim: int) -> Any:
-    return {"zero": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT}.get(
-        kind, clarabel.SecondOrderConeT
-    )(dim)
-
-
-def cvxpy_problems(c: Controller) -> dict[int, Any]:
-    """The DPP problem of every index, from the controller's own model and design."""
+def original_problems(c: Controller) -> tuple[dict[int, ConicProblem], dict[int, Any]]:
+    """The problems as compiled (before the compact form) and their cvxpy DPP problems."""
     from ccgmpc.build import compile as cc
 
-    return {m.index: cc.mpc_problem(c, m.stage_sets) for m in cc.family(c, c.design)}
+    dpp = {m.index: (cc.mpc_problem(c, m.stage_sets), m) for m in cc.family(c, c.design)}
+    conic = {i: cc.compile_problem(mpc, i, m.role) for i, (mpc, m) in dpp.items()}
+    return conic, {i: mpc for i, (mpc, _) in dpp.items()}
+
+
+def _solver(p: ConicProblem, settings: Any) -> Any:
+    return clarabel.DefaultSolver(
+        sp.triu(p.P, format="csc"), p.q, p.A, p.b0, clarabel_cones(p.cones), settings
+    )
 
 
 def stats(values: list[float]) -> dict[str, float]:
-    """p50/p90/p99/max of ``values`` in milliseconds (empty dict for no values)."""
+    """p50/p90/p99/max of ``values`` (seconds) in milliseconds; empty for no values."""
     if not values:
         return {}
     v = np.asarray(values) * 1e3
@@ -96,133 +92,158 @@ def stats(values: list[float]) -> dict[str, float]:
     return out
 
 
-def run(path: Path, samples: int, seed: int, qoco: bool) -> dict[str, Any]:
-    """Every timing of the benchmark, as a JSON-ready dict."""
+def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[str, Any]:
+    """Every timing and accuracy figure of the benchmark, as a JSON-ready dict."""
     import cvxpy as cp
 
-    c = Controller.load(path)
-    q = Controller.load(path, solver="qoco") if qoco else None
+    c = Controller.load(path, solver=backend)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     states = sample_states(c, samples, rng)
-    bare = bare_solvers(c)
-    dpp = cvxpy_problems(c)
-    for _, k, x in states[:3]:  # warm-up
+    originals, dpp = original_problems(c)
+    bare = {i: _solver(p, clarabel_settings()) for i, p in originals.items()}
+    reference = {i: _solver(p, clarabel_settings(REFERENCE_TOL)) for i, p in originals.items()}
+    ref_polish = {i: Polisher(p) for i, p in originals.items()}
+    for _, k, x in states[:3]:
         c.step(x, k)
 
-    step_by_mode: dict[str, list[float]] = {}
-    bare_t: list[float] = []
-    cvx_t: list[float] = []
-    qoco_t: dict[str, list[float]] = {}
-    clarabel_t: dict[str, list[float]] = {}
-    ratios: list[float] = []
-    speedups: list[float] = []
-    du_cvx: dict[str, list[float]] = {}
-    du_qoco: list[float] = []
-    cvx_failures = qoco_other = 0
+    t: dict[str, list[float]] = {k: [] for k in ("step", "polish", "original", "cvxpy")}
+    by_mode: dict[str, list[float]] = {}
+    by_kind: dict[str, list[float]] = {}
+    du: dict[str, list[float]] = {k: [] for k in ("step", "polish", "cvxpy", "original")}
+    ratios: dict[str, list[float]] = {"original": [], "cvxpy": [], "polish": []}
+    certified = mpc_states = reference_ok = cvxpy_inaccurate = 0
     gc.disable()
     warnings.filterwarnings("ignore", message="Solution may be inaccurate")
     try:
         for kind, k, x in states:
+            c.polish = False
             res = c.step(x, k)
-            step_by_mode.setdefault(res.mode, []).append(res.step_time)
-            if res.mode != "mpc":
+            by_mode.setdefault(res.mode, []).append(res.step_time)
+            if res.mode != "mpc" or res.index is None:
                 continue
-            clarabel_t.setdefault(kind, []).append(res.step_time)
-            problem, solver = c.problems[res.index], bare[res.index]
-            b = problem.b(x)
+            mpc_states += 1
+            idx = res.index
+            t["step"].append(res.step_time)
+            by_kind.setdefault(kind, []).append(res.step_time)
+            c.polish = True
+            pol = c.step(x, k)
+            c.polish = False
+            t["polish"].append(pol.step_time)
+            ratios["polish"].append(pol.step_time / res.step_time)
+            certified += bool(pol.polished)
+            p = originals[idx]
+            b = p.b(x)
             t0 = time.perf_counter()
-            solver.update(b=b)
-            sol = solver.solve()
-            t_bare = time.perf_counter() - t0
-            bare_t.append(t_bare)
-            ratios.append(res.step_time / t_bare)
-            mpc = dpp[res.index]
+            bare[idx].update(b=b)
+            sol = bare[idx].solve()
+            t_orig = time.perf_counter() - t0
+            t["original"].append(t_orig)
+            ratios["original"].append(t_orig / res.step_time)
+            reference[idx].update(b=b)
+            ref = reference[idx].solve()
+            polished = ref_polish[idx].polish(np.asarray(ref.x), b, ref.z)
+            u_ref = p.first_input(polished.z) if polished.certified else None
+            reference_ok += u_ref is not None
+            if u_ref is not None:
+                du["step"].append(float(np.abs(res.u - u_ref).max()))
+                if pol.mode == "mpc" and pol.index == idx:
+                    du["polish"].append(float(np.abs(pol.u - u_ref).max()))
+                if str(sol.status) == "Solved":
+                    du["original"].append(
+                        float(np.abs(p.first_input(np.asarray(sol.x)) - u_ref).max())
+                    )
+            if not cvxpy:
+                continue
+            mpc = dpp[idx]
             mpc.x_param.value = x
             t0 = time.perf_counter()
             try:
                 mpc.problem.solve(solver=cp.CLARABEL)
             except cp.SolverError:
-                cvx_failures += 1
+                cvxpy_inaccurate += 1
                 continue
-            finally:
-                t_cvx = time.perf_counter() - t0
-            cvx_t.append(t_cvx)
-            speedups.append(t_cvx / res.step_time)
-            if str(sol.status) == "Solved" and mpc.problem.status == cp.OPTIMAL:
-                du = float(np.abs(res.u - mpc.u_var.value[:, 0]).max())
-                du_cvx.setdefault(kind, []).append(du)
-            if q is not None:
-                rq = q.step(x, k)
-                qoco_t.setdefault(kind, []).append(rq.step_time)
-                if rq.mode == "mpc" and rq.index == res.index:
-                    du_qoco.append(float(np.abs(rq.u - res.u).max()))
-                else:
-                    qoco_other += 1
+            t_cvx = time.perf_counter() - t0
+            t["cvxpy"].append(t_cvx)
+            ratios["cvxpy"].append(t_cvx / res.step_time)
+            if mpc.problem.status != cp.OPTIMAL:
+                cvxpy_inaccurate += 1
+            elif u_ref is not None:
+                du["cvxpy"].append(float(np.abs(mpc.u_var.value[:, 0] - u_ref).max()))
     finally:
         gc.enable()
 
-    mpc_step = stats(step_by_mode.get("mpc", []))
-    report: dict[str, Any] = {
+    sizes = {
+        str(i): {
+            "original": [originals[i].n_variables, originals[i].n_rows],
+            "compact": [p.n_variables, p.n_rows],
+        }
+        for i, p in c.problems.items()
+    }
+    return {
         "file": str(path),
         "controller": repr(c),
+        "backend": c.solver,
         "samples": len(states),
-        "step_ms": {mode: stats(v) for mode, v in sorted(step_by_mode.items())},
-        "bare_clarabel_ms": stats(bare_t),
-        "cvxpy_dpp_ms": stats(cvx_t),
-        "overhead_median": float(np.median(ratios) - 1) if ratios else None,
-        "speedup_vs_cvxpy_median": float(np.median(speedups)) if speedups else None,
-        "max_du0_vs_cvxpy": {kind: max(v) for kind, v in du_cvx.items()},
-        "cvxpy_failures": cvx_failures,
+        "mpc_states": mpc_states,
+        "sizes": sizes,
+        "step_ms": stats(t["step"]),
+        "step_ms_by_mode": {m: stats(v) for m, v in sorted(by_mode.items())},
+        "step_ms_by_start": {m: stats(v) for m, v in sorted(by_kind.items())},
+        "step_polish_ms": stats(t["polish"]),
+        "original_form_clarabel_ms": stats(t["original"]),
+        "cvxpy_dpp_ms": stats(t["cvxpy"]),
+        "speedup_vs_original_median": _median(ratios["original"]),
+        "speedup_vs_cvxpy_median": _median(ratios["cvxpy"]),
+        "polish_cost_ratio_median": _median(ratios["polish"]),
+        "polish_certified": certified,
+        "reference_certified": reference_ok,
+        "max_du0_vs_reference": {k: max(v) if v else None for k, v in du.items()},
+        "cvxpy_failed_or_inaccurate": cvxpy_inaccurate,
     }
-    if q is not None:
-        report["qoco_step_ms"] = stats([t for v in qoco_t.values() for t in v])
-        report["p50_ms_by_start"] = {
-            kind: {"clarabel": stats(clarabel_t[kind])["p50"], "qoco": stats(v)["p50"]}
-            for kind, v in qoco_t.items()
-        }
-        report["max_du0_qoco_vs_clarabel"] = max(du_qoco, default=None)
-        report["qoco_other_index_or_failed"] = qoco_other
-        if qoco_t and mpc_step:
-            faster = "qoco" if report["qoco_step_ms"]["p50"] < mpc_step["p50"] else "clarabel"
-            report["faster_solver_p50"] = faster
-    return report
+
+
+def _median(v: list[float]) -> float | None:
+    return float(np.median(v)) if v else None
 
 
 def render(report: dict[str, Any], console: Console) -> None:
-    """The report as rich tables."""
+    """The report as a rich table plus one line per ratio."""
     table = Table(title=f"step timings (ms): {report['controller']}")
     for column in ("path", "n", *(f"p{p}" for p in PERCENTILES), "max"):
         table.add_column(column, justify="right")
-    rows = [(f"step, {mode}", s) for mode, s in report["step_ms"].items()]
-    rows += [("bare Clarabel (mpc states)", report["bare_clarabel_ms"])]
+    rows = [(f"step, {m}", s) for m, s in report["step_ms_by_mode"].items()]
+    rows += [(f"step, mpc, {k} states", s) for k, s in report["step_ms_by_start"].items()]
+    rows += [("step + polish (mpc states)", report["step_polish_ms"])]
+    rows += [("original form, bare Clarabel", report["original_form_clarabel_ms"])]
     rows += [("cvxpy DPP re-solve", report["cvxpy_dpp_ms"])]
-    if "qoco_step_ms" in report:
-        rows += [("step, QOCO (mpc states)", report["qoco_step_ms"])]
     for label, s in rows:
         if s:
             table.add_row(
                 label, str(s["n"]), *(f"{s[f'p{p}']:.3f}" for p in PERCENTILES), f"{s['max']:.3f}"
             )
     console.print(table)
-    if report["overhead_median"] is not None:
-        console.print(
-            f"step overhead over the bare solver (median): {report['overhead_median']:+.1%}"
-        )
-        console.print(f"speed-up over cvxpy DPP (median): {report['speedup_vs_cvxpy_median']:.1f}×")
-        du = ", ".join(f"{k} {v:.1e}" for k, v in report["max_du0_vs_cvxpy"].items())
-        console.print(f"max |Δu(0)| vs cvxpy: {du}")
-        console.print(f"states cvxpy's Clarabel failed on: {report['cvxpy_failures']}")
-    for kind, p50 in report.get("p50_ms_by_start", {}).items():
-        console.print(
-            f"p50 step on {kind} states: Clarabel {p50['clarabel']:.3f} ms, "
-            f"QOCO {p50['qoco']:.3f} ms"
-        )
-    if "faster_solver_p50" in report:
-        console.print(
-            f"QOCO vs Clarabel: faster at p50 is {report['faster_solver_p50']}; "
-            f"max |Δu(0)| {report['max_du0_qoco_vs_clarabel']:.2e} where both solved the same "
-            f"index; other index or failed: {report['qoco_other_index_or_failed']}"
-        )
+
+    def ratio(key: str) -> str:
+        v = report[key]
+        return "n/a" if v is None else f"{v:.2f}×"
+
+    console.print(
+        f"speed-up over the original form (median ratio): {ratio('speedup_vs_original_median')}"
+    )
+    console.print(f"speed-up over cvxpy DPP (median ratio): {ratio('speedup_vs_cvxpy_median')}")
+    console.print(
+        f"polish cost, step+polish / step (median ratio): {ratio('polish_cost_ratio_median')}"
+    )
+    console.print(
+        f"polish certified u(0) on {report['polish_certified']} of {report['mpc_states']} "
+        f"MPC states; reference certified on {report['reference_certified']}"
+    )
+    du = ", ".join(
+        f"{k} {'n/a' if v is None else f'{v:.1e}'}"
+        for k, v in report["max_du0_vs_reference"].items()
+    )
+    console.print(f"max |Δu(0)| vs the KKT-certified reference: {du}")
+    console.print(f"cvxpy failed or inaccurate: {report['cvxpy_failed_or_inaccurate']}")
 
 
 def main() -> None:
@@ -230,12 +251,19 @@ def main() -> None:
     parser.add_argument("file", type=Path, help="cache file written by `ccgmpc build`")
     parser.add_argument("--samples", type=int, default=300, help="number of states (default 300)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--backend",
+        default="clarabel",
+        choices=("clarabel", "generated", "qoco", "osqp", "auto"),
+        help="solver the controller loads (default clarabel, the portable backend)",
+    )
     parser.add_argument("--json", type=Path, default=None, help="also write the report here")
-    parser.add_argument("--no-qoco", action="store_true", help="skip the QOCO comparison")
+    parser.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy DPP comparison")
     args = parser.parse_args()
-    report = run(args.file, args.samples, args.seed, qoco=not args.no_qoco)
+    report = run(args.file, args.samples, args.seed, args.backend, cvxpy=not args.no_cvxpy)
     render(report, Console())
     if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2))
 
 
