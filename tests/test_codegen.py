@@ -13,14 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from test_compile import small_spec_text
 from typer.testing import CliRunner
 
 from ccgmpc.build.codegen import codegen_available, run_codegen
-from ccgmpc.build.pipeline import PARITY_TOL, build
+from ccgmpc.build.pipeline import build
 from ccgmpc.cli import app
 from ccgmpc.data.conic import clarabel_settings
-from ccgmpc.runtime.backends import PRECISE_CLARABEL, _ClarabelBackend
+from ccgmpc.runtime.backends import _ClarabelBackend
 from ccgmpc.runtime.cache import read_artifacts
 from ccgmpc.runtime.controller import Controller
 from ccgmpc.runtime.generated import (
@@ -37,7 +38,7 @@ needs_codegen = pytest.mark.skipif(
     UNAVAILABLE is not None, reason=f"generated solvers cannot be built here: {UNAVAILABLE}"
 )
 TIGHT = {"abstol": 1e-10, "reltol": 1e-10}
-"""Generated-solver tolerances at which u(0) is comparable with Clarabel's precise settings."""
+"""Generated-solver tolerances for the residual checks."""
 
 
 @pytest.fixture(scope="session")
@@ -77,22 +78,47 @@ def _states(region, rng: np.random.Generator) -> list[np.ndarray]:
     return inner + rim
 
 
+def _symmetric(P: sp.spmatrix) -> sp.csc_matrix:
+    """P from its upper triangle (the stored form may hold only that)."""
+    U = sp.triu(P, format="csc")
+    return (U + U.T - sp.diags(U.diagonal())).tocsc()
+
+
+def _cone_violation(problem, s: np.ndarray) -> float:
+    """How far s is outside K, computed from the cone list."""
+    worst, row = 0.0, 0
+    for kind, dim in problem.cones:
+        sk = s[row : row + dim]
+        if kind == "zero":
+            worst = max(worst, float(np.abs(sk).max()))
+        elif kind == "nonneg":
+            worst = max(worst, float(-sk.min()))
+        else:
+            worst = max(worst, float(np.linalg.norm(sk[1:]) - sk[0]))
+        row += dim
+    return worst
+
+
 @needs_codegen
 def test_generated_matches_portable_on_interior_and_boundary_states(generated: Path) -> None:
-    """u(0) of the generated solver equals Clarabel's (a different solver, precise
-    settings) to PARITY_TOL·max(1, r_U) on every index, interior and boundary."""
+    """On every index, interior and boundary states: the same feasibility verdict as
+    Clarabel (a different solver), a solution feasible to 1e-7 and an objective no worse
+    than Clarabel's by 1e-7 (relative), all computed here from P, q, A, b and the cones.
+
+    u(0) itself is determined only to about 1e-5 by either solver at these tolerances
+    (the cost is flat in u); exact agreement of u(0) is the polish's job (next test)."""
     a = read_artifacts(generated)
     libraries, reason = verify_generated(generated, a.problems)
     assert libraries is not None, reason
-    tol = PARITY_TOL * max(1.0, a.U.norm_bound())
     rng = np.random.default_rng(7)
     compared = generated_used = 0
     for p in a.problems:
+        P = _symmetric(p.P)
         fast = LadderBackend(
             _GeneratedBackend(p, GeneratedSolver(libraries[p.index], TIGHT)),
-            _ClarabelBackend(p, clarabel_settings(PRECISE_CLARABEL)),
+            _ClarabelBackend(p, clarabel_settings(None)),
         )
-        reference = _ClarabelBackend(p, clarabel_settings(PRECISE_CLARABEL))
+        reference = _ClarabelBackend(p, clarabel_settings(None))
         for x in _states(a.design.sequence[p.index], rng):
             b = p.b(x)
             ok, words, z, _ = fast.solve(b)
@@ -102,10 +128,64 @@ def test_generated_matches_portable_on_interior_and_boundary_states(generated: P
                 continue
             compared += 1
             generated_used += fast.last_used == "generated"
-            du = np.abs(p.first_input(np.asarray(z)) - p.first_input(np.asarray(z_ref))).max()
-            assert du <= tol, (p.index, x, du)
+            z, z_ref = np.asarray(z), np.asarray(z_ref)
+            scale = max(1.0, float(np.abs(b).max()))
+            assert _cone_violation(p, b - p.A @ z) <= 1e-7 * scale
+            f, f_ref = (0.5 * v @ (P @ v) + p.q @ v for v in (z, z_ref))
+            assert f <= f_ref + 1e-7 * max(1.0, abs(f_ref)), (p.index, f, f_ref)
     assert compared >= 60
     assert generated_used >= 0.75 * compared
+
+
+@needs_codegen
+def test_generated_duals_satisfy_the_kkt_conditions(generated: Path) -> None:
+    """The dual the backend exposes (Clarabel row order, read by the polish) is QOCO's
+    (y, z) mapped back: stationarity, dual cone membership and complementarity hold,
+    computed here from P, q, A and the cones directly."""
+    a = read_artifacts(generated)
+    libraries, _ = verify_generated(generated, a.problems)
+    assert libraries is not None
+    rng = np.random.default_rng(11)
+    for p in a.problems:
+        backend = _GeneratedBackend(p, GeneratedSolver(libraries[p.index], TIGHT))
+        for x in _states(a.design.sequence[p.index], rng)[::4]:
+            b = p.b(x)
+            ok, _, z, _ = backend.solve(b)
+            if not ok:
+                continue
+            y, s = backend.dual, b - p.A @ z
+            scale = max(1.0, float(np.abs(p.q).max()), float(np.abs(b).max()))
+            assert np.abs(_symmetric(p.P) @ z + p.q + p.A.T @ y).max() <= 1e-7 * scale
+            row = 0
+            for kind, dim in p.cones:
+                yk, sk = y[row : row + dim], s[row : row + dim]
+                if kind == "nonneg":
+                    assert yk.min() >= -1e-8 and sk.min() >= -1e-8
+                elif kind == "soc":
+                    assert yk[0] >= np.linalg.norm(yk[1:]) - 1e-8
+                    assert sk[0] >= np.linalg.norm(sk[1:]) - 1e-8
+                if kind != "zero":
+                    assert abs(float(sk @ yk)) <= 1e-7 * scale
+                row += dim
+
+
+@needs_codegen
+def test_polished_answers_of_both_backends_agree(generated: Path) -> None:
+    """Where the active-set polish certifies both answers, the generated and the portable
+    backend apply the same KKT point: u(0) equal to 1e-9."""
+    fast = Controller.load(generated)
+    portable = Controller.load(generated, solver="clarabel")
+    fast.polish = portable.polish = True
+    rng = np.random.default_rng(5)
+    J = fast.sequence_length
+    both = []
+    for k in range(J):
+        for x in _states(fast.sequence[J - k], rng):
+            one, two = fast.step(x, k), portable.step(x, k)
+            if one.mode == "mpc" and one.polished and two.polished and one.index == two.index:
+                both.append(float(np.abs(one.u - two.u).max()))
+    assert len(both) >= 5
+    assert max(both) <= 1e-9
 
 
 @needs_codegen

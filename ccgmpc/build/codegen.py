@@ -42,6 +42,7 @@ from ccgmpc.data.conic import ConicProblem
 from ccgmpc.runtime.generated import (
     CODEGEN_GROUP,
     GENERATOR,
+    GLUE_ABI,
     MANIFEST,
     codegen_dir,
     file_sha256,
@@ -78,12 +79,17 @@ void ccg_init(Workspace* w, int max_iters, double abstol, double reltol,
    w->settings.verbose = 0;
 }
 
-int ccg_solve(Workspace* w, double* b, double* h, double* x, int* iters) {
+int ccg_abi(void) { return %(abi)d; }
+
+int ccg_solve(Workspace* w, double* b, double* h, double* x, double* y, double* z,
+              int* iters) {
    load_data(w);
    update_b(w, b);
    update_h(w, h);
    qoco_custom_solve(w);
    for (int i = 0; i < %(n)d; ++i) x[i] = w->sol.x[i];
+   for (int i = 0; i < %(p)d; ++i) y[i] = w->sol.y[i];
+   for (int i = 0; i < %(m)d; ++i) z[i] = w->sol.z[i];
    *iters = w->sol.iters;
    return (int)w->sol.status;
 }
@@ -164,7 +170,8 @@ def generate_source(problem: ConicProblem, out_dir: Path) -> Path:
             name="qoco_custom",
         )
     src = out_dir / "qoco_custom"
-    glue = _GLUE % {"n": problem.n_variables, "m": int(cone.size), "p": int(eq.size)}
+    sizes = {"n": problem.n_variables, "m": int(cone.size), "p": int(eq.size)}
+    glue = _GLUE % {**sizes, "abi": GLUE_ABI}
     (src / "ccg_glue.c").write_text(glue)
     return src
 
@@ -244,6 +251,7 @@ def generate_solvers(
             "compiler": compiler,
             "compiler_version": _compiler_version(compiler),
             "flags": list(OPT_FLAGS),
+            "glue_abi": GLUE_ABI,
             "platform": platform_tag(),
             "cache_file": Path(cache_file).name,
             "libraries": libraries,

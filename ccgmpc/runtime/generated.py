@@ -44,6 +44,8 @@ MANIFEST = "manifest.json"
 CODEGEN_GROUP = "codegen"
 """HDF5 group of the cache file whose attrs map a platform tag to its manifest's SHA-256."""
 GENERATOR = "qocogen"
+GLUE_ABI = 2
+"""Version of the entry points below; a library of another version is refused."""
 
 # qoco_custom_solve_status in the generated utils.h: (usable solution, plain words).
 _STATUS: dict[int, tuple[bool, str]] = {
@@ -112,17 +114,22 @@ class GeneratedSolver:
     """One compiled solver (``idx_NNN.so``) with its own workspace.
 
     The shared object exports (see the glue in :mod:`ccgmpc.build.codegen`)
-    ``ccg_workspace_size``, ``ccg_dims(int[3])`` → (n, m, p), ``ccg_init(ws, max_iters,
-    abstol, reltol, abstol_inacc, reltol_inacc)`` and ``ccg_solve(ws, b_eq, h, x, iters)``
-    → status.  Each instance allocates its own workspace, so two controllers never share
-    solver state even when the same library is loaded once per process.
+    ``ccg_abi()`` → :data:`GLUE_ABI`, ``ccg_workspace_size``, ``ccg_dims(int[3])`` →
+    (n, m, p), ``ccg_init(ws, max_iters, abstol, reltol, abstol_inacc, reltol_inacc)``
+    and ``ccg_solve(ws, b_eq, h, x, y, z, iters)`` → status, with y the equality duals
+    and z the cone duals (QOCO: P x + c + A_eqᵀ y + Gᵀ z = 0, z in the cone).  Each
+    instance allocates its own workspace, so two controllers never share solver state
+    even when the same library is loaded once per process.
     """
 
-    __slots__ = ("_args", "_beq", "_h", "_it", "_lib", "_solve", "_ws", "_x", "dims")
+    __slots__ = ("_args", "_beq", "_h", "_it", "_lib", "_solve", "_ws", "_x", "_y", "_z", "dims")
 
     def __init__(self, path: Path, settings: Mapping[str, float] | None = None) -> None:
         self._lib = ctypes.CDLL(str(path))
         lib = self._lib
+        abi = int(lib.ccg_abi()) if hasattr(lib, "ccg_abi") else 1
+        if abi != GLUE_ABI:
+            raise ValueError(f"{path.name} has entry points v{abi}, this ccgmpc needs v{GLUE_ABI}")
         lib.ccg_workspace_size.restype = ctypes.c_size_t
         dims = (ctypes.c_int * 3)()
         lib.ccg_dims(dims)
@@ -144,30 +151,37 @@ class GeneratedSolver:
         self._beq = np.zeros(max(p, 1))
         self._h = np.zeros(max(m, 1))
         self._x = np.zeros(max(n, 1))
+        self._y = np.zeros(max(p, 1))
+        self._z = np.zeros(max(m, 1))
         self._it = ctypes.c_int(0)
         self._solve = lib.ccg_solve
         self._solve.restype = ctypes.c_int
-        self._solve.argtypes = [ctypes.c_void_p] * 5
+        self._solve.argtypes = [ctypes.c_void_p] * 7
         self._args = (
             ctypes.addressof(self._ws),
             self._beq.ctypes.data,
             self._h.ctypes.data,
             self._x.ctypes.data,
+            self._y.ctypes.data,
+            self._z.ctypes.data,
             ctypes.addressof(self._it),
         )
 
-    def solve(self, b_eq: np.ndarray, h: np.ndarray) -> tuple[int, np.ndarray, int]:
-        """(status code, x, iterations) for the right-hand sides b_eq and h."""
+    def solve(
+        self, b_eq: np.ndarray, h: np.ndarray
+    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, int]:
+        """(status code, x, y, z, iterations) for the right-hand sides b_eq and h."""
         self._beq[: b_eq.size] = b_eq
         self._h[: h.size] = h
         status = self._solve(*self._args)
-        return status, self._x[: self.dims[0]].copy(), self._it.value
+        n, m, p = self.dims
+        return status, self._x[:n].copy(), self._y[:p], self._z[:m], self._it.value
 
 
 class _GeneratedBackend:
     """The generated solver of one problem in the ``solve(b)`` protocol of the backends."""
 
-    __slots__ = ("_cone_rows", "_eq_rows", "_solver")
+    __slots__ = ("_cone_rows", "_eq_rows", "_solver", "dual")
 
     def __init__(self, problem: ConicProblem, solver: GeneratedSolver) -> None:
         self._eq_rows, self._cone_rows, _, _ = qoco_rows(problem)
@@ -178,9 +192,14 @@ class _GeneratedBackend:
                 f"needs {(problem.n_variables, self._cone_rows.size, self._eq_rows.size)}"
             )
         self._solver = solver
+        self.dual = np.zeros(problem.n_rows)
+        """The dual y of the last solve in Clarabel's row order (read by the polish):
+        QOCO's equality duals on the zero rows, its cone duals on the others."""
 
     def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
-        status, x, its = self._solver.solve(b[self._eq_rows], b[self._cone_rows])
+        status, x, y, z, its = self._solver.solve(b[self._eq_rows], b[self._cone_rows])
+        self.dual[self._eq_rows] = y
+        self.dual[self._cone_rows] = z
         ok, words = _STATUS.get(status, (False, f"unknown status {status}"))
         if ok and not np.isfinite(x).all():
             ok, words = False, "non-finite solution"
@@ -196,20 +215,24 @@ class LadderBackend:
     ``"generated"`` or ``"clarabel"`` after each call.
     """
 
-    __slots__ = ("_fallback", "_fast", "last_used")
+    __slots__ = ("_fallback", "_fast", "dual", "last_used")
 
     def __init__(self, fast: Any, fallback: Any) -> None:
         self._fast = fast
         self._fallback = fallback
         self.last_used = "generated"
+        self.dual: Any = None
+        """The dual y of the solver that answered last (read by the polish)."""
 
     def solve(self, b: np.ndarray) -> tuple[bool, str, Any, int]:
         ok, words, z, its = self._fast.solve(b)
         if ok:
             self.last_used = "generated"
+            self.dual = getattr(self._fast, "dual", None)
             return ok, words, z, its
         self.last_used = "clarabel"
         ok2, words2, z2, its2 = self._fallback.solve(b)
+        self.dual = getattr(self._fallback, "dual", None)
         return ok2, f"{words2} (Clarabel; the generated solver: {words})", z2, its + its2
 
 
