@@ -32,11 +32,12 @@ from ccgmpc.runtime.cache import read_artifacts
 
 STATES = [[0.0, 0.0, 0.0], [1.5, -0.5, 0.2], [-3.0, 1.0, -1.0], [0.3, 0.1, 0.0]]
 
-# Loads each file in a fresh interpreter state and prints one JSON line per file:
-# {"refused": message} or {"u": [hex of every input bit]}.
+# Loads each file in turn and prints one JSON line per file: {"refused": message} or
+# {"u": [hex of every input bit]}; the states repeat to the file's dimension.
 WORKER = textwrap.dedent(
     """
     import json, sys
+    import numpy as np
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.runtime.controller import Controller
     states = json.loads(sys.argv[1])
@@ -46,7 +47,8 @@ WORKER = textwrap.dedent(
         except CacheError as err:
             out = {"refused": str(err)}
         else:
-            out = {"u": [[float(v).hex() for v in c.step(x, 0).u] for x in states],
+            xs = [np.resize(np.asarray(x, dtype=float), c.n_x) for x in states]
+            out = {"u": [[float(v).hex() for v in c.step(x, 0).u] for x in xs],
                    "valid": c.certificate.valid, "summary": c.certificate.summary()}
         print(json.dumps(out), flush=True)
     """
