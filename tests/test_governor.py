@@ -142,3 +142,21 @@ def test_position_envelope_holds_the_sampled_positions(cache_file) -> None:
     margin = geofence_margin(controller, path, np.array([-5.0, -5, -5]), np.array([15.0, 5, 5]))
     expected = min((lo + 5.0).min(), 15.0 - 10.0 - hi[0], 5.0 - hi[1], 5.0 - hi[2])
     assert margin == pytest.approx(expected, abs=1e-12)
+
+
+def test_hover_setpoint_is_a_one_waypoint_mission(cache_file) -> None:
+    """Hover at r = (0.4, 0, −1) with yaw 1 rad from rest at (0, 0, −1): e = x − x̄(r) ends in F."""
+    artifacts = read_artifacts(cache_file)
+    controller = Controller.from_artifacts(artifacts)
+    vehicle = Vehicle.from_spec_text(artifacts.spec_text)
+    mission = parse_mission(
+        "geofence: {min: [-5, -5, -5], max: [5, 5, 0]}\nstart: [0, 0, -1]\n"
+        "waypoints: [{position: [0.4, 0, -1], yaw: 1.0}]",
+        "hover",
+    )
+    plant = LinearPlant(controller)
+    log = fly(controller, vehicle, mission, plant, hold_ticks=20)
+    assert log.goal_reached and log.constraint_violations == 0
+    e = log.states[-1] - np.r_[0.4, 0.0, -1.0, np.zeros(6)]
+    assert _inside(controller.terminal, e)
+    assert abs(plant.estimate().yaw - 1.0) < 0.5 * 1.0

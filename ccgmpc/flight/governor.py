@@ -51,6 +51,8 @@ LINE_RADIUS = 1.0 - 2e-6
 usually passes the acceptance check at once."""
 PULL_BACK = (1e-6, 1e-4, 1e-2, 0.1, 0.5)
 """Fractions by which a rejected candidate is pulled back towards s before giving up."""
+SNAP = 1e-6
+"""m: a line-search answer this close to a segment's end is taken as the end (solver error)."""
 ENVELOPE_SLACK = 1e-6
 """m added to the support values of the position envelope (their solver error is ~1e-8)."""
 
@@ -257,6 +259,8 @@ class ReferenceGovernor:
         if t_star is None:
             return None
         candidate = min(max(t_star + offset, lo), hi)
+        if candidate > hi - SNAP:
+            candidate = hi
         for pull in (0.0, *PULL_BACK):
             s = candidate - pull * (candidate - lo)
             if s <= lo + 1e-12:
