@@ -566,3 +566,37 @@ def test_triple_integrator_file_checks_A_and_B_against_Ts(cache_file: Path, tmp_
         damaged = _variant(cache_file, tmp_path / f"ti{i}.h5", edit, reseal=True)
         with pytest.raises(CacheError, match="model/A does not match the stored spec and Ts"):
             read_artifacts(damaged)
+
+
+def test_writer_killed_mid_write_leaves_a_temporary_file_the_next_build_removes(
+    robust: Path, spec_file: Path, tmp_path: Path
+) -> None:
+    """SIGKILL a writer while it assembles the file: the final name never appears, its
+    temporary file stays, and the next build in the directory removes it."""
+    cache = tmp_path / "c"
+    target = cache / robust.name
+    code = textwrap.dedent(
+        f"""
+        import time
+        from ccgmpc.build import cache_writer
+        from ccgmpc.data import hdf5
+        from ccgmpc.runtime.cache import read_artifacts
+        artifacts = read_artifacts({str(robust)!r})
+        hdf5.write_record = lambda group, record: time.sleep(120)
+        cache_writer.write_artifacts({str(target)!r}, artifacts)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.time() + 120
+        while not list(cache.glob(".*.tmp")) and time.time() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.2)
+    finally:
+        proc.kill()
+        proc.wait()
+    leftover = list(cache.glob(".*.tmp"))
+    assert len(leftover) == 1 and not target.exists()
+    time.sleep(0.01)
+    report = pipeline.build(spec_file, "robust", cache)
+    assert sorted(p.name for p in cache.iterdir()) == [report.path.name]
