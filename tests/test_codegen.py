@@ -285,11 +285,14 @@ def test_without_a_compiler_the_build_succeeds_portable(
 
 
 @needs_codegen
-def test_a_failing_compiler_is_one_line_and_leaves_nothing(
+def test_a_failing_compiler_is_one_line_and_leaves_nothing_behind(
     generated: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     target = tmp_path / generated.name
     shutil.copy2(generated, target)
+    stale = codegen_dir(target).with_name(f".{codegen_dir(target).name}.dead")
+    stale.mkdir(parents=True)
+    (stale / ".lock").touch()  # left by a build that was killed: nobody holds the lock
     monkeypatch.setenv("CC", "false")
     note = run_codegen(target, read_artifacts(target).problems[:1], required=True)
     assert note.startswith("generated solvers failed") and "\n" not in note

@@ -19,6 +19,7 @@ runtime verifies before any ``dlopen``.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import io
 import json
@@ -55,6 +56,7 @@ from ccgmpc.runtime.generated import (
 
 OPT_FLAGS = ("-O1", "-fPIC", "-shared", "-DDISABLE_PRINTING")
 SOURCES = ("qoco_custom.c", "cone.c", "utils.c", "ldl.c", "kkt.c")
+STAGE_LOCK = ".lock"
 JOBS = min(2, os.cpu_count() or 1)
 """Compilers run at once by default."""
 COMPILE_TIMEOUT = 900.0
@@ -219,7 +221,10 @@ def generate_solvers(
     assert compiler is not None
     target = codegen_dir(cache_file)
     target.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_stages(target)
     stage = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+    lock_fd = os.open(stage / STAGE_LOCK, os.O_CREAT | os.O_RDWR, 0o600)
+    fcntl.flock(lock_fd, fcntl.LOCK_EX)
     gen_s: dict[int, float] = {}
     comp_s: dict[int, float] = {}
     lock = threading.Lock()
@@ -259,13 +264,39 @@ def generate_solvers(
         raw = (json.dumps(manifest, indent=1) + "\n").encode()
         (stage / MANIFEST).write_bytes(raw)
         digest = record_manifest_digest(cache_file, raw)
+        (stage / STAGE_LOCK).unlink()
         if target.exists():
             shutil.rmtree(target)
         os.replace(stage, target)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+    finally:
+        os.close(lock_fd)
     return CodegenReport(target, compiler, gen_s, comp_s, digest)
+
+
+def _remove_stale_stages(target: Path) -> None:
+    """Remove the staging directories ``.<tag>.*`` of builds that died (killed mid-compile).
+
+    A live build holds an exclusive ``flock`` on its ``.lock`` file; a directory whose
+    lock can be taken, or that has no lock an hour after it was made, is stale.
+    """
+    for old in target.parent.glob(f".{target.name}.*"):
+        try:
+            fd = os.open(old / STAGE_LOCK, os.O_RDONLY)
+        except OSError:
+            with contextlib.suppress(OSError):
+                if time.time() - old.stat().st_mtime > 3600:
+                    shutil.rmtree(old, ignore_errors=True)
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            shutil.rmtree(old, ignore_errors=True)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
 
 
 def run_codegen(
