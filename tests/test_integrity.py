@@ -407,6 +407,21 @@ def no_design(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     return calls
 
 
+def _build_command(spec: Path, cache: Path) -> list[str]:
+    """``ccgmpc build`` in a fresh interpreter (so that a crash is an exit status)."""
+    code = "from ccgmpc.cli import app; app()"
+    return [
+        sys.executable,
+        "-c",
+        code,
+        "build",
+        str(spec),
+        "--cache-dir",
+        str(cache),
+        "--no-codegen",
+    ]
+
+
 def _cli_build(spec: Path, cache: Path) -> tuple[int, list[str]]:
     """Exit code and the error lines of ``ccgmpc build`` (progress lines left out)."""
     result = CliRunner().invoke(
@@ -472,18 +487,8 @@ def test_full_disk_is_one_line_and_leaves_no_temporary_file(
     """A 64 KiB tmpfs takes the probe but not the ~140 KB file: one line, exit 2, no .tmp,
     in a subprocess so that a crash in HDF5 would count."""
     where = mount_tmpfs("size=64k")
-    code = "from ccgmpc.cli import app; app()"
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            code,
-            "build",
-            str(spec_file),
-            "--cache-dir",
-            str(where),
-            "--no-codegen",
-        ],
+        _build_command(spec_file, where),
         capture_output=True,
         text=True,
         timeout=300,
@@ -516,17 +521,7 @@ def test_stale_temporary_files_are_removed_live_ones_kept(spec_file: Path, tmp_p
 def test_concurrent_builds_stay_correct(spec_file: Path, tmp_path: Path) -> None:
     """Two processes build the same file at once: both succeed, the file is intact."""
     cache = tmp_path / "c"
-    code = "from ccgmpc.cli import app; app()"
-    args = [
-        sys.executable,
-        "-c",
-        code,
-        "build",
-        str(spec_file),
-        "--cache-dir",
-        str(cache),
-        "--no-codegen",
-    ]
+    args = _build_command(spec_file, cache)
     procs = [
         subprocess.Popen([*args, "--force"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         for _ in range(2)
