@@ -71,7 +71,7 @@ def fly_both(
     steps = len(flight.inputs)
     anchor = fly_anchor(
         load_vehicle(vehicle), model_vehicle, path[0], path[1:], controller.Ts, steps,
-        parse_wind(wind), v_avg=v_avg, seed=seed,
+        parse_wind(wind), v_avg=v_avg, v_max=float(velocity_limits(controller).max()), seed=seed,
     )  # fmt: skip
     ref = anchor_summary(anchor, model_vehicle, velocity_limits(controller), path[-1])
     return {

@@ -69,6 +69,7 @@ def fly_anchor(
     wind: WindSpec | None = None,
     sim_rate: float = 200.0,
     v_avg: float = 1.0,
+    v_max: float = 10.0,
     seed: int | None = None,
 ) -> AnchorFlight:
     """Fly SE3Control along MinSnap(start, waypoints…) for ``steps`` ticks of Ts (NED inputs)."""
@@ -84,7 +85,7 @@ def fly_anchor(
         np.random.seed(seed)
     p0 = np.asarray(start, dtype=float)
     points = np.vstack([p0, np.atleast_2d(np.asarray(waypoints, dtype=float))])
-    traj = MinSnap(ned_to_enu(keyframes(points)), v_avg=v_avg, verbose=False)
+    traj = MinSnap(ned_to_enu(keyframes(points)), v_avg=v_avg, v_max=v_max, verbose=False)
     params = dict(vehicle.params)
     sim = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=True)
     ctrl = SE3Control(params)
