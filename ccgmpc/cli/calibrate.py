@@ -114,8 +114,13 @@ def _fly_missions(
             plant = make_plant(
                 "rotorpy", PlantContext(controller, model_vehicle, "none", rng, options)
             )
-            fly(controller, model_vehicle, plan, plant, plant_name="rotorpy",
-                max_ticks=steps, hold_ticks=10)  # fmt: skip
+            log = fly(controller, model_vehicle, plan, plant, plant_name="rotorpy",
+                      max_ticks=steps, hold_ticks=10)  # fmt: skip
+            if log.violations["fallback"]:
+                typer.echo(
+                    f"{plan.name}: the certificate was lost at tick {len(log.ticks) - 1} "
+                    "(no problem solved); the flight stopped there"
+                )
             tel = plant.telemetry()
             rows.append(mismatch.realised(tel.true_states, tel.inputs, controller.A, controller.B))
     return np.vstack(rows)
