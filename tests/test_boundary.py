@@ -150,6 +150,22 @@ def test_successor_certificate_is_sound_and_tight(phantom: Controller) -> None:
                 assert (miss <= tol) == (factor < 1)  # tight enough to decide both sides
 
 
+def test_successor_certificate_with_dependent_equality_rows() -> None:
+    """A doubled equality row describes the same set; an inconsistent pair an empty one."""
+    G = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, -0.5]])
+    a = np.array([[1.0, 1.0, 1.0]])
+    single = CCG(G, np.zeros(2), a, [0.5], [("linf", 3)])
+    doubled = CCG(G, np.zeros(2), np.vstack([a, 2 * a]), [0.5, 1.0], [("linf", 3)])
+    empty = CCG(G, np.zeros(2), np.vstack([a, a]), [0.5, -0.5], [("linf", 3)])
+    one, two = SuccessorCertificate(single), SuccessorCertificate(doubled)
+    for y in ([0.2, 0.1], [3.0, -1.0], [0.0, 0.0]):
+        y = np.array(y)
+        truth = distance(single, y)
+        assert truth - 1e-8 <= one.miss(y) <= truth + 1e-6
+        assert truth - 1e-8 <= two.miss(y) <= truth + 1e-6
+    assert SuccessorCertificate(empty).miss(np.zeros(2)) == np.inf
+
+
 class _Perturbed:
     """Clarabel for one problem, with u(0) of its answer moved by ``offset`` (through the
     least-norm change of the solution vector when the problem is in compact form)."""

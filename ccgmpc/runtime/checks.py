@@ -190,6 +190,18 @@ class MembershipSolver:
             return np.inf, np.zeros(0)
 
 
+def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(A′, b′) with {ξ : A′ξ = b′} = {ξ : A ξ = b} and A′ of full row rank: A′ = U_rᵀA,
+    b′ = U_rᵀb for the r leading left singular vectors; None when A ξ = b has no solution."""
+    U, sv, _ = np.linalg.svd(A, full_matrices=False)
+    r = int((sv > sv.max(initial=0.0) * 1e-12).sum())
+    Ur = U[:, :r]
+    A_r, b_r = Ur.T @ A, Ur.T @ b
+    if np.abs(Ur @ b_r - b).max(initial=0.0) > 1e-9 * (1.0 + np.abs(b).max(initial=0.0)):
+        return None
+    return A_r, b_r
+
+
 class DistanceSolver:
     """dist∞(y, Z) = min {t : ‖y − G ξ − c‖∞ ≤ t, A ξ = b, ξ ∈ C}, one reusable Clarabel solver.
 
@@ -251,13 +263,13 @@ class DistanceSolver:
 class SuccessorCertificate:
     """A certified upper bound on dist∞(y, Z) for Z = {G ξ + c : A ξ = b, ξ ∈ C}.
 
-    ``miss(y)`` takes any candidate ξ (the answer of :class:`DistanceSolver`) and
+    ``miss(y, ξ̃)`` takes any candidate ξ̃ (by default the answer of :class:`DistanceSolver`) and
     turns it into an exact representation ξ* of a point of Z, then returns
     ‖y − G ξ* − c‖∞ plus a floating-point allowance:
 
     1. ξ' = ξ − A⁺(A ξ − b): the exact projection onto {A ξ = b} (A⁺ the
-       precomputed pseudo-inverse; A has full row rank after the build's
-       reduction, which :meth:`__init__` checks via A A⁺ = I).
+       precomputed pseudo-inverse; dependent rows are removed first with an SVD,
+       so A has full row rank and A A⁺ = I).
     2. μ = max block norm of ξ'.  With ξ_c an interior representation
        (A ξ_c = b, μ_c = max block norm < 1, from Z's depth problem and the
        same projection), ξ* = (1 − t) ξ' + t ξ_c with
@@ -283,10 +295,12 @@ class SuccessorCertificate:
         self._solver = DistanceSolver(Z)
         self._g_norm = float(np.abs(self._G).sum(axis=1).max(initial=0.0))
         self._abs_G = np.abs(self._G)
-        if self._Aeq.shape[0]:
+        reduced = _independent_rows(self._Aeq, self._beq) if self._Aeq.shape[0] else None
+        self._empty = bool(self._Aeq.shape[0]) and reduced is None
+        if reduced is not None:
+            self._Aeq, self._beq = reduced
+        if self._Aeq.shape[0] and not self._empty:
             self._pinv = np.linalg.pinv(self._Aeq)
-            if not np.allclose(self._Aeq @ self._pinv, np.eye(self._Aeq.shape[0]), atol=1e-9):
-                raise ValueError("the set's equality rows are rank deficient")
             self._pinv_norm = float(np.linalg.norm(self._pinv, 2))
         else:
             self._pinv = np.zeros((self._G.shape[1], 0))
@@ -296,12 +310,14 @@ class SuccessorCertificate:
         self._mu_c = _block_gauge(self._xi_c, self._blocks)
 
     def _project(self, xi: np.ndarray) -> np.ndarray:
-        if not self._Aeq.shape[0]:
+        if self._empty or not self._Aeq.shape[0]:
             return xi
         return xi - self._pinv @ (self._Aeq @ xi - self._beq)
 
     def representation(self, xi: np.ndarray) -> tuple[np.ndarray, float] | None:
         """(ξ*, allowance): steps 1–3 of the class docstring, or None if impossible."""
+        if self._empty:
+            return None
         xi = self._project(xi)
         mu = _block_gauge(xi, self._blocks)
         target = 1.0 - self.GAMMA
