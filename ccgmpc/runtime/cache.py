@@ -43,7 +43,8 @@ def read_artifacts(path: str | Path) -> Artifacts:
     """Read and check a file written by ``write_artifacts``; :class:`CacheError` if unusable."""
     source = Path(path)
     if not source.is_file():
-        raise CacheError(f"{source}: no such cache file")
+        what = "not a file" if source.exists() else "no such cache file"
+        raise CacheError(f"{source}: {what}")
     limits = hdf5.Limits(source.stat().st_size)
     try:
         f = h5py.File(source, "r", locking=False)
