@@ -19,7 +19,9 @@ Control law at tick k with measured state x (docs/runtime.md has the proofs):
    stages (:class:`~ccgmpc.data.design.Handover`) so the common cases cost
    microseconds: outside the interval hull [box_lo, box_hi] → no; else, when
    an inner map G⁺ is stored, ξ = G⁺(x − c) with every block norm ≤ 1 → yes
-   (sufficient, since G ξ + c = x); else the exact conic membership test
+   (sufficient, since G ξ + c = x); else, for a zonotope-plus-ellipsoid X_0, the
+   box least-squares test of :mod:`ccgmpc.runtime.handover` (sufficient); else the
+   exact conic membership test
    (:class:`MembershipSolver`; a solver failure counts as "not inside", so
    MPC keeps control).  (Thesis convention §4.2.2: K is the dlqr gain and the
    closed loop is A_cl = A − B K.)  If the handover is not allowed, MPC keeps
@@ -90,6 +92,7 @@ from ccgmpc.runtime.checks import (
     SolutionCheck,
     SuccessorCertificate,
 )
+from ccgmpc.runtime.handover import BoxEllipsoidTest
 from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sets import CCG
 
@@ -333,6 +336,9 @@ class Controller:
         self._box_lo = np.ascontiguousarray(h.box_lo, dtype=float)
         self._box_hi = np.ascontiguousarray(h.box_hi, dtype=float)
         self._inner_map = self._checked_inner_map(h.inner_map)
+        self._box_ellipsoid = (
+            BoxEllipsoidTest(self.terminal) if BoxEllipsoidTest.applies(self.terminal) else None
+        )
         F = self.terminal
         self._linf = np.concatenate(
             [np.arange(sl.start, sl.stop) for kind, sl in F.blocks() if kind == "linf"] or [[]]
@@ -525,6 +531,8 @@ class Controller:
                 float(np.linalg.norm(xi[sl])) <= 1.0 for sl in self._l2
             ):
                 return True
+        if self._box_ellipsoid is not None and self._box_ellipsoid(x):
+            return True
         return self._workspace().handover.depth(x) <= 1.0 + self.handover.tol
 
     def region_depth(self, x: npt.ArrayLike, m: int) -> float:
