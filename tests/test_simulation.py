@@ -84,8 +84,27 @@ def test_start_states_lie_where_they_should(ctrl: Controller) -> None:
         start_state(ctrl, "edge")  # type: ignore[arg-type]
 
 
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate")
 def test_parity_with_cvxpy_on_the_real_build(ctrl: Controller) -> None:
+    """The runtime's plan is feasible and optimal against a separate, tightly solved cvxpy problem.
+
+    The cost J(w) = Σ x_i'Q x_i + u_i'R u_i + x_N'P x_N is flat in the inputs w
+    (Ts³/6 ≈ 1.7e-4 on the jerk), so u(0) is compared through the cost: J is
+    2λ_min(R)-strongly convex in w, hence ‖w − w*‖ ≤ √(2 (J(w) − J(w*)) / (2λ_min(R)))
+    for the optimum w* on the (convex) feasible set.
+    """
     rng = np.random.default_rng(0)
+    tight = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "max_iter": 500}
+    strong = 2 * float(np.linalg.eigvalsh(ctrl.R).min())
+
+    def plan(x: np.ndarray, inputs: np.ndarray) -> tuple[float, list[np.ndarray]]:
+        states, cost = [x], 0.0
+        for u in inputs:
+            cost += x @ ctrl.Q @ x + u @ ctrl.R @ u
+            x = ctrl.A @ x + ctrl.B @ u
+            states.append(x)
+        return cost + x @ ctrl.P @ x, states
+
     for member in cc.family(ctrl, ctrl.design):
         mpc = cc.mpc_problem(ctrl, member.stage_sets)
         x = member.region.sample(1, rng)[0]
@@ -93,9 +112,18 @@ def test_parity_with_cvxpy_on_the_real_build(ctrl: Controller) -> None:
         if res.mode == "lqr":
             continue
         assert res.index == member.index, res.status
+        assert res.predicted_inputs is not None
+        J_rt, states = plan(x, res.predicted_inputs)
+        assert all(ctrl.U.contains(u, 1e-6) for u in res.predicted_inputs)
+        assert all(ctrl.X.contains(s, 1e-6) for s in states[1:])
+        assert all(S.contains(states[i], 1e-6) for i, S in member.stage_sets)
         mpc.x_param.value = x
-        mpc.problem.solve(solver=cp.CLARABEL)
-        np.testing.assert_allclose(res.u, mpc.u_var.value[:, 0], atol=1e-5, rtol=0)
+        mpc.problem.solve(solver=cp.CLARABEL, **tight)
+        J_opt, _ = plan(x, mpc.u_var.value.T)
+        slack = 1e-9 * max(1.0, J_opt)
+        assert J_rt <= J_opt + 1e-7 * max(1.0, J_opt), (member.index, J_rt, J_opt)
+        bound = 2 * np.sqrt(2 * (max(J_rt - J_opt, 0.0) + slack) / strong)
+        assert np.linalg.norm(res.u - mpc.u_var.value[:, 0]) <= bound
 
 
 def test_cli_run(cache_file: Path, tmp_path: Path) -> None:

@@ -308,7 +308,7 @@ class _Results:
                     f"{out} already holds a campaign ({csv_path.name}); continue it with "
                     "--resume or choose another --out"
                 )
-            _write_rows(csv_path, sorted(self.records.values(), key=_run_id), n_x)
+            _write_rows(csv_path, self.ordered(), n_x)
             _write_summary(out, settings, self.ordered(), self.previous_wall, False)
             self._fh = csv_path.open("a", newline="")
         except OSError as err:
@@ -374,10 +374,6 @@ class _Results:
         if complete:
             _write_rows(self.out / RUNS_CSV, records, self.n_x)
         _write_summary(self.out, self.settings, records, self.previous_wall + wall, complete)
-
-
-def _run_id(record: RunRecord) -> int:
-    return record.run
 
 
 # One Controller per (worker thread, file path, file mtime); see the module docstring.
