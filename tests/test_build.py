@@ -19,7 +19,7 @@ from ccgmpc.design.model import Model
 from ccgmpc.design.spec import SpecError
 from ccgmpc.runtime.cache import read_artifacts
 
-STAGES = ["spec", "model", "design", "compile", "verify", "write"]
+STAGES = ["spec", "model", "design", "compile", "verify", "compact", "write"]
 
 
 @pytest.fixture
