@@ -407,6 +407,45 @@ HOSTILE: list[tuple[str, bytes, str, str]] = [
         "controller.Q: is ragged: its 9 rows have lengths [9, 9, 9, 9, 9, 9, 9, 9, 1]",
         "9 rows of 9",
     ),
+    # more hostile values
+    ("key-not-text", (PHANTOM + "\n1: 2\n").encode(), "bad: the key 1 is not text", "text"),
+    (
+        "number-as-text",
+        _edit(PHANTOM, "Dmax: 0.2", "Dmax: '0.2'"),
+        "disturbance.Dmax: expected a number or a list of numbers, got '0.2'",
+        "write numbers",
+    ),
+    (
+        "Q-nan",
+        _edit(PHANTOM, Q9, "Q: [.nan, 1, 1, 1, 1, 1, 1, 1, 1]"),
+        "controller.Q[0]: must be a",
+        "finite",
+    ),
+    (
+        "mass-inf",
+        _edit(PHANTOM, "mass: 1.375", "mass: .inf"),
+        "vehicle.mass: must be a finite",
+        "finite",
+    ),
+    (
+        "Ts-overflow",
+        _edit(PHANTOM, "Ts: 0.1", "Ts: 1e400"),
+        "controller.Ts: must be a finite",
+        "finite",
+    ),
+    (
+        "N-float",
+        _edit(PHANTOM, "N: 4", "N: 1e2"),
+        "controller.N: expected an integer, got 100.0",
+        "integer",
+    ),
+    (
+        "python-tag",
+        _edit(PHANTOM, "mass: 1.375", "mass: !!python/object:os.system ls"),
+        "bad: not valid YAML at line 14",
+        "syntax",
+    ),
+    ("empty-file", b"", "bad: expected a mapping of sections, got None", "system:"),
     # the new fields
     (
         "disturbance-both",

@@ -71,6 +71,10 @@ def _scalar_to_list(value: Any) -> Any:
     _refuse_long(value, MAX_STATES, f"a system has at most {MAX_STATES} states")
     if isinstance(value, bool):
         raise SpecError("", f"expected a number, got the boolean {value}", "write a number")
+    if isinstance(value, str):
+        raise SpecError(
+            "", f"expected a number or a list of numbers, got {show(value)}", "write numbers"
+        )
     return [value] if _is_number(value) else value
 
 

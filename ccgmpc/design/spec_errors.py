@@ -266,12 +266,13 @@ def validate(
     error_cls: type[E],
     *,
     renamed: Mapping[str, str] | None = None,
+    root: str = "input",
 ) -> M:
     """``model_cls.model_validate(data)``, a pydantic error becoming one ``error_cls`` line.
 
     ``renamed`` maps an old dotted field (``"controller.Nc"``) to its new name:
     an old spelling is then reported as "renamed to <new>" before any other
-    problem.
+    problem.  ``root`` names the document in an error about the whole of it.
     """
     try:
         return model_cls.model_validate(dict(data))
@@ -282,7 +283,7 @@ def validate(
         new = (renamed or {}).get(old)
         if error["type"] == "extra_forbidden" and new is not None:
             raise error_cls(old, f"renamed to {new}", f"write {new}: instead")
-    raise _translate(model_cls, errors[0], data, error_cls)
+    raise _translate(model_cls, errors[0], data, error_cls, root)
 
 
 def validate_document(
@@ -303,11 +304,11 @@ def validate_document(
     if not isinstance(data, Mapping):
         raise error_cls(name, f"expected a mapping of sections, got {show(data)}", sections)
     document = {"name": name, **data} if "name" in model_cls.model_fields else dict(data)
-    return validate(model_cls, document, error_cls, renamed=renamed)
+    return validate(model_cls, document, error_cls, renamed=renamed, root=name)
 
 
 def _translate(
-    model_cls: type[BaseModel], error: Mapping[str, Any], data: Any, error_cls: type[E]
+    model_cls: type[BaseModel], error: Mapping[str, Any], data: Any, error_cls: type[E], root: str
 ) -> E:
     raw = tuple(error["loc"])
     loc = _clean_location(model_cls, raw)
@@ -317,9 +318,12 @@ def _translate(
     cause = ctx.get("error")
     if isinstance(cause, FieldError):
         field = _dotted(loc) + ("." if loc and cause.field[:1] not in ("", "[") else "")
-        return error_cls(field + cause.field or "input", cause.problem, cause.fix)
+        return error_cls(field + cause.field or root, cause.problem, cause.fix)
     kind, got = error["type"], show(error.get("input"))
-    field = _dotted(loc) or "input"
+    if kind == "invalid_key":
+        where = _dotted(loc[:-1]) or root
+        return error_cls(where, f"the key {got} is not text", "write field names as text")
+    field = _dotted(loc) or root
     if kind == "missing":
         return error_cls(field, "missing", f"add {loc[-1]}")
     if kind == "extra_forbidden":
@@ -356,8 +360,8 @@ def _translate(
         if isinstance(error.get("input"), bool):
             return error_cls(field, f"expected {what}, got the boolean {got}", f"write {what}")
         return error_cls(field, f"expected {what}, got {got}", f"write {what}")
-    if kind in ("string_type", "string_too_long", "string_too_short", "string_pattern_mismatch"):
-        return error_cls(field, f"{_lower(error['msg'])}, got {got}", "fix this text")
+    if kind == "string_type":
+        return error_cls(field, f"expected text, got {got}", "write text")
     if kind in ("list_type", "model_type", "dict_type", "model_attributes_type"):
         what = "a list" if kind == "list_type" else "a mapping"
         return error_cls(field, f"expected {what}, got {got}", f"write {what}")
