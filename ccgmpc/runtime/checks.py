@@ -355,6 +355,10 @@ class SuccessorCertificate:
         rounding = 4 * (self._G.shape[1] + 2) * _EPS * float(size.max())
         return float(np.abs(y - image).max()) + allowance + rounding
 
+    def central_point(self) -> np.ndarray:
+        """G ξ_c + c: the point of Z the repair of step 2 pulls towards."""
+        return self._G @ self._xi_c + self._c
+
     def locate(self, z: np.ndarray, y: np.ndarray, tol: float = 1e-6) -> slice | None:
         """Where a solution vector z holds a generator vector of Z for the point y: the
         contiguous slice s minimising ‖G z[s] + c − y‖∞ among those with that residual,

@@ -336,9 +336,12 @@ class Controller:
         self._box_lo = np.ascontiguousarray(h.box_lo, dtype=float)
         self._box_hi = np.ascontiguousarray(h.box_hi, dtype=float)
         self._inner_map = self._checked_inner_map(h.inner_map)
-        self._box_ellipsoid = (
-            BoxEllipsoidTest(self.terminal) if BoxEllipsoidTest.applies(self.terminal) else None
-        )
+        self._box_ellipsoid: BoxEllipsoidTest | None = None
+        if BoxEllipsoidTest.applies(self.terminal):
+            try:  # a sufficient fast test only: without it the exact test decides
+                self._box_ellipsoid = BoxEllipsoidTest(self.terminal)
+            except ValueError:
+                self._box_ellipsoid = None
         F = self.terminal
         self._linf = np.concatenate(
             [np.arange(sl.start, sl.stop) for kind, sl in F.blocks() if kind == "linf"] or [[]]
@@ -452,17 +455,20 @@ class Controller:
 
     def _locate_generators(self) -> None:
         """Find, once, where each robust problem's solution holds the generator vector ξ of
-        its stage set Ŝ_{m−1} (x(1) = G ξ + c), by solving it at a central point of S_m.
+        its stage set Ŝ_{m−1} (x(1) = G ξ + c).
 
-        The slice is only a hint: :meth:`SuccessorCertificate.miss` certifies any ξ it is
+        Problem m is solved at x = A⁻¹ y_c, y_c = G ξ_c + c the central point of Ŝ_{m−1}
+        that the certificate already holds: u = 0 reaches y_c, and y_c ∈ Ŝ_{m−1} ⊆ S_{m−1}
+        keeps the rest of the horizon feasible, so the problem is feasible there.  The
+        slice is only a hint: :meth:`SuccessorCertificate.miss` certifies any ξ it is
         given, and a tick whose hint does not certify solves for a candidate instead."""
         ws = self._workspace()
         for m, problem in self.problems.items():
             self._xi[m] = None
             backend = ws.backends.get(m)
             try:
-                x = self.sequence[m].center_point()
-            except ValueError:
+                x = np.linalg.solve(self.A, ws.successors[m].central_point())
+            except np.linalg.LinAlgError:
                 continue
             if backend is None or not np.isfinite(x).all():
                 continue
@@ -483,9 +489,19 @@ class Controller:
         return idx
 
     def _hull(self, m: int) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = self.sequence[m].interval_hull()
-        pad = HULL_SLACK * (hi - lo) + REGION_TOL * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
-        return np.asarray(lo - pad, dtype=float), np.asarray(hi + pad, dtype=float)
+        """A box containing the region S_m, with no solve: for x = c + G ξ with every block
+        norm ≤ 1, |x_i − c_i| ≤ Σ_b ‖G_{i,b}‖_* (ℓ1 for ℓ∞ blocks, ℓ2 for ℓ2 blocks), by
+        Hölder; the equality rows only shrink the set.  Widened by ``HULL_SLACK`` relative
+        and ``REGION_TOL`` so that rounding never excludes a state of the region."""
+        S = self.sequence[m]
+        radius = np.zeros(S.dim)
+        for kind, sl in S.blocks():
+            block = S.G[:, sl]
+            radius += np.abs(block).sum(axis=1) if kind == "linf" else np.linalg.norm(block, axis=1)
+        pad = HULL_SLACK * radius + REGION_TOL * (1.0 + np.abs(S.c) + radius)
+        return np.asarray(S.c - radius - pad, dtype=float), np.asarray(
+            S.c + radius + pad, dtype=float
+        )
 
     # ------------------------------------------------------------------ rules
     @property
