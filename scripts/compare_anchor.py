@@ -17,12 +17,15 @@ governor's setpoint; anchor: against its trajectory), the largest speed per
 axis, thrust and roll/pitch rate against the spec's limits, the ticks over each
 limit, and for the MPC the X/U violations and the mismatch against D.
 ``--plot`` draws the paths (north-east), thrust and rate traces with the limits.
+The solver has no time budget here (simulated time is not wall time; on a
+loaded machine the default budget of Ts/2 would turn slow solves into fallbacks).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -55,7 +58,7 @@ def fly_both(
     from ccgmpc.sim.wind import parse_wind
 
     artifacts = read_artifacts(build(spec, "robust", ROOT / "cache").path)
-    controller = Controller.from_artifacts(artifacts)
+    controller = Controller.from_artifacts(artifacts, time_budget=math.inf)
     model_vehicle = Vehicle.from_spec_text(artifacts.spec_text)
     mission = load_mission(mission_file)
     options = {"vehicle": vehicle, "wind": wind}

@@ -30,7 +30,9 @@ DMAX = 0.2  # configs/phantom4pro.yaml
 
 @pytest.fixture(scope="module")
 def loaded(cache_file):
-    return Controller.load(cache_file), read_artifacts(cache_file).spec_text
+    return Controller.load(cache_file, time_budget=float("inf")), read_artifacts(
+        cache_file
+    ).spec_text
 
 
 def test_calibrate_recovers_a_known_uniform_bound(loaded):

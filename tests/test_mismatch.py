@@ -13,7 +13,7 @@ from ccgmpc.sim.linear import simulate, start_state
 
 @pytest.fixture(scope="module")
 def controller(cache_file) -> Controller:
-    return Controller.load(cache_file)
+    return Controller.load(cache_file, time_budget=float("inf"))
 
 
 @pytest.mark.parametrize("law", ["random", "vertex", "none"])
@@ -70,7 +70,9 @@ def test_robust_design_handles_a_per_component_box(configs, tmp_path):
     data["disturbance"] = {"box": BOX}
     spec = tmp_path / "boxed.yaml"
     spec.write_text(yaml.safe_dump(data))
-    controller = Controller.load(build(spec, "robust", tmp_path / "cache").path)
+    controller = Controller.load(
+        build(spec, "robust", tmp_path / "cache").path, time_budget=float("inf")
+    )
     h = np.concatenate([BOX["position"], BOX["velocity"], BOX["acceleration"]])
     assert np.allclose(mismatch.box_of(controller.D)[1], h)
     for seed in range(3):

@@ -21,6 +21,7 @@ recommendation recovers D (the check of the implementation).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -272,7 +273,7 @@ def calibrate(
                 fail(err)
     path = cached_build(spec)
     try:
-        controller = Controller.load(path)
+        controller = Controller.load(path, time_budget=math.inf)  # simulated, not wall, time
         spec_text = read_artifacts(path).spec_text
     except (CacheError, ValueError) as err:
         fail(err)
