@@ -11,6 +11,7 @@ each and are marked slow, except the small toy.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,8 @@ import pytest
 from typer.testing import CliRunner
 
 from ccgmpc.cli import app
+from ccgmpc.design.designer import make_design
+from ccgmpc.design.model import Model
 from ccgmpc.runtime import Controller
 
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
@@ -72,3 +75,14 @@ def test_config_builds_or_refuses(
     res = c.step(x, 0)
     assert res.mode in ("mpc", "lqr"), res.status
     assert np.isfinite(res.u).all()
+
+
+def test_thesis_certificate_says_where_it_is_not_recursively_feasible(
+    model_of: Callable[[str], Model],
+) -> None:
+    model = model_of("thesis_planar")
+    design = make_design(model, "thesis")
+    assert not design.handover.lqr_allowed
+    notes = [n for n in design.certificate.notes if "not recursively feasible" in n]
+    assert len(notes) == 1
+    assert f"tick ≥ {(model.n_horizons - 1) * model.N}" in notes[0] and "fallback" in notes[0]
