@@ -85,7 +85,13 @@ def fly_anchor(
         np.random.seed(seed)
     p0 = np.asarray(start, dtype=float)
     points = np.vstack([p0, np.atleast_2d(np.asarray(waypoints, dtype=float))])
-    traj = MinSnap(ned_to_enu(keyframes(points)), v_avg=v_avg, v_max=v_max, verbose=False)
+    try:
+        traj = MinSnap(ned_to_enu(keyframes(points)), v_avg=v_avg, v_max=v_max, verbose=False)
+    except (TypeError, ValueError) as err:  # its QP returned no solution (None) or was singular
+        raise RuntimeError(
+            f"rotorpy's min-snap found no trajectory at v_avg = {v_avg:.3g} m/s, "
+            f"v_max = {v_max:.3g} m/s ({err}); try another --anchor-speed"
+        ) from None
     params = dict(vehicle.params)
     sim = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=True)
     ctrl = SE3Control(params)
