@@ -44,7 +44,7 @@ ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active (and violation that adds it)."""
 NEWTON_STEPS = 6
 STEP_TOL = 1e-13
-RESIDUAL_TOL = 1e-14
+RESIDUAL_TOL = 1e-12
 REG = 1e-9
 """Proximal regularisation of the Newton system (quasi-definite; Newton becomes iterative
 refinement, which converges to the same active-set KKT point)."""
@@ -108,6 +108,7 @@ class Polisher:
         tails = [np.arange(st + 1, st + d) for st, d in soc]
         self._tails = np.concatenate(tails).astype(int) if soc else np.zeros(0, dtype=int)
         self._seg = np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int)
+        self._cone_rows = [np.arange(st, st + d) for st, d in soc]
         n = self._q.size
         AE = self._A[self._eq]
         if self._eq.size:
@@ -180,6 +181,7 @@ class Polisher:
             bound = [int(k) for k in np.flatnonzero(on_bound)]
         for _ in range(ACTIVE_SET_ROUNDS):
             z, y = self._newton(w0, zp, b, lin, apex, bound, y0)
+            w0 = self._Nt @ (z - zp)
             s = b - self._A @ z
             drop_nn = lin[y[lin] < 0.0]
             drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
@@ -214,12 +216,9 @@ class Polisher:
         """Newton on the active set (module docstring); returns (z, y) with the full dual."""
         A, N = self._A, self._N
         starts, dims = self._soc_start, self._soc_dim
-        lin = np.concatenate(
-            [nn_rows, *(np.arange(starts[k], starts[k] + dims[k]) for k in apex)]
-        ).astype(int)
-        brows = np.concatenate(
-            [np.zeros(0, dtype=int), *(np.arange(starts[k], starts[k] + dims[k]) for k in bound)]
-        ).astype(int)
+        rows = self._cone_rows
+        lin = np.concatenate([nn_rows, *(rows[k] for k in apex)]).astype(int)
+        brows = np.concatenate([np.zeros(0, dtype=int), *(rows[k] for k in bound)]).astype(int)
         bdims = [int(dims[k]) for k in bound]
         seg = np.repeat(np.arange(len(bound)), bdims).astype(int)
         heads = np.cumsum([0, *bdims])[:-1].astype(int)
@@ -229,6 +228,8 @@ class Polisher:
         sign[tails] = -1.0
         n_w, n_l, n_k = w.size, lin.size, len(bound)
         AN_l, AN_k = self._AN[lin], self._AN[brows]
+        A_l, A_k, b_l, b_k = A[lin], A[brows], b[lin], b[brows]
+        A_lT, A_kT = A_l.T.copy(), A_k.T.copy()
         z = zp + N @ w
         if y0 is None:
             ylin, alpha = np.zeros(n_l), np.zeros(n_k)
@@ -240,16 +241,14 @@ class Polisher:
         K = np.zeros((size, size))
         F = np.zeros(size)
         for _ in range(NEWTON_STEPS):
-            sk = b[brows] - A[brows] @ z
+            sk = b_k - A_k @ z
             Js = sign * sk
-            Ck = np.zeros((n_k, n_w))
+            grad = self._P @ z + self._q + A_lT @ ylin
             if n_k:
-                np.add.at(Ck, seg, AN_k * Js[:, None])
-            grad = self._P @ z + self._q + A[lin].T @ ylin
-            if n_k:
-                grad += A[brows].T @ (alpha[seg] * Js)
+                Ck = np.add.reduceat(AN_k * Js[:, None], heads, axis=0)
+                grad += A_kT @ (alpha[seg] * Js)
             F[:n_w] = self._Nt @ grad
-            F[n_w : n_w + n_l] = b[lin] - A[lin] @ z
+            F[n_w : n_w + n_l] = b_l - A_l @ z
             if n_k:
                 F[n_w + n_l :] = 0.5 * np.add.reduceat(Js * sk, heads)
             if np.abs(F).max() <= RESIDUAL_TOL:
@@ -258,9 +257,10 @@ class Polisher:
             if n_k:
                 K[:n_w, :n_w] -= (AN_k.T * (alpha[seg] * sign)) @ AN_k
             K[:n_w, n_w : n_w + n_l] = AN_l.T
-            K[:n_w, n_w + n_l :] = Ck.T
             K[n_w : n_w + n_l, :n_w] = -AN_l
-            K[n_w + n_l :, :n_w] = -Ck
+            if n_k:
+                K[:n_w, n_w + n_l :] = Ck.T
+                K[n_w + n_l :, :n_w] = -Ck
             step = np.linalg.solve(K, -F)
             w = w + step[:n_w]
             ylin = ylin + step[n_w : n_w + n_l]
@@ -271,6 +271,6 @@ class Polisher:
         y = np.zeros(b.size)
         y[lin] = ylin
         if n_k:
-            y[brows] = alpha[seg] * sign * (b[brows] - A[brows] @ z)
+            y[brows] = alpha[seg] * sign * (b_k - A_k @ z)
         y[self._eq] = -(self._AEt_pinv @ (self._P @ z + self._q + A.T @ y))
         return z, y
