@@ -75,7 +75,7 @@ def fly(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
-    from ccgmpc.flight.governor import geofence_margin, position_envelope
+    from ccgmpc.flight.governor import ReferenceGovernor, geofence_margin, position_envelope
     from ccgmpc.flight.loop import PLANTS, PlantContext, make_plant, mission_path
     from ccgmpc.flight.loop import fly as fly_mission
     from ccgmpc.flight.mission import MissionError, load_mission
@@ -115,6 +115,7 @@ def fly(
         )
         plant = make_plant(sim, context)
         path = mission_path(plan)
+        ReferenceGovernor(controller, path, plan.max_speed)
         fence_margin = geofence_margin(controller, path, *plan.geofence_ned())
     except (CacheError, ValueError) as err:
         fail(err)

@@ -2,20 +2,20 @@
 
 The controller regulates the error e = x − x̄(r), x̄(r) = [r; 0; 0] (hover at r).
 Since A x̄ = x̄ for the triple integrator (eq. 4.3), e obeys the model itself:
-e⁺ = A e + B u + d, so the robust sequence S_0 = F ⊆ … S_J of the build applies
-to e unchanged: x ∈ S_m around r means the problem m is feasible and
+e⁺ = A e + B u + d, so the robust sequence S_0 = F, S_1, …, S_J of the build
+applies to e unchanged: e ∈ S_m means the problem m is feasible and
 e⁺ ∈ S_{m−1} for every d ∈ D (``sequence.robust`` claim).
 
 **Rule.**  The governor keeps the path position s (arclength, r = r(s)) and a
 certified index m with e ∈ S_m (m = 0: e ∈ F).  Each tick, with state x:
 
-1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J}, one conic program
-   per path segment (:class:`LineProblem`) (the set of such σ on a segment is an interval: the
-   preimage of the convex S_J under an affine map), s_cap = the end of the path
-   or s + v_max·Ts.  The candidate is accepted only if the membership depth of
-   x − x̄(r(s′)) in S_J, recomputed by an independent conic program, is
-   ≤ 1 − 10⁻⁶; otherwise it is pulled towards s and re-checked.  On
-   acceptance s ← s′ and m ← J.
+1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J}, s_cap = the end
+   of the path or s + v_max·Ts, by one conic program per path segment
+   (:class:`LineProblem`; on a segment the feasible σ form an interval, the
+   preimage of the convex S_J under an affine map).  The candidate is accepted
+   only if the membership depth of x − x̄(r(s′)) in S_J, recomputed by an
+   independent conic program, is ≤ 1 − 10⁻⁶; otherwise it is pulled towards s
+   and re-checked.  On acceptance s ← s′ and m ← J.
 2. *Keep.*  Otherwise r and m stay.
 3. The controller solves problem m first (tick k = J − m); after its step,
    m ← i − 1 if it solved problem i, m ← 0 after an LQR step (e ∈ F, which F's
