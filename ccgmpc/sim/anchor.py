@@ -28,7 +28,13 @@ from itertools import pairwise
 import numpy as np
 import numpy.typing as npt
 
-from ccgmpc.sim.rotorpy_plant import limit_figures, require_rotorpy, time_to_goal
+from ccgmpc.sim.rotorpy_plant import (
+    limit_figures,
+    model_state,
+    require_rotorpy,
+    rotor_thrust,
+    time_to_goal,
+)
 from ccgmpc.sim.vehicles import SimVehicle
 from ccgmpc.sim.wind import WindSpec
 
@@ -77,9 +83,8 @@ def fly_anchor(
     from rotorpy.controllers.quadrotor_control import SE3Control
     from rotorpy.trajectories.minsnap import MinSnap
     from rotorpy.vehicles.multirotor import Multirotor
-    from scipy.spatial.transform import Rotation
 
-    from ccgmpc.flight.vehicle import enu_to_ned, ned_to_enu, state_from_estimate
+    from ccgmpc.flight.vehicle import enu_to_ned, ned_to_enu
 
     if seed is not None:
         np.random.seed(seed)
@@ -105,9 +110,7 @@ def fly_anchor(
     blow = (wind or WindSpec("none")).rotorpy(dt, max(float(-p0[2]), 0.5))
 
     def model(s: dict) -> np.ndarray:
-        T = float(params["k_eta"] * np.sum(s["rotor_speeds"] ** 2))
-        R = Rotation.from_quat(s["q"]).as_matrix()
-        return state_from_estimate(s["x"], s["v"], R, T, model_vehicle, frame="enu")
+        return model_state(params, s, model_vehicle)
 
     states, ref, thrust, rates = [model(state)], [enu_to_ned(traj.update(0.0)["x"])], [], []
     t = 0.0
@@ -118,7 +121,7 @@ def fly_anchor(
             control = ctrl.update(t, state, traj.update(t))
             state = sim.step(state, control, dt)
             t += dt
-            peak_T = max(peak_T, float(params["k_eta"] * np.sum(state["rotor_speeds"] ** 2)))
+            peak_T = max(peak_T, rotor_thrust(params, state))
             peak_w = max(peak_w, float(np.linalg.norm(state["w"][:2])))
         states.append(model(state))
         ref.append(enu_to_ned(traj.update(t)["x"]))

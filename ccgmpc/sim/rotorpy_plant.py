@@ -50,6 +50,24 @@ def require_rotorpy() -> None:
         raise ImportError(ROTORPY_INSTALL) from None
 
 
+def rotor_thrust(params: Any, state: dict) -> float:
+    """The collective thrust k_η Σ ω_i² (N) of a rotorpy state."""
+    return float(params["k_eta"] * np.sum(state["rotor_speeds"] ** 2))
+
+
+def model_state(params: Any, state: dict, model_vehicle: Any) -> np.ndarray:
+    """x ∈ R⁹ (model coordinates, NED) of a rotorpy state: ``state_from_estimate`` of its
+    position, velocity, attitude and rotor thrust in rotorpy's ENU/FLU frames."""
+    from scipy.spatial.transform import Rotation
+
+    from ccgmpc.flight.vehicle import state_from_estimate
+
+    R = Rotation.from_quat(state["q"]).as_matrix()
+    return state_from_estimate(
+        state["x"], state["v"], R, rotor_thrust(params, state), model_vehicle, frame="enu"
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Telemetry:
     """What the plant recorded: one row per tick k (``true_states`` has T+1 rows).
@@ -120,18 +138,11 @@ class RotorpyPlant:
         return enu_to_ned_attitude(Rotation.from_quat(state["q"]).as_matrix())
 
     def _thrust(self, state: dict) -> float:
-        return float(self._params["k_eta"] * np.sum(state["rotor_speeds"] ** 2))
+        return rotor_thrust(self._params, state)
 
     def model_state(self, state: dict) -> np.ndarray:
         """x ∈ R⁹ (model coordinates) of a rotorpy state dict."""
-        from scipy.spatial.transform import Rotation
-
-        from ccgmpc.flight.vehicle import state_from_estimate
-
-        R = Rotation.from_quat(state["q"]).as_matrix()
-        return state_from_estimate(
-            state["x"], state["v"], R, self._thrust(state), self.model_vehicle, frame="enu"
-        )
+        return model_state(self._params, state, self.model_vehicle)
 
     def _initial_state(self, x0: np.ndarray, yaw: float) -> dict:
         """The rotorpy state, body rates zero and heading ``yaw``, whose model state is x0."""
