@@ -16,7 +16,8 @@ mission: goal reached and time to goal, RMS error (MPC: position against the
 governor's setpoint; anchor: against its trajectory), the largest speed per
 axis, thrust and roll/pitch rate against the spec's limits, the ticks over each
 limit, and for the MPC the X/U violations and the mismatch against D.
-``--plot`` draws the paths (north-east), thrust and rate traces with the limits.
+``--plot`` draws the paths (in the plane of the two widest axes), thrust and rate
+traces with the limits.
 The solver has no time budget here (simulated time is not wall time; on a
 loaded machine the default budget of Ts/2 would turn slow solves into fallbacks).
 """
@@ -148,7 +149,7 @@ def table(result: dict[str, Any]) -> str:
 
 
 def plot(results: list[dict[str, Any]], path: Path) -> Path:
-    """Paths north-east, thrust and roll/pitch rate against their limits, for each mission."""
+    """Paths, thrust and roll/pitch rate against their limits, for each mission."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -158,10 +159,15 @@ def plot(results: list[dict[str, Any]], path: Path) -> Path:
     for row, res in zip(axes, results, strict=True):
         tr = res["traces"]
         ax = row[0]
-        ax.plot(tr["mpc_p"][:, 1], tr["mpc_p"][:, 0], label="MPC")
-        ax.plot(tr["anchor_p"][:, 1], tr["anchor_p"][:, 0], "--", label="SE3 + min-snap")
-        ax.plot(tr["waypoints"][:, 1], tr["waypoints"][:, 0], "ko", label="waypoints")
-        ax.set(xlabel="east (m)", ylabel="north (m)", title=f"{res['mission']}: path")
+        flip = np.array([1.0, 1.0, -1.0])  # north, east, up
+        spread = np.ptp(tr["waypoints"] * flip, axis=0)
+        h, v = sorted(np.argsort(spread)[-2:], key=lambda i: (i == 2, i))
+        names = ("north", "east", "altitude")
+        for key, style, label in (("mpc_p", "-", "MPC"), ("anchor_p", "--", "SE3 + min-snap"),
+                                  ("waypoints", "ko", "waypoints")):  # fmt: skip
+            pts = tr[key] * flip
+            ax.plot(pts[:, h], pts[:, v], style, label=label)
+        ax.set(xlabel=f"{names[h]} (m)", ylabel=f"{names[v]} (m)", title=f"{res['mission']}: path")
         ax.axis("equal")
         ax.legend()
         for ax, key, limit, unit in (
