@@ -121,7 +121,7 @@ def table(result: dict[str, Any]) -> str:
         ("goal reached", m["goal_reached"], a["goal_reached"], ""),
         ("time to goal (s)", m["time_to_goal"], a["time_to_goal"], ""),
         ("RMS error (m)", m["rms_tracking_error"], a["rms_tracking_error"], ""),
-        ("max |v| N, E, D (m/s)", lm["max_abs_velocity"], la["max_abs_velocity"],
+        ("max \\|v\\| N, E, D (m/s)", lm["max_abs_velocity"], la["max_abs_velocity"],
          _fmt(lm["velocity_limit"])),
         ("max thrust (N)", lm["max_thrust"], la["max_thrust"], f"Tmax {lm['thrust_limit']:g}"),
         ("min thrust (N)", lm["min_thrust"], la["min_thrust"], f"T̃ {lm['rate_thrust']:g}"),
@@ -134,7 +134,7 @@ def table(result: dict[str, Any]) -> str:
     ]  # fmt: skip
     mm = m["mismatch"]
     rows.append((
-        "max |d| p, v, a; ticks d ∉ D",
+        "max \\|d\\| p, v, a; ticks with d ∉ D",
         ", ".join(f"{mm['max_abs'][q]:.3g}" for q in ("position", "velocity", "acceleration"))
         + f"; {100 * mm['outside_D_fraction']:.0f} % (a alone "
         f"{100 * (mm['outside_D_acceleration_fraction'] or 0):.0f} %)",
