@@ -239,7 +239,7 @@ class LadderBackend:
 def stored_manifest_digest(cache_file: str | Path, tag: str | None = None) -> str | None:
     """The manifest SHA-256 recorded in the cache file for ``tag`` (this platform)."""
     try:
-        with h5py.File(cache_file, "r") as f:
+        with h5py.File(cache_file, "r", locking=False) as f:
             group = f.get(CODEGEN_GROUP)
             if not isinstance(group, h5py.Group):
                 return None
