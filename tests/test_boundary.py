@@ -126,6 +126,22 @@ def test_boundary_sweep_no_fallback(name: str, request: pytest.FixtureRequest) -
     assert not bad, bad
 
 
+def test_numerical_error_at_the_boundary_is_retried(phantom: Controller) -> None:
+    """A boundary state (10⁻⁶ inside) where Clarabel's default and precise settings both
+    end without an answer; the retry without equilibration solves it."""
+    c = phantom
+    J = c.sequence_length
+    S = c.sequence[J]
+    centre = S.center_point()
+    direction = np.zeros(c.n_x)
+    direction[1], direction[7] = -1.0, 1.0
+    x = centre + (1 - 1e-6) * (S.support_point(direction) - centre)
+    res = c.step(x, 0)
+    assert res.mode == "mpc" and res.index == J, res.status
+    nominal = c.A @ x + c.B @ res.u
+    assert all(c.in_region(nominal + d, J - 1) for d in vertices(c.D))
+
+
 def _outward_point(Z: CCG, direction: np.ndarray, t: float) -> np.ndarray:
     """p + t·sign(l) for the support point p of Z in direction l: dist∞ = t exactly,
     since lᵀ(y − s) ≥ t‖l‖₁ for every s ∈ Z (Hölder) and p ∈ Z."""
@@ -219,9 +235,9 @@ def test_perturbed_solutions_on_both_sides_of_the_tolerance(cache_file: Path) ->
         assert res.mode == "mpc" and res.index == J
         if accepted:
             np.testing.assert_allclose(res.u, u_star + s * v, rtol=0, atol=1e-12)
-            assert "precise" not in res.status
-        else:  # the perturbed answer is refused; the precise Clarabel retry is used
-            assert "successor misses" in res.status
+            assert "retry" not in res.status
+        else:  # the perturbed answer is refused; the first Clarabel retry is used
+            assert "successor misses" in res.status and "at index" in res.status
             assert distance(Z, c.A @ x + c.B @ res.u) <= c.successor_tol
 
 
@@ -277,10 +293,10 @@ class _Panics:
 def test_solver_panics(cache_file: Path) -> None:
     with pytest.raises(CacheError, match="panicked"):
         Controller.load(cache_file, backend=lambda p: _Panics(p, "setup"))
-    c = Controller.load(cache_file, backend=lambda p: _Panics(p, "solve"))
-    res = c.step(COUNTEREXAMPLE, 0)
-    assert res.mode == "fallback" and "solver panicked" in res.status
-    assert np.isfinite(res.u).all()
+    c = Controller.load(cache_file, backend=lambda p: _Panics(p, "solve"), time_budget=np.inf)
+    res = c.step(COUNTEREXAMPLE, 0)  # the panic fails the attempt; Clarabel's retry answers
+    assert "index 12 solver panicked" in res.status and "retry 1" not in res.status
+    assert res.mode == "mpc" and res.index == 12 and np.isfinite(res.u).all()
 
 
 def test_tick_counter_and_override(phantom: Controller) -> None:

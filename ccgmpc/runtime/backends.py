@@ -71,9 +71,14 @@ PRECISE_CLARABEL: dict[str, Any] = {
     "tol_ktratio": 1e-8,
     "max_iter": 400,
 }
-"""Clarabel settings of the retry when a default answer fails the certificate: the
+"""Clarabel settings of the first retry when a default answer fails the certificate: the
 default static regularisation (1e-8) leaves answers that violate their constraints by a
 few 1e-7 near the boundary of the region; 1e-10 with 1e-10 tolerances does not."""
+
+RETRY_CLARABEL: tuple[dict[str, Any], ...] = (PRECISE_CLARABEL, {"equilibrate_enable": False})
+"""The retries, in order, of a problem whose answer fails or whose solve ends without a
+verdict.  The second exists because on some boundary states the default and the precise
+settings both end in a numerical error while Clarabel without equilibration solves."""
 
 
 def is_panic(exc: BaseException) -> bool:

@@ -40,8 +40,9 @@ Control law at tick k with measured state x (docs/runtime.md has the proofs):
    successor A x + B u(0) that :class:`SuccessorCertificate` places within the
    certificate's margin ε of Ŝ_{m−1}; Ŝ_{m−1} ⊕ ε·B∞ ⊕ D ⊆ S_{m−1} then gives
    x⁺ ∈ S_{m−1} for every d ∈ D, whatever accuracy the solver reported.  An
-   answer that fails is solved again once with tighter Clarabel settings
-   (:data:`~ccgmpc.runtime.backends.PRECISE_CLARABEL`).  Thesis mode checks
+   answer that fails, and a solve that ends in anything but a verdict of
+   infeasibility, is solved again by Clarabel with each of the settings of
+   :data:`~ccgmpc.runtime.backends.RETRY_CLARABEL` in turn.  Thesis mode checks
    the answer's own constraints only (:class:`SolutionCheck`).
 6. **Time budget.**  Before each solve the elapsed time is compared with the
    budget (default half of Ts); once it is spent the ladder stops.
@@ -78,7 +79,7 @@ from ccgmpc.data.certificate import Certificate
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.runtime.backends import (
-    PRECISE_CLARABEL,
+    RETRY_CLARABEL,
     SOLVERS,
     Backend,
     BackendFactory,
@@ -160,8 +161,8 @@ class _Workspace:
             if first:
                 self.backends[i] = ctrl._make(p)
             else:
-                self.backend(i, precise=False)
-        self.precise: dict[int, Backend | None] = {}
+                self.backend(i, 0)
+        self.retries: dict[tuple[int, int], Backend | None] = {}
         self.bbuf = {i: np.empty_like(b0) for i, b0 in ctrl._b0.items()}
         self.successors = (
             {m: SuccessorCertificate(ctrl.design.tightened[m - 1]) for m in ctrl.indices}
@@ -171,19 +172,23 @@ class _Workspace:
         self.handover = MembershipSolver(ctrl.terminal)
         self.regions: dict[int, MembershipSolver] = {}
 
-    def backend(self, idx: int, precise: bool) -> Backend | None:
-        table = self.precise if precise else self.backends
-        if idx not in table or table[idx] is None:
-            make = self.ctrl._make_precise if precise else self.ctrl._make
+    def backend(self, idx: int, attempt: int) -> Backend | None:
+        """The solver of problem ``idx`` for attempt 0 (the controller's backend) or retry
+        ``attempt`` ≥ 1 (Clarabel with ``RETRY_CLARABEL[attempt − 1]``), built on first use;
+        None when it cannot be built."""
+        table: dict[Any, Backend | None] = self.backends if attempt == 0 else self.retries
+        key: Any = idx if attempt == 0 else (idx, attempt)
+        if table.get(key) is None:
+            make = self.ctrl._make if attempt == 0 else self.ctrl._make_retries[attempt - 1]
             try:
-                table[idx] = make(self.ctrl.problems[idx])
+                table[key] = make(self.ctrl.problems[idx])
             except Exception:
-                table[idx] = None
+                table[key] = None
             except BaseException as exc:
                 if not is_panic(exc):
                     raise
-                table[idx] = None
-        return table[idx]
+                table[key] = None
+        return table[key]
 
     def region(self, m: int) -> MembershipSolver:
         if m not in self.regions:
@@ -211,9 +216,10 @@ class Controller:
 
     ``backend`` replaces the named solver by any factory of
     :class:`~ccgmpc.runtime.backends.Backend` objects (one per problem and
-    thread).  An answer the successor certificate rejects is solved once more by
-    Clarabel with :data:`~ccgmpc.runtime.backends.PRECISE_CLARABEL`, whatever
-    the backend.  Thread safety: see the module docstring.
+    thread).  An answer the successor certificate rejects, or a solve without a
+    verdict, is solved again by Clarabel with each of
+    :data:`~ccgmpc.runtime.backends.RETRY_CLARABEL` in turn, whatever the
+    backend.  Thread safety: see the module docstring.
     """
 
     def __init__(
@@ -328,8 +334,8 @@ class Controller:
         else:
             extra = budget if solver == "clarabel" else {}
             self._make = backend_factory(solver, {**extra, **(settings or {})})
-        self._make_precise: BackendFactory = backend_factory(
-            "clarabel", {**budget, **PRECISE_CLARABEL}
+        self._make_retries: tuple[BackendFactory, ...] = tuple(
+            backend_factory("clarabel", {**budget, **retry}) for retry in RETRY_CLARABEL
         )
 
         h = self.handover
@@ -631,28 +637,31 @@ class Controller:
             if not np.isfinite(b).all():
                 failures.append(f"index {idx} data overflow at this state")
                 continue
-            for precise in (False, True):
+            for attempt in range(1 + len(self._make_retries)):
                 if self.time_budget is not None and perf_counter() - t0 > self.time_budget:
                     over = True
                     break
-                backend = ws.backend(idx, precise)
+                label = f"index {idx}" + (f" (retry {attempt})" if attempt else "")
+                backend = ws.backend(idx, attempt)
                 if backend is None:
-                    failures += [] if precise else [f"index {idx} has no working solver"]
-                    break
+                    failures.append(f"{label} has no working solver")
+                    continue
                 ts = perf_counter()
                 ok, words, z, its = self._solve(backend, b)
                 solve_time += perf_counter() - ts
                 iterations += its
                 if not ok:
-                    failures.append(f"index {idx}{' (precise retry)' * precise} {words}")
-                    break
+                    failures.append(f"{label} {words}")
+                    if words.startswith(("infeasible", "unbounded")):
+                        break
+                    continue
                 polished_z = self._polish(idx, backend, b, z)
                 answer = self._accept(idx, xv, b, polished_z, ws) if polished_z is not None else ""
                 polished = not isinstance(answer, str)
                 if not polished:
                     answer = self._accept(idx, xv, b, z, ws)
                 if isinstance(answer, str):
-                    failures.append(f"index {idx}{' (precise retry)' * precise} {answer}")
+                    failures.append(f"{label} {answer}")
                     continue
                 u, miss, zv = answer
                 late = self.time_budget is not None and perf_counter() - t0 > self.time_budget
