@@ -43,7 +43,7 @@ def family() -> tuple[Model, Any, list[Any], list[ConicProblem], list[CompactRes
     return _family()
 
 
-def _polished(problem: ConicProblem, x: np.ndarray) -> np.ndarray | None:
+def _polished(problem: ConicProblem, x: np.ndarray, polisher: Polisher) -> np.ndarray | None:
     b = problem.b(x)
     solver = clarabel.DefaultSolver(
         problem.P, problem.q, problem.A, b, clarabel_cones(problem.cones), clarabel_settings(TIGHT)
@@ -51,7 +51,7 @@ def _polished(problem: ConicProblem, x: np.ndarray) -> np.ndarray | None:
     sol = solver.solve()
     if str(sol.status) not in ("Solved", "AlmostSolved"):
         return None
-    result = Polisher(problem).polish(np.asarray(sol.x), b, np.asarray(sol.z))
+    result = polisher.polish(np.asarray(sol.x), b, np.asarray(sol.z))
     return problem.first_input(result.z) if result.certified else None
 
 
@@ -77,8 +77,9 @@ def test_compact_polished_first_input_equals_the_original(family: Any) -> None:
     rng = np.random.default_rng(0)
     compared = 0
     for p, r, m in zip(problems, compacts, members, strict=True):
+        pol_orig, pol_comp = Polisher(p), Polisher(r.problem)
         for x in _states(design.sequence[m.index], rng):
-            u_orig, u_comp = _polished(p, x), _polished(r.problem, x)
+            u_orig, u_comp = _polished(p, x, pol_orig), _polished(r.problem, x, pol_comp)
             if u_orig is None or u_comp is None:
                 continue
             compared += 1

@@ -112,11 +112,8 @@ class Polisher:
         n = self._q.size
         AE = self._A[self._eq]
         if self._eq.size:
-            _, sv, Vt = la.svd(AE, full_matrices=True)
-            rank = int((sv > sv.max() * 1e-12).sum()) if sv.size else 0
-            self._N = Vt[rank:].T
-            self._AE_pinv = la.pinv(AE)
-            self._AEt_pinv = la.pinv(AE.T)
+            self._N, self._AE_pinv = _null_space_and_pinv(AE)
+            self._AEt_pinv = self._AE_pinv.T.copy()
         else:
             self._N = np.eye(n)
             self._AE_pinv = np.zeros((n, 0))
@@ -274,3 +271,18 @@ class Polisher:
             y[brows] = alpha[seg] * sign * (b_k - A_k @ z)
         y[self._eq] = -(self._AEt_pinv @ (self._P @ z + self._q + A.T @ y))
         return z, y
+
+
+def _null_space_and_pinv(AE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An orthonormal basis of null(A_E) and A_E⁺, from a pivoted QR of A_Eᵀ when A_E has
+    full row rank (A_Eᵀ Π = Q R gives A_E⁺ = Q_r R_r⁻ᵀ Πᵀ), else from an SVD."""
+    Q, R, piv = la.qr(AE.T, pivoting=True)
+    d = np.abs(np.diag(R))
+    if d.size and d.min() > d.max() * 1e-12:
+        r = d.size
+        pinv = np.empty((AE.shape[1], AE.shape[0]))
+        pinv[:, piv] = Q[:, :r] @ la.solve_triangular(R[:r, :r], np.eye(r), trans="T")
+        return Q[:, r:], pinv
+    Us, sv, Vt = la.svd(AE, full_matrices=True)
+    rank = int((sv > sv.max() * 1e-12).sum()) if sv.size else 0
+    return Vt[rank:].T, (Vt[:rank].T / sv[:rank]) @ Us[:, :rank].T
