@@ -9,10 +9,10 @@ polynomial through the start and the waypoints, with its time allocation at
 ``v_avg`` (default 1 m/s, rotorpy's).  The straight path between waypoints is
 first cut into pieces of at most 5 m (:data:`MAX_SEGMENT`): on long segments
 rotorpy's min-snap QP is badly conditioned (coefficients of t⁷ over tens of
-seconds) and its solution strays far off the path — on
-``configs/missions/climb_traverse.yaml`` it climbs to 47 m between waypoints at
-8 m.  The extra keyframes lie on the path and leave the velocity free, so the
-trajectory is still rotorpy's minimum-snap polynomial through the waypoints.
+seconds) and its solution strays far off the path — on a climb-and-traverse with
+waypoints 8 m up and a 30 m leg it climbed to 47 m.  The extra keyframes lie on
+the path and leave the velocity free, so the trajectory is still rotorpy's
+minimum-snap polynomial through the waypoints.
 Neither knows the spec's limits: the figures report the largest velocity,
 thrust and rate against them.
 
