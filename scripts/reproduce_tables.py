@@ -9,6 +9,7 @@ reduced sequence ccgmpc uses by default.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -27,10 +28,14 @@ from ccgmpc.studies.tables import TERMINAL_LABELS, compute, rpi_verdict
 def main(
     config: Annotated[Path, typer.Option(help="vehicle spec")] = THESIS_CFG,
     repeats: Annotated[int, typer.Option(min=1, help="repeats per timing (median reported)")] = 7,
+    cpu: Annotated[
+        bool, typer.Option("--cpu", help="Time with this process' CPU time instead of wall time.")
+    ] = False,
 ) -> None:
     """Print Tables 5.1 and 5.2 with the thesis' numbers beside ours."""
     m = build_model(load_spec(config))
-    res = compute(m, repeats, methods=("thesis", "inner", "finf", "certified"))
+    clock = time.process_time if cpu else time.perf_counter
+    res = compute(m, repeats, methods=("thesis", "inner", "finf", "certified"), clock=clock)
     t51 = Table(title="Table 5.1 — terminal (mRPI) sets")
     for col in (
         "set",
@@ -62,6 +67,7 @@ def main(
     reduced, dt = median_time(
         lambda: nominal_sequence(m.A, m.B, m.X, m.U, res.sets["thesis"], J, thesis=False)[-1],
         repeats,
+        clock,
     )
     t52.add_row(
         "F_s, reduced (ours)",

@@ -30,13 +30,16 @@ THESIS_52 = {"thesis": (183, 1.12e-2), "finf": (30_147, 4.27)}
 T = TypeVar("T")
 
 
-def median_time(fn: Callable[[], T], repeats: int) -> tuple[T, float]:
-    """The result of ``fn`` and the median wall time over ``repeats`` ≥ 1 calls."""
+def median_time(
+    fn: Callable[[], T], repeats: int, clock: Callable[[], float] = time.perf_counter
+) -> tuple[T, float]:
+    """The result of ``fn`` and the median time over ``repeats`` ≥ 1 calls, read from
+    ``clock`` (wall time by default; ``time.process_time`` for this process' CPU time)."""
     times, out = [], None
     for _ in range(max(1, repeats)):
-        start = time.perf_counter()
+        start = clock()
         out = fn()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     assert out is not None
     return out, statistics.median(times)
 

@@ -8,6 +8,8 @@ of in-process repeats.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,8 +47,10 @@ def compute(
     repeats: int,
     methods: tuple[Method, ...] = ("thesis", "inner", "finf"),
     roa_from: tuple[Method, ...] = ("thesis", "finf"),
+    clock: Callable[[], float] = time.perf_counter,
 ) -> TablesResult:
-    """Build each terminal set of ``methods`` and X_J from each of ``roa_from`` (Algorithm 2)."""
+    """Build each terminal set of ``methods`` and X_J from each of ``roa_from`` (Algorithm 2),
+    timing each with ``clock``."""
     m = model
     steps, J = m.N * m.n_horizons - 1, m.N * m.n_horizons
     finf_repeats = max(1, min(repeats, 3))
@@ -54,14 +58,14 @@ def compute(
     terminal = {}
     for name in methods:
         reps = repeats if name != "finf" else finf_repeats
-        Z, t = median_time(lambda n=name: terminal_set(n, m.A_cl, m.P, m.D, steps).set, reps)
+        Z, t = median_time(lambda n=name: terminal_set(n, m.A_cl, m.P, m.D, steps).set, reps, clock)
         sets[name] = Z
         terminal[name] = (Z.n_generators, t)
     roa = {}
     for name in roa_from:
         reps = repeats if name != "finf" else finf_repeats
         X_J, t = median_time(
-            lambda n=name: nominal_sequence(m.A, m.B, m.X, m.U, sets[n], J)[-1], reps
+            lambda n=name: nominal_sequence(m.A, m.B, m.X, m.U, sets[n], J)[-1], reps, clock
         )
         roa[name] = (X_J.n_generators, t)
     return TablesResult(steps, repeats, finf_repeats, terminal, roa, sets)
