@@ -93,7 +93,7 @@ geofence: {min: [-5, -5, -6], max: [5, 5, -0.5]}
 start: [0, 0, -2]
 waypoints:
   - {position: [1, 1, -2.5]}
-max_ticks: 60
+max_ticks: 90
 """
 
 
@@ -108,11 +108,13 @@ def test_fly_on_rotorpy_writes_the_mismatch(cache_file, tmp_path):
     mission.write_text(MISSION)
     out = tmp_path / "out"
     args = ["fly", str(cache_file), "--mission", str(mission), "--sim", "rotorpy", "--every", "0"]
-    res = CliRunner().invoke(app, [*args, "--out", str(out), "--hold", "5"])
+    res = CliRunner().invoke(app, [*args, "--out", str(out), "--hold", "30"])
     assert res.exit_code == 0, res.output
     assert "mismatch max |d|" in res.output
-    sim = json.loads((out / "summary.json").read_text())["simulator"]
-    assert sim["violations_X"] == 0 and sim["goal_reached"]
+    summary = json.loads((out / "summary.json").read_text())
+    sim = summary["simulator"]
+    assert summary["goal_reached"] and summary["constraint_violations"] == 0
+    assert sim["violations_X"] == 0 and sim["violations_U"] == 0 and sim["goal_reached"]
     assert set(sim["mismatch"]["max_abs"]) == {"position", "velocity", "acceleration"}
     bad = CliRunner().invoke(app, [*args, "--wind", "gale"])
     assert bad.exit_code == 2 and bad.output.strip().startswith("error: wind: unknown")
