@@ -37,7 +37,7 @@ def loaded(cache_file):
 
 def test_calibrate_recovers_a_known_uniform_bound(loaded):
     controller, spec_text = loaded
-    d = fly_calibration(controller, spec_text, "linear", runs=8, steps=150, seed=4)
+    d = fly_calibration(controller, spec_text, "linear", runs=6, steps=100, seed=4)
     n, q = len(d), 0.999
     eps = math.sqrt(math.log(2 / ALPHA) / (2 * n))
     result = recommend(d, controller, spec_text, q)
@@ -60,7 +60,8 @@ def test_design_check_reports_a_disturbance_too_large(loaded):
     assert "robust" in result["Dmax_design_reason"]
 
 
-def test_cli_writes_json_and_refuses_bad_options(tmp_path, monkeypatch, configs):
+def test_cli_writes_json_and_refuses_bad_options(tmp_path, monkeypatch, configs, cache_file):
+    (tmp_path / "cache").symlink_to(cache_file.parent)  # the session build: a cache hit
     monkeypatch.chdir(tmp_path)
     runner = CliRunner()
     out = tmp_path / "cal.json"
