@@ -34,7 +34,7 @@ def table_rows(readme: str) -> list[tuple[str, str, float]]:
     body = readme.split(BEGIN, 1)[1].split(END, 1)[0]
     rows = []
     for line in body.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
         if len(cells) < 3 or not KEY.search(cells[1]):
             continue
         key = KEY.search(cells[1]).group(1)  # type: ignore[union-attr]

@@ -16,7 +16,7 @@ README = """# x
 |---|---|---|
 | step p50 | `step_ms.p50` | {p50} ms |
 | speed-up | `speedup_vs_cvxpy_median` | 10.4× |
-| error | `max_du0_vs_reference.polish` | 6.0e-11 |
+| max \\|Δu(0)\\| | `max_du0_vs_reference.polish` | {du} |
 <!-- bench_step:end -->
 """
 REPORT = {
@@ -37,18 +37,23 @@ def _run(tmp_path: Path, readme: str, report: dict) -> subprocess.CompletedProce
 
 
 def test_matching_table_passes(tmp_path: Path) -> None:
-    result = _run(tmp_path, README.format(p50="1.03"), REPORT)
+    result = _run(tmp_path, README.format(p50="1.03", du="6.0e-11"), REPORT)
     assert result.returncode == 0, result.stdout + result.stderr
 
 
 def test_stale_number_fails_naming_the_row(tmp_path: Path) -> None:
-    result = _run(tmp_path, README.format(p50="0.51"), REPORT)
+    result = _run(tmp_path, README.format(p50="0.51", du="6.0e-11"), REPORT)
     assert result.returncode == 1
     assert "step p50" in result.stdout and "1.0291" in result.stdout
 
 
+def test_escaped_pipes_in_a_label_still_check_the_row(tmp_path: Path) -> None:
+    result = _run(tmp_path, README.format(p50="1.03", du="9.0e-11"), REPORT)
+    assert result.returncode == 1 and "Δu(0)" in result.stdout
+
+
 def test_missing_key_and_missing_table(tmp_path: Path) -> None:
-    result = _run(tmp_path, README.format(p50="1.03"), {"step_ms": {}})
+    result = _run(tmp_path, README.format(p50="1.03", du="6.0e-11"), {"step_ms": {}})
     assert result.returncode == 1 and "not a number" in result.stdout
     result = _run(tmp_path, "# no table\n", REPORT)
     assert result.returncode == 2 and "error:" in result.stderr
