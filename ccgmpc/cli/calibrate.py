@@ -117,10 +117,12 @@ def _fly_missions(
             )
             log = fly(controller, model_vehicle, plan, plant, plant_name="rotorpy",
                       max_ticks=steps, hold_ticks=10)  # fmt: skip
-            if log.violations["fallback"]:
+            lost = log.violations["fallback"]
+            if lost:
+                first = next(t.k for t in log.ticks if t.mode == "fallback")
                 typer.echo(
-                    f"{plan.name}: the certificate was lost at tick {len(log.ticks) - 1} "
-                    "(no problem solved); the flight stopped there"
+                    f"{plan.name}: the certificate was lost on {lost} of {len(log.ticks)} ticks "
+                    f"(no problem solved), first at tick {first}"
                 )
             tel = plant.telemetry()
             rows.append(mismatch.realised(tel.true_states, tel.inputs, controller.A, controller.B))
