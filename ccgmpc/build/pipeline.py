@@ -5,8 +5,10 @@ Stages, each timed: ``spec`` (validate the YAML before anything is computed),
 certificate), ``compile`` (the problem family as conic data), ``verify`` (the
 conic data solved by Clarabel directly against cvxpy's solve of the same
 problem: first inputs must agree to ``PARITY_TOL``·max(1, r_U), r_U a sound upper
-bound on ‖u‖ over U, and feasibility must agree) and ``write``
-(the atomic HDF5 file).
+bound on ‖u‖ over U, and feasibility must agree), ``compact`` (each problem
+rewritten in its exactly equivalent compact form, :mod:`ccgmpc.build.compact`,
+with a certificate claim per problem for the implied rows it removed) and
+``write`` (the atomic HDF5 file).
 
 Cache hit (unless ``force``): the file at :func:`cache_path` of the spec text
 and mode passes every check of :func:`read_artifacts` (checksum and
