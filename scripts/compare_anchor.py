@@ -35,6 +35,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MISSIONS = [ROOT / "configs" / "missions" / "climb_traverse.yaml"]
+HOLD_TICKS = 60
+"""The MPC flies on 6 s after its goal, and the anchor as many ticks: both get time to settle."""
 
 
 def fly_both(
@@ -65,8 +67,10 @@ def fly_both(
     options = {"vehicle": vehicle, "wind": wind}
     context = PlantContext(controller, model_vehicle, "none", np.random.default_rng(seed), options)
     plant = make_plant("rotorpy", context)
-    log = fly(controller, model_vehicle, mission, plant, plant_name="rotorpy", hold_ticks=10,
-              max_ticks=max_ticks)  # fmt: skip
+    log = fly(
+        controller, model_vehicle, mission, plant, plant_name="rotorpy",
+        hold_ticks=HOLD_TICKS, max_ticks=max_ticks,
+    )  # fmt: skip
     flight = flight_of(plant, log.references, tuple(t.mode for t in log.ticks))
     mpc = summarize(flight, controller, model_vehicle)
     path = mission.path_ned()
