@@ -166,9 +166,7 @@ def build(
     with stage("compact"):
         problems, design = compact_family(model, design, problems, [m for _, m in compiled])
 
-    artifacts = assemble_artifacts(
-        model, spec_text, design, problems, dict(timings), fingerprint
-    )
+    artifacts = assemble_artifacts(model, spec_text, design, problems, dict(timings), fingerprint)
     with stage("write"):
         write_artifacts(path, artifacts)
     report = BuildReport(path, artifacts, False, rebuilt_because, timings, tuple(parity))

@@ -99,9 +99,7 @@ def build(
         except (SpecError, BuildError, CacheError, NoRobustDesign) as err:
             fail(err)
     if report.cache_hit:
-        console.print(
-            f"cache hit: {report.path} (spec, mode, code fingerprint and checksum match)"
-        )
+        console.print(f"cache hit: {report.path} (spec, mode, code fingerprint and checksum match)")
     elif report.rebuilt_because:
         console.print(f"rebuilt ({report.rebuilt_because})", markup=False, highlight=False)
     print_summary(console, summary(report.artifacts))
