@@ -377,9 +377,13 @@ def _claim(index: int, removals: Sequence[Removal], stage_sets: Sequence[StageSe
         return None
     s = min(st for st, _ in stage_sets)
     stages = sorted({r.stage for r in removals})
-    detail = "; ".join(
-        f"{r.kind} rows {r.rows[0]}..{r.rows[-1]} on x({r.stage}) margin {r.margin:.3e}"
-        for r in removals
+    tightest = min(removals, key=lambda r: r.margin)
+    per_stage = ", ".join(
+        f"x({st}): {sum(len(r.rows) for r in removals if r.stage == st)} rows" for st in stages
+    )
+    detail = (
+        f"{per_stage}; tightest: {tightest.kind} rows {tightest.rows[0]}..{tightest.rows[-1]} "
+        f"on x({tightest.stage}), margin {tightest.margin:.3e}"
     )
     return Claim.from_margin(
         f"compact_implied_rows_{index}",
