@@ -64,7 +64,7 @@ def fly(
     vehicle: Annotated[str | None, _plant_option("vehicle", "Simulated airframe")] = None,
     wind: Annotated[str | None, _plant_option("wind", "Wind model")] = None,
     noise: Annotated[str | None, _plant_option("noise", "Estimate noise")] = None,
-    delay: Annotated[str | None, _plant_option("delay", "Command delay")] = None,
+    delay: Annotated[str | None, _plant_option("delay", "Estimate delay in ticks, 0 or 1")] = None,
 ) -> None:
     """Fly a waypoint mission: the governor moves the setpoint only where the certificate holds.
 

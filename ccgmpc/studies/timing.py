@@ -73,7 +73,9 @@ def cold_build_time(cfg: Path, mode: str) -> tuple[float, str]:
         wall = time.perf_counter() - t
         if res.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr[-500:]}")
-        return wall, " ".join(Path(c).name if c == exe else c for c in cmd).replace(tmp, "<tmp>")
+        shown = [Path(c).name if c == exe else c for c in cmd]
+        shown[2] = f"configs/{cfg.name}"
+        return wall, " ".join(shown).replace(tmp, "<tmp>")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
