@@ -62,7 +62,7 @@ def fly_both(
 
     artifacts = read_artifacts(build(spec, "robust", ROOT / "cache").path)
     controller = Controller.from_artifacts(artifacts, time_budget=math.inf)
-    model_vehicle = Vehicle.from_spec_text(artifacts.spec_text)
+    model_vehicle = Vehicle.from_artifacts(artifacts)
     mission = load_mission(mission_file)
     options = {"vehicle": vehicle, "wind": wind}
     context = PlantContext(controller, model_vehicle, "none", np.random.default_rng(seed), options)

@@ -21,6 +21,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "ccgmpc"
 RUNTIME_MAY_REACH = ("ccgmpc.sets", "ccgmpc.data", "ccgmpc.runtime")
+BUILD_FREE = ("ccgmpc.runtime", "ccgmpc.flight.vehicle")
+"""Modules that run on the vehicle: they may reach only what the runtime may reach."""
 THIRD_PARTY_NUMERICS = ("numpy", "scipy", "clarabel", "osqp", "qoco", "h5py")
 """Third-party packages the runtime may import (solvers, arrays, the cache format)."""
 FORBIDDEN_FOR_SET_AND_DATA = ("ccgmpc.design", "ccgmpc.build", "ccgmpc.runtime")
@@ -117,7 +119,7 @@ def violations(graph: Graph) -> list[str]:
     """Every edge of ``graph`` that breaks the layer rule, one line each."""
     out = []
     for module in sorted(graph):
-        if _within(module, ("ccgmpc.runtime",)):
+        if _within(module, BUILD_FREE):
             out += [
                 f"{module} reaches {target} (imported by {via})"
                 for target, via in reachable(module, graph).items()
@@ -172,6 +174,7 @@ def _graph_with(**edges: tuple[str, ...]) -> dict[str, frozenset[str]]:
         ({"ccgmpc__sets__ccg": ("ccgmpc.build.compile",)}, "ccgmpc.build.compile"),
         ({"ccgmpc__data__design": ("ccgmpc.runtime.cache",)}, "ccgmpc.runtime.cache"),
         ({"ccgmpc__sim__linear": ("ccgmpc.build.pipeline",)}, "ccgmpc.build.pipeline"),
+        ({"ccgmpc__flight__vehicle": ("ccgmpc.design.spec",)}, "ccgmpc.design.spec"),
     ],
 )
 def test_the_check_catches_a_synthetic_bad_edge(

@@ -47,7 +47,7 @@ def _inside(S: CCG, x: np.ndarray, tol: float = 1e-6) -> bool:
 def flown(cache_file):
     artifacts = read_artifacts(cache_file)
     controller = Controller.from_artifacts(artifacts)
-    vehicle = Vehicle.from_spec_text(artifacts.spec_text)
+    vehicle = Vehicle.from_artifacts(artifacts)
     mission = parse_mission(MISSION_30M, "thirty")
     plant = LinearPlant(controller, "vertex", np.random.default_rng(7))
     log = fly(controller, vehicle, mission, plant, disturbance="vertex", hold_ticks=3)
@@ -148,7 +148,7 @@ def test_hover_setpoint_is_a_one_waypoint_mission(cache_file) -> None:
     """Hover at r = (0.4, 0, −1) with yaw 1 rad from rest at (0, 0, −1): e = x − x̄(r) ends in F."""
     artifacts = read_artifacts(cache_file)
     controller = Controller.from_artifacts(artifacts)
-    vehicle = Vehicle.from_spec_text(artifacts.spec_text)
+    vehicle = Vehicle.from_artifacts(artifacts)
     mission = parse_mission(
         "geofence: {min: [-5, -5, -5], max: [5, 5, 0]}\nstart: [0, 0, -1]\n"
         "waypoints: [{position: [0.4, 0, -1], yaw: 1.0}]",

@@ -23,7 +23,7 @@ VMAX = [10, 10, 6]
 @pytest.fixture(scope="module")
 def setup(cache_file):
     controller = Controller.load(cache_file, time_budget=float("inf"))
-    vehicle = Vehicle.from_spec_text(read_artifacts(cache_file).spec_text)
+    vehicle = Vehicle.from_artifacts(read_artifacts(cache_file))
     return controller, vehicle, load_vehicle("phantom")
 
 

@@ -137,11 +137,13 @@ def test_enu_estimate_gives_the_same_state_as_ned() -> None:
     assert np.isclose(np.linalg.det(enu_to_ned_attitude(R_enu)), 1.0)
 
 
-def test_vehicle_from_spec_text(configs) -> None:
-    vehicle = Vehicle.from_spec_text((configs / "phantom4pro.yaml").read_text())
-    assert vehicle == VEHICLE
+def test_vehicle_from_the_stored_spec_facts(configs) -> None:
+    from ccgmpc.build.pipeline import spec_facts
+
+    facts = spec_facts((configs / "phantom4pro.yaml").read_text(), "phantom4pro")
+    assert Vehicle.from_facts(facts) == VEHICLE
     with pytest.raises(ValueError, match="axes: 3"):
-        Vehicle.from_spec_text((configs / "thesis_planar.yaml").read_text())
+        Vehicle.from_facts(spec_facts((configs / "thesis_planar.yaml").read_text(), "planar"))
 
 
 @pytest.mark.parametrize(

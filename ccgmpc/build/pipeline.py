@@ -269,6 +269,15 @@ def spec_facts(spec_text: str, name: str) -> dict[str, object]:
         facts["B"] = [[float(v) for v in row] for row in spec.system.B]
     else:
         facts["axes"] = int(spec.system.axes)
+    if spec.vehicle is not None:
+        v = spec.vehicle
+        facts["vehicle"] = {
+            "g": float(v.g),
+            **{
+                name: None if getattr(v, name) is None else float(getattr(v, name))
+                for name in ("mass", "max_thrust", "rate_thrust", "max_rate")
+            },
+        }
     return facts
 
 

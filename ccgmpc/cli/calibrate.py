@@ -78,12 +78,13 @@ def fly_calibration(
             traj = simulate(controller, x0, steps, "random", rng)
             rows.append(mismatch.realised(traj.states, traj.inputs, controller.A, controller.B))
         return np.vstack(rows)
+    from ccgmpc.build.pipeline import spec_facts
     from ccgmpc.flight.vehicle import Vehicle
     from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
-    model_vehicle = Vehicle.from_spec_text(spec_text)
+    model_vehicle = Vehicle.from_facts(spec_facts(spec_text, "spec"))
     if missions:
         return _fly_missions(controller, model_vehicle, missions, runs, steps, rng, vehicle, wind)
     sim_vehicle = load_vehicle(vehicle)

@@ -108,7 +108,7 @@ def fly(
     try:
         artifacts = read_artifacts(file)
         controller = Controller.from_artifacts(artifacts)
-        airframe = Vehicle.from_spec_text(artifacts.spec_text)
+        airframe = Vehicle.from_artifacts(artifacts)
         options = dict(zip(PLANT_OPTIONS, (vehicle, wind, noise, delay), strict=True))
         context = PlantContext(
             controller, airframe, disturbance, np.random.default_rng(seed), options

@@ -35,6 +35,7 @@ Build-free: imports numpy and the spec parser only (no cvxpy, no build code).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -42,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from ccgmpc.runtime import Controller
+    from ccgmpc.data.artifacts import Artifacts
 
 Frame = Literal["ned", "enu"]
 FRAMES: tuple[Frame, ...] = ("ned", "enu")
@@ -88,28 +89,21 @@ class Vehicle:
         return self.rate_thrust * self.max_rate / self.mass
 
     @classmethod
-    def from_spec_text(cls, text: str) -> Vehicle:
-        """The vehicle of a spec's YAML text (as stored in the cache, ``Artifacts.spec_text``).
+    def from_facts(cls, facts: Mapping[str, Any]) -> Vehicle:
+        """The vehicle of the spec facts a build stores (``Artifacts.spec_facts``).
 
-        Raises ValueError (a :class:`~ccgmpc.design.spec.SpecError` for an invalid
-        spec) when the spec is not a 3-axis triple integrator with mass, max_thrust,
-        rate_thrust and max_rate.
+        The facts are what the build's spec parser read, so no YAML is parsed here
+        and this module stays build-free.  ValueError when the spec is not a 3-axis
+        triple integrator with mass, max_thrust, rate_thrust and max_rate.
         """
-        from ccgmpc.design.spec import TripleIntegratorSystem, parse_spec
-
-        spec = parse_spec(text, "spec")
-        v = spec.vehicle
-        three_axes = isinstance(spec.system, TripleIntegratorSystem) and spec.system.axes == 3
-        if not three_axes or v is None:
+        vehicle = facts.get("vehicle")
+        if facts.get("kind") != "triple_integrator" or facts.get("axes") != 3 or not vehicle:
             raise ValueError(
                 "system: flight needs a 3-axis triple_integrator spec; "
                 "use system: {kind: triple_integrator, axes: 3}"
             )
         values = {
-            "mass": v.mass,
-            "max_thrust": v.max_thrust,
-            "rate_thrust": v.rate_thrust,
-            "max_rate": v.max_rate,
+            name: vehicle.get(name) for name in ("mass", "max_thrust", "rate_thrust", "max_rate")
         }
         for name, value in values.items():
             if value is None:
@@ -117,24 +111,12 @@ class Vehicle:
                     f"vehicle.{name}: missing; flight needs the physical vehicle (mass, "
                     "max_thrust, rate_thrust, max_rate), not acceleration_box/input_radius"
                 )
-        return cls(g=float(v.g), **{k: float(val) for k, val in values.items()})  # type: ignore[arg-type]
+        return cls(g=float(vehicle["g"]), **{k: float(val) for k, val in values.items()})  # type: ignore[arg-type]
 
     @classmethod
-    def from_controller(cls, controller: Controller | Any) -> Vehicle:
-        """The vehicle of a loaded controller, from the spec text it was built from.
-
-        Uses ``controller.spec_text``, or ``controller.artifacts.spec_text``;
-        ValueError if the controller carries neither (load the artifacts with
-        :func:`ccgmpc.runtime.cache.read_artifacts` and use :meth:`from_spec_text`).
-        """
-        text = getattr(controller, "spec_text", None)
-        if text is None:
-            text = getattr(getattr(controller, "artifacts", None), "spec_text", None)
-        if not isinstance(text, str):
-            raise ValueError(
-                "controller: carries no spec text; use Vehicle.from_spec_text(artifacts.spec_text)"
-            )
-        return cls.from_spec_text(text)
+    def from_artifacts(cls, artifacts: Artifacts) -> Vehicle:
+        """The vehicle of a build (see :meth:`from_facts`)."""
+        return cls.from_facts(artifacts.spec_facts)
 
 
 @dataclass(frozen=True, eq=False)
