@@ -56,7 +56,7 @@ def fly_both(
     from ccgmpc.runtime import Controller
     from ccgmpc.runtime.cache import read_artifacts
     from ccgmpc.sim.anchor import anchor_summary, fly_anchor
-    from ccgmpc.sim.rotorpy_plant import flight_of, summarize, velocity_limits
+    from ccgmpc.sim.rotorpy_plant import velocity_limits
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
@@ -71,8 +71,7 @@ def fly_both(
         controller, model_vehicle, mission, plant, plant_name="rotorpy",
         hold_ticks=HOLD_TICKS, max_ticks=max_ticks,
     )  # fmt: skip
-    flight = flight_of(plant, log.references, tuple(t.mode for t in log.ticks))
-    mpc = summarize(flight, controller, model_vehicle)
+    mpc, flight = plant.flight_report(controller, log)  # type: ignore[attr-defined]
     path = mission.path_ned()
     ttg = mpc["time_to_goal"] or len(flight.inputs) * controller.Ts
     v_avg = speed or log.path_length / ttg

@@ -24,6 +24,14 @@ app = typer.Typer(
 )
 
 SpecPath = Annotated[Path, typer.Argument(help="YAML vehicle spec, e.g. configs/phantom4pro.yaml.")]
+CacheOrSpecPath = Annotated[
+    Path,
+    typer.Argument(
+        help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
+        "build is taken from cache/ (built first if missing)."
+    ),
+]
+"""The FILE argument of the commands that load a controller (see ``cli.design.cache_file``)."""
 EXIT_BAD_INPUT = 2
 EXIT_VIOLATION = 1
 

@@ -38,17 +38,22 @@ SIMS = ("linear", "rotorpy")
 def design_exists(spec_text: str, disturbance: dict[str, Any]) -> tuple[bool, str]:
     """(True, "") if ``make_design`` finds a robust design for the spec with ``disturbance``;
     (False, the reason in one line) if it raises NoRobustDesign (or another ValueError of
-    the design, e.g. D not fitting inside a set) or the spec refuses it."""
-    import yaml
+    the design, e.g. D not fitting inside a set) or the spec refuses it.
 
+    The spec text is read as ``ccgmpc build`` read it (YAML 1.2, the spec loader's
+    limits); only its ``disturbance`` section is replaced."""
     from ccgmpc.design.designer import make_design
     from ccgmpc.design.model import build_model
-    from ccgmpc.design.spec import SpecError, parse_spec
+    from ccgmpc.design.spec import MAX_BYTES, MAX_DEPTH, SpecError, spec_from_dict
+    from ccgmpc.design.spec_errors import load_yaml_document
 
-    data = yaml.safe_load(spec_text)
-    data["disturbance"] = disturbance
     try:
-        make_design(build_model(parse_spec(yaml.safe_dump(data), "calibrated")))
+        data = load_yaml_document(
+            spec_text, name="calibrated", max_bytes=MAX_BYTES, max_depth=MAX_DEPTH,
+            error_cls=SpecError,
+        )  # fmt: skip
+        spec = spec_from_dict({"name": "calibrated", **data, "disturbance": disturbance})
+        make_design(build_model(spec))
     except (ValueError, SpecError) as err:  # NoRobustDesign is a ValueError
         return False, " ".join(str(err).split())
     return True, ""
@@ -140,11 +145,7 @@ def recommend(d: np.ndarray, controller: Any, spec_text: str, quantile: float) -
     box = {q: [float(v) for v in h[list(idx)]] for q, idx in slices.items()}
     acc = slices["acceleration"]
     dmax = mismatch.quantile_dmax(d, quantile, acc)
-    left_out = {
-        q: float(np.abs(d[:, list(idx)]).max(initial=0.0))
-        for q, idx in slices.items()
-        if q != "acceleration"
-    }
+    left_out = {q: v for q, v in report.max_norm.items() if q != "acceleration"}
     dmax_ok, dmax_why = design_exists(spec_text, {"Dmax": max(dmax, 0.0)})
     box_ok, box_why = design_exists(spec_text, {"box": box})
     return {

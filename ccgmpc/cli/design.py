@@ -126,6 +126,11 @@ def cached_build(spec: Path) -> Path:
     return report.path
 
 
+def cache_file(file: Path) -> Path:
+    """``file`` itself, or for a YAML spec (.yaml, .yml) its :func:`cached_build`."""
+    return cached_build(file) if file.suffix in (".yaml", ".yml") else file
+
+
 @app.command()
 def info(
     file: Annotated[Path, typer.Argument(help="A cache file written by `ccgmpc build`.")],

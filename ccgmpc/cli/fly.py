@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ccgmpc.cli.app import EXIT_VIOLATION, app, fail
+from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, app, fail
 
 if TYPE_CHECKING:
     from ccgmpc.flight.loop import FlightLog
@@ -23,13 +23,7 @@ def _plant_option(name: str, help_text: str) -> object:
 
 @app.command()
 def fly(
-    file: Annotated[
-        Path,
-        typer.Argument(
-            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
-            "build is taken from cache/ (built first if missing)."
-        ),
-    ],
+    file: CacheOrSpecPath,
     mission: Annotated[
         Path, typer.Option("--mission", help="Mission YAML, e.g. configs/missions/square.yaml.")
     ],
@@ -101,10 +95,9 @@ def fly(
         plan = load_mission(mission)
     except MissionError as err:
         fail(err)
-    if file.suffix in (".yaml", ".yml"):
-        from ccgmpc.cli.design import cached_build
+    from ccgmpc.cli.design import cache_file
 
-        file = cached_build(file)
+    file = cache_file(file)
     try:
         artifacts = read_artifacts(file)
         controller = Controller.from_artifacts(artifacts)

@@ -7,8 +7,8 @@ from typing import Annotated
 
 import typer
 
-from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, app
-from ccgmpc.cli.design import cached_build
+from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, CacheOrSpecPath, app, fail
+from ccgmpc.cli.design import cache_file
 from ccgmpc.cli.render import campaign_table, plot_run, run_summary, run_table
 
 EXIT_INTERRUPTED = 130
@@ -16,13 +16,7 @@ EXIT_INTERRUPTED = 130
 
 @app.command()
 def run(
-    file: Annotated[
-        Path,
-        typer.Argument(
-            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
-            "build is taken from cache/ (built first if missing)."
-        ),
-    ],
+    file: CacheOrSpecPath,
     x0: Annotated[
         str | None, typer.Option("--x0", help='Start state as a comma list, e.g. "1,0,0,...".')
     ] = None,
@@ -73,8 +67,7 @@ def run(
         raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
     if steps is not None and steps < 0:
         raise refuse(f"--steps must be non-negative, got {steps}")
-    if file.suffix in (".yaml", ".yml"):
-        file = cached_build(file)
+    file = cache_file(file)
     try:
         controller = Controller.load(file, strict=strict)
     except (CacheError, ValueError) as err:
@@ -110,13 +103,7 @@ def run(
 
 @app.command()
 def montecarlo(
-    file: Annotated[
-        Path,
-        typer.Argument(
-            help="Cache file written by `ccgmpc build` (.h5), or a YAML spec: its robust "
-            "build is taken from cache/ (built first if missing)."
-        ),
-    ],
+    file: CacheOrSpecPath,
     runs: Annotated[int, typer.Option("--runs", help="Closed-loop runs.")] = 100,
     seed: Annotated[
         int,
@@ -181,8 +168,7 @@ def montecarlo(
 
     from ccgmpc.sim.montecarlo import RUNS_CSV, SUMMARY_JSON, run_campaign
 
-    if file.suffix in (".yaml", ".yml"):
-        file = cached_build(file)
+    file = cache_file(file)
     console = Console()
     with Progress(
         "[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
@@ -196,8 +182,7 @@ def montecarlo(
                 out=out, resume=resume,
             )  # fmt: skip
         except ValueError as err:
-            typer.echo(f"error: {' '.join(str(err).split())}", err=True)
-            raise typer.Exit(EXIT_BAD_INPUT) from None
+            fail(err)
         except KeyboardInterrupt:
             typer.echo(
                 f"interrupted: the finished runs are in {out / RUNS_CSV}; continue with "
