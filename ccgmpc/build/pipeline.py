@@ -24,7 +24,6 @@ writers that died are removed then.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -47,6 +46,7 @@ from ccgmpc.sets import CCG
 if TYPE_CHECKING:
     from ccgmpc.build.compile import FamilyMember
     from ccgmpc.design.model import Model
+    from ccgmpc.design.spec import Spec
 
 PARITY_TOL = 1e-6
 """Largest admitted ‖Δu(0)‖∞ between the conic data and cvxpy, relative to max(1, r_U)."""
@@ -166,7 +166,9 @@ def build(
     with stage("compact"):
         problems, design = compact_family(model, design, problems, [m for _, m in compiled])
 
-    artifacts = assemble_artifacts(model, spec_text, design, problems, dict(timings), fingerprint)
+    artifacts = assemble_artifacts(
+        model, spec_text, design, problems, dict(timings), fingerprint, spec=spec
+    )
     with stage("write"):
         write_artifacts(path, artifacts)
     report = BuildReport(path, artifacts, False, rebuilt_because, timings, tuple(parity))
@@ -177,8 +179,6 @@ def _with_codegen(report: BuildReport, codegen: bool | None, progress: Progress)
     """``report`` with the outcome of :func:`ccgmpc.build.codegen.run_codegen`."""
     if codegen is False:
         return report
-    from dataclasses import replace
-
     from ccgmpc.build.codegen import run_codegen
 
     start = time.perf_counter()
@@ -222,10 +222,12 @@ def assemble_artifacts(
     problems: Sequence[ConicProblem],
     timings: dict[str, float],
     fingerprint: str | None = None,
+    spec: Spec | None = None,
 ) -> Artifacts:
     """The :class:`~ccgmpc.data.artifacts.Artifacts` of one build (mode from the design).
 
-    ``fingerprint`` defaults to :func:`code_fingerprint` of the running code.
+    ``fingerprint`` defaults to :func:`code_fingerprint` of the running code; ``spec`` is
+    ``spec_text`` already parsed (when None, :func:`spec_facts` parses the text).
     """
     return Artifacts(
         name=model.name,
@@ -253,16 +255,22 @@ def assemble_artifacts(
         timings=timings,
         code_fingerprint=code_fingerprint() if fingerprint is None else fingerprint,
         build_constants=build_constants(),
-        spec_facts=spec_facts(spec_text, model.name),
+        spec_facts=spec_facts(spec_text, model.name) if spec is None else _facts_of(spec),
     )
 
 
 def spec_facts(spec_text: str, name: str) -> dict[str, object]:
     """What the model must match, read from the spec text by the spec parser (stored in the
     file so the runtime can check A, B and Ts without a YAML parser)."""
-    from ccgmpc.design.spec import LinearSystem, parse_spec
+    from ccgmpc.design.spec import parse_spec
 
-    spec = parse_spec(spec_text, name)
+    return _facts_of(parse_spec(spec_text, name))
+
+
+def _facts_of(spec: Spec) -> dict[str, object]:
+    """The :func:`spec_facts` of an already parsed spec."""
+    from ccgmpc.design.spec import LinearSystem
+
     facts: dict[str, object] = {"kind": spec.system.kind, "Ts": float(spec.controller.Ts)}
     if isinstance(spec.system, LinearSystem):
         facts["A"] = [[float(v) for v in row] for row in spec.system.A]
@@ -290,13 +298,12 @@ def build_constants() -> dict[str, float]:
     ``inflate`` of the set queries.
     """
     from ccgmpc.design.designer import SOLVER_MARGIN
-    from ccgmpc.design.invariance import admissible_certified_rpi
+    from ccgmpc.design.invariance import ADMISSIBILITY_MARGIN
     from ccgmpc.sets._conic import EMPTY_TOL, INFLATE
 
-    margin = inspect.signature(admissible_certified_rpi).parameters["margin"].default
     return {
         "solver_margin": float(SOLVER_MARGIN),
-        "admissibility_margin": float(margin),
+        "admissibility_margin": float(ADMISSIBILITY_MARGIN),
         "parity_tol": float(PARITY_TOL),
         "samples_per_problem": float(SAMPLES_PER_PROBLEM),
         "empty_tol": float(EMPTY_TOL),

@@ -110,6 +110,12 @@ def thesis_mrpi(A_cl: np.ndarray, D: CCG, steps: int) -> CCG:
 FINF_TERMS = 10_001
 """Terms of the thesis' F_∞ (eq. 5.1 with K = 10 000): 30 003 generators for a 3-D box D."""
 
+CERTIFIED_TERMS = 40
+"""Default k of the certified Ω_k, and the largest k :func:`admissible_certified_rpi` tries."""
+
+ADMISSIBILITY_MARGIN = 0.02
+"""X and U margin the terminal set chosen by :func:`admissible_certified_rpi` must leave."""
+
 
 def finf(A_cl: np.ndarray, D: CCG, terms: int = FINF_TERMS) -> CCG:
     """⊕_{i<terms} A_clⁱ D, F_∞ truncated (thesis eq. 5.1 with K = terms − 1)."""
@@ -135,7 +141,9 @@ def lyapunov_ellipsoid(
     return LyapunovEllipsoid(P=P, rho=rho, sigma=sigma, disturbance_gain=gain)
 
 
-def certified_rpi(A_cl: np.ndarray, P: np.ndarray, D: CCG, terms: int = 40) -> TerminalSet:
+def certified_rpi(
+    A_cl: np.ndarray, P: np.ndarray, D: CCG, terms: int = CERTIFIED_TERMS
+) -> TerminalSet:
     """Ω_k = F_k ⊕ A_clᵏ Ω₀ (RPI by construction, contains F_∞)."""
     ell = lyapunov_ellipsoid(A_cl, P, D)
     tail = ell.as_ccg().affine_map(np.linalg.matrix_power(A_cl, terms))
@@ -159,7 +167,7 @@ def terminal_set(
         n_terms = FINF_TERMS if terms is None else terms
         return TerminalSet(finf(A_cl, D, n_terms), method, n_terms)
     if method == "certified":
-        return certified_rpi(A_cl, P, D, 40 if terms is None else terms)
+        return certified_rpi(A_cl, P, D, CERTIFIED_TERMS if terms is None else terms)
     raise ValueError(f"unknown terminal-set method {method!r}; choose one of {METHODS}")
 
 
@@ -185,8 +193,8 @@ def admissible_certified_rpi(
     X: CCG,
     U: CCG,
     D: CCG,
-    margin: float = 0.02,
-    max_terms: int = 40,
+    margin: float = ADMISSIBILITY_MARGIN,
+    max_terms: int = CERTIFIED_TERMS,
 ) -> TerminalSet:
     """The certified Ω_k with the smallest k ≥ 1 whose X and U margins are both ≥ ``margin``.
 
