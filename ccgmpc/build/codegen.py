@@ -370,15 +370,11 @@ def _reseal(f: h5py.File, change: Callable[[], None]) -> None:
         return
     from ccgmpc.data import hdf5
 
-    limits = hdf5.Limits(1 << 62)
-    before = hdf5.part_digests(f, limits)
+    before = hdf5.part_digests(f, hdf5.Limits(1 << 62))
     if hdf5.checksum(before) != str(meta.attrs["checksum"]):
         raise CodegenError(f"{f.filename}: the cache checksum does not match; rebuild with --force")
     change()
-    f.flush()
-    parts = hdf5.part_digests(f, limits)
-    meta.attrs["part_digests"] = json.dumps(parts, sort_keys=True)
-    meta.attrs["checksum"] = hdf5.checksum(parts)
+    hdf5.seal(f)
 
 
 def _version(package: str) -> str:

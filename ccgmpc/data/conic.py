@@ -146,3 +146,53 @@ def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[Any]:
         "soc": clarabel.SecondOrderConeT,
     }
     return [make[kind](dim) for kind, dim in cones]
+
+
+@dataclass(frozen=True, eq=False)
+class ConeRows:
+    """Where each cone of a ``(kind, dim)`` list sits among the rows of A z + s = b.
+
+    ``kinds`` is the kind of every row; ``zero`` and ``nonneg`` are the rows of those
+    cones; ``soc_heads`` the first row of every second-order block, ``soc_dims`` its
+    size, ``soc_tails`` the other rows of all blocks concatenated and ``soc_segments``
+    where each block's tail starts within ``soc_tails`` (for ``np.add.reduceat``).
+    """
+
+    kinds: np.ndarray
+    zero: np.ndarray
+    nonneg: np.ndarray
+    soc_heads: np.ndarray
+    soc_dims: np.ndarray
+    soc_tails: np.ndarray
+    soc_segments: np.ndarray
+
+    @classmethod
+    def of(cls, cones: Sequence[tuple[ConeName, int]]) -> ConeRows:
+        kinds = np.repeat([k for k, _ in cones], [d for _, d in cones])
+        starts = np.cumsum([0] + [d for _, d in cones])[:-1]
+        soc = [(int(st), d) for (k, d), st in zip(cones, starts, strict=True) if k == "soc"]
+        tails = [np.arange(st + 1, st + d) for st, d in soc]
+        return cls(
+            kinds=kinds,
+            zero=np.flatnonzero(kinds == "zero"),
+            nonneg=np.flatnonzero(kinds == "nonneg"),
+            soc_heads=np.array([st for st, _ in soc], dtype=int),
+            soc_dims=np.array([d for _, d in soc], dtype=int),
+            soc_tails=np.concatenate(tails).astype(int) if tails else np.zeros(0, dtype=int),
+            soc_segments=np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int),
+        )
+
+    def gaps(self, v: np.ndarray) -> np.ndarray:
+        """v₀ − ‖v₁:‖ for every second-order block (≥ 0 inside the cone)."""
+        if not self.soc_heads.size:
+            return np.zeros(0)
+        tails = np.add.reduceat(v[self.soc_tails] ** 2, self.soc_segments)
+        return v[self.soc_heads] - np.sqrt(tails)
+
+    def violation(self, s: np.ndarray) -> float:
+        """How far s is outside K: max(|s_zero|, −s_nonneg, −gap of each SOC block), ≥ 0."""
+        v = float(np.abs(s[self.zero]).max(initial=0.0))
+        v = max(v, float((-s[self.nonneg]).max(initial=0.0)))
+        if self.soc_heads.size:
+            v = max(v, float(-self.gaps(s).min()))
+        return v

@@ -244,6 +244,15 @@ def checksum(parts: dict[str, str]) -> str:
     return _digest(iter(f"{k}:{v}\n".encode() for k, v in sorted(parts.items())))
 
 
+def seal(f: h5py.File) -> None:
+    """Flush ``f`` and store its :func:`part_digests` and their :func:`checksum` in /meta."""
+    f.flush()
+    parts = part_digests(f, Limits(1 << 62))
+    meta = f["meta"]
+    meta.attrs["part_digests"] = json.dumps(parts, sort_keys=True)
+    meta.attrs["checksum"] = checksum(parts)
+
+
 def _digest(chunks: Iterator[bytes]) -> str:
     h = hashlib.sha256()
     for chunk in chunks:

@@ -16,7 +16,8 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.runtime.generated import QOCO_STATUS, qoco_rows
 
 SolverName = Literal["clarabel", "qoco", "osqp", "generated"]
 SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp", "generated")
@@ -37,15 +38,6 @@ _CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
     "InsufficientProgress": (False, "insufficient progress"),
     "CallbackTerminated": (False, "stopped by callback"),
     "Unsolved": (False, "not solved"),
-}
-_QOCO_STATUS: dict[str, tuple[bool, str]] = {
-    "QOCO_SOLVED": (True, "solved"),
-    # QOCO has no infeasibility certificate: it reports "inaccurate" on infeasible
-    # problems too, so that status is never used.
-    "QOCO_SOLVED_INACCURATE": (False, "solved only inaccurately (possibly infeasible)"),
-    "QOCO_NUMERICAL_ERROR": (False, "numerical error (infeasible or ill-posed)"),
-    "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
-    "QOCO_UNSOLVED": (False, "not solved"),
 }
 
 
@@ -129,7 +121,8 @@ class _QocoBackend:
 
     QOCO's form is min ½zᵀPz + cᵀz s.t. A_eq z = b_eq, h − G z ∈ ℝ₊ˡ × SOC…,
     so the zero-cone rows become (A_eq, b_eq) and the non-negative rows, then
-    the second-order rows in their order, become (G, h).  Indices are int32.
+    the second-order rows in their order, become (G, h) (the split of
+    :func:`~ccgmpc.runtime.generated.qoco_rows`).  Indices are int32.
     The tolerances default to 1e-8 (QOCO's 1e-7 leaves u(0) ~3e-4 off the
     Clarabel solution at the thesis' weights, 1e-9 often ends "inaccurate");
     ``settings`` overrides them.
@@ -140,14 +133,9 @@ class _QocoBackend:
     def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
         import qoco
 
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._eq_rows = np.flatnonzero(kinds == "zero")
-        self._cone_rows = np.concatenate(
-            [np.flatnonzero(kinds == "nonneg"), np.flatnonzero(kinds == "soc")]
-        )
+        self._eq_rows, self._cone_rows, n_nonneg, soc = qoco_rows(problem)
         A = problem.A.tocsr()
         n = problem.n_variables
-        soc = [d for k, d in problem.cones if k == "soc"]
         self._solver = qoco.QOCO()
         self._solver.setup(
             n,
@@ -159,7 +147,7 @@ class _QocoBackend:
             problem.b0[self._eq_rows],
             _int32(A[self._cone_rows].tocsc()) if self._cone_rows.size else None,
             problem.b0[self._cone_rows],
-            int(np.count_nonzero(kinds == "nonneg")),
+            n_nonneg,
             len(soc),
             np.asarray(soc, dtype=np.int32),
             **{"verbose": False, "abstol": 1e-8, "reltol": 1e-8, **settings},
@@ -168,7 +156,7 @@ class _QocoBackend:
     def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
         self._solver.update_vector_data(b=b[self._eq_rows], h=b[self._cone_rows])
         res = self._solver.solve()
-        ok, words = _QOCO_STATUS.get(res.status, (False, res.status))
+        ok, words = QOCO_STATUS.get(res.status, (False, res.status))
         return ok, words, np.array(res.x), res.iters
 
 
@@ -202,8 +190,7 @@ class _OsqpBackend:
                 "OSQP solves problems without second-order cones only (X, U and the sets all "
                 "boxes or zonotopes); use solver='clarabel'"
             )
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._zero = kinds == "zero"
+        self._zero = ConeRows.of(problem.cones).kinds == "zero"
         self._u = problem.b0.astype(float).copy()
         self._l = np.where(self._zero, self._u, -np.inf)
         self._solver = osqp.OSQP()

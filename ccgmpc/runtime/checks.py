@@ -13,7 +13,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.data.conic import ConicProblem, clarabel_settings
+from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_settings
 from ccgmpc.runtime.backends import is_panic
 from ccgmpc.sets import CCG
 from ccgmpc.sets._conic import BlockNormProblem
@@ -138,23 +138,10 @@ class SolutionCheck:
 
     def __init__(self, problem: ConicProblem) -> None:
         self._A = problem.A.tocsr()
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._zero = np.flatnonzero(kinds == "zero")
-        self._nonneg = np.flatnonzero(kinds == "nonneg")
-        starts = np.cumsum([0] + [d for _, d in problem.cones])[:-1]
-        soc = [(int(st), d) for (k, d), st in zip(problem.cones, starts, strict=True) if k == "soc"]
-        self._heads = np.array([st for st, _ in soc], dtype=int)
-        tails = [np.arange(st + 1, st + d) for st, d in soc]
-        self._tails = np.concatenate(tails) if tails else np.zeros(0, dtype=int)
-        self._segments = np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int)
+        self._rows = ConeRows.of(problem.cones)
 
     def violation(self, z: np.ndarray, b: np.ndarray) -> float:
-        s = b - self._A @ z
-        v = float(np.abs(s[self._zero]).max(initial=0.0))
-        v = max(v, float((-s[self._nonneg]).max(initial=0.0)))
-        if self._heads.size:
-            norms = np.sqrt(np.add.reduceat(s[self._tails] ** 2, self._segments))
-            v = max(v, float((norms - s[self._heads]).max()))
+        v = self._rows.violation(b - self._A @ z)
         return v if np.isfinite(v) else np.inf
 
 

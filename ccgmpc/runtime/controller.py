@@ -308,7 +308,6 @@ class Controller:
 
         self._b0 = {i: np.ascontiguousarray(p.b0, dtype=float) for i, p in self.problems.items()}
         self._Bx = {i: np.ascontiguousarray(p.Bx, dtype=float) for i, p in self.problems.items()}
-        self._u0 = {i: slice(p.u_slice[0], p.u_slice[0] + p.n_u) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
         self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
         self._polishers = {i: Polisher(p) for i, p in self.problems.items()}

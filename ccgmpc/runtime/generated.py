@@ -38,7 +38,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.conic import ConeRows, ConicProblem
 
 MANIFEST = "manifest.json"
 CODEGEN_GROUP = "codegen"
@@ -47,14 +47,18 @@ GENERATOR = "qocogen"
 GLUE_ABI = 2
 """Version of the entry points below; a library of another version is refused."""
 
-# qoco_custom_solve_status in the generated utils.h: (usable solution, plain words).
-_STATUS: dict[int, tuple[bool, str]] = {
-    0: (False, "not solved"),
-    1: (True, "solved"),
-    2: (False, "solved only inaccurately (possibly infeasible)"),
-    3: (False, "numerical error (infeasible or ill-posed)"),
-    4: (False, "iteration limit reached (likely infeasible)"),
+QOCO_STATUS: dict[str, tuple[bool, str]] = {
+    "QOCO_UNSOLVED": (False, "not solved"),
+    "QOCO_SOLVED": (True, "solved"),
+    # QOCO has no infeasibility certificate: it reports "inaccurate" on infeasible
+    # problems too, so that status is never used.
+    "QOCO_SOLVED_INACCURATE": (False, "solved only inaccurately (possibly infeasible)"),
+    "QOCO_NUMERICAL_ERROR": (False, "numerical error (infeasible or ill-posed)"),
+    "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
 }
+"""QOCO's statuses by name (the QOCO backend): (usable solution, plain words), in the
+order of their codes 0..4 (qoco_custom_solve_status in the generated utils.h)."""
+_STATUS: dict[int, tuple[bool, str]] = dict(enumerate(QOCO_STATUS.values()))
 DEFAULT_SETTINGS: dict[str, float] = {
     "max_iters": 50,
     "abstol": 1e-8,
@@ -85,11 +89,10 @@ def library_name(index: int) -> str:
 
 def qoco_rows(problem: ConicProblem) -> tuple[np.ndarray, np.ndarray, int, list[int]]:
     """(equality rows, cone rows, l, SOC sizes) of the QOCO form in the module docstring."""
-    kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-    nonneg = np.flatnonzero(kinds == "nonneg")
-    cone_rows = np.concatenate([nonneg, np.flatnonzero(kinds == "soc")]).astype(np.intp)
+    rows = ConeRows.of(problem.cones)
+    cone_rows = np.concatenate([rows.nonneg, np.flatnonzero(rows.kinds == "soc")]).astype(np.intp)
     soc = [d for k, d in problem.cones if k == "soc"]
-    return np.flatnonzero(kinds == "zero"), cone_rows, int(nonneg.size), soc
+    return rows.zero, cone_rows, int(rows.nonneg.size), soc
 
 
 def problem_digest(problem: ConicProblem) -> str:

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as la
 
-from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.conic import ConeRows, ConicProblem
 
 ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active (and violation that adds it)."""
@@ -98,17 +98,12 @@ class Polisher:
         self._P = np.triu(P) + np.triu(P, 1).T
         self._q = np.asarray(problem.q, dtype=float)
         self._A = problem.A.toarray()
-        kinds = np.repeat([k for k, _ in problem.cones], [d for _, d in problem.cones])
-        self._eq = np.flatnonzero(kinds == "zero")
-        self._nn = np.flatnonzero(kinds == "nonneg")
-        starts = np.cumsum([0] + [d for _, d in problem.cones])[:-1]
-        soc = [(int(st), d) for (k, d), st in zip(problem.cones, starts, strict=True) if k == "soc"]
-        self._soc_start = np.array([st for st, _ in soc], dtype=int)
-        self._soc_dim = np.array([d for _, d in soc], dtype=int)
-        tails = [np.arange(st + 1, st + d) for st, d in soc]
-        self._tails = np.concatenate(tails).astype(int) if soc else np.zeros(0, dtype=int)
-        self._seg = np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int)
-        self._cone_rows = [np.arange(st, st + d) for st, d in soc]
+        self._rows = rows = ConeRows.of(problem.cones)
+        self._eq, self._nn = rows.zero, rows.nonneg
+        self._soc_start, self._soc_dim = rows.soc_heads, rows.soc_dims
+        self._tails, self._seg = rows.soc_tails, rows.soc_segments
+        pairs = zip(self._soc_start, self._soc_dim, strict=True)
+        self._cone_rows = [np.arange(st, st + d) for st, d in pairs]
         n = self._q.size
         AE = self._A[self._eq]
         if self._eq.size:
@@ -126,13 +121,11 @@ class Polisher:
     def kkt(self, z: np.ndarray, y: np.ndarray, b: np.ndarray) -> KKTReport:
         """Residuals of the four KKT conditions (module docstring) at (z, y)."""
         s = b - self._A @ z
-        primal = float(np.abs(s[self._eq]).max(initial=0.0))
-        primal = max(primal, float((-s[self._nn]).max(initial=0.0)))
+        primal = self._rows.violation(s)
         dual = float((-y[self._nn]).max(initial=0.0))
         comp = float(np.abs(s[self._nn] * y[self._nn]).max(initial=0.0))
         if self._soc_start.size:
-            primal = max(primal, float(-self._gaps(s).min()))
-            dual = max(dual, float(-self._gaps(y).min()))
+            dual = max(dual, float(-self._rows.gaps(y).min()))
             sy = np.add.reduceat(s[self._tails] * y[self._tails], self._seg)
             comp = max(comp, float(np.abs(s[self._soc_start] * y[self._soc_start] + sy).max()))
         stat = float(np.abs(self._P @ z + self._q + self._A.T @ y).max(initial=0.0))
@@ -166,9 +159,9 @@ class Polisher:
         else:
             lin = self._nn[s[self._nn] < y0[self._nn]]
         if self._soc_start.size:
-            gap_s = self._gaps(s)
+            gap_s = self._rows.gaps(s)
             if y0 is not None:
-                at_apex = s[self._soc_start] < self._gaps(y0)
+                at_apex = s[self._soc_start] < self._rows.gaps(y0)
                 on_bound = ~at_apex & (y0[self._soc_start] > gap_s)
             else:
                 tail = np.add.reduceat(s[self._tails] ** 2, self._seg)
@@ -184,7 +177,7 @@ class Polisher:
             drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
             inactive = np.setdiff1d(self._nn, lin)
             add_nn = inactive[s[inactive] < -ACTIVE_TOL]
-            violated = np.flatnonzero(self._gaps(s) < -ACTIVE_TOL)
+            violated = np.flatnonzero(self._rows.gaps(s) < -ACTIVE_TOL)
             add_k = [int(k) for k in violated if k not in bound and k not in apex]
             if not (drop_nn.size or drop_k or add_nn.size or add_k):
                 break
@@ -193,12 +186,6 @@ class Polisher:
         report = self.kkt(z, y, b)
         reason = "KKT conditions hold" if report.certified else "KKT check failed"
         return PolishResult(z, y, report, report.certified, reason)
-
-    def _gaps(self, v: np.ndarray) -> np.ndarray:
-        """v₀ − ‖v₁:‖ for every second-order block (≥ 0 inside the cone)."""
-        if not self._soc_start.size:
-            return np.zeros(0)
-        return v[self._soc_start] - np.sqrt(np.add.reduceat(v[self._tails] ** 2, self._seg))
 
     def _newton(
         self,

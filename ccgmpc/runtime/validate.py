@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ccgmpc.data.artifacts import Artifacts
-from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.conic import ConeRows, ConicProblem
 
 MODEL_RTOL = 1e-12
 """Relative tolerance of A, B against the spec and of A_cl against A − BK."""
@@ -253,8 +253,7 @@ def _first_step_rows(p: ConicProblem, A: np.ndarray, B: np.ndarray, where: str) 
         T0 = Dz @ p.lift_0
     scale = max(1.0, float(np.abs(Dz).max()))
     cols = np.flatnonzero((np.abs(Ty) > 1e-14 * scale).any(axis=0))
-    kinds = np.repeat([k for k, _ in p.cones], [d for _, d in p.cones])
-    rows = np.flatnonzero(kinds == "zero")
+    rows = ConeRows.of(p.cones).zero
     Aeq = p.A.tocsr()[rows]
     inside = np.zeros(p.n_variables, dtype=bool)
     inside[cols] = True
