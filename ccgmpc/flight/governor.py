@@ -162,10 +162,6 @@ class ReferenceGovernor:
         """x̄(r) = [r; 0; 0], hover at r."""
         return np.concatenate([np.asarray(r, dtype=float), np.zeros(6)])
 
-    def error(self, x: npt.ArrayLike) -> np.ndarray:
-        """e = x − x̄(r) for the current reference."""
-        return np.asarray(x, dtype=float) - self.setpoint(self.path.at(self.s))
-
     def region_depth(self, x: npt.ArrayLike, s: float) -> float:
         """The membership depth of x − x̄(r(s)) in S_J (≤ 1 iff inside)."""
         return self._depth.depth(np.asarray(x, dtype=float) - self.setpoint(self.path.at(s)))

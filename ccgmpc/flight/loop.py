@@ -38,8 +38,7 @@ from ccgmpc.flight.vehicle import CTBR, Vehicle, command_from_jerk
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.checks import MembershipSolver
 from ccgmpc.sets import CCG
-from ccgmpc.sets.zonotope import require_zonotope, zonotope_vertices
-from ccgmpc.sim.linear import DISTURBANCES, MEMBERSHIP_TOL
+from ccgmpc.sim.linear import DISTURBANCES, MEMBERSHIP_TOL, DisturbanceLaw
 
 YAW_GAIN = 1.0
 """1/s: the yaw rate commanded per radian of heading error (clipped to ±Ω)."""
@@ -138,12 +137,10 @@ class LinearPlant:
             raise ValueError(
                 f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}"
             )
-        D = controller.D
-        if disturbance == "random":
-            require_zonotope(D, "D of the disturbance law")
-        self._vertices = zonotope_vertices(D) if disturbance in ("vertex", "worst") else None
-        self._c, self._law = controller, disturbance
-        self._rng = rng if rng is not None else np.random.default_rng()
+        self._c = controller
+        self._law = DisturbanceLaw(
+            controller.D, disturbance, rng if rng is not None else np.random.default_rng()
+        )  # type: ignore[arg-type]
         self._solvers: dict[int, MembershipSolver] = {}
         self._x = np.zeros(controller.n_x)
         self._yaw = 0.0
@@ -156,27 +153,14 @@ class LinearPlant:
     def advance(self, command: Command) -> None:
         c = self._c
         nominal = c.A @ self._x + c.B @ command.u
-        d = self._draw(nominal - command.setpoint, command.next_region)
+        depth = self._solver(command.next_region).depth if self._law.kind == "worst" else None
+        d = self._law.draw(nominal - command.setpoint, depth)
         self.disturbances.append(d)
         self._x = nominal + d
         self._yaw += c.Ts * float(command.ctbr.body_rates[2])
 
     def estimate(self) -> Estimate:
         return Estimate(self._x.copy(), self._yaw)
-
-    def _draw(self, e_nominal: np.ndarray, target: CCG) -> np.ndarray:
-        D, law = self._c.D, self._law
-        if law == "random":
-            return D.G @ self._rng.uniform(-1.0, 1.0, D.n_generators) + D.c
-        if law == "vertex":
-            assert self._vertices is not None
-            return self._vertices[self._rng.integers(len(self._vertices))]
-        if law == "worst":
-            assert self._vertices is not None
-            solver = self._solver(target)
-            depths = [solver.depth(e_nominal + v) for v in self._vertices]
-            return self._vertices[int(np.argmax(depths))]
-        return np.zeros(self._c.n_x)
 
     def _solver(self, target: CCG) -> MembershipSolver:
         key = id(target)

@@ -2,17 +2,18 @@
 
 Example (``configs/missions/square.yaml``)::
 
-    name: square
-    frame: enu                      # enu: x east, y north, z up (altitude); or ned
-    geofence: {min: [-5, -5, 0.5], max: [25, 25, 6]}
+    frame: enu                      # enu: x east, y north, z up (altitude); default ned
+    geofence: {min: [-6, -6, 0], max: [26, 26, 8]}
     waypoints:
       - {position: [0, 0, 2]}
       - {position: [20, 0, 2], yaw: 0}
-      - {position: [20, 20, 2]}
-    max_speed: 4.0                  # m/s, optional cap on the setpoint's speed
-    max_ticks: 2000
+      - {position: [20, 20, 2], yaw: 1.5707963}
+      - {position: [0, 20, 2], yaw: 3.1415927}
+      - {position: [0, 0, 2], yaw: -1.5707963}
+    max_ticks: 3000
 
-The vehicle starts hovering at ``start`` (default: the first waypoint).  All
+The name defaults to the file stem; ``max_speed`` (m/s, optional) caps the
+setpoint's speed.  The vehicle starts hovering at ``start`` (default: the first waypoint).  All
 positions are absolute, in ``frame``; :meth:`Mission.path_ned` gives them in the
 model's NED frame.  :func:`load_mission` and :func:`parse_mission` validate a
 file; every problem is one :class:`MissionError` line ``field: problem; fix``

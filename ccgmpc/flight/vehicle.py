@@ -30,7 +30,7 @@ at ψ̇ about the vertical when the vehicle is level.  Over one tick the model's
 a moves linearly, a(t) = a + t u, so the thrust to hold at the end of the tick
 is exactly T⁺ = m ‖a + Ts u − (0, 0, g)‖.
 
-Build-free: imports numpy and the spec parser only (no cvxpy, no build code).
+Build-free: imports numpy only (no YAML parser, no cvxpy, no build code).
 """
 
 from __future__ import annotations

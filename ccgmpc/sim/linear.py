@@ -26,6 +26,7 @@ Only numpy and the runtime are imported; no cvxpy.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -93,6 +94,37 @@ class Trajectory:
         return np.array([r.solve_time for r in self.records if r.mode != "lqr"])
 
 
+class DisturbanceLaw:
+    """Draws d ∈ D by one of :data:`DISTURBANCES` (module docstring); the law of
+    :func:`simulate` and of the ``linear`` plant of ``ccgmpc fly``.
+
+    ValueError when D does not suit the law (``random``, ``vertex`` and ``worst``
+    need a zonotope small enough to enumerate).  The caller checks ``kind``.
+    """
+
+    def __init__(self, D: CCG, kind: DisturbanceKind, rng: np.random.Generator) -> None:
+        if kind == "random":
+            require_zonotope(D, "D of the disturbance law")
+        self.vertices = disturbance_vertices(D) if kind in ("vertex", "worst") else None
+        self.D, self.kind, self.rng = D, kind, rng
+
+    def draw(
+        self, nominal: np.ndarray, depth: Callable[[np.ndarray], float] | None = None
+    ) -> np.ndarray:
+        """d for the successor ``nominal`` + d; ``worst`` maximises ``depth(nominal + v)``
+        over the vertices v of D (the membership depth in the set x⁺ must lie in)."""
+        D, kind, vertices = self.D, self.kind, self.vertices
+        if kind == "random":
+            return D.G @ self.rng.uniform(-1.0, 1.0, D.n_generators) + D.c
+        if kind == "vertex":
+            assert vertices is not None
+            return vertices[self.rng.integers(len(vertices))]
+        if kind == "worst":
+            assert vertices is not None and depth is not None
+            return vertices[int(np.argmax([depth(nominal + v) for v in vertices]))]
+        return np.zeros(D.dim)
+
+
 def next_set(controller: Controller, result: StepResult, k: int) -> CCG:
     """The set the design says x(k+1) lies in after ``result`` (module docstring)."""
     c = controller
@@ -125,10 +157,7 @@ def simulate(
     x = np.asarray(x0, dtype=float)
     if x.shape != (c.n_x,) or not np.isfinite(x).all():
         raise ValueError(f"x0 must be a finite vector of length {c.n_x}, got {x0!r}")
-    D = c.D
-    vertices = disturbance_vertices(D) if disturbance in ("vertex", "worst") else None
-    if disturbance == "random":
-        require_zonotope(D, "D of the disturbance law")
+    law = DisturbanceLaw(c.D, disturbance, gen)
 
     states = np.empty((steps + 1, c.n_x))
     inputs = np.empty((steps, c.n_u))
@@ -139,18 +168,8 @@ def simulate(
         res = c.step(x, k)
         u = res.u
         nominal = c.A @ x + c.B @ u
-        if disturbance == "random":
-            d = D.G @ gen.uniform(-1.0, 1.0, D.n_generators) + D.c
-        elif disturbance == "vertex":
-            assert vertices is not None
-            d = vertices[gen.integers(len(vertices))]
-        elif disturbance == "worst":
-            assert vertices is not None
-            target = next_set(c, res, k)
-            depth = [target.membership_depth(nominal + v) for v in vertices]
-            d = vertices[int(np.argmax(depth))]
-        else:
-            d = np.zeros(c.n_x)
+        worst = next_set(c, res, k).membership_depth if disturbance == "worst" else None
+        d = law.draw(nominal, worst)
         records.append(
             TickRecord(
                 k, res.mode, res.index, float(np.linalg.norm(u)), res.solve_time, res.status,

@@ -238,11 +238,6 @@ class RotorpyPlant:
         self._rates_cmd.append(float(np.hypot(*np.asarray(cmd.body_rates)[:2])))
         self._min_thrust.append(low_thrust)
 
-    @property
-    def true_state(self) -> np.ndarray:
-        """The current true state in model coordinates."""
-        return self._true[-1].copy()
-
     def telemetry(self) -> Telemetry:
         """Everything recorded since the last :meth:`reset`."""
         return Telemetry(
