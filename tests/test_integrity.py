@@ -131,9 +131,7 @@ def _flip(path: Path, name: str, attr: str | None, rng: np.random.Generator) -> 
 def _reseal(path: Path) -> None:
     """Recompute the checksum, as a file damaged before sealing would carry."""
     with h5py.File(path, "r+") as f:
-        parts = hdf5.part_digests(f, hdf5.Limits(1 << 40))
-        f["meta"].attrs["part_digests"] = json.dumps(parts, sort_keys=True)
-        f["meta"].attrs["checksum"] = hdf5.checksum(parts)
+        hdf5.seal(f)
 
 
 def _variant(src: Path, dst: Path, edit: Callable[[h5py.File], None], reseal: bool) -> Path:
@@ -301,15 +299,18 @@ def test_thesis_file_with_a_failed_claim_flies_as_not_certified(
 ) -> None:
     """Decision: in thesis mode failed claims are legitimate, so a consistent file loads
     and reports NOT CERTIFIED; the LQR handover with a failed terminal claim is refused."""
+
+    def lqr_despite_failed_terminal(f: h5py.File) -> None:
+        # the thesis build keeps the handover off, so switch it on to have something to refuse
+        _fail_claim("terminal")(f)
+        f["design/handover"].attrs["lqr_allowed"] = True
+
     roa = _variant(thesis, tmp_path / "roa.h5", _fail_claim("roa"), reseal=True)
-    term = _variant(thesis, tmp_path / "term.h5", _fail_claim("terminal"), reseal=True)
-    with h5py.File(thesis) as f:
-        lqr = bool(f["design/handover"].attrs["lqr_allowed"])
+    term = _variant(thesis, tmp_path / "term.h5", lqr_despite_failed_terminal, reseal=True)
     intact, out_roa, out_term = _load_all([thesis, roa, term])
     assert "u" in intact and "u" in out_roa and out_roa["valid"] is False
     assert str(out_roa["summary"]).startswith("NOT CERTIFIED")
-    if lqr:
-        assert "LQR handover is allowed although" in str(out_term.get("refused"))
+    assert "LQR handover is allowed although" in str(out_term.get("refused"))
 
 
 def test_checksum_names_the_damaged_part(robust: Path, tmp_path: Path) -> None:

@@ -78,7 +78,6 @@ def test_failed_polish_falls_back_to_the_interior_point_answer(cache_file: Path)
     c.polish = True
     polished = c.step(x, k)
     # tolerances nobody meets: the polish must report failure and the IPM answer is applied
-    c.polish = True
     impossible = KKTTolerances(primal=-1.0, dual=-1.0, complementarity=-1.0, stationarity=-1.0)
     c._polishers = {i: Polisher(p, impossible) for i, p in c.problems.items()}
     failed = c.step(x, k)
