@@ -29,6 +29,7 @@ import numpy as np
 import typer
 
 from ccgmpc.cli.app import EXIT_BAD_INPUT, SpecPath, app, fail
+from ccgmpc.sim.wind import WIND_HELP
 
 HOVER_ALTITUDE = 2.0
 HOVER_STEPS = 100
@@ -212,9 +213,7 @@ def calibrate(
     ] = "phantom",
     wind: Annotated[
         str,
-        typer.Option(
-            "--wind", help="none | const:X,Y,Z | sine:A,F | dryden-light | dryden-moderate."
-        ),
+        typer.Option("--wind", help=f"{WIND_HELP}."),
     ] = "none",
     runs: Annotated[int, typer.Option("--runs", help="Flights to fly.")] = 5,
     steps: Annotated[

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from ccgmpc.flight.vehicle import ned_to_enu
+
 DRYDEN_INSTALL = "Dryden wind needs torch: pip install 'ccgmpc[dryden]' (CPU build: torch==2.13.0)"
 W20 = {"dryden-light": 7.7, "dryden-moderate": 15.4}
 FT = 3.281
@@ -35,11 +37,6 @@ WIND_HELP = "none | const:X,Y,Z | sine:A,F | dryden-light | dryden-moderate"
 
 class WindError(ValueError):
     """A wind string that cannot be parsed, or a missing optional dependency."""
-
-
-def ned_to_enu(v: np.ndarray) -> np.ndarray:
-    """(north, east, down) → (east, north, up)."""
-    return np.array([v[1], v[0], -v[2]], dtype=float)
 
 
 @dataclass(frozen=True)
