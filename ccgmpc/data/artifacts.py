@@ -16,12 +16,14 @@ Layout (``NNN`` are zero-padded indices; records are encoded by
     /design/certificate   the certificate as a JSON string
     /problems/NNN         ConicProblem records, in family order
     /timings              attrs: seconds per build stage
+    /codegen              (``build --codegen`` only) attrs: platform tag → manifest SHA-256
 
 ``checksum`` is SHA-256 over ``part_digests``, the SHA-256 of every object at
-depth one or two of the file (see :func:`ccgmpc.data.hdf5.part_digests`), so a
-mismatch names the damaged part.  docs/cache.md describes the checks made on
-reading and the atomic write.  The writer lives in
-:mod:`ccgmpc.build.cache_writer`, the reader in :mod:`ccgmpc.runtime.cache`.
+depth one or two of the file and of the members of deeper groups of groups (see
+:func:`ccgmpc.data.hdf5.part_digests`), so a mismatch names the damaged part.
+docs/cache.md describes the checks made on reading and the atomic write.  The
+writer lives in :mod:`ccgmpc.build.cache_writer`, the reader in
+:mod:`ccgmpc.runtime.cache`.
 """
 
 from __future__ import annotations

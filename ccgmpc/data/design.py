@@ -23,13 +23,16 @@ class Handover:
     """When the runtime hands over to the LQR u = −K x.
 
     The LQR acts only if ``lqr_allowed`` (the certificate shows K·F ⊆ U, F ⊆ X
-    and F RPI) and x ∈ F.  Membership is decided in three stages so that the
+    and F RPI) and x ∈ F.  Membership is decided in stages so that the
     common cases cost microseconds:
 
     1. x outside the interval hull [box_lo, box_hi] of F: not in F.
-    2. ``inner_map`` (F unconstrained, G⁺ its pseudo-inverse): ξ = G⁺x solves
-       G ξ = x; if every block norm of ξ is ≤ 1 then x ∈ F (sufficient).
-    3. Otherwise the exact conic membership test with tolerance ``tol``.
+    2. ``inner_map`` (F unconstrained, G⁺ a right inverse of its generators):
+       ξ = G⁺(x − c) solves G ξ + c = x; if every block norm of ξ is ≤ 1 then
+       x ∈ F (sufficient).
+    3. For a zonotope plus one ellipsoid, the runtime's box least-squares test
+       (:mod:`ccgmpc.runtime.handover`; sufficient).
+    4. Otherwise the exact conic membership test with tolerance ``tol``.
     """
 
     lqr_allowed: bool

@@ -19,7 +19,8 @@ end at ``nnz``; row indices strictly increase inside a column and lie in
 ``[0, rows)``) before scipy sees it, and every float array must be float64
 and finite.  A violation raises :class:`ValueError` with the HDF5 path.
 
-The checksum (:func:`part_digests`) is SHA-256 over a sorted walk of the file.
+The checksum (:func:`part_digests`) is SHA-256 over a sorted walk of the file;
+:func:`seal` stores it in ``/meta``.
 """
 
 from __future__ import annotations
