@@ -236,19 +236,12 @@ def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:
     if term.ellipsoid is not None and spread > 0:
         tol = rpi_tolerance(term, model.A_cl) / spread
     failed = [c for c in claims if c.name.startswith("terminal.") and not c.passed]
-    if failed:
-        reason = "LQR handover disabled: " + "; ".join(
-            f"{c.statement} not certified" for c in failed
-        )
-        return Handover(False, reason, box_lo=lo, box_hi=hi, inner_map=inner, tol=tol)
-    return Handover(
-        True,
-        "terminal set certified: RPI, inside X, −K F ⊆ U",
-        box_lo=lo,
-        box_hi=hi,
-        inner_map=inner,
-        tol=tol,
+    reason = (
+        "LQR handover disabled: " + "; ".join(f"{c.statement} not certified" for c in failed)
+        if failed
+        else "terminal set certified: RPI, inside X, −K F ⊆ U"
     )
+    return Handover(not failed, reason, box_lo=lo, box_hi=hi, inner_map=inner, tol=tol)
 
 
 def _describe(D: CCG) -> str:
