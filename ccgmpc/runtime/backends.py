@@ -73,6 +73,11 @@ verdict.  The second exists because on some boundary states the default and the 
 settings both end in a numerical error while Clarabel without equilibration solves."""
 
 
+def clarabel_solved(status: object) -> bool:
+    """True for the Clarabel statuses whose solution is usable (:data:`_CLARABEL_STATUS`)."""
+    return _CLARABEL_STATUS.get(str(status), (False, ""))[0]
+
+
 def is_panic(exc: BaseException) -> bool:
     """True for a Rust panic surfaced by pyo3 (``PanicException``, a BaseException)."""
     return type(exc).__name__ == "PanicException"

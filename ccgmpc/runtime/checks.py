@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_settings
-from ccgmpc.runtime.backends import is_panic
+from ccgmpc.runtime.backends import clarabel_solved, is_panic
 from ccgmpc.sets import CCG
 from ccgmpc.sets._conic import BlockNormProblem
 
@@ -242,7 +242,7 @@ class DistanceSolver:
             if not is_panic(exc):
                 raise
             return None
-        if str(sol.status) not in ("Solved", "AlmostSolved"):
+        if not clarabel_solved(sol.status):
             return None
         return np.asarray(sol.x)[:-1]
 

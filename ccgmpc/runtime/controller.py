@@ -178,7 +178,7 @@ class _Workspace:
         None when it cannot be built."""
         table: dict[Any, Backend | None] = self.backends if attempt == 0 else self.retries
         key: Any = idx if attempt == 0 else (idx, attempt)
-        if table.get(key) is None:
+        if key not in table:  # a solver that cannot be built is not tried again
             make = self.ctrl._make if attempt == 0 else self.ctrl._make_retries[attempt - 1]
             try:
                 table[key] = make(self.ctrl.problems[idx])
