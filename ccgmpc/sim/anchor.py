@@ -33,6 +33,7 @@ from ccgmpc.sim.rotorpy_plant import (
     model_state,
     require_rotorpy,
     rotor_thrust,
+    tick_substeps,
     time_to_goal,
 )
 from ccgmpc.sim.vehicles import SimVehicle
@@ -100,8 +101,7 @@ def fly_anchor(
     params = dict(vehicle.params)
     sim = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=True)
     ctrl = SE3Control(params)
-    substeps = max(1, int(np.ceil(Ts * sim_rate - 1e-9)))
-    dt = Ts / substeps
+    n_sub, dt = tick_substeps(Ts, sim_rate)
     hover = vehicle.rotor_speed(vehicle.mass * 9.81)
     state = {
         "x": ned_to_enu(p0), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
@@ -116,7 +116,7 @@ def fly_anchor(
     t = 0.0
     for _ in range(steps):
         peak_T, peak_w = 0.0, 0.0
-        for _ in range(substeps):
+        for _ in range(n_sub):
             state["wind"] = np.asarray(blow.update(t, state["x"]), dtype=float)
             control = ctrl.update(t, state, traj.update(t))
             state = sim.step(state, control, dt)

@@ -50,6 +50,12 @@ def require_rotorpy() -> None:
         raise ImportError(ROTORPY_INSTALL) from None
 
 
+def tick_substeps(Ts: float, sim_rate: float) -> tuple[int, float]:
+    """(n, Ts/n): the fewest simulator sub-steps per tick Ts at ``sim_rate`` Hz or faster."""
+    n = max(1, math.ceil(Ts * sim_rate - 1e-9))
+    return n, Ts / n
+
+
 def rotor_thrust(params: Any, state: dict) -> float:
     """The collective thrust k_η Σ ω_i² (N) of a rotorpy state."""
     return float(params["k_eta"] * np.sum(state["rotor_speeds"] ** 2))
@@ -115,8 +121,7 @@ class RotorpyPlant:
         self.vehicle = vehicle
         self.model_vehicle = model_vehicle
         self.Ts = float(Ts)
-        self.substeps = max(1, math.ceil(self.Ts * sim_rate - 1e-9))
-        self.dt = self.Ts / self.substeps
+        self.substeps, self.dt = tick_substeps(self.Ts, sim_rate)
         self.noise = float(noise)
         self.delay = int(delay)
         self.rng = np.random.default_rng(seed)
