@@ -22,7 +22,7 @@ damaged before it was sealed, or sealed by something else, is refused too:
   inside z, N·m and (N+1)·n long and disjoint.  The zero-cone rows must imply
   x(0) = x̂ and x(1) = A x(0) + B u(0) on the variables the slices name
   (:func:`_first_step_rows`), so the runtime reads u(0) where the dynamics put it.
-* **Certificate.**  Every margin finite; a passed claim has margin ≥ 0; the
+* **Certificate.**  Every margin a number (not NaN); a passed claim has margin ≥ 0; the
   LQR handover is allowed only if every ``terminal.*`` claim passed; a robust
   build has no failed claim (the build refuses to write one, so such a file is
   damaged).  A thesis build with failed claims loads and reads NOT CERTIFIED.
