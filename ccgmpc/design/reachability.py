@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ccgmpc.sets import CCG
-from ccgmpc.sets.norms import norm_blocks
+from ccgmpc.sets.norms import box_extent, norm_blocks
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,9 +71,7 @@ def intersect_admissible(Z: CCG, X: CCG) -> CCG:
     out = Z
     for kind, M, c in norm_blocks(X):
         if kind == "linf":
-            h = np.asarray(Z.support(np.vstack([M, -M])))
-            shift = M @ c
-            rows = (h[: len(M)] - shift > 1.0) | (h[len(M) :] + shift > 1.0)
+            rows = box_extent(Z, M, c) > 1.0
             if rows.any():
                 out = out.intersect(CCG.box(np.ones(rows.sum()), M[rows] @ c), R=M[rows])
         elif _box_norm_bound(Z, M, c) > 1.0:

@@ -61,22 +61,25 @@ def is_norm_product(Z: CCG) -> bool:
     return True
 
 
+def box_extent(F: CCG, M: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """max_{x∈F} |m_iᵀ(x − c)| for every row m_i of M, from exact support functions
+    (max(h_F(m_i) − m_iᵀc, h_F(−m_i) + m_iᵀc))."""
+    h = np.asarray(F.support(np.vstack([M, -M])))
+    shift = M @ c
+    return np.maximum(h[: len(M)] - shift, h[len(M) :] + shift)
+
+
 def containment_margin(F: CCG, Z: CCG) -> tuple[float, str]:
     """Sound margin of F ⊆ Z for a product Z of boxes and balls, and the method used.
 
     The margin is 1 − max_b max_{x∈F} ‖M_b(x − c)‖_b.  Box blocks use exact
-    support functions, max ‖M(x − c)‖∞ = max_i max(h_F(m_i) − m_iᵀc,
-    h_F(−m_i) + m_iᵀc); ball blocks use :meth:`CCG.norm_bound`, an upper bound.
+    support functions (:func:`box_extent`); ball blocks use :meth:`CCG.norm_bound`, an upper bound.
     A margin ≥ 0 therefore proves F ⊆ Z.
     """
     worst, methods = 0.0, set()
     for kind, M, c in norm_blocks(Z):
         if kind == "linf":
-            h = np.asarray(F.support(np.vstack([M, -M])))
-            shift = M @ c
-            worst = max(
-                worst, float(np.max(np.concatenate([h[: len(M)] - shift, h[len(M) :] + shift])))
-            )
+            worst = max(worst, float(np.max(box_extent(F, M, c))))
             methods.add("exact support functions")
         else:
             worst = max(worst, F.norm_bound(center=M @ c, R=M))
