@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ccgmpc.cli.app import EXIT_BAD_INPUT, EXIT_VIOLATION, CacheOrSpecPath, app, fail
+from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, app, fail
 from ccgmpc.cli.design import cache_file
 from ccgmpc.cli.render import campaign_table, plot_run, run_summary, run_table
 
@@ -57,30 +57,30 @@ def run(
     from ccgmpc.runtime import Controller
     from ccgmpc.sim.linear import DISTURBANCES, STARTS, simulate, start_state
 
-    def refuse(message: str) -> typer.Exit:
-        typer.echo(f"error: {message}", err=True)
-        return typer.Exit(EXIT_BAD_INPUT)
-
     if start not in STARTS:
-        raise refuse(f"--start must be one of {', '.join(STARTS)}, got {start!r}")
+        fail(ValueError(f"--start must be one of {', '.join(STARTS)}, got {start!r}"))
     if disturbance not in DISTURBANCES:
-        raise refuse(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+        fail(
+            ValueError(
+                f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}"
+            )
+        )
     if steps is not None and steps < 0:
-        raise refuse(f"--steps must be non-negative, got {steps}")
+        fail(ValueError(f"--steps must be non-negative, got {steps}"))
     file = cache_file(file)
     try:
         controller = Controller.load(file, strict=strict)
     except (CacheError, ValueError) as err:
-        raise refuse(str(err)) from None
+        fail(err)
     if x0 is None:
         state = start_state(controller, start, seed)  # type: ignore[arg-type]
     else:
         try:
             state = np.array([float(v) for v in x0.split(",")])
         except ValueError:
-            raise refuse(f"--x0 must be a comma list of numbers, got {x0!r}") from None
+            fail(ValueError(f"--x0 must be a comma list of numbers, got {x0!r}"))
         if state.shape != (controller.n_x,) or not np.isfinite(state).all():
-            raise refuse(f"--x0 must have {controller.n_x} finite entries, got {state.size}")
+            fail(ValueError(f"--x0 must have {controller.n_x} finite entries, got {state.size}"))
     n_steps = controller.n_horizons * controller.N + 10 if steps is None else steps
 
     console = Console()
