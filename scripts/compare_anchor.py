@@ -136,12 +136,13 @@ def table(result: dict[str, Any]) -> str:
         ("X / U violations", f"{m['violations_X']} / {m['violations_U']}", "not checked", "0"),
     ]  # fmt: skip
     mm = m["mismatch"]
+    acc = (mm["D_half_widths"] or {}).get("acceleration")
     rows.append((
         "max \\|d\\| p, v, a; ticks with d ∉ D",
         ", ".join(f"{mm['max_abs'][q]:.3g}" for q in ("position", "velocity", "acceleration"))
         + f"; {100 * mm['outside_D_fraction']:.0f} % (a alone "
         f"{100 * (mm['outside_D_acceleration_fraction'] or 0):.0f} %)",
-        "–", "D: a ±0.2",
+        "–", f"D: a ±{max(acc):g}" if acc else "D: not a box",
     ))  # fmt: skip
     head = (
         f"{result['mission']} ({result['vehicle']}, wind {result['wind']}; "
