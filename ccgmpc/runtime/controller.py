@@ -309,7 +309,9 @@ class Controller:
         self._b0 = {i: np.ascontiguousarray(p.b0, dtype=float) for i, p in self.problems.items()}
         self._Bx = {i: np.ascontiguousarray(p.Bx, dtype=float) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
-        self._checks = {i: SolutionCheck(p) for i, p in self.problems.items()}
+        self._checks = (  # thesis mode's acceptance test; robust mode certifies successors
+            {i: SolutionCheck(p) for i, p in self.problems.items()} if self.mode == "thesis" else {}
+        )
         self._polishers = {i: Polisher(p) for i, p in self.problems.items()}
         self.polish = False
         """Opt-in: polish every interior-point answer and apply it when certified (see
