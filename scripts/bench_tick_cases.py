@@ -21,13 +21,14 @@ import argparse
 import sys
 import tempfile
 import time
-from itertools import combinations, product
+from itertools import combinations
 from pathlib import Path
 
 import numpy as np
 
 from ccgmpc.build.pipeline import build
 from ccgmpc.runtime import Controller
+from ccgmpc.sets.zonotope import zonotope_vertices
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     centre = S.center_point()
     rng = np.random.default_rng(0)
     dirs = directions(c, args.random, rng)
-    Dv = [c.D.G @ np.array(s) + c.D.c for s in product((-1.0, 1.0), repeat=c.D.n_generators)]
+    Dv = zonotope_vertices(c.D)
 
     from ccgmpc.runtime.backends import backend_factory
 
