@@ -159,10 +159,7 @@ def _write(f: h5py.File, a: Artifacts) -> None:
     _write_design(f.create_group("design"), a.design)
     _write_indexed(f.create_group("problems"), a.problems)
     f.create_group("timings").attrs.update(a.timings)
-    f.flush()
-    parts = hdf5.part_digests(f, hdf5.Limits(1 << 62))
-    meta.attrs["part_digests"] = json.dumps(parts, sort_keys=True)
-    meta.attrs["checksum"] = hdf5.checksum(parts)
+    hdf5.seal(f)
     meta.attrs["complete"] = True
 
 

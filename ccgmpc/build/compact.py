@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ccgmpc.data.certificate import Claim
-from ccgmpc.data.conic import ConicProblem
+from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.sets import CCG
 
 ZERO_TOL = 1e-12
@@ -202,7 +202,7 @@ def _substitute(p: ConicProblem, affine: _Affine) -> _Rows:
     tol = ZERO_TOL * scale
     row_max = np.abs(A).max(axis=1).toarray().ravel()
     trivial = (row_max <= tol) & (np.abs(Bx).max(axis=1, initial=0.0) <= tol)
-    kinds = _row_kinds(p)
+    kinds = ConeRows.of(p.cones).kinds
     drop = trivial & (
         ((kinds == "zero") & (np.abs(b0) <= tol)) | ((kinds == "nonneg") & (b0 >= 0.0))
     )
@@ -242,7 +242,7 @@ def _eliminate(
     then reads 0 = 0, each substitution is an exact reformulation, and q stays
     independent of x̂ (no cross term, or B_x[r] = 0).
     """
-    kinds = _row_kinds(p)
+    kinds = ConeRows.of(p.cones).kinds
     A = rows.A.toarray()
     b0, Bx = rows.b0.copy(), rows.Bx.copy()
     alive = np.zeros(p.n_rows, dtype=bool)
@@ -414,7 +414,7 @@ def _assemble(
     A = _pruned(A)
     b0 = (p.b0 - p.A @ affine.t0)[keep]
     Bx = (p.Bx - p.A @ affine.Tx)[keep]
-    kinds = _row_kinds(p)[keep]
+    kinds = ConeRows.of(p.cones).kinds[keep]
     cones = _cones_of(p, keep)
     assert sum(d for _, d in cones) == kinds.size
     return ConicProblem(
@@ -462,10 +462,6 @@ def conditioning(problem: ConicProblem) -> float:
         sl = slice(*problem.u_slice)
         block = H[sl, sl]
     return float(np.linalg.cond(block))
-
-
-def _row_kinds(p: ConicProblem) -> np.ndarray:
-    return np.repeat([k for k, _ in p.cones], [d for _, d in p.cones])
 
 
 def _full_symmetric(P: sp.spmatrix) -> sp.csc_matrix:
