@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         "outside 10x": [(10.0, d) for d in dirs["random"]],
     }
     for name, items in cases.items():
-        times, fallbacks, bad_successors = [], 0, 0
+        times, misses, fallbacks, bad_successors = [], [], 0, 0
         for factor, direction in items:
             x = centre + factor * (S.support_point(direction) - centre)
             worst = 0.0
@@ -97,13 +97,16 @@ def main(argv: list[str] | None = None) -> int:
             times.append(worst)
             fallbacks += res.mode == "fallback"
             if res.mode == "mpc":
+                misses.append(res.successor_miss)
                 nominal = c.A @ x + c.B @ res.u
                 bad_successors += not all(c.in_region(nominal + d, res.index - 1) for d in Dv)
         t = np.array(times)
+        miss = f"max {max(misses):.1e} median {np.median(misses):.1e}" if misses else "-"
         print(
             f"  {name:12s} n={t.size:3d}  median {np.median(t) * 1e3:7.3f} ms  "
             f"max {t.max() * 1e3:7.3f} ms  (max/baseline {t.max() / baseline:6.1f})  "
-            f"fallbacks {fallbacks}  successors outside S_(m-1) {bad_successors}"
+            f"fallbacks {fallbacks}  successors outside S_(m-1) {bad_successors}  "
+            f"certified successor miss {miss}"
         )
     return 0
 
