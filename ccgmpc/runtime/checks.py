@@ -9,6 +9,9 @@ applied and bounds, in exact terms, how far x(1) is from the tightened set
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
+
 import clarabel
 import numpy as np
 import scipy.sparse as sp
@@ -19,18 +22,80 @@ from ccgmpc.sets import CCG
 from ccgmpc.sets._conic import BlockNormProblem
 
 _EPS = float(np.finfo(float).eps)
+_NORMAL = 2.0**-900
 
 
-def _block_gauge(xi: np.ndarray, blocks: tuple[tuple[str, slice], ...]) -> float:
-    """max over blocks of ‖ξ_b‖ (ℓ∞ or ℓ2 per block); 0 for no blocks."""
-    worst = 0.0
-    with np.errstate(over="ignore", invalid="ignore"):
+class BlockGauge:
+    """g(ξ) = max over the blocks b of ‖ξ_b‖ (‖·‖∞ or ‖·‖₂ per block); 0 for no blocks, ∞ when
+    an entry of a block is NaN.  Entries outside every block are ignored.
+
+    Built once from the blocks; g(ξ)² = max over segments s of Σ_{i∈s} ξ_i², with every
+    entry of an ℓ∞ block its own segment (max |ξ_i| = √(max ξ_i²)) and every non-empty ℓ2
+    block one segment (empty blocks have norm 0 and are dropped): one product, one
+    ``np.add.reduceat`` and one maximum.  A single segment is ``math.hypot`` (scaled, within
+    an ulp), and a gauge of ℓ∞ blocks only is max |ξ_i|.  When the largest segment sum is
+    not in [2⁻⁹⁰⁰, ∞) (zero, an underflow or an overflow of the squares, an infinite or NaN
+    entry) ξ is first scaled by a power of two near 1/max|ξ_i| (exact), so 1e154 or 1e307
+    entries give the correctly rounded norm, not ∞ (numpy may then warn of the overflow of
+    the first, discarded, squares).
+    Relative error: at most (d + 3)·u for the largest block of dimension d (u = eps/2),
+    the rounding of d squares, d − 1 sums and the root.
+    """
+
+    def __init__(self, blocks: Iterable[tuple[str, slice]]) -> None:
+        """``weight`` = Σ_b (dim b for ℓ∞, 1 for ℓ2), so ‖ξ‖₂² ≤ weight · g(ξ)² when the blocks
+        cover ξ; ``dim_max`` the largest segment."""
+        starts: list[int] = []
+        order: list[int] = []
+        self.dim_max = 0
+        self.weight = 0
         for kind, sl in blocks:
-            part = xi[sl]
-            if part.size:
-                norm = float(np.abs(part).max()) if kind == "linf" else float(np.linalg.norm(part))
-                worst = max(worst, norm)
-    return worst if not np.isnan(worst) else np.inf
+            if sl.stop <= sl.start:
+                continue
+            size = sl.stop - sl.start
+            starts.extend(range(len(order), len(order) + size) if kind == "linf" else [len(order)])
+            order.extend(range(sl.start, sl.stop))
+            self.dim_max = max(self.dim_max, 1 if kind == "linf" else size)
+            self.weight += size if kind == "linf" else 1
+        self._take = None if order == list(range(len(order))) else np.array(order, dtype=np.intp)
+        self._end = len(order)
+        self._starts = np.array(starts, dtype=np.intp)
+        self._single = len(starts) == 1
+        self._linf = len(starts) == len(order) > 1
+        self._order = tuple(order)
+
+    def covers(self, n: int) -> bool:
+        """Whether the blocks cover ξ ∈ ℝⁿ exactly once (then g(ξ) < ∞ ⇒ ξ finite)."""
+        return sorted(self._order) == list(range(n))
+
+    def __call__(self, xi: np.ndarray) -> float:
+        if not self._end:
+            return 0.0
+        v = xi[: self._end] if self._take is None else xi[self._take]
+        if self._single:
+            g = math.hypot(*v.tolist())
+        elif self._linf:
+            g = float(np.abs(v).max())
+        else:
+            g2 = float(np.add.reduceat(v * v, self._starts).max())
+            if _NORMAL <= g2 < math.inf:
+                return math.sqrt(g2)
+            return self._rescaled(v, g2)
+        return g if g == g else math.inf
+
+    def _rescaled(self, v: np.ndarray, g2: float) -> float:
+        """g(v) when the plain sum of squares g2 is zero, subnormal, ∞ or NaN."""
+        if g2 != g2:
+            return math.inf
+        s = float(np.abs(v).max())
+        if s == 0.0 or s == math.inf:
+            return s
+        e = math.frexp(s)[1]
+        w = v * math.ldexp(1.0, -(e // 2)) * math.ldexp(1.0, e // 2 - e)
+        try:
+            return math.ldexp(math.sqrt(float(np.add.reduceat(w * w, self._starts).max())), e)
+        except OverflowError:
+            return math.inf
 
 
 class InputProjector:
@@ -62,16 +127,19 @@ class InputProjector:
         if self._exact:
             self._center = np.array(U.c, dtype=float)
             self._Ginv = np.linalg.inv(U.G)
-            self._blocks = tuple(U.blocks())
+            self._gauge = BlockGauge(U.blocks())
+            self._centred = not self._center.any()
         else:
             self._center = U.center_point()
 
     def gauge(self, u: np.ndarray) -> float:
         """ρ(u) with u ∈ U ⇔ ρ ≤ 1 (exact form of U only; see the class docstring)."""
-        return _block_gauge(self._Ginv @ (u - self._center), self._blocks)
+        return self._gauge(self._Ginv @ (u if self._centred else u - self._center))
 
     def contains(self, u: np.ndarray) -> bool:
         """u ∈ U, by the exact gauge where available, else the conic test with tol 0."""
+        if self._exact and math.isfinite(sum(u.tolist())):
+            return self.gauge(u) <= 1.0
         if not np.isfinite(u).all():
             return False
         if self._exact:
@@ -79,12 +147,21 @@ class InputProjector:
         return bool(self.U.contains(u, tol=0.0))
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
-        """The input u if it lies in U, else its radial pull-back onto U."""
+        """The input u if it lies in U, else its radial pull-back onto U.
+
+        Fast path (exact form, a finite sum of the entries, so every entry is finite):
+        one gauge, and c + (u − c)/ρ when ρ > 1."""
         u = np.asarray(u, dtype=float)
+        if self._exact and math.isfinite(sum(u.tolist())):
+            rho = self.gauge(u)
+            if rho <= 1.0:
+                return u.copy()
+            if rho < math.inf:
+                return self._inside(self._center + (u - self._center) / rho)
+        elif self.contains(u):
+            return u.copy()
         if np.isnan(u).any():
             return self._center.copy()
-        if np.isfinite(u).all() and self.contains(u):
-            return u.copy()
         with np.errstate(over="ignore", invalid="ignore"):
             scale = float(np.abs(u).max())
             if np.isinf(scale):
@@ -98,16 +175,13 @@ class InputProjector:
         """
         with np.errstate(over="ignore", invalid="ignore"):
             u = scale * direction
-        if np.isfinite(u).all() and self.contains(u):
-            return u
+            if np.isfinite(u).all() and self.contains(u):
+                return u
         w = direction - self._center / scale
         if not np.isfinite(w).all() or not w.any():
             return self._center.copy()
         if self._exact:
-            v = self._center + w / self.gauge(self._center + w)
-            while self.gauge(v) > 1.0:
-                v = self._center + (v - self._center) * (1.0 - 4 * _EPS)
-            return v
+            return self._inside(self._center + w / self.gauge(self._center + w))
         lo, hi = 0.0, self._reach(w)
         for _ in range(60):
             mid = 0.5 * (lo + hi)
@@ -116,6 +190,12 @@ class InputProjector:
             else:
                 hi = mid
         return self._center + lo * w
+
+    def _inside(self, v: np.ndarray) -> np.ndarray:
+        """v shrunk towards the centre by factors 1 − 4 eps until its gauge is ≤ 1."""
+        while self.gauge(v) > 1.0:
+            v = self._center + (v - self._center) * (1.0 - 4 * _EPS)
+        return v
 
     def _reach(self, w: np.ndarray) -> float:
         """A t with c₀ + t w ∉ U (the bisection's upper end)."""
@@ -178,15 +258,44 @@ class MembershipSolver:
 
 
 def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """(A′, b′) with {ξ : A′ξ = b′} = {ξ : A ξ = b} and A′ of full row rank: A′ = U_rᵀA,
-    b′ = U_rᵀb for the r leading left singular vectors; None when A ξ = b has no solution."""
+    """(A′, b′) with {ξ : A′ξ = b′} = {ξ : A ξ = b} and A′ of full row rank: (A, b) itself when
+    A has full row rank, else A′ = U_rᵀA, b′ = U_rᵀb for the r leading left singular vectors;
+    None when A ξ = b has no solution."""
     U, sv, _ = np.linalg.svd(A, full_matrices=False)
     r = int((sv > sv.max(initial=0.0) * 1e-12).sum())
+    if r == A.shape[0]:
+        return A, b
     Ur = U[:, :r]
     A_r, b_r = Ur.T @ A, Ur.T @ b
     if np.abs(Ur @ b_r - b).max(initial=0.0) > 1e-9 * (1.0 + np.abs(b).max(initial=0.0)):
         return None
     return A_r, b_r
+
+
+def _up(value: float, operations: int) -> float:
+    """value · (1 + (k + 2)·eps): an upper bound on the exact value of a non-negative
+    quantity whose floating-point evaluation ``value`` took k = ``operations`` roundings."""
+    return value * (1.0 + (operations + 2) * _EPS)
+
+
+def _right_inverse_bound(A: np.ndarray, X: np.ndarray) -> float:
+    """β ≥ ‖Y‖₂ for a Y with A Y = I exactly, from an approximate right inverse X (e.g. the
+    computed pseudo-inverse); ∞ when X is too inaccurate.
+
+    With E = I − A X (exact), ‖E‖₂ ≤ e < 1 makes Y = X (I − E)⁻¹ a right inverse, and
+    ‖Y‖₂ ≤ ‖X‖₂ / (1 − e).  e bounds ‖E‖_F: the computed Ẽ differs from E by at most
+    γ_{n+1}(I + |A||X|) entrywise (n the inner dimension); ‖X‖₂ ≤ min(‖X‖_F, √(‖X‖₁‖X‖∞)).
+    """
+    p, n = A.shape
+    E = np.eye(p) - A @ X
+    spread = np.linalg.norm(np.abs(A) @ np.abs(X), "fro") + math.sqrt(p)
+    e = _up(float(np.linalg.norm(E, "fro")), p * p) + 2 * (n + 1) * _EPS * _up(spread, p * p + n)
+    absX = np.abs(X)
+    x_norm = min(
+        _up(float(np.linalg.norm(X, "fro")), n * p),
+        _up(math.sqrt(float(absX.sum(axis=0).max()) * float(absX.sum(axis=1).max())), n + p),
+    )
+    return _up(x_norm / (1.0 - e), 4) if e < 0.5 else math.inf
 
 
 class DistanceSolver:
@@ -251,96 +360,134 @@ class SuccessorCertificate:
     """A certified upper bound on dist∞(y, Z) for Z = {G ξ + c : A ξ = b, ξ ∈ C}.
 
     ``miss(y, ξ̃)`` takes any candidate ξ̃ (by default the answer of :class:`DistanceSolver`) and
-    turns it into an exact representation ξ* of a point of Z, then returns
-    ‖y − G ξ* − c‖∞ plus a floating-point allowance:
+    turns it into a vector ξ* within δ (2-norm) of an exact representation ξ** of a point
+    of Z, then returns ‖y − G ξ* − c‖∞ plus allowances (proof in docs/runtime.md):
 
-    1. ξ' = ξ − A⁺(A ξ − b): the exact projection onto {A ξ = b} (A⁺ the
-       precomputed pseudo-inverse; dependent rows are removed first with an SVD,
-       so A has full row rank and A A⁺ = I).
-    2. μ = max block norm of ξ'.  With ξ_c an interior representation
-       (A ξ_c = b, μ_c = max block norm < 1, from Z's depth problem and the
-       same projection), ξ* = (1 − t) ξ' + t ξ_c with
-       t = max(0, (μ − (1 − γ)) / (μ − μ_c)) satisfies A ξ* = b and every block
-       norm ≤ 1 − γ by convexity of the norms.
-    3. The rounding residual r = A ξ* − b is removed by ξ** = ξ* − A⁺ r; its
-       block norms grow by at most ‖A⁺‖₂‖r‖₂, which must be ≤ γ, and G ξ**
-       moves by at most ‖G‖∞·‖A⁺‖₂‖r‖₂, which is added to the bound.
+    1. ξ' = (I − A⁺A) ξ̃ + A⁺b: the projection onto {A ξ = b} (A⁺ the precomputed
+       pseudo-inverse; dependent rows, if any, are first replaced by independent ones
+       with an SVD).  Any ξ' will do: steps 2–3 re-check what they need.
+    2. μ = g(ξ'), g the largest block norm.  If μ > 1 − γ, with ξ_c an interior
+       representation (A ξ_c = b, μ_c = g(ξ_c) < 1, from Z's depth problem and the same
+       projection), ξ* = ξ' + t (ξ_c − ξ') with t = (μ − (1 − γ)) / (μ − μ_c), and g(ξ*) is
+       recomputed; ξ* is kept if g(ξ*) ≤ 1 − γ/2.
+    3. With r the computed A ξ* − b, δ = β (‖r‖₂ + ρ) bounds the 2-norm of the exact repair
+       ξ** − ξ* (β ≥ ‖Y‖₂ for a right inverse Y of A, ρ the rounding of r); it must be
+       ≤ γ/4, so every block norm of ξ** is ≤ 1, and G ξ** moves by at most ‖G‖∞ δ.
 
-    So miss(y) ≥ ‖y − G ξ** − c‖∞ with ξ** a valid representation: y lies
-    within miss(y) of Z in the ∞-norm.  ``inf`` when no bound is available
-    (the solver failed, or Z has no interior representation and ξ' is outside).
+    The returned bound is ‖y − G ξ* − c‖∞ + ‖G‖∞ δ + the rounding of the first term.
+    ``inf`` when no bound is available (the solver failed, the candidate is not finite,
+    or Z has no interior representation and ξ' is outside).
     """
 
     GAMMA = 1e-9
 
     def __init__(self, Z: CCG) -> None:
-        self._G = np.ascontiguousarray(Z.G, dtype=float)
-        self._c = np.ascontiguousarray(Z.c, dtype=float)
+        G = np.ascontiguousarray(Z.G, dtype=float)
+        self._G, self._c = G, np.ascontiguousarray(Z.c, dtype=float)
+        self._n, self._n_xi = G.shape
         self._Aeq = np.ascontiguousarray(Z.A, dtype=float)
         self._beq = np.ascontiguousarray(Z.b, dtype=float)
-        self._blocks = tuple(Z.blocks())
+        self._gauge = BlockGauge(Z.blocks())
+        if not self._gauge.covers(self._n_xi):
+            raise ValueError("the cones of Z must cover its generators")
+        if (self._gauge.dim_max + 3) * _EPS > self.GAMMA / 4:
+            raise ValueError("a block of Z is too large for the certificate's rounding margin")
         self._solver = DistanceSolver(Z)
-        self._g_norm = float(np.abs(self._G).sum(axis=1).max(initial=0.0))
-        self._abs_G = np.abs(self._G)
+        self._g_norm = _up(float(np.abs(G).sum(axis=1).max(initial=0.0)), self._n_xi)
         reduced = _independent_rows(self._Aeq, self._beq) if self._Aeq.shape[0] else None
         self._empty = bool(self._Aeq.shape[0]) and reduced is None
         if reduced is not None:
-            self._Aeq, self._beq = reduced
-        if self._Aeq.shape[0] and not self._empty:
-            self._pinv = np.linalg.pinv(self._Aeq)
-            self._pinv_norm = float(np.linalg.norm(self._pinv, 2))
-        else:
-            self._pinv = np.zeros((self._G.shape[1], 0))
-            self._pinv_norm = 0.0
+            self._Aeq, self._beq = (np.ascontiguousarray(m) for m in reduced)
+        p = self._p = self._Aeq.shape[0] if not self._empty else 0
+        if p:
+            pinv = np.linalg.pinv(self._Aeq)
+            self._null = np.eye(self._n_xi) - pinv @ self._Aeq
+            self._shift = pinv @ self._beq
+            self._beta = _up(_right_inverse_bound(self._Aeq, pinv), 2)
+            xi_norm = math.sqrt(self._gauge.weight)
+            a_norm = _up(float(np.linalg.norm(self._Aeq, "fro")), p * self._n_xi)
+            b_norm = _up(float(np.linalg.norm(self._beq)), p)
+            self._rho = 2 * (self._n_xi + 1) * _EPS * _up(a_norm * xi_norm + b_norm, 4) + 2.0**-500
+        self._stack = np.ascontiguousarray(np.vstack([self._Aeq[:p], G]))
+        self._offset = np.concatenate([-self._beq[:p], self._c])
+        self._r_scale = 1.0 + (p + 4) * _EPS
+        self._round = 4 * (self._n_xi + 2) * _EPS
+        self._target = 1.0 - self.GAMMA
+        self._mu_safe = self.GAMMA / (4 * _EPS * (4 + 5 * math.sqrt(self._gauge.weight))) - 1.0
+        self._size = 2 * _up(self._g_norm + float(np.abs(self._c).max(initial=0.0)), 2) + 2.0**-1000
         _, xi_c = Z.depth()
         self._xi_c = self._project(np.asarray(xi_c, dtype=float))
-        self._mu_c = _block_gauge(self._xi_c, self._blocks)
+        self._mu_c = self._gauge(self._xi_c)
 
     def _project(self, xi: np.ndarray) -> np.ndarray:
-        if self._empty or not self._Aeq.shape[0]:
+        """Step 1: ξ' = (I − A⁺A) ξ + A⁺b (ξ itself without equality rows)."""
+        if not self._p:
             return xi
-        return xi - self._pinv @ (self._Aeq @ xi - self._beq)
+        return self._null @ xi + self._shift
+
+    def _repaired(self, xi: np.ndarray) -> np.ndarray | None:
+        """Step 2: ξ* with g(ξ*) ≤ 1 − 3γ/8 (exact value), or None.
+
+        For μ ≤ μ_safe the rounding of the convex combination is bounded a priori;
+        above it g(ξ*) is recomputed."""
+        xi = self._project(xi)
+        mu = self._gauge(xi)
+        if mu <= self._target:
+            return xi
+        if not (self._mu_c < self._target and mu < math.inf):
+            return None
+        t = (mu - self._target) / (mu - self._mu_c)
+        xi = xi + t * (self._xi_c - xi)
+        if mu <= self._mu_safe or self._gauge(xi) <= 1.0 - 0.5 * self.GAMMA:
+            return xi
+        return None
+
+    def _bound(self, xi: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+        """Step 3 and the bound for ξ* = ``xi``: (‖y − G ξ* − c‖∞ + rounding, ‖G‖∞ δ)."""
+        w = self._stack @ xi
+        w += self._offset
+        image = w[self._p :]
+        image -= y
+        far = float(np.abs(image, out=image).max())
+        rounded = far + self._round * (far + self._size)
+        if not self._p:
+            return rounded, 0.0
+        r = w[: self._p]
+        delta = self._beta * (math.sqrt(float(r @ r)) * self._r_scale + self._rho)
+        return rounded, (self._g_norm * delta if delta <= 0.25 * self.GAMMA else math.inf)
 
     def representation(self, xi: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """(ξ*, allowance): steps 1–3 of the class docstring, or None if impossible."""
-        if self._empty:
+        """(ξ*, ‖G‖∞ δ): steps 1–3 of the class docstring, or None if impossible."""
+        if self._empty or xi.shape != (self._n_xi,):
             return None
-        xi = self._project(xi)
-        mu = _block_gauge(xi, self._blocks)
-        target = 1.0 - self.GAMMA
-        if mu > target:
-            if self._mu_c >= target:
-                return None
-            t = (mu - target) / (mu - self._mu_c)
-            xi = (1.0 - t) * xi + t * self._xi_c
-        if self._Aeq.shape[0]:
-            drift = self._pinv_norm * float(np.linalg.norm(self._Aeq @ xi - self._beq))
-            if drift > self.GAMMA:
-                return None
-        else:
-            drift = 0.0
-        return xi, self._g_norm * drift
+        found = self._repaired(xi)
+        if found is None:
+            return None
+        allowance = self._bound(found, self._c)[1]
+        return (found, allowance) if allowance < math.inf else None
 
     def miss(self, y: np.ndarray, candidate: np.ndarray | None = None) -> float:
         """Certified ∞-norm distance bound from y to Z (class docstring); ``inf`` if none.
 
         With ``candidate`` (any ξ, e.g. the MPC solution's own generator vector for
         this set) the bound is computed from it without a solve; otherwise the
-        candidate comes from :class:`DistanceSolver`.
+        candidate comes from :class:`DistanceSolver`.  A non-finite y or candidate gives
+        ``inf``: NaN and ∞ propagate into the returned sum, which is then mapped to ``inf``.
         """
-        if not np.isfinite(y).all():
-            return np.inf
-        xi = self._solver.solve(y) if candidate is None else candidate
-        if xi is None or xi.shape != (self._G.shape[1],) or not np.isfinite(xi).all():
-            return np.inf
-        found = self.representation(xi)
-        if found is None:
-            return np.inf
-        xi_s, allowance = found
-        image = self._G @ xi_s + self._c
-        size = np.abs(y) + self._abs_G @ np.abs(xi_s) + np.abs(self._c)
-        rounding = 4 * (self._G.shape[1] + 2) * _EPS * float(size.max())
-        return float(np.abs(y - image).max()) + allowance + rounding
+        if candidate is None:
+            if not np.isfinite(y).all():
+                return math.inf
+            candidate = self._solver.solve(y)
+            if candidate is None:
+                return math.inf
+        if self._empty or candidate.shape != (self._n_xi,):
+            return math.inf
+        xi = self._repaired(candidate)
+        if xi is None:
+            return math.inf
+        rounded, allowance = self._bound(xi, y)
+        total = rounded + allowance
+        return total if total < math.inf else math.inf
 
     def central_point(self) -> np.ndarray:
         """G ξ_c + c: the point of Z the repair of step 2 pulls towards."""
@@ -361,7 +508,7 @@ class SuccessorCertificate:
                 continue
             if self._Aeq.shape[0] and float(np.abs(self._Aeq @ xi - self._beq).max()) > scale:
                 continue
-            if _block_gauge(xi, self._blocks) > 1.0 + scale:
+            if self._gauge(xi) > 1.0 + scale:
                 continue
             best, where = err, slice(start, start + n)
         return where
