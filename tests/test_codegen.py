@@ -175,7 +175,6 @@ def test_polished_answers_of_both_backends_agree(generated: Path) -> None:
     backend apply the same KKT point: u(0) equal to 1e-9."""
     fast = Controller.load(generated)
     portable = Controller.load(generated, solver="clarabel")
-    fast.polish = portable.polish = True
     rng = np.random.default_rng(5)
     J = fast.sequence_length
     both = []

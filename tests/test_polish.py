@@ -6,12 +6,20 @@ from pathlib import Path
 
 import clarabel
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.polish import KKTTolerances, Polisher
+from ccgmpc.runtime.backends import POLISHED_CLARABEL
+from ccgmpc.runtime.polish import Engine, KKTTolerances, Polisher, compiled_library
 from ccgmpc.sim.linear import start_state
+
+_LIB, _WHY = compiled_library()
+ENGINES = [
+    "numpy",
+    pytest.param("c", marks=pytest.mark.skipif(_LIB is None, reason=f"no compiled polish: {_WHY}")),
+]
 
 
 def _ball_problem(c: np.ndarray) -> ConicProblem:
@@ -35,22 +43,24 @@ def _clarabel(problem: ConicProblem, b: np.ndarray) -> tuple[np.ndarray, np.ndar
     return np.asarray(sol.x), np.asarray(sol.z)
 
 
-def test_polish_reaches_the_closed_form_projection() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_polish_reaches_the_closed_form_projection(engine: Engine) -> None:
     # the ball alone is active: z* = c/‖c‖ (the first coordinate stays below 0.5)
     c = np.array([0.3, 2.0, -1.0])
     p = _ball_problem(c)
     z, y = _clarabel(p, p.b0)
-    result = Polisher(p).polish(z, p.b0, y)
+    result = Polisher(p, engine=engine).polish(z, p.b0, y)
     assert result.certified
     assert np.abs(result.z - c / np.linalg.norm(c)).max() <= 1e-12
 
 
-def test_polish_with_both_constraints_active() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_polish_with_both_constraints_active(engine: Engine) -> None:
     # z₀ = 0.5 and ‖z‖ = 1: the rest is the projection of c₁: onto the sphere of radius √0.75
     c = np.array([3.0, 1.0, 1.0])
     p = _ball_problem(c)
     z, y = _clarabel(p, p.b0)
-    result = Polisher(p).polish(z, p.b0, y)
+    result = Polisher(p, engine=engine).polish(z, p.b0, y)
     rest = c[1:] / np.linalg.norm(c[1:]) * np.sqrt(0.75)
     assert result.certified
     assert np.abs(result.z - np.r_[0.5, rest]).max() <= 1e-12
@@ -68,14 +78,15 @@ def test_kkt_check_rejects_a_perturbed_point() -> None:
 
 
 def test_failed_polish_falls_back_to_the_interior_point_answer(cache_file: Path) -> None:
-    c = Controller.load(cache_file)
+    c = Controller.load(cache_file, solver="clarabel")
     rng = np.random.default_rng(3)
     m = c.indices[-1]
     x = start_state(c, "interior", rng, index=m)
     k = c.sequence_length - m
-    c.polish = False
-    plain = c.step(x, k)
-    c.polish = True
+    unpolished = Controller.load(
+        cache_file, solver="clarabel", polish=False, settings=POLISHED_CLARABEL
+    )
+    plain = unpolished.step(x, k)
     polished = c.step(x, k)
     # tolerances nobody meets: the polish must report failure and the IPM answer is applied
     impossible = KKTTolerances(primal=-1.0, dual=-1.0, complementarity=-1.0, stationarity=-1.0)
@@ -84,5 +95,57 @@ def test_failed_polish_falls_back_to_the_interior_point_answer(cache_file: Path)
     assert plain.mode == polished.mode == failed.mode == "mpc"
     assert not plain.polished and not failed.polished
     assert np.array_equal(failed.u, plain.u)
-    if polished.polished:
-        assert np.abs(polished.u - plain.u).max() <= 1e-3
+    # a tight interior-point start polishes to the same KKT point as the loose one
+    tight = Controller.load(cache_file, solver="clarabel", settings={"tol_gap_abs": 1e-9})
+    again = tight.step(x, k)
+    assert polished.polished and again.polished
+    assert np.abs(polished.u - again.u).max() <= 1e-9 < np.abs(polished.u - plain.u).max()
+
+
+@pytest.mark.skipif(_LIB is None, reason=f"no compiled polish: {_WHY}")
+def test_compiled_polish_is_certified_by_the_numpy_kkt_check(cache_file: Path) -> None:
+    """On boundary and interior states of every problem, the C engine's (z, y) passes the
+    residuals recomputed by the numpy check, and its u(0) equals the numpy engine's.
+
+    Interior states are the regression case of the unregularised Newton matrix: the stage
+    sets' generator variables carry no cost and are not pinned, so the matrix was singular
+    and the polish failed with primal residuals up to 4e6 on about one state in six."""
+    c = Controller.load(cache_file, solver="clarabel", polish=False, settings=POLISHED_CLARABEL)
+    ws = c._workspace()
+    rng = np.random.default_rng(0)
+    certified = total = 0
+    worst = 0.0
+    for m in c.indices:
+        compiled = Polisher(c.problems[m], engine="c")
+        numpy_engine = Polisher(c.problems[m], engine="numpy")
+        first = c._readouts[m].first_input
+        for kind in ("boundary", "interior", "interior"):
+            x = start_state(c, kind, rng, index=m)
+            b = c.problems[m].b(x)
+            ok, _, z, _ = ws.backends[m].solve(b)
+            assert ok
+            y = np.asarray(ws.backends[m].dual)
+            one = compiled.polish(np.asarray(z), b, y)
+            two = numpy_engine.polish(np.asarray(z), b, y)
+            total += 1
+            if one.certified:
+                certified += 1
+                assert numpy_engine.kkt(one.z, one.y, b).certified
+            if one.certified and two.certified:
+                worst = max(worst, float(np.abs(first(one.z) - first(two.z)).max()))
+    assert certified == total
+    # two points that pass the KKT check at 1e-9 agree in u(0) up to the conditioning of
+    # the active-set system; the product's promise is 1e-6
+    assert worst <= 1e-7
+
+
+def test_the_c_engine_is_refused_with_a_reason_when_missing(
+    cache_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import ccgmpc.runtime.polish as polish
+
+    monkeypatch.setattr(polish, "compiled_library", lambda: (None, "not built here"))
+    problem = Controller.load(cache_file, polish=False).problems[1]
+    with pytest.raises(ValueError, match="not built here"):
+        Polisher(problem, engine="c")
+    assert Polisher(problem).engine == "numpy"

@@ -67,6 +67,14 @@ PRECISE_CLARABEL: dict[str, Any] = {
 default static regularisation (1e-8) leaves answers that violate their constraints by a
 few 1e-7 near the boundary of the region; 1e-10 with 1e-10 tolerances does not."""
 
+POLISHED_CLARABEL: dict[str, Any] = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
+"""Clarabel's tolerances when the controller polishes (the default): the active-set polish
+makes u(0) exact and the successor certificate decides acceptance, so the interior-point
+solve only has to find the active set (docs/performance.md has the measurements)."""
+
+POLISHED_GENERATED: dict[str, float] = {"abstol": 1e-6, "reltol": 1e-6}
+"""The generated solvers' tolerances when the controller polishes (as above)."""
+
 RETRY_CLARABEL: tuple[dict[str, Any], ...] = (PRECISE_CLARABEL, {"equilibrate_enable": False})
 """The retries, in order, of a problem whose answer fails or whose solve ends without a
 verdict.  The second exists because on some boundary states the default and the precise

@@ -79,6 +79,8 @@ from ccgmpc.data.certificate import Certificate
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.runtime.backends import (
+    POLISHED_CLARABEL,
+    POLISHED_GENERATED,
     RETRY_CLARABEL,
     SOLVERS,
     Backend,
@@ -95,6 +97,7 @@ from ccgmpc.runtime.checks import (
 )
 from ccgmpc.runtime.handover import BoxEllipsoidTest
 from ccgmpc.runtime.polish import Polisher
+from ccgmpc.runtime.readout import Readout
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -247,6 +250,7 @@ class Controller:
         strict: bool = False,
         settings: Mapping[str, Any] | None = None,
         backend: BackendFactory | None = None,
+        polish: bool = True,
     ) -> None:
         if backend is None and solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -309,13 +313,16 @@ class Controller:
         self._b0 = {i: np.ascontiguousarray(p.b0, dtype=float) for i, p in self.problems.items()}
         self._Bx = {i: np.ascontiguousarray(p.Bx, dtype=float) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
+        self._readouts = {i: Readout.of(p) for i, p in self.problems.items()}
         self._checks = (  # thesis mode's acceptance test; robust mode certifies successors
             {i: SolutionCheck(p) for i, p in self.problems.items()} if self.mode == "thesis" else {}
         )
-        self._polishers = {i: Polisher(p) for i, p in self.problems.items()}
-        self.polish = False
-        """Opt-in: polish every interior-point answer and apply it when certified (see
-        StepResult.polished); off by default until the polish runs in compiled code."""
+        self._polish = bool(polish)
+        self._polishers = {i: Polisher(p) for i, p in self.problems.items()} if polish else {}
+        engines = {pol.engine for pol in self._polishers.values()}
+        self.polish_note = (
+            "off" if not polish else f"{'/'.join(sorted(engines)) or 'none'} active-set polish"
+        )
         spread = max(float(np.abs(S.G).sum(axis=1).max(initial=0.0)) for S in design.sets)
         self.solution_tol = design.solver_margin / (
             float(np.abs(self.A).sum(axis=1).max()) + 2 + spread
@@ -333,7 +340,8 @@ class Controller:
         if backend is not None:
             self._make: BackendFactory = backend
         else:
-            extra = budget if solver == "clarabel" else {}
+            loose = POLISHED_CLARABEL if polish else {}
+            extra = {**budget, **loose} if solver == "clarabel" else {}
             self._make = backend_factory(solver, {**extra, **(settings or {})})
         self._make_retries: tuple[BackendFactory, ...] = tuple(
             backend_factory("clarabel", {**budget, **retry}) for retry in RETRY_CLARABEL
@@ -377,6 +385,7 @@ class Controller:
         strict: bool = False,
         settings: Mapping[str, Any] | None = None,
         backend: BackendFactory | None = None,
+        polish: bool = True,
     ) -> Controller:
         """Read a cache file written by ``ccgmpc build`` and set up the solvers.
 
@@ -388,6 +397,10 @@ class Controller:
         ``"generated"``) uses the build's generated solvers, Clarabel behind each,
         when they exist for this platform and pass their SHA-256 checks, else
         Clarabel; ``backend_note`` says which and why (``"generated"`` also warns).
+        ``polish`` (default on) polishes every interior-point answer and applies the
+        polished u(0) when the KKT check certifies it (:attr:`StepResult.polished`);
+        the interior-point solvers then stop at :data:`POLISHED_CLARABEL` /
+        :data:`POLISHED_GENERATED`, since the polish, not the solver, makes u(0) exact.
         """
         from ccgmpc.runtime.cache import read_artifacts
 
@@ -396,9 +409,14 @@ class Controller:
         if backend is None and solver in ("auto", "generated"):
             from ccgmpc.runtime.generated import generated_factory
 
-            fallback = backend_factory("clarabel", settings)
+            loose = POLISHED_CLARABEL if polish else {}
+            fallback = backend_factory("clarabel", {**loose, **(settings or {})})
             backend, note = generated_factory(
-                path, artifacts.problems, fallback, warn=solver == "generated"
+                path,
+                artifacts.problems,
+                fallback,
+                settings=POLISHED_GENERATED if polish else None,
+                warn=solver == "generated",
             )
             solver = "clarabel" if backend is None else "generated"
         controller = cls.from_artifacts(
@@ -409,6 +427,7 @@ class Controller:
             settings=settings,
             backend=backend,
             source=str(path),
+            polish=polish,
         )
         controller.backend_note = note
         return controller
@@ -423,6 +442,7 @@ class Controller:
         settings: Mapping[str, Any] | None = None,
         backend: BackendFactory | None = None,
         source: str = "artifacts",
+        polish: bool = True,
     ) -> Controller:
         """A controller from artifacts already in memory (see :meth:`load`)."""
         a = artifacts
@@ -437,7 +457,7 @@ class Controller:
                 design=a.design, problems=a.problems, Ts=a.Ts, name=a.name,
                 state_labels=a.state_labels, groups=a.groups,
                 solver=solver, time_budget=time_budget, strict=strict, settings=settings,
-                backend=backend,
+                backend=backend, polish=polish,
             )  # fmt: skip
         except BaseException as exc:
             if is_panic(exc):
@@ -511,6 +531,11 @@ class Controller:
         )
 
     # ------------------------------------------------------------------ rules
+    @property
+    def polish(self) -> bool:
+        """Whether answers are polished (fixed at construction; see :meth:`load`)."""
+        return self._polish
+
     @property
     def tick(self) -> int:
         """The k that ``step(x)`` will use next."""
@@ -656,7 +681,7 @@ class Controller:
                     if words.startswith(("infeasible", "unbounded")):
                         break
                     continue
-                polished_z = self._polish(idx, backend, b, z)
+                polished_z = self._polished_answer(idx, backend, b, z)
                 answer = self._accept(idx, xv, b, polished_z, ws) if polished_z is not None else ""
                 polished = not isinstance(answer, str)
                 if not polished:
@@ -668,11 +693,10 @@ class Controller:
                 late = self.time_budget is not None and perf_counter() - t0 > self.time_budget
                 status = words + (f" at index {idx}; " + "; ".join(failures) if failures else "")
                 reason = self._mpc_reason + ("; the answer came after the budget" if late else "")
-                problem = self.problems[idx]
+                plan = self._readouts[idx]
                 return StepResult(
                     u, "mpc", idx, status, solve_time, perf_counter() - t0, iterations,
-                    problem.states(zv, xv), problem.inputs(zv), late, reason, tick, miss,
-                    polished,
+                    plan.states(zv, xv), plan.inputs(zv), late, reason, tick, miss, polished,
                 )  # fmt: skip
             if over:
                 break
@@ -694,13 +718,13 @@ class Controller:
             over, "fallback u = Π_U(-K x): no problem gave an accepted answer", tick,
         )  # fmt: skip
 
-    def _polish(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> Any:
+    def _polished_answer(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> Any:
         """The polished z when the polish of problem ``idx`` passes its KKT check, else None.
 
         A polished answer is applied only if it also passes :meth:`_accept`; otherwise
         (and when the polish fails or raises) the interior-point answer is judged."""
         polisher = self._polishers.get(idx)
-        if polisher is None or not self.polish:
+        if polisher is None:
             return None
         try:
             result = polisher.polish(np.asarray(z, dtype=float), b, getattr(backend, "dual", None))
@@ -732,7 +756,7 @@ class Controller:
         zv = np.asarray(z, dtype=float)
         if zv.shape != (self.problems[idx].n_variables,) or not np.isfinite(zv).all():
             return "answer is not a finite vector of the problem's size"
-        u = self._project(self.problems[idx].first_input(zv))
+        u = self._project(self._readouts[idx].first_input(zv))
         if self.mode == "thesis":
             v = self._checks[idx].violation(zv, b)
             if v > self.solution_tol:

@@ -29,11 +29,22 @@ system per Newton step (a few dozen unknowns, LAPACK).
 **Check.**  The polished pair counts as *certified* only if every KKT residual
 is within its tolerance (:class:`KKTTolerances`).  Otherwise the polish
 reports failure and the caller keeps the interior-point answer.
+
+**Engines.**  The same algorithm runs in compiled C (``polish.c``, built by pip
+as the optional extension ``ccgmpc.runtime._polish`` and called through ctypes,
+about 20–60 µs per polish here) or in numpy (several hundred µs); ``"auto"``
+takes C when the extension is present.  The C engine needs the duals y, so a
+call without them uses numpy.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import importlib.util
+import threading
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import scipy.linalg as la
@@ -42,12 +53,16 @@ from ccgmpc.data.conic import ConeRows, ConicProblem
 
 ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active (and violation that adds it)."""
-NEWTON_STEPS = 6
+NEWTON_STEPS = 12
 STEP_TOL = 1e-13
 RESIDUAL_TOL = 1e-12
 REG = 1e-9
-"""Proximal regularisation of the Newton system (quasi-definite; Newton becomes iterative
-refinement, which converges to the same active-set KKT point)."""
+"""Regularisation δ added to the whole diagonal of the Newton matrix.  The generator
+variables of the stage sets carry no cost and are often not pinned by the active
+constraints, so the unregularised matrix is singular there; with δ the matrix
+[[H + δI, Cᵀ], [−C, δI]] is nonsingular, a Newton step becomes a step of iterative
+refinement, and the iteration still ends at a point of the active-set KKT system
+(the KKT check, not the iteration, certifies it)."""
 ACTIVE_SET_ROUNDS = 3
 """Active-set corrections: rows with a negative multiplier leave, violated rows join."""
 
@@ -89,10 +104,24 @@ class PolishResult:
     reason: str
 
 
-class Polisher:
-    """Active-set polish and KKT check for one problem (module docstring)."""
+Engine = Literal["auto", "c", "numpy"]
 
-    def __init__(self, problem: ConicProblem, tolerances: KKTTolerances | None = None) -> None:
+
+class Polisher:
+    """Active-set polish and KKT check for one problem (module docstring).
+
+    ``engine`` is ``"c"``, ``"numpy"`` or ``"auto"`` (C when the compiled extension
+    loads); ``"c"`` without it raises ValueError with the reason.  The attribute
+    ``engine`` says which one runs.  Safe to call from several threads: the C engine
+    keeps one workspace per thread.
+    """
+
+    def __init__(
+        self,
+        problem: ConicProblem,
+        tolerances: KKTTolerances | None = None,
+        engine: Engine = "auto",
+    ) -> None:
         self.tol = tolerances or KKTTolerances()
         P = problem.P.toarray()
         self._P = np.triu(P) + np.triu(P, 1).T
@@ -116,6 +145,14 @@ class Polisher:
         self._AN = self._A @ self._N
         self._NPN = self._N.T @ self._P @ self._N
         self._Nt = np.ascontiguousarray(self._N.T)
+        self._compiled: _CompiledPolish | None = None
+        if engine != "numpy":
+            lib, why = compiled_library()
+            if lib is not None:
+                self._compiled = _CompiledPolish(lib, self)
+            elif engine == "c":
+                raise ValueError(f"the compiled polish is not available: {why}")
+        self.engine: Literal["c", "numpy"] = "numpy" if self._compiled is None else "c"
 
     # ------------------------------------------------------------------ check
     def kkt(self, z: np.ndarray, y: np.ndarray, b: np.ndarray) -> KKTReport:
@@ -144,6 +181,8 @@ class Polisher:
         active when its dual exceeds its slack), then the KKT check; never raises."""
         try:
             y0 = None if y is None else np.asarray(y, dtype=float)
+            if self._compiled is not None and y0 is not None:
+                return self._compiled.polish(np.asarray(z, dtype=float), b, y0)
             return self._polish(np.asarray(z, dtype=float), b, y0)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError, TypeError) as exc:
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {exc}")
@@ -245,6 +284,7 @@ class Polisher:
             if n_k:
                 K[:n_w, n_w + n_l :] = Ck.T
                 K[n_w + n_l :, :n_w] = -Ck
+            K[np.diag_indices(size)] += REG
             step = np.linalg.solve(K, -F)
             w = w + step[:n_w]
             ylin = ylin + step[n_w : n_w + n_l]
@@ -258,6 +298,111 @@ class Polisher:
             y[brows] = alpha[seg] * sign * (b_k - A_k @ z)
         y[self._eq] = -(self._AEt_pinv @ (self._P @ z + self._q + A.T @ y))
         return z, y
+
+
+# ---------------------------------------------------------------------- the C engine
+class _ProblemC(ctypes.Structure):
+    """``ccg_polish_problem`` of polish.c (field order and types must match)."""
+
+    _fields_ = [
+        *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_nn", "n_soc", "n_w")),
+        *(
+            (name, ctypes.c_void_p)
+            for name in ("P", "q", "A", "N", "AEp", "AEtp", "AN", "NPN", "eq", "nn", "head", "dim")
+        ),
+        *((name, ctypes.c_double) for name in ("active_tol", "step_tol", "residual_tol", "reg")),
+        ("newton_steps", ctypes.c_int),
+        ("rounds", ctypes.c_int),
+        *((name, ctypes.c_double) for name in ("tol_primal", "tol_dual", "tol_comp", "tol_stat")),
+    ]
+
+
+POLISH_ABI = 1
+"""Version of polish.c's entry points that this module calls."""
+
+
+@functools.cache
+def compiled_library() -> tuple[ctypes.CDLL | None, str]:
+    """The loaded extension ``ccgmpc.runtime._polish`` and a one-line note, or None and
+    why not (not built — no C compiler at install time — or of another ABI)."""
+    spec = importlib.util.find_spec("ccgmpc.runtime._polish")
+    if spec is None or spec.origin is None:
+        return None, "the extension ccgmpc.runtime._polish was not built (no C compiler at install)"
+    try:
+        lib = ctypes.CDLL(spec.origin)
+        abi = int(lib.ccg_polish_abi())
+    except (OSError, AttributeError) as err:
+        return None, f"the extension ccgmpc.runtime._polish cannot be loaded ({err})"
+    if abi != POLISH_ABI:
+        return None, f"the extension has entry points v{abi}, this module needs v{POLISH_ABI}"
+    lib.ccg_polish_dwork.restype = ctypes.c_size_t
+    lib.ccg_polish_iwork.restype = ctypes.c_size_t
+    lib.ccg_polish_dwork.argtypes = lib.ccg_polish_iwork.argtypes = [ctypes.c_void_p]
+    lib.ccg_polish.restype = ctypes.c_int
+    lib.ccg_polish.argtypes = [ctypes.c_void_p] * 9
+    return lib, f"compiled ({spec.origin.rsplit('/', 1)[-1]})"
+
+
+class _CompiledPolish:
+    """The C engine of one :class:`Polisher`: its precomputed data as C arrays, and one
+    workspace per thread."""
+
+    def __init__(self, lib: ctypes.CDLL, pol: Polisher) -> None:
+        def f64(a: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(a, dtype=np.float64).reshape(-1) if a.size else np.zeros(1)
+
+        def i32(a: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(a, dtype=np.int32) if a.size else np.zeros(1, np.int32)
+
+        n, m = pol._q.size, pol._A.shape[0]
+        self._keep = arrays = {
+            "P": f64(pol._P), "q": f64(pol._q), "A": f64(pol._A), "N": f64(pol._N),
+            "AEp": f64(pol._AE_pinv), "AEtp": f64(pol._AEt_pinv), "AN": f64(pol._AN),
+            "NPN": f64(pol._NPN), "eq": i32(pol._eq), "nn": i32(pol._nn),
+            "head": i32(pol._soc_start), "dim": i32(pol._soc_dim),
+        }  # fmt: skip
+        t = pol.tol
+        self._problem = _ProblemC(
+            n, m, pol._eq.size, pol._nn.size, pol._soc_start.size, pol._N.shape[1],
+            *(arrays[k].ctypes.data for k in
+              ("P", "q", "A", "N", "AEp", "AEtp", "AN", "NPN", "eq", "nn", "head", "dim")),
+            ACTIVE_TOL, STEP_TOL, RESIDUAL_TOL, REG, NEWTON_STEPS, ACTIVE_SET_ROUNDS,
+            t.primal, t.dual, t.complementarity, t.stationarity,
+        )  # fmt: skip
+        self._lib = lib
+        self._address = ctypes.addressof(self._problem)
+        self._sizes = (
+            int(lib.ccg_polish_dwork(self._address)),
+            int(lib.ccg_polish_iwork(self._address)),
+        )
+        self._n, self._m = n, m
+        self._local = threading.local()
+
+    def _buffers(self) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+        found = getattr(self._local, "buffers", None)
+        if found is None:
+            nd, ni = self._sizes
+            arrays = (
+                np.zeros(nd), np.zeros(ni, dtype=np.int32), np.zeros(self._n), np.zeros(self._m),
+                np.zeros(self._m), np.zeros(self._n), np.zeros(self._m), np.zeros(4),
+            )  # fmt: skip
+            found = (self._address, *(a.ctypes.data for a in arrays)), arrays
+            self._local.buffers = found
+        return found
+
+    def polish(self, z: np.ndarray, b: np.ndarray, y: np.ndarray) -> PolishResult:
+        if z.shape != (self._n,) or b.shape != (self._m,) or y.shape != (self._m,):
+            raise ValueError("z, b and y do not match the problem's size")
+        addresses, (_, _, z0, y0, bb, z_out, y_out, report) = self._buffers()
+        z0[:] = z
+        y0[:] = y
+        bb[:] = b
+        code = self._lib.ccg_polish(*addresses)
+        if code < 0:
+            return PolishResult(z, np.zeros(b.size), None, False, "polish failed: singular system")
+        kkt = KKTReport(*(float(v) for v in report), bool(code == 1))
+        reason = "KKT conditions hold" if kkt.certified else "KKT check failed"
+        return PolishResult(z_out.copy(), y_out.copy(), kkt, kkt.certified, reason)
 
 
 def _null_space_and_pinv(AE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,427 @@
+/*
+ * Compiled active-set polish and KKT check of ccgmpc.runtime.polish.
+ *
+ * The mathematics, the names and the active-set rules are those of the Python
+ * module docstring (ccgmpc/runtime/polish.py); this file is the same algorithm
+ * without the interpreter: dense row-major data, one LU solve per Newton step,
+ * no allocation (the caller passes the workspace), no global state, so one
+ * problem description may be used from several threads with one workspace each.
+ *
+ * Problem in Clarabel form:  min 1/2 z'Pz + q'z  s.t.  A z + s = b,  s in K,
+ * K = {0}^{n_eq} x R+^{n_nn} x SOC x ... (rows in any order, given by index lists).
+ */
+#ifdef CCG_PYTHON_MODULE
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#endif
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#define CCG_POLISH_ABI 1
+
+typedef struct {
+    int n, m, n_eq, n_nn, n_soc, n_w;
+    const double *P;    /* n x n, symmetric, full */
+    const double *q;    /* n */
+    const double *A;    /* m x n */
+    const double *N;    /* n x n_w, orthonormal basis of null(A_E) */
+    const double *AEp;  /* n x n_eq, A_E^+ */
+    const double *AEtp; /* n_eq x n, (A_E')^+ */
+    const double *AN;   /* m x n_w, A N */
+    const double *NPN;  /* n_w x n_w, N'PN */
+    const int *eq;      /* n_eq zero-cone rows */
+    const int *nn;      /* n_nn non-negative rows */
+    const int *head;    /* n_soc first row of every second-order block */
+    const int *dim;     /* n_soc its size */
+    double active_tol, step_tol, residual_tol, reg;
+    int newton_steps, rounds;
+    double tol_primal, tol_dual, tol_comp, tol_stat;
+} ccg_polish_problem;
+
+enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
+
+int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
+
+static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_soc; }
+
+/* Doubles and ints the caller must provide for one workspace. */
+size_t ccg_polish_dwork(const ccg_polish_problem *p) {
+    size_t S = (size_t)size_cap(p);
+    return S * S + 6 * S + 4 * (size_t)p->n + 5 * (size_t)p->m + (size_t)p->n_soc * p->n_w;
+}
+
+size_t ccg_polish_iwork(const ccg_polish_problem *p) {
+    return (size_t)size_cap(p) + 4 * (size_t)p->m + 2 * (size_t)p->n_soc;
+}
+
+typedef struct {
+    double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *Ck, *w, *c, *g0, *weight;
+    int *piv, *lin, *brows, *bseg, *active, *cone, *bcone;
+    int nl, nb, nk;
+} work_t;
+
+static void carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w) {
+    int S = size_cap(p);
+    w->K = d; d += (size_t)S * S;
+    w->F = d; d += S;
+    w->step = d; d += S;
+    w->ylin = d; d += S;
+    w->alpha = d; d += S;
+    w->w = d; d += S;
+    w->g0 = d; d += S;
+    w->zp = d; d += p->n;
+    w->z = d; d += p->n;
+    w->grad = d; d += p->n;
+    w->tmp = d; d += p->n;
+    w->s = d; d += p->m;
+    w->sk = d; d += p->m;
+    w->ybase = d; d += p->m;
+    w->c = d; d += p->m;
+    w->weight = d; d += p->m;
+    w->Ck = d;
+    w->piv = iw; iw += S;
+    w->lin = iw; iw += p->m;
+    w->brows = iw; iw += p->m;
+    w->bseg = iw; iw += p->m;
+    w->active = iw; iw += p->m;
+    w->cone = iw; iw += p->n_soc;
+    w->bcone = iw;
+}
+
+#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
+#define HOT __attribute__((target_clones("avx2", "default")))
+#else
+#define HOT
+#endif
+
+/* a'b with four partial sums (no loop-carried dependency on one accumulator). */
+static inline double dot(const double *a, const double *b, int n) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        s0 += a[i] * b[i];
+        s1 += a[i + 1] * b[i + 1];
+        s2 += a[i + 2] * b[i + 2];
+        s3 += a[i + 3] * b[i + 3];
+    }
+    for (; i < n; ++i) s0 += a[i] * b[i];
+    return (s0 + s1) + (s2 + s3);
+}
+
+/* out = b - A z (all rows). */
+static void slack(const ccg_polish_problem *p, const double *b, const double *z, double *out) {
+    for (int r = 0; r < p->m; ++r) out[r] = b[r] - dot(p->A + (size_t)r * p->n, z, p->n);
+}
+
+/* v0 - ||v1:|| of block k. */
+static double gap(const ccg_polish_problem *p, const double *v, int k) {
+    int h = p->head[k];
+    double t = 0.0;
+    for (int i = h + 1; i < h + p->dim[k]; ++i) t += v[i] * v[i];
+    return v[h] - sqrt(t);
+}
+
+static void lift(const ccg_polish_problem *p, const double *zp, const double *w, double *z) {
+    for (int i = 0; i < p->n; ++i) z[i] = zp[i] + dot(p->N + (size_t)i * p->n_w, w, p->n_w);
+}
+
+/* g = N' v */
+static void project(const ccg_polish_problem *p, const double *v, double *g) {
+    for (int j = 0; j < p->n_w; ++j) g[j] = 0.0;
+    for (int i = 0; i < p->n; ++i) {
+        const double *row = p->N + (size_t)i * p->n_w;
+        double vi = v[i];
+        if (vi != 0.0)
+            for (int j = 0; j < p->n_w; ++j) g[j] += row[j] * vi;
+    }
+}
+
+/* out = P z + q + A' y */
+static void stationarity(const ccg_polish_problem *p, const double *z, const double *y,
+                         double *out) {
+    for (int i = 0; i < p->n; ++i) out[i] = dot(p->P + (size_t)i * p->n, z, p->n) + p->q[i];
+    for (int r = 0; r < p->m; ++r) {
+        double yr = y[r];
+        if (yr == 0.0) continue;
+        const double *row = p->A + (size_t)r * p->n;
+        for (int i = 0; i < p->n; ++i) out[i] += row[i] * yr;
+    }
+}
+
+/* LU with partial pivoting of the S x S matrix K, in place.  -1 when singular. */
+HOT static int lu_factor(double *K, int S, int *piv) {
+    for (int c = 0; c < S; ++c) {
+        int best = c;
+        double big = fabs(K[(size_t)c * S + c]);
+        for (int r = c + 1; r < S; ++r) {
+            double v = fabs(K[(size_t)r * S + c]);
+            if (v > big) { big = v; best = r; }
+        }
+        if (!(big > 0.0) || !isfinite(big)) return -1;
+        piv[c] = best;
+        if (best != c) {
+            double *a = K + (size_t)c * S, *bb = K + (size_t)best * S;
+            for (int j = 0; j < S; ++j) { double t = a[j]; a[j] = bb[j]; bb[j] = t; }
+        }
+        const double *pr = K + (size_t)c * S;
+        double inv = 1.0 / pr[c];
+        for (int r = c + 1; r < S; ++r) {
+            double *row = K + (size_t)r * S;
+            double f = row[c] * inv;
+            row[c] = f;
+            if (f == 0.0) continue;
+            for (int j = c + 1; j < S; ++j) row[j] -= f * pr[j];
+        }
+    }
+    return 0;
+}
+
+/* rhs <- K^-1 rhs with the factors of lu_factor (row swaps first, as LAPACK's getrs). */
+HOT static void lu_apply(const double *K, int S, const int *piv, double *rhs) {
+    for (int c = 0; c < S; ++c)
+        if (piv[c] != c) { double t = rhs[c]; rhs[c] = rhs[piv[c]]; rhs[piv[c]] = t; }
+    for (int r = 1; r < S; ++r) rhs[r] -= dot(K + (size_t)r * S, rhs, r);
+    for (int r = S - 1; r >= 0; --r) {
+        const double *row = K + (size_t)r * S;
+        rhs[r] = (rhs[r] - dot(row + r + 1, rhs + r + 1, S - r - 1)) / row[r];
+    }
+}
+
+static double max_abs(const double *v, int n) {
+    double m = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double a = fabs(v[i]);
+        if (!(a <= m)) m = a; /* NaN propagates */
+    }
+    return m;
+}
+
+/* Apply the step to (w, ylin, alpha); returns max |step| (NaN when not finite). */
+static double update(const ccg_polish_problem *p, work_t *W, double *w, double *ylin,
+                     double *alpha, int nl, int nk) {
+    const int nw = p->n_w;
+    for (int i = 0; i < nw; ++i) w[i] += W->step[i];
+    for (int j = 0; j < nl; ++j) ylin[j] += W->step[nw + j];
+    for (int k = 0; k < nk; ++k) alpha[k] += W->step[nw + nl + k];
+    return max_abs(W->step, nw + nl + nk);
+}
+
+/* Newton on the active set (lin rows with multipliers ylin; bound cones with alpha). */
+HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
+                  double *w, double *y) {
+    const int nw = p->n_w;
+    int nl = 0, nb = 0, nk = 0;
+    for (int i = 0; i < p->n_nn; ++i)
+        if (W->active[i]) W->lin[nl++] = p->nn[i];
+    for (int k = 0; k < p->n_soc; ++k) {
+        if (W->cone[k] == CONE_APEX)
+            for (int r = p->head[k]; r < p->head[k] + p->dim[k]; ++r) W->lin[nl++] = r;
+        else if (W->cone[k] == CONE_BOUND) {
+            for (int r = p->head[k]; r < p->head[k] + p->dim[k]; ++r) {
+                W->brows[nb] = r;
+                W->bseg[nb++] = nk;
+            }
+            W->bcone[nk++] = k;
+        }
+    }
+    const int S = nw + nl + nk;
+    double *z = W->z, *sk = W->sk, *alpha = W->alpha, *ylin = W->ylin, *c = W->c;
+    for (int j = 0; j < nl; ++j) ylin[j] = y0[W->lin[j]];
+    for (int k = 0; k < nk; ++k) {
+        int h = p->head[W->bcone[k]];
+        double sh = c[h] - dot(p->AN + (size_t)h * nw, w, nw);
+        alpha[k] = y0[h] / (sh > 1e-300 ? sh : 1e-300);
+    }
+    int factored = 0;
+    double last = INFINITY;
+    for (int it = 0; it < p->newton_steps; ++it) {
+        /* s = c - AN w on the bound rows; sk = J s (+ on heads, - on tails) */
+        for (int t = 0; t < nb; ++t) {
+            int r = W->brows[t];
+            double sr = c[r] - dot(p->AN + (size_t)r * nw, w, nw);
+            sk[t] = (r == p->head[W->bcone[W->bseg[t]]]) ? sr : -sr;
+            W->ybase[t] = sr;
+        }
+        double *F = W->F;
+        for (int i = 0; i < nw; ++i) F[i] = dot(p->NPN + (size_t)i * nw, w, nw) + W->g0[i];
+        for (int j = 0; j < nl; ++j) {
+            const double *an = p->AN + (size_t)W->lin[j] * nw;
+            for (int i = 0; i < nw; ++i) F[i] += an[i] * ylin[j];
+        }
+        for (int t = 0; t < nb; ++t) {
+            const double *an = p->AN + (size_t)W->brows[t] * nw;
+            double f = alpha[W->bseg[t]] * sk[t];
+            for (int i = 0; i < nw; ++i) F[i] += an[i] * f;
+        }
+        for (int j = 0; j < nl; ++j) {
+            int r = W->lin[j];
+            F[nw + j] = c[r] - dot(p->AN + (size_t)r * nw, w, nw);
+        }
+        for (int k = 0; k < nk; ++k) F[nw + nl + k] = 0.0;
+        for (int t = 0; t < nb; ++t) F[nw + nl + W->bseg[t]] += 0.5 * sk[t] * W->ybase[t];
+        double res = max_abs(F, S);
+        if (!(res == res)) return -1;
+        if (res <= p->residual_tol) break;
+        for (int i = 0; i < S; ++i) W->step[i] = -F[i];
+        if (factored && res <= 0.25 * last) {
+            lu_apply(W->K, S, W->piv, W->step);
+            last = res;
+            if (update(p, W, w, ylin, alpha, nl, nk) <= p->step_tol) break;
+            continue;
+        }
+        last = res;
+
+        double *K = W->K;
+        memset(K, 0, sizeof(double) * (size_t)S * S);
+        for (int i = 0; i < nw; ++i) memcpy(K + (size_t)i * S, p->NPN + (size_t)i * nw, sizeof(double) * nw);
+        /* N'PN - sum over bound rows of alpha J_rr AN_r' AN_r, one full row of K at a time */
+        for (int t = 0; t < nb; ++t) {
+            int r = W->brows[t];
+            W->weight[t] = -alpha[W->bseg[t]] * ((r == p->head[W->bcone[W->bseg[t]]]) ? 1.0 : -1.0);
+        }
+        for (int i = 0; i < nw; ++i) {
+            double *Ki = K + (size_t)i * S;
+            for (int t = 0; t < nb; ++t) {
+                const double *an = p->AN + (size_t)W->brows[t] * nw;
+                double fi = W->weight[t] * an[i];
+                if (fi != 0.0)
+                    for (int j = 0; j < nw; ++j) Ki[j] += fi * an[j];
+            }
+        }
+        for (int j = 0; j < nl; ++j) {
+            const double *an = p->AN + (size_t)W->lin[j] * nw;
+            for (int i = 0; i < nw; ++i) {
+                K[(size_t)i * S + nw + j] = an[i];
+                K[(size_t)(nw + j) * S + i] = -an[i];
+            }
+        }
+        for (int c = 0; c < nk; ++c)
+            for (int i = 0; i < nw; ++i) W->Ck[(size_t)c * nw + i] = 0.0;
+        for (int t = 0; t < nb; ++t) {
+            const double *an = p->AN + (size_t)W->brows[t] * nw;
+            double *ck = W->Ck + (size_t)W->bseg[t] * nw;
+            for (int i = 0; i < nw; ++i) ck[i] += sk[t] * an[i];
+        }
+        for (int c = 0; c < nk; ++c)
+            for (int i = 0; i < nw; ++i) {
+                K[(size_t)i * S + nw + nl + c] = W->Ck[(size_t)c * nw + i];
+                K[(size_t)(nw + nl + c) * S + i] = -W->Ck[(size_t)c * nw + i];
+            }
+        for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += p->reg;
+        if (lu_factor(K, S, W->piv) != 0) return -1;
+        factored = 1;
+        lu_apply(K, S, W->piv, W->step);
+        double st = update(p, W, w, ylin, alpha, nl, nk);
+        if (!(st == st)) return -1;
+        if (st <= p->step_tol) break;
+    }
+    lift(p, W->zp, w, z);
+    for (int r = 0; r < p->m; ++r) y[r] = 0.0;
+    for (int j = 0; j < nl; ++j) y[W->lin[j]] = ylin[j];
+    for (int t = 0; t < nb; ++t) {
+        int r = W->brows[t];
+        double sr = c[r] - dot(p->AN + (size_t)r * nw, w, nw);
+        y[r] = alpha[W->bseg[t]] * ((r == p->head[W->bcone[W->bseg[t]]]) ? sr : -sr);
+    }
+    stationarity(p, z, y, W->grad);
+    for (int e = 0; e < p->n_eq; ++e) y[p->eq[e]] = -dot(p->AEtp + (size_t)e * p->n, W->grad, p->n);
+    W->nl = nl; W->nb = nb; W->nk = nk;
+    return 0;
+}
+
+static void upd(double *cur, double v) {
+    if (v != v || *cur != *cur) { *cur = NAN; return; }
+    if (v > *cur) *cur = v;
+}
+
+/* The four KKT residuals of (z, y) into report[0..3]; returns 1 when all are within tolerance. */
+int ccg_kkt(const ccg_polish_problem *p, double *dwork, int *iwork, const double *z,
+            const double *y, const double *b, double *report) {
+    work_t W;
+    carve(p, dwork, iwork, &W);
+    double *s = W.s;
+    slack(p, b, z, s);
+    double primal = 0.0, dual = 0.0, comp = 0.0, stat = 0.0;
+    for (int e = 0; e < p->n_eq; ++e) upd(&primal, fabs(s[p->eq[e]]));
+    for (int i = 0; i < p->n_nn; ++i) {
+        int r = p->nn[i];
+        upd(&primal, -s[r]);
+        upd(&dual, -y[r]);
+        upd(&comp, fabs(s[r] * y[r]));
+    }
+    for (int k = 0; k < p->n_soc; ++k) {
+        upd(&primal, -gap(p, s, k));
+        upd(&dual, -gap(p, y, k));
+        int h = p->head[k];
+        upd(&comp, fabs(dot(s + h, y + h, p->dim[k])));
+    }
+    stationarity(p, z, y, W.grad);
+    upd(&stat, max_abs(W.grad, p->n));
+    double bmax = fmax(1.0, max_abs(b, p->m)), qmax = fmax(1.0, max_abs(p->q, p->n));
+    report[0] = primal; report[1] = dual; report[2] = comp; report[3] = stat;
+    return primal <= p->tol_primal * bmax && dual <= p->tol_dual && comp <= p->tol_comp &&
+           stat <= p->tol_stat * qmax;
+}
+
+/*
+ * Polish (z0, y0) for right-hand side b into (z, y); report[0..3] the KKT residuals.
+ * Returns 1 when the KKT check certifies (z, y), 0 when it does not, -1 when a Newton
+ * system is singular or a value is not finite (z, y are then unspecified).
+ */
+int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const double *z0,
+               const double *y0, const double *b, double *z, double *y, double *report) {
+    work_t W;
+    carve(p, dwork, iwork, &W);
+    double *w = W.w, *s = W.s;
+    for (int i = 0; i < p->n; ++i) {
+        double acc = 0.0;
+        for (int e = 0; e < p->n_eq; ++e) acc += p->AEp[(size_t)i * p->n_eq + e] * b[p->eq[e]];
+        W.zp[i] = acc;
+        W.tmp[i] = z0[i] - acc;
+    }
+    project(p, W.tmp, w);
+    lift(p, W.zp, w, W.z);
+    slack(p, b, W.z, s);
+    slack(p, b, W.zp, W.c);
+    for (int i = 0; i < p->n; ++i) W.tmp[i] = dot(p->P + (size_t)i * p->n, W.zp, p->n) + p->q[i];
+    project(p, W.tmp, W.g0);
+    for (int i = 0; i < p->n_nn; ++i) W.active[i] = s[p->nn[i]] < y0[p->nn[i]];
+    for (int k = 0; k < p->n_soc; ++k) {
+        int h = p->head[k];
+        if (s[h] < gap(p, y0, k)) W.cone[k] = CONE_APEX;
+        else if (y0[h] > gap(p, s, k)) W.cone[k] = CONE_BOUND;
+        else W.cone[k] = CONE_OFF;
+    }
+    for (int round = 0; round < p->rounds; ++round) {
+        if (newton(p, &W, y0, w, y) != 0) return -1;
+        slack(p, b, W.z, s);
+        int changed = 0;
+        for (int i = 0; i < p->n_nn; ++i) {
+            int r = p->nn[i];
+            if (W.active[i] && y[r] < 0.0) { W.active[i] = 0; changed = 1; }
+            else if (!W.active[i] && s[r] < -p->active_tol) { W.active[i] = 1; changed = 1; }
+        }
+        for (int k = 0; k < p->n_soc; ++k) {
+            if (W.cone[k] == CONE_BOUND && y[p->head[k]] < 0.0) { W.cone[k] = CONE_OFF; changed = 1; }
+            else if (W.cone[k] == CONE_OFF && gap(p, s, k) < -p->active_tol) {
+                W.cone[k] = CONE_BOUND;
+                changed = 1;
+            }
+        }
+        if (!changed) break;
+    }
+    memcpy(z, W.z, sizeof(double) * p->n);
+    return ccg_kkt(p, dwork, iwork, z, y, b, report);
+}
+
+#ifdef CCG_PYTHON_MODULE
+/* Built as an extension module so that pip compiles it with the package; the entry
+ * points above are called through ctypes, the module itself is empty. */
+static struct PyModuleDef ccg_polish_module = {
+    PyModuleDef_HEAD_INIT, "_polish",
+    "Compiled active-set polish; loaded through ctypes by ccgmpc.runtime.polish.", -1, NULL,
+    NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__polish(void) { return PyModule_Create(&ccg_polish_module); }
+#endif
