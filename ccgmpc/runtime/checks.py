@@ -10,7 +10,7 @@ applied and bounds, in exact terms, how far x(1) is from the tightened set
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import clarabel
 import numpy as np
@@ -63,25 +63,40 @@ class BlockGauge:
         self._single = len(starts) == 1
         self._linf = len(starts) == len(order) > 1
         self._order = tuple(order)
+        self.evaluate = self._evaluator()
 
     def covers(self, n: int) -> bool:
         """Whether the blocks cover ξ ∈ ℝⁿ exactly once (then g(ξ) < ∞ ⇒ ξ finite)."""
         return sorted(self._order) == list(range(n))
 
     def __call__(self, xi: np.ndarray) -> float:
-        if not self._end:
-            return 0.0
-        v = xi[: self._end] if self._take is None else xi[self._take]
-        if self._single:
-            g = math.hypot(*v.tolist())
-        elif self._linf:
-            g = float(np.abs(v).max())
-        else:
-            g2 = float(np.add.reduceat(v * v, self._starts).max())
-            if _NORMAL <= g2 < math.inf:
-                return math.sqrt(g2)
-            return self._rescaled(v, g2)
-        return g if g == g else math.inf
+        return self.evaluate(xi)
+
+    def _evaluator(self) -> Callable[[np.ndarray], float]:
+        """g as a closure over its constants (the hot paths call it directly)."""
+        end, take, starts, rescaled = self._end, self._take, self._starts, self._rescaled
+        reduceat, sqrt, hypot, inf = np.add.reduceat, math.sqrt, math.hypot, math.inf
+
+        if not end:
+            return lambda xi: 0.0
+        single = self._single
+        if single or self._linf:
+
+            def simple(xi: np.ndarray) -> float:
+                v = xi[:end] if take is None else xi[take]
+                g = hypot(*v.tolist()) if single else float(np.abs(v).max())
+                return g if g == g else inf
+
+            return simple
+
+        def segments(xi: np.ndarray) -> float:
+            v = xi[:end] if take is None else xi[take]
+            g2 = float(reduceat(v * v, starts).max())
+            if _NORMAL <= g2 < inf:
+                return sqrt(g2)
+            return rescaled(v, g2)
+
+        return segments
 
     def _rescaled(self, v: np.ndarray, g2: float) -> float:
         """g(v) when the plain sum of squares g2 is zero, subnormal, ∞ or NaN."""
@@ -127,7 +142,7 @@ class InputProjector:
         if self._exact:
             self._center = np.array(U.c, dtype=float)
             self._Ginv = np.linalg.inv(U.G)
-            self._gauge = BlockGauge(U.blocks())
+            self._gauge = BlockGauge(U.blocks()).evaluate
             self._centred = not self._center.any()
         else:
             self._center = U.center_point()
@@ -387,10 +402,11 @@ class SuccessorCertificate:
         self._n, self._n_xi = G.shape
         self._Aeq = np.ascontiguousarray(Z.A, dtype=float)
         self._beq = np.ascontiguousarray(Z.b, dtype=float)
-        self._gauge = BlockGauge(Z.blocks())
-        if not self._gauge.covers(self._n_xi):
+        blocks = BlockGauge(Z.blocks())
+        self._gauge = blocks.evaluate
+        if not blocks.covers(self._n_xi):
             raise ValueError("the cones of Z must cover its generators")
-        if (self._gauge.dim_max + 3) * _EPS > self.GAMMA / 4:
+        if (blocks.dim_max + 3) * _EPS > self.GAMMA / 4:
             raise ValueError("a block of Z is too large for the certificate's rounding margin")
         self._solver = DistanceSolver(Z)
         self._g_norm = _up(float(np.abs(G).sum(axis=1).max(initial=0.0)), self._n_xi)
@@ -404,7 +420,7 @@ class SuccessorCertificate:
             self._null = np.eye(self._n_xi) - pinv @ self._Aeq
             self._shift = pinv @ self._beq
             self._beta = _up(_right_inverse_bound(self._Aeq, pinv), 2)
-            xi_norm = math.sqrt(self._gauge.weight)
+            xi_norm = math.sqrt(blocks.weight)
             a_norm = _up(float(np.linalg.norm(self._Aeq, "fro")), p * self._n_xi)
             b_norm = _up(float(np.linalg.norm(self._beq)), p)
             self._rho = 2 * (self._n_xi + 1) * _EPS * _up(a_norm * xi_norm + b_norm, 4) + 2.0**-500
@@ -413,7 +429,7 @@ class SuccessorCertificate:
         self._r_scale = 1.0 + (p + 4) * _EPS
         self._round = 4 * (self._n_xi + 2) * _EPS
         self._target = 1.0 - self.GAMMA
-        self._mu_safe = self.GAMMA / (4 * _EPS * (4 + 5 * math.sqrt(self._gauge.weight))) - 1.0
+        self._mu_safe = self.GAMMA / (4 * _EPS * (4 + 5 * math.sqrt(blocks.weight))) - 1.0
         self._size = 2 * _up(self._g_norm + float(np.abs(self._c).max(initial=0.0)), 2) + 2.0**-1000
         _, xi_c = Z.depth()
         self._xi_c = self._project(np.asarray(xi_c, dtype=float))
@@ -430,7 +446,8 @@ class SuccessorCertificate:
 
         For μ ≤ μ_safe the rounding of the convex combination is bounded a priori;
         above it g(ξ*) is recomputed."""
-        xi = self._project(xi)
+        if self._p:
+            xi = self._null @ xi + self._shift
         mu = self._gauge(xi)
         if mu <= self._target:
             return xi
