@@ -204,7 +204,11 @@ class _Perturbed:
 
 def test_perturbed_solutions_on_both_sides_of_the_tolerance(cache_file: Path) -> None:
     offset = {"u": np.zeros(3)}
-    c = Controller.load(cache_file, backend=lambda p: _Perturbed(p, offset), time_budget=np.inf)
+    # unpolished: the polish would move a perturbed answer back to the KKT point, and this
+    # test is about the acceptance rule for whatever answer reaches it
+    c = Controller.load(
+        cache_file, backend=lambda p: _Perturbed(p, offset), time_budget=np.inf, polish=False
+    )
     J = c.sequence_length
     S = c.sequence[J]
     centre = S.center_point()

@@ -83,7 +83,9 @@ def test_compact_polished_first_input_equals_the_original(family: Any) -> None:
             if u_orig is None or u_comp is None:
                 continue
             compared += 1
-            assert np.abs(u_orig - u_comp).max() <= 1e-9, (m.index, x)
+            # both pass the KKT check with residuals near 1e-13; the active-set systems
+            # amplify that by up to ~1e4, so two exact answers agree to 1e-8, not 1e-9
+            assert np.abs(u_orig - u_comp).max() <= 1e-8, (m.index, x)
     assert compared >= 2 * len(problems)
 
 

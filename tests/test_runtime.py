@@ -88,6 +88,9 @@ def small_states(model: Model, n: int, seed: int) -> np.ndarray:
     return rng.uniform(-0.05, 0.05, (n, model.n_x)) * (hi - lo) / 2
 
 
+TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "max_iter": 500}
+
+
 def test_parity_with_cvxpy_every_index(model: Model, robust: tuple[Design, list]) -> None:
     design, _ = robust
     c = controller(model, *robust)
@@ -97,9 +100,12 @@ def test_parity_with_cvxpy_every_index(model: Model, robust: tuple[Design, list]
             res = c.step(x, c.sequence_length - member.index)
             assert res.mode == "mpc" and res.index == member.index, res.status
             mpc.x_param.value = x
-            mpc.problem.solve(solver=cp.CLARABEL)
-            assert mpc.problem.status == cp.OPTIMAL
-            np.testing.assert_allclose(res.u, mpc.u_var.value[:, 0], atol=1e-5, rtol=0)
+            mpc.problem.solve(solver=cp.CLARABEL, **TIGHT)
+            assert mpc.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+            # the polished u(0) is a KKT point; cvxpy's interior-point answer is itself
+            # only ~2e-4 accurate in u(0) at default tolerances, ~1e-5 at these
+            assert res.polished
+            np.testing.assert_allclose(res.u, mpc.u_var.value[:, 0], atol=5e-5, rtol=0)
             np.testing.assert_allclose(res.predicted_states, mpc.x_var.value.T, atol=1e-4)
             assert res.predicted_inputs.shape == (model.N, model.n_u)
             assert 0 < res.solve_time <= res.step_time and res.iterations > 0

@@ -22,9 +22,11 @@
 
 typedef struct {
     int n, m, n_eq, n_nn, n_soc, n_w;
-    const double *P;    /* n x n, symmetric, full */
-    const double *q;    /* n */
-    const double *A;    /* m x n */
+    const int *P_ptr, *P_idx; /* P (symmetric, both triangles) in CSR */
+    const double *P_val;
+    const double *q;          /* n */
+    const int *A_ptr, *A_idx; /* A (m x n) in CSR */
+    const double *A_val;
     const double *N;    /* n x n_w, orthonormal basis of null(A_E) */
     const double *AEp;  /* n x n_eq, A_E^+ */
     const double *AEtp; /* n_eq x n, (A_E')^+ */
@@ -109,9 +111,19 @@ static inline double dot(const double *a, const double *b, int n) {
     return (s0 + s1) + (s2 + s3);
 }
 
+/* out = M v + add for M in CSR with `rows` rows (add may be NULL). */
+static void csr_mv(const int *ptr, const int *idx, const double *val, int rows, const double *v,
+                   const double *add, double sign, double *out) {
+    for (int r = 0; r < rows; ++r) {
+        double acc = 0.0;
+        for (int t = ptr[r]; t < ptr[r + 1]; ++t) acc += val[t] * v[idx[t]];
+        out[r] = (add ? add[r] : 0.0) + sign * acc;
+    }
+}
+
 /* out = b - A z (all rows). */
 static void slack(const ccg_polish_problem *p, const double *b, const double *z, double *out) {
-    for (int r = 0; r < p->m; ++r) out[r] = b[r] - dot(p->A + (size_t)r * p->n, z, p->n);
+    csr_mv(p->A_ptr, p->A_idx, p->A_val, p->m, z, b, -1.0, out);
 }
 
 /* v0 - ||v1:|| of block k. */
@@ -140,12 +152,11 @@ static void project(const ccg_polish_problem *p, const double *v, double *g) {
 /* out = P z + q + A' y */
 static void stationarity(const ccg_polish_problem *p, const double *z, const double *y,
                          double *out) {
-    for (int i = 0; i < p->n; ++i) out[i] = dot(p->P + (size_t)i * p->n, z, p->n) + p->q[i];
+    csr_mv(p->P_ptr, p->P_idx, p->P_val, p->n, z, p->q, 1.0, out);
     for (int r = 0; r < p->m; ++r) {
         double yr = y[r];
         if (yr == 0.0) continue;
-        const double *row = p->A + (size_t)r * p->n;
-        for (int i = 0; i < p->n; ++i) out[i] += row[i] * yr;
+        for (int t = p->A_ptr[r]; t < p->A_ptr[r + 1]; ++t) out[p->A_idx[t]] += p->A_val[t] * yr;
     }
 }
 
@@ -384,7 +395,7 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
     lift(p, W.zp, w, W.z);
     slack(p, b, W.z, s);
     slack(p, b, W.zp, W.c);
-    for (int i = 0; i < p->n; ++i) W.tmp[i] = dot(p->P + (size_t)i * p->n, W.zp, p->n) + p->q[i];
+    csr_mv(p->P_ptr, p->P_idx, p->P_val, p->n, W.zp, p->q, 1.0, W.tmp);
     project(p, W.tmp, W.g0);
     for (int i = 0; i < p->n_nn; ++i) W.active[i] = s[p->nn[i]] < y0[p->nn[i]];
     for (int k = 0; k < p->n_soc; ++k) {

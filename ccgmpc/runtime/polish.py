@@ -48,6 +48,7 @@ from typing import Literal
 
 import numpy as np
 import scipy.linalg as la
+import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConeRows, ConicProblem
 
@@ -301,15 +302,18 @@ class Polisher:
 
 
 # ---------------------------------------------------------------------- the C engine
+_POINTERS = (
+    *("P_ptr", "P_idx", "P_val", "q", "A_ptr", "A_idx", "A_val"),
+    *("N", "AEp", "AEtp", "AN", "NPN", "eq", "nn", "head", "dim"),
+)
+
+
 class _ProblemC(ctypes.Structure):
     """``ccg_polish_problem`` of polish.c (field order and types must match)."""
 
     _fields_ = [
         *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_nn", "n_soc", "n_w")),
-        *(
-            (name, ctypes.c_void_p)
-            for name in ("P", "q", "A", "N", "AEp", "AEtp", "AN", "NPN", "eq", "nn", "head", "dim")
-        ),
+        *((name, ctypes.c_void_p) for name in _POINTERS),
         *((name, ctypes.c_double) for name in ("active_tol", "step_tol", "residual_tol", "reg")),
         ("newton_steps", ctypes.c_int),
         ("rounds", ctypes.c_int),
@@ -355,17 +359,19 @@ class _CompiledPolish:
             return np.ascontiguousarray(a, dtype=np.int32) if a.size else np.zeros(1, np.int32)
 
         n, m = pol._q.size, pol._A.shape[0]
+        P, A = sp.csr_matrix(pol._P), sp.csr_matrix(pol._A)
         self._keep = arrays = {
-            "P": f64(pol._P), "q": f64(pol._q), "A": f64(pol._A), "N": f64(pol._N),
-            "AEp": f64(pol._AE_pinv), "AEtp": f64(pol._AEt_pinv), "AN": f64(pol._AN),
-            "NPN": f64(pol._NPN), "eq": i32(pol._eq), "nn": i32(pol._nn),
+            "P_ptr": i32(P.indptr), "P_idx": i32(P.indices), "P_val": f64(P.data),
+            "q": f64(pol._q),
+            "A_ptr": i32(A.indptr), "A_idx": i32(A.indices), "A_val": f64(A.data),
+            "N": f64(pol._N), "AEp": f64(pol._AE_pinv), "AEtp": f64(pol._AEt_pinv),
+            "AN": f64(pol._AN), "NPN": f64(pol._NPN), "eq": i32(pol._eq), "nn": i32(pol._nn),
             "head": i32(pol._soc_start), "dim": i32(pol._soc_dim),
         }  # fmt: skip
         t = pol.tol
         self._problem = _ProblemC(
             n, m, pol._eq.size, pol._nn.size, pol._soc_start.size, pol._N.shape[1],
-            *(arrays[k].ctypes.data for k in
-              ("P", "q", "A", "N", "AEp", "AEtp", "AN", "NPN", "eq", "nn", "head", "dim")),
+            *(arrays[k].ctypes.data for k in _POINTERS),
             ACTIVE_TOL, STEP_TOL, RESIDUAL_TOL, REG, NEWTON_STEPS, ACTIVE_SET_ROUNDS,
             t.primal, t.dual, t.complementarity, t.stationarity,
         )  # fmt: skip
