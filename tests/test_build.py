@@ -115,6 +115,11 @@ def test_cli_build_and_info(spec: Path, tmp_path: Path, designs: list[str]) -> N
     data = json.loads(as_json.output)
     assert data["mode"] == "thesis" and len(data["problems"]) == 4
     assert data["path"] == str(path)
+    from ccgmpc.runtime.polish import compiled_library
+
+    engine = "compiled (C)" if compiled_library()[0] is not None else "numpy"
+    assert data["polish"].startswith(f"on by default, {engine}")
+    assert f"polish: on by default, {engine}" in info.output
 
 
 def test_cli_refuses_bad_input(tmp_path: Path, designs: list[str]) -> None:

@@ -144,15 +144,23 @@ def info(
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.runtime.cache import read_artifacts, summary
     from ccgmpc.runtime.generated import backend_status
+    from ccgmpc.runtime.polish import compiled_library
 
     try:
         artifacts = read_artifacts(file)
     except CacheError as err:
         fail(err)
-    facts = {**summary(artifacts), "backend": backend_status(file, artifacts.problems)}
+    library, why = compiled_library()
+    polish = "compiled (C)" if library is not None else f"numpy ({why})"
+    facts = {
+        **summary(artifacts),
+        "backend": backend_status(file, artifacts.problems),
+        "polish": f"on by default, {polish}",
+    }
     if as_json:
         typer.echo(json.dumps({**facts, "path": str(file)}, indent=2, ensure_ascii=False))
         return
     print_summary(Console(), facts)
     typer.echo(f"backend: {facts['backend']}")
+    typer.echo(f"polish: {facts['polish']}")
     typer.echo(str(file))
