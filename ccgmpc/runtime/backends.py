@@ -141,10 +141,13 @@ class _QocoBackend:
     ``settings`` overrides them.
     """
 
-    __slots__ = ("_cone_rows", "_eq_rows", "_solver")
+    __slots__ = ("_cone_rows", "_eq_rows", "_solver", "dual")
 
     def __init__(self, problem: ConicProblem, settings: Mapping[str, Any]) -> None:
         import qoco
+
+        self.dual = np.zeros(problem.n_rows)
+        """The dual y of the last solve in Clarabel's row order (read by the polish)."""
 
         self._eq_rows, self._cone_rows, n_nonneg, soc = qoco_rows(problem)
         A = problem.A.tocsr()
@@ -169,6 +172,8 @@ class _QocoBackend:
     def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
         self._solver.update_vector_data(b=b[self._eq_rows], h=b[self._cone_rows])
         res = self._solver.solve()
+        self.dual[self._eq_rows] = res.y
+        self.dual[self._cone_rows] = res.z
         ok, words = QOCO_STATUS.get(res.status, (False, res.status))
         return ok, words, np.array(res.x), res.iters
 
