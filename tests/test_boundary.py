@@ -281,6 +281,27 @@ def test_time_budget_stops_the_ladder_with_a_sleeping_backend(cache_file: Path) 
     assert np.linalg.norm(res.u) <= float(np.abs(c.U.G).max())
 
 
+@pytest.mark.parametrize(("budget", "limit"), [(None, 0.5 * 0.1), (0.02, 0.02), (np.inf, None)])
+def test_the_clarabel_behind_generated_solvers_gets_the_budget(
+    cache_file: Path, monkeypatch: pytest.MonkeyPatch, budget: float | None, limit: float | None
+) -> None:
+    import ccgmpc.runtime.controller as controller
+
+    seen: list[dict] = []
+    real = controller.backend_factory
+
+    def recording(solver: str, settings: dict | None = None):  # type: ignore[no-untyped-def]
+        seen.append({"solver": solver, **(settings or {})})
+        return real(solver, settings)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(controller, "backend_factory", recording)
+    c = Controller.load(cache_file, solver="auto", time_budget=budget)
+    assert c.Ts == 0.1
+    fallback = seen[0]  # built first, for the generated solvers (none here: portable)
+    assert fallback["solver"] == "clarabel"
+    assert fallback.get("time_limit") == (None if limit is None else pytest.approx(limit))
+
+
 class PanicException(BaseException):
     """Stands in for pyo3's PanicException (a BaseException, matched by name)."""
 

@@ -35,7 +35,11 @@ Control law at tick k with measured state x (docs/runtime.md has the proofs):
    excludes x, so a state outside every region costs microseconds.  Guarantee
    (robust mode): the problem at m is feasible for every x ∈ S_m, so if
    x ∈ S_m for *some* m, some problem in the ladder is feasible.
-5. **Successor certificate** (robust mode).  An answer counts only if its
+5. **Polish** (default; ``polish=False`` at load turns it off).  Each answer is
+   first polished to the KKT point of its active set (:mod:`ccgmpc.runtime.polish`);
+   a polished answer that passes the KKT check is judged first, then, if it fails
+   or is refused, the interior-point answer.  The rule below decides either way.
+   **Successor certificate** (robust mode).  An answer counts only if its
    u(0), pulled exactly into U (:class:`InputProjector`), gives a true
    successor A x + B u(0) that :class:`SuccessorCertificate` places within the
    certificate's margin ε of Ŝ_{m−1}; Ŝ_{m−1} ⊕ ε·B∞ ⊕ D ⊆ S_{m−1} then gives
@@ -410,7 +414,9 @@ class Controller:
             from ccgmpc.runtime.generated import generated_factory
 
             loose = POLISHED_CLARABEL if polish else {}
-            fallback = backend_factory("clarabel", {**loose, **(settings or {})})
+            limit = BUDGET_FRACTION * artifacts.Ts if time_budget is None else time_budget
+            budget = {"time_limit": float(limit)} if 0 < limit < np.inf else {}
+            fallback = backend_factory("clarabel", {**budget, **loose, **(settings or {})})
             backend, note = generated_factory(
                 path,
                 artifacts.problems,
