@@ -24,7 +24,9 @@ On every MPC state the script times, all in this process:
 Accuracy: the reference u(0) is the original form solved by Clarabel at 1e-9
 and polished by the numpy engine, kept only where the KKT check certifies it;
 every method's max |Δu(0)| against it is reported.  Ratios are per-state medians
-of other time / step time.  The garbage collector is off while timing.  The
+of other time / step time.  Each method runs over all states in its own pass
+(so no method inherits another's warm caches), twice, and the faster pass counts
+per state.  The garbage collector is off while timing.  The
 report ends with the issue's targets (tick p50/p99 of the backend, u(0) within
 1e-6, ≥ 5× over cvxpy, no fallback), each with its figure and whether it is met.
 """
@@ -48,6 +50,7 @@ from rich.table import Table
 
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime import Controller
+from ccgmpc.runtime.backends import PRECISE_CLARABEL
 from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sim.linear import start_state
 
@@ -107,91 +110,49 @@ CVXPY_SPEEDUP_TARGET = 5.0
 
 def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[str, Any]:
     """Every timing and accuracy figure of the benchmark, as a JSON-ready dict."""
-    import cvxpy as cp
-
     c = Controller.load(path, solver=backend)  # type: ignore[arg-type]
     plain = Controller.load(path, solver=backend, polish=False)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     states = sample_states(c, samples, rng)
     originals, dpp = original_problems(c)
-    bare = {i: _solver(p, clarabel_settings()) for i, p in originals.items()}
-    reference = {i: _solver(p, clarabel_settings(REFERENCE_TOL)) for i, p in originals.items()}
-    ref_polish = {i: Polisher(p, engine="numpy") for i, p in originals.items()}
-    for _, k, x in states[:3]:
-        c.step(x, k)
-        plain.step(x, k)
+    results = {i: c.step(x, k) for i, (_, k, x) in enumerate(states)}
+    mpc = [i for i, r in results.items() if r.mode == "mpc" and r.index is not None]
+    fallbacks = sum(r.mode == "fallback" for r in results.values())
 
-    t: dict[str, list[float]] = {k: [] for k in ("step", "unpolished", "original", "cvxpy")}
-    by_mode: dict[str, list[float]] = {}
-    by_kind: dict[str, list[float]] = {}
-    du: dict[str, list[float]] = {k: [] for k in ("step", "unpolished", "cvxpy", "original")}
-    ratios: dict[str, list[float]] = {"original": [], "cvxpy": [], "unpolished": []}
-    certified = mpc_states = reference_ok = cvxpy_inaccurate = fallbacks = 0
+    methods = timed_methods(c, plain, originals, dpp if cvxpy else {}, states, results)
+    times = {name: {} for name in methods}
+    answers: dict[str, dict[int, Any]] = {name: {} for name in methods}
     gc.disable()
     warnings.filterwarnings("ignore", message="Solution may be inaccurate")
     try:
-        for kind, k, x in states:
-            res = c.step(x, k)
-            by_mode.setdefault(res.mode, []).append(res.step_time)
-            fallbacks += res.mode == "fallback"
-            if res.mode != "mpc" or res.index is None:
-                continue
-            mpc_states += 1
-            idx = res.index
-            t["step"].append(res.step_time)
-            by_kind.setdefault(kind, []).append(res.step_time)
-            certified += bool(res.polished)
-            raw = plain.step(x, k)
-            t["unpolished"].append(raw.step_time)
-            ratios["unpolished"].append(raw.step_time / res.step_time)
-            p = originals[idx]
-            b = p.b(x)
-            t0 = time.perf_counter()
-            bare[idx].update(b=b)
-            sol = bare[idx].solve()
-            t_orig = time.perf_counter() - t0
-            t["original"].append(t_orig)
-            ratios["original"].append(t_orig / res.step_time)
-            reference[idx].update(b=b)
-            ref = reference[idx].solve()
-            polished = ref_polish[idx].polish(np.asarray(ref.x), b, np.asarray(ref.z))
-            u_ref = p.first_input(polished.z) if polished.certified else None
-            reference_ok += u_ref is not None
-            if u_ref is not None:
-                du["step"].append(float(np.abs(res.u - u_ref).max()))
-                if raw.mode == "mpc" and raw.index == idx:
-                    du["unpolished"].append(float(np.abs(raw.u - u_ref).max()))
-                if str(sol.status) == "Solved":
-                    du["original"].append(
-                        float(np.abs(p.first_input(np.asarray(sol.x)) - u_ref).max())
-                    )
-            if not cvxpy:
-                continue
-            mpc = dpp[idx]
-            mpc.x_param.value = x
-            t0 = time.perf_counter()
-            try:
-                mpc.problem.solve(solver=cp.CLARABEL)
-            except cp.SolverError:
-                cvxpy_inaccurate += 1
-                continue
-            t_cvx = time.perf_counter() - t0
-            t["cvxpy"].append(t_cvx)
-            ratios["cvxpy"].append(t_cvx / res.step_time)
-            if mpc.problem.status != cp.OPTIMAL:
-                cvxpy_inaccurate += 1
-            elif u_ref is not None:
-                du["cvxpy"].append(float(np.abs(mpc.u_var.value[:, 0] - u_ref).max()))
+        for _ in range(REPEATS):
+            for name, method in methods.items():
+                for i in range(len(states)) if name == "step" else mpc:
+                    seconds, answer = method(i)
+                    if seconds is not None:
+                        times[name][i] = min(times[name].get(i, np.inf), seconds)
+                        answers[name][i] = answer
     finally:
         gc.enable()
 
-    sizes = {
-        str(i): {
-            "original": [originals[i].n_variables, originals[i].n_rows],
-            "compact": [p.n_variables, p.n_rows],
-        }
-        for i, p in c.problems.items()
-    }
+    reference = reference_inputs(originals, states, results, mpc)
+    du = {name: [] for name in methods}
+    for name in methods:
+        for i in mpc:
+            u, u_ref = answers[name].get(i), reference.get(i)
+            if u is not None and u_ref is not None:
+                du[name].append(float(np.abs(u - u_ref).max()))
+    step_t = times["step"]
+    by_mode: dict[str, list[float]] = {}
+    for i, r in results.items():
+        by_mode.setdefault(r.mode, []).append(step_t[i])
+    by_kind: dict[str, list[float]] = {}
+    for i in mpc:
+        by_kind.setdefault(states[i][0], []).append(step_t[i])
+
+    def ratio(name: str) -> float | None:
+        return _median([times[name][i] / step_t[i] for i in mpc if i in times[name]])
+
     report: dict[str, Any] = {
         "file": str(path),
         "controller": repr(c),
@@ -200,26 +161,121 @@ def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[
         "polish": c.polish_note,
         "load_average": os.getloadavg()[0],
         "samples": len(states),
-        "mpc_states": mpc_states,
+        "mpc_states": len(mpc),
         "fallbacks": fallbacks,
-        "sizes": sizes,
-        "step_ms": stats(t["step"]),
+        "timing": f"each method over all states in its own pass, {REPEATS} passes, min per state",
+        "sizes": {
+            str(i): {
+                "original": [originals[i].n_variables, originals[i].n_rows],
+                "compact": [p.n_variables, p.n_rows],
+            }
+            for i, p in c.problems.items()
+        },
+        "step_ms": stats([step_t[i] for i in mpc]),
         "step_ms_by_mode": {m: stats(v) for m, v in sorted(by_mode.items())},
         "step_ms_by_start": {m: stats(v) for m, v in sorted(by_kind.items())},
-        "step_unpolished_ms": stats(t["unpolished"]),
-        "original_form_clarabel_ms": stats(t["original"]),
-        "cvxpy_dpp_ms": stats(t["cvxpy"]),
-        "speedup_vs_original_median": _median(ratios["original"]),
-        "speedup_vs_cvxpy_median": _median(ratios["cvxpy"]),
-        "unpolished_over_step_median": _median(ratios["unpolished"]),
-        "polish_certified": certified,
-        "reference_certified": reference_ok,
+        "step_unpolished_ms": stats(list(times["unpolished"].values())),
+        "original_form_clarabel_ms": stats(list(times["original"].values())),
+        "cvxpy_dpp_ms": stats(list(times.get("cvxpy", {}).values())),
+        "speedup_vs_original_median": ratio("original"),
+        "speedup_vs_cvxpy_median": ratio("cvxpy") if cvxpy else None,
+        "unpolished_over_step_median": ratio("unpolished"),
+        "polish_certified": sum(bool(results[i].polished) for i in mpc),
+        "reference_certified": len(reference),
         "max_du0_vs_reference": {k: max(v) if v else None for k, v in du.items()},
         "states_du0_over_1e-6": {k: int(sum(e > DU0_TARGET for e in v)) for k, v in du.items()},
-        "cvxpy_failed_or_inaccurate": cvxpy_inaccurate,
+        "cvxpy_failed_or_inaccurate": (
+            sum(answers["cvxpy"].get(i) is None for i in mpc) if cvxpy else 0
+        ),
     }
     report["targets"] = targets(report)
     return report
+
+
+REPEATS = 2
+"""Passes per method; the fastest pass counts for each state (noise only adds time)."""
+
+
+def timed_methods(
+    c: Controller,
+    plain: Controller,
+    originals: dict[int, ConicProblem],
+    dpp: dict[int, Any],
+    states: list[tuple[str, int, np.ndarray]],
+    results: dict[int, Any],
+) -> dict[str, Any]:
+    """name → f(state number) = (seconds or None, u(0) or None), each timing one method."""
+    bare = {i: _solver(p, clarabel_settings()) for i, p in originals.items()}
+
+    def step(i: int) -> tuple[float, np.ndarray]:
+        _, k, x = states[i]
+        res = c.step(x, k)
+        return res.step_time, res.u
+
+    def unpolished(i: int) -> tuple[float | None, np.ndarray | None]:
+        _, k, x = states[i]
+        res = plain.step(x, k)
+        ok = res.mode == "mpc" and res.index == results[i].index
+        return res.step_time, (res.u if ok else None)
+
+    def original(i: int) -> tuple[float, np.ndarray | None]:
+        idx, x = results[i].index, states[i][2]
+        p = originals[idx]
+        b = p.b(x)
+        t0 = time.perf_counter()
+        bare[idx].update(b=b)
+        sol = bare[idx].solve()
+        seconds = time.perf_counter() - t0
+        ok = str(sol.status) == "Solved"
+        return seconds, (p.first_input(np.asarray(sol.x)) if ok else None)
+
+    def cvxpy_dpp(i: int) -> tuple[float | None, np.ndarray | None]:
+        import cvxpy as cp
+
+        mpc = dpp[results[i].index]
+        mpc.x_param.value = states[i][2]
+        t0 = time.perf_counter()
+        try:
+            mpc.problem.solve(solver=cp.CLARABEL)
+        except cp.SolverError:
+            return None, None
+        seconds = time.perf_counter() - t0
+        ok = mpc.problem.status == cp.OPTIMAL
+        return seconds, (np.array(mpc.u_var.value[:, 0]) if ok else None)
+
+    methods = {"step": step, "unpolished": unpolished, "original": original}
+    if dpp:
+        methods["cvxpy"] = cvxpy_dpp
+    return methods
+
+
+def reference_inputs(
+    originals: dict[int, ConicProblem],
+    states: list[tuple[str, int, np.ndarray]],
+    results: dict[int, Any],
+    mpc: list[int],
+) -> dict[int, np.ndarray]:
+    """State number → KKT-certified u(0) of the original form: Clarabel at 1e-9 (then at
+    1e-10 with static regularisation 1e-10) polished by the numpy engine; states where
+    neither certifies are left out."""
+    attempts = (REFERENCE_TOL, {**REFERENCE_TOL, **PRECISE_CLARABEL})
+    solvers = [
+        {i: _solver(p, clarabel_settings(a)) for i, p in originals.items()} for a in attempts
+    ]
+    polishers = {i: Polisher(p, engine="numpy") for i, p in originals.items()}
+    out: dict[int, np.ndarray] = {}
+    for i in mpc:
+        idx, x = results[i].index, states[i][2]
+        p = originals[idx]
+        b = p.b(x)
+        for solver in solvers:
+            solver[idx].update(b=b)
+            sol = solver[idx].solve()
+            polished = polishers[idx].polish(np.asarray(sol.x), b, np.asarray(sol.z))
+            if polished.certified:
+                out[i] = p.first_input(polished.z)
+                break
+    return out
 
 
 def targets(report: dict[str, Any]) -> dict[str, dict[str, Any]]:

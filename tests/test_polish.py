@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import clarabel
@@ -11,7 +12,7 @@ import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.backends import POLISHED_CLARABEL
+from ccgmpc.runtime.backends import POLISHED_CLARABEL, PRECISE_CLARABEL
 from ccgmpc.runtime.polish import Engine, KKTTolerances, Polisher, compiled_library
 from ccgmpc.sim.linear import start_state
 
@@ -78,28 +79,44 @@ def test_kkt_check_rejects_a_perturbed_point() -> None:
 
 
 def test_failed_polish_falls_back_to_the_interior_point_answer(cache_file: Path) -> None:
-    c = Controller.load(cache_file, solver="clarabel")
+    """When the polish of the loose first solve fails, the precise retry is solved and
+    polished; when that fails too, its interior-point answer is applied (and if the retry
+    gave nothing, the loose answer kept in reserve)."""
+    c = Controller.load(cache_file, solver="clarabel", time_budget=np.inf)
     rng = np.random.default_rng(3)
     m = c.indices[-1]
     x = start_state(c, "interior", rng, index=m)
     k = c.sequence_length - m
-    unpolished = Controller.load(
-        cache_file, solver="clarabel", polish=False, settings=POLISHED_CLARABEL
-    )
-    plain = unpolished.step(x, k)
+    loose = Controller.load(
+        cache_file, solver="clarabel", polish=False, settings=POLISHED_CLARABEL, time_budget=np.inf
+    ).step(x, k)
+    precise = Controller.load(
+        cache_file, solver="clarabel", polish=False, settings=PRECISE_CLARABEL, time_budget=np.inf
+    ).step(x, k)
     polished = c.step(x, k)
-    # tolerances nobody meets: the polish must report failure and the IPM answer is applied
+    # tolerances nobody meets: every polish reports failure
     impossible = KKTTolerances(primal=-1.0, dual=-1.0, complementarity=-1.0, stationarity=-1.0)
     c._polishers = {i: Polisher(p, impossible) for i, p in c.problems.items()}
     failed = c.step(x, k)
-    assert plain.mode == polished.mode == failed.mode == "mpc"
-    assert not plain.polished and not failed.polished
-    assert np.array_equal(failed.u, plain.u)
+    assert loose.mode == precise.mode == polished.mode == failed.mode == "mpc"
+    assert not failed.polished and "index 12 polish not certified" in failed.status
+    assert np.array_equal(failed.u, precise.u)
+    # the retry has nothing to give: the loose answer in reserve is applied
+    c._make_retries = tuple(lambda p: _Fails() for _ in c._make_retries)
+    c._local = threading.local()
+    reserve = c.step(x, k)
+    assert reserve.mode == "mpc" and "unpolished" in reserve.status
+    assert np.array_equal(reserve.u, loose.u)
     # a tight interior-point start polishes to the same KKT point as the loose one
     tight = Controller.load(cache_file, solver="clarabel", settings={"tol_gap_abs": 1e-9})
     again = tight.step(x, k)
     assert polished.polished and again.polished
-    assert np.abs(polished.u - again.u).max() <= 1e-9 < np.abs(polished.u - plain.u).max()
+    assert np.abs(polished.u - again.u).max() <= 1e-9 < np.abs(polished.u - loose.u).max()
+
+
+class _Fails:
+    def solve(self, b: np.ndarray) -> tuple[bool, str, None, int]:
+        return False, "numerical error", None, 1
 
 
 @pytest.mark.skipif(_LIB is None, reason=f"no compiled polish: {_WHY}")

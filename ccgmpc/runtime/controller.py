@@ -669,6 +669,7 @@ class Controller:
             if not np.isfinite(b).all():
                 failures.append(f"index {idx} data overflow at this state")
                 continue
+            spare: tuple[tuple[np.ndarray, float | None, np.ndarray], str] | None = None
             for attempt in range(1 + len(self._make_retries)):
                 if self.time_budget is not None and perf_counter() - t0 > self.time_budget:
                     over = True
@@ -692,18 +693,25 @@ class Controller:
                 polished = not isinstance(answer, str)
                 if not polished:
                     answer = self._accept(idx, xv, b, z, ws)
+                    if self._polish and attempt == 0 and self._make_retries:
+                        # an unpolished answer of the loose first solve is kept in reserve
+                        # while the precise retry tries for an exact one
+                        if not isinstance(answer, str):
+                            spare = answer, words
+                        failures.append(f"{label} polish not certified")
+                        continue
                 if isinstance(answer, str):
                     failures.append(f"{label} {answer}")
                     continue
-                u, miss, zv = answer
-                late = self.time_budget is not None and perf_counter() - t0 > self.time_budget
                 status = words + (f" at index {idx}; " + "; ".join(failures) if failures else "")
-                reason = self._mpc_reason + ("; the answer came after the budget" if late else "")
-                plan = self._readouts[idx]
-                return StepResult(
-                    u, "mpc", idx, status, solve_time, perf_counter() - t0, iterations,
-                    plan.states(zv, xv), plan.inputs(zv), late, reason, tick, miss, polished,
-                )  # fmt: skip
+                return self._mpc_result(
+                    idx, xv, answer, status, t0, solve_time, iterations, tick, polished
+                )
+            if spare is not None:
+                status = f"{spare[1]} at index {idx}, unpolished; " + "; ".join(failures)
+                return self._mpc_result(
+                    idx, xv, spare[0], status, t0, solve_time, iterations, tick, False
+                )
             if over:
                 break
 
@@ -722,6 +730,28 @@ class Controller:
         return StepResult(
             u, "fallback", None, status, solve_time, perf_counter() - t0, iterations, None, None,
             over, "fallback u = Π_U(-K x): no problem gave an accepted answer", tick,
+        )  # fmt: skip
+
+    def _mpc_result(
+        self,
+        idx: int,
+        x: np.ndarray,
+        answer: tuple[np.ndarray, float | None, np.ndarray],
+        status: str,
+        t0: float,
+        solve_time: float,
+        iterations: int,
+        tick: int,
+        polished: bool,
+    ) -> StepResult:
+        """The StepResult of an accepted answer (u, successor miss, z) of problem ``idx``."""
+        u, miss, z = answer
+        late = self.time_budget is not None and perf_counter() - t0 > self.time_budget
+        reason = self._mpc_reason + ("; the answer came after the budget" if late else "")
+        plan = self._readouts[idx]
+        return StepResult(
+            u, "mpc", idx, status, solve_time, perf_counter() - t0, iterations,
+            plan.states(z, x), plan.inputs(z), late, reason, tick, miss, polished,
         )  # fmt: skip
 
     def _polished_answer(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> Any:
