@@ -158,7 +158,10 @@ def probe(cache: Path, index: int, root: Path) -> str | None:
 class Anchor:
     """The compiled CVXPYgen + QOCOGEN solver of one problem index, loaded in-process."""
 
-    def __init__(self, cache: Path, index: int, root: Path = DEFAULT_ROOT) -> None:
+    def __init__(
+        self, cache: Path, index: int, root: Path = DEFAULT_ROOT, tol: float | None = None
+    ) -> None:
+        """``tol`` sets QOCOGEN's ``abstol`` and ``reltol`` (default: CVXPYgen's, 1e-7)."""
         where = str(build_root(cache, root))
         if where not in sys.path:
             sys.path.insert(0, where)
@@ -171,7 +174,10 @@ class Anchor:
         self._updated = getattr(self._module, f"{prefix(index)}_cpg_updated")
         self.method = f"CPG_{prefix(index)}"
         self.mpc.problem.register_solve(self.method, self._solver_module.cpg_solve)
+        self.settings = {} if tol is None else {"abstol": tol, "reltol": tol}
         self._module.set_solver_default_settings()
+        for key, value in self.settings.items():
+            getattr(self._module, f"set_solver_{key}")(value)
         self.n_u = self.mpc.u_var.shape[0]
 
     def solve(self, x: np.ndarray) -> tuple[np.ndarray, int, int]:
@@ -186,9 +192,13 @@ class Anchor:
         return np.array(u[: self.n_u]), int(info.status), int(info.iter)
 
     def solve_cvxpy(self, x: np.ndarray) -> np.ndarray:
-        """u(0) at x̂ = x through ``problem.solve(method=...)`` (:attr:`method`)."""
+        """u(0) at x̂ = x through ``problem.solve(method=...)`` (:attr:`method`).
+
+        CVXPYgen's ``cpg_solve`` resets the settings to its defaults and then applies
+        the keyword arguments, so passing :attr:`settings` leaves the direct path's
+        settings as they were."""
         self.mpc.x_param.value = x
-        self.mpc.problem.solve(method=self.method)
+        self.mpc.problem.solve(method=self.method, **self.settings)
         return np.asarray(self.mpc.u_var.value[:, 0])
 
 

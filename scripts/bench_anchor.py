@@ -3,7 +3,8 @@
 Usage::
 
     python scripts/bench_anchor.py cache/phantom4pro-<hash>.h5 [--indices 1 12] [--states 40]
-        [--repeat 3] [--seed 0] [--root DIR] [--json docs/bench/bench_anchor.json]
+        [--repeat 3] [--seed 0] [--anchor-tol TOL] [--root DIR]
+        [--json docs/bench/bench_anchor.json]
 
 For each problem index m, ``--states`` start states (half boundary, half interior:
 :func:`ccgmpc.sim.linear.start_state` with ``index=m``) are stepped at k = J − m, the tick
@@ -17,6 +18,7 @@ whose first choice is problem m; a state is kept only when both controllers answ
   (:mod:`anchor_cvxpygen`), timed around setting x̂ and its update flag plus ``solve``;
 * ``anchor via cvxpy``: the same solver through cvxpy, ``problem.solve(method=...)``.
 
+``--anchor-tol`` tightens the anchor's stopping tolerances, to compare at closer accuracy.
 All times are wall time around the call (``time.perf_counter``), the garbage collector
 off.  Ratios are per-state medians of anchor time / step time, so > 1 means the step is
 faster; the issue's target is ≥ 1.5 against the auto backend.  Accuracy: max |Δu(0)| of
@@ -68,7 +70,7 @@ def _timed(fn: Callable[[np.ndarray], Any], x: np.ndarray) -> float:
 
 
 def load_anchors(
-    cache: Path, indices: list[int], root: Path, console: Console
+    cache: Path, indices: list[int], root: Path, tol: float | None, console: Console
 ) -> tuple[dict[int, Anchor], dict[int, str]]:
     """The anchors that build and survive a first solve in a subprocess; why the others not."""
     anchors: dict[int, Anchor] = {}
@@ -77,7 +79,7 @@ def load_anchors(
         console.print(f"anchor of index {idx}: generating/compiling if needed (nice -n 19) …")
         why = ensure_built(cache, idx, root) or probe(cache, idx, root)
         if why is None:
-            anchors[idx] = Anchor(cache, idx, root)
+            anchors[idx] = Anchor(cache, idx, root, tol)
         else:
             failed[idx] = why
             console.print(f"[red]{why}[/red]")
@@ -156,7 +158,7 @@ def bench_index(
 
 def run(
     cache: Path, indices: list[int], n_states: int, repeat: int, seed: int, root: Path,
-    console: Console,
+    tol: float | None, console: Console,
 ) -> dict[str, Any]:  # fmt: skip
     """Every figure of the benchmark as a JSON-ready dict."""
     auto = Controller.load(cache, time_budget=math.inf)
@@ -169,7 +171,7 @@ def run(
         "step_auto": auto,
         "step_clarabel": Controller.load(cache, solver="clarabel", time_budget=math.inf),
     }
-    anchors, failed = load_anchors(cache, indices, root, console)
+    anchors, failed = load_anchors(cache, indices, root, tol, console)
     rng = np.random.default_rng(seed)
     load_before = os.getloadavg()
     per_index: dict[str, dict[str, Any]] = {}
@@ -200,6 +202,7 @@ def run(
         "platform": platform.platform(),
         "loadavg_before": list(load_before),
         "loadavg_after": list(load_after),
+        "anchor_tol": tol,
         "repeat": repeat,
         "seed": seed,
         "indices": per_index,
@@ -266,13 +269,18 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=40, help="states per index (default 40)")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per state (median)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--anchor-tol", type=float, default=None,
+        help="QOCOGEN abstol = reltol for the anchor (default: CVXPYgen's, 1e-7)",
+    )  # fmt: skip
     parser.add_argument("--root", type=Path, default=DEFAULT_ROOT, help="anchor build directory")
     parser.add_argument("--json", type=Path, default=None, help="also write the report here")
     args = parser.parse_args()
     console = Console()
     report = run(
-        args.file.resolve(), args.indices, args.states, args.repeat, args.seed, args.root, console
-    )
+        args.file.resolve(), args.indices, args.states, args.repeat, args.seed, args.root,
+        args.anchor_tol, console,
+    )  # fmt: skip
     render(report, console)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
