@@ -36,7 +36,7 @@ typedef struct {
     const int *nn;      /* n_nn non-negative rows */
     const int *head;    /* n_soc first row of every second-order block */
     const int *dim;     /* n_soc its size */
-    double active_tol, step_tol, residual_tol, reg;
+    double active_tol, step_tol, residual_tol, reg; /* active_tol: see ACTIVE_TOL */
     int newton_steps, rounds;
     double tol_primal, tol_dual, tol_comp, tol_stat;
 } ccg_polish_problem;
@@ -404,6 +404,8 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
         else if (y0[h] > gap(p, s, k)) W.cone[k] = CONE_BOUND;
         else W.cone[k] = CONE_OFF;
     }
+    /* a row joins when violated by more than half the KKT check's primal tolerance */
+    const double add_tol = fmin(p->active_tol, 0.5 * p->tol_primal * fmax(1.0, max_abs(b, p->m)));
     for (int round = 0; round < p->rounds; ++round) {
         if (newton(p, &W, y0, w, y) != 0) return -1;
         slack(p, b, W.z, s);
@@ -411,11 +413,11 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
         for (int i = 0; i < p->n_nn; ++i) {
             int r = p->nn[i];
             if (W.active[i] && y[r] < 0.0) { W.active[i] = 0; changed = 1; }
-            else if (!W.active[i] && s[r] < -p->active_tol) { W.active[i] = 1; changed = 1; }
+            else if (!W.active[i] && s[r] < -add_tol) { W.active[i] = 1; changed = 1; }
         }
         for (int k = 0; k < p->n_soc; ++k) {
             if (W.cone[k] == CONE_BOUND && y[p->head[k]] < 0.0) { W.cone[k] = CONE_OFF; changed = 1; }
-            else if (W.cone[k] == CONE_OFF && gap(p, s, k) < -p->active_tol) {
+            else if (W.cone[k] == CONE_OFF && gap(p, s, k) < -add_tol) {
                 W.cone[k] = CONE_BOUND;
                 changed = 1;
             }

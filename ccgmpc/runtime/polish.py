@@ -53,7 +53,8 @@ import scipy.sparse as sp
 from ccgmpc.data.conic import ConeRows, ConicProblem
 
 ACTIVE_TOL = 1e-5
-"""Slack below which a row or a cone counts as active (and violation that adds it)."""
+"""Slack below which a row or a cone counts as active when no duals are given, and the
+largest violation that an active-set round lets pass."""
 NEWTON_STEPS = 12
 STEP_TOL = 1e-13
 RESIDUAL_TOL = 1e-12
@@ -64,8 +65,9 @@ constraints, so the unregularised matrix is singular there; with δ the matrix
 [[H + δI, Cᵀ], [−C, δI]] is nonsingular, a Newton step becomes a step of iterative
 refinement, and the iteration still ends at a point of the active-set KKT system
 (the KKT check, not the iteration, certifies it)."""
-ACTIVE_SET_ROUNDS = 3
-"""Active-set corrections: rows with a negative multiplier leave, violated rows join."""
+ACTIVE_SET_ROUNDS = 5
+"""Active-set corrections: rows with a negative multiplier leave, rows violated by more than
+half the KKT check's primal tolerance (at most ``ACTIVE_TOL``) join."""
 
 
 @dataclass(frozen=True)
@@ -209,6 +211,7 @@ class Polisher:
                 on_bound = ~at_apex & (gap_s <= ACTIVE_TOL)
             apex = [int(k) for k in np.flatnonzero(at_apex)]
             bound = [int(k) for k in np.flatnonzero(on_bound)]
+        add_tol = min(ACTIVE_TOL, 0.5 * self.tol.primal * max(1.0, float(np.abs(b).max())))
         for _ in range(ACTIVE_SET_ROUNDS):
             z, y = self._newton(w0, zp, b, lin, apex, bound, y0)
             w0 = self._Nt @ (z - zp)
@@ -216,8 +219,8 @@ class Polisher:
             drop_nn = lin[y[lin] < 0.0]
             drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
             inactive = np.setdiff1d(self._nn, lin)
-            add_nn = inactive[s[inactive] < -ACTIVE_TOL]
-            violated = np.flatnonzero(self._rows.gaps(s) < -ACTIVE_TOL)
+            add_nn = inactive[s[inactive] < -add_tol]
+            violated = np.flatnonzero(self._rows.gaps(s) < -add_tol)
             add_k = [int(k) for k in violated if k not in bound and k not in apex]
             if not (drop_nn.size or drop_k or add_nn.size or add_k):
                 break
