@@ -43,6 +43,14 @@ typedef struct {
 
 enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
 
+/* Newton gives up when its residual grows past this multiple of the first one: from an
+ * interior-point start that happens only for a wrong active set, and the KKT check would
+ * refuse the result anyway (a failed polish then costs one factorisation, not twelve). */
+#define DIVERGED 1e3
+/* Factorisations one polish may spend over all its active-set rounds: a converging polish
+ * needs one to three; past this it is not converging and gives up. */
+#define MAX_FACTORS 8
+
 int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
 
 static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_soc; }
@@ -60,7 +68,7 @@ size_t ccg_polish_iwork(const ccg_polish_problem *p) {
 typedef struct {
     double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *Ck, *w, *c, *g0, *weight;
     int *piv, *lin, *brows, *bseg, *active, *cone, *bcone;
-    int nl, nb, nk;
+    int nl, nb, nk, factors;
 } work_t;
 
 static void carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w) {
@@ -245,7 +253,7 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
         alpha[k] = y0[h] / (sh > 1e-300 ? sh : 1e-300);
     }
     int factored = 0;
-    double last = INFINITY;
+    double last = INFINITY, first = 0.0;
     for (int it = 0; it < p->newton_steps; ++it) {
         /* s = c - AN w on the bound rows; sk = J s (+ on heads, - on tails) */
         for (int t = 0; t < nb; ++t) {
@@ -274,6 +282,8 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
         double res = max_abs(F, S);
         if (!(res == res)) return -1;
         if (res <= p->residual_tol) break;
+        if (it == 0) first = res;
+        else if (res > DIVERGED * (first > p->residual_tol ? first : p->residual_tol)) return -1;
         for (int i = 0; i < S; ++i) W->step[i] = -F[i];
         if (factored && res <= 0.25 * last) {
             lu_apply(W->K, S, W->piv, W->step);
@@ -320,7 +330,7 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
                 K[(size_t)(nw + nl + c) * S + i] = -W->Ck[(size_t)c * nw + i];
             }
         for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += p->reg;
-        if (lu_factor(K, S, W->piv) != 0) return -1;
+        if (++W->factors > MAX_FACTORS || lu_factor(K, S, W->piv) != 0) return -1;
         factored = 1;
         lu_apply(K, S, W->piv, W->step);
         double st = update(p, W, w, ylin, alpha, nl, nk);
@@ -384,6 +394,7 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
                const double *y0, const double *b, double *z, double *y, double *report) {
     work_t W;
     carve(p, dwork, iwork, &W);
+    W.factors = 0;
     double *w = W.w, *s = W.s;
     for (int i = 0; i < p->n; ++i) {
         double acc = 0.0;

@@ -408,7 +408,8 @@ class _CompiledPolish:
         bb[:] = b
         code = self._lib.ccg_polish(*addresses)
         if code < 0:
-            return PolishResult(z, np.zeros(b.size), None, False, "polish failed: singular system")
+            why = "a singular system or a diverging Newton iteration"
+            return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {why}")
         kkt = KKTReport(*(float(v) for v in report), bool(code == 1))
         reason = "KKT conditions hold" if kkt.certified else "KKT check failed"
         return PolishResult(z_out.copy(), y_out.copy(), kkt, kkt.certified, reason)
