@@ -33,10 +33,16 @@ report ends with the issue's targets (tick p50/p99 of the backend, u(0) within
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread, set before numpy loads: on 2 cores the OpenBLAS pool keeps spinning
+# after cvxpy's multi-threaded calls and takes a core from whatever runs next (measured
+# here: generated step p50 0.65 ms with the pool, 0.42 ms without; cvxpy unchanged).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import gc
 import json
-import os
 import time
 import warnings
 from pathlib import Path
@@ -160,6 +166,7 @@ def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[
         "backend_note": c.backend_note,
         "polish": c.polish_note,
         "load_average": os.getloadavg()[0],
+        "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
         "samples": len(states),
         "mpc_states": len(mpc),
         "fallbacks": fallbacks,

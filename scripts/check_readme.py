@@ -5,8 +5,10 @@ Usage::
     python scripts/check_readme.py [--readme README.md] [--json docs/bench/bench_step.json]
         [--rtol 0.01]
 
-The table sits between ``<!-- bench_step:begin -->`` and ``<!-- bench_step:end -->``;
-every data row is ``| label | `dotted.json.key` | value … |``.  The value is the first
+A table sits between ``<!-- bench_step:begin -->`` and ``<!-- bench_step:end -->``
+and is checked against ``--json``; ``<!-- bench_step:begin PATH -->`` names its own
+JSON instead (PATH relative to the README).  Every data row is
+``| label | `dotted.json.key` | value … |``.  The value is the first
 number in the third cell (units and ``×`` are ignored) and must equal the JSON
 value at the key within the relative tolerance ``rtol`` (default 1 %: the README
 rounds to 2–3 significant digits, so only rounding may differ).  Exit status 0
@@ -22,16 +24,27 @@ import sys
 from pathlib import Path
 from typing import Any
 
-BEGIN, END = "<!-- bench_step:begin -->", "<!-- bench_step:end -->"
+BEGIN = re.compile(r"<!-- bench_step:begin(?:\s+(\S+))?\s*-->")
+END = "<!-- bench_step:end -->"
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", re.IGNORECASE)
 KEY = re.compile(r"`([^`]+)`")
 
 
-def table_rows(readme: str) -> list[tuple[str, str, float]]:
-    """(label, key, value) of every data row between the markers."""
-    if BEGIN not in readme or END not in readme:
-        raise ValueError(f"the README has no {BEGIN} … {END} table")
-    body = readme.split(BEGIN, 1)[1].split(END, 1)[0]
+def tables(readme: str) -> list[tuple[str | None, str]]:
+    """(JSON path named by the marker or None, body) of every marked table."""
+    found = []
+    for match in BEGIN.finditer(readme):
+        rest = readme[match.end() :]
+        if END not in rest:
+            raise ValueError(f"the table opened by {match.group(0)} has no {END}")
+        found.append((match.group(1), rest.split(END, 1)[0]))
+    if not found:
+        raise ValueError(f"the README has no <!-- bench_step:begin --> … {END} table")
+    return found
+
+
+def table_rows(body: str) -> list[tuple[str, str, float]]:
+    """(label, key, value) of every data row of one table body."""
     rows = []
     for line in body.splitlines():
         cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
@@ -56,10 +69,10 @@ def lookup(data: Any, key: str) -> float:
     return float(data)
 
 
-def check(readme: str, report: dict[str, Any], rtol: float) -> list[str]:
+def check(rows: list[tuple[str, str, float]], report: dict[str, Any], rtol: float) -> list[str]:
     """One message per row whose value differs from the JSON by more than rtol."""
     problems = []
-    for label, key, value in table_rows(readme):
+    for label, key, value in rows:
         try:
             expected = lookup(report, key)
         except KeyError:
@@ -70,6 +83,16 @@ def check(readme: str, report: dict[str, Any], rtol: float) -> list[str]:
     return problems
 
 
+def check_all(readme: Path, default_json: Path, rtol: float) -> list[str]:
+    """The messages of every marked table of ``readme``, each against its JSON."""
+    problems = []
+    for path, body in tables(readme.read_text()):
+        source = default_json if path is None else readme.parent / path
+        report = json.loads(source.read_text())
+        problems += [f"{source}: {line}" for line in check(table_rows(body), report, rtol)]
+    return problems
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--readme", type=Path, default=Path("README.md"))
@@ -77,7 +100,7 @@ def main() -> None:
     parser.add_argument("--rtol", type=float, default=0.01)
     args = parser.parse_args()
     try:
-        problems = check(args.readme.read_text(), json.loads(args.json.read_text()), args.rtol)
+        problems = check_all(args.readme, args.json, args.rtol)
     except (OSError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

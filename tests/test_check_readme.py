@@ -57,3 +57,19 @@ def test_missing_key_and_missing_table(tmp_path: Path) -> None:
     assert result.returncode == 1 and "not a number" in result.stdout
     result = _run(tmp_path, "# no table\n", REPORT)
     assert result.returncode == 2 and "error:" in result.stderr
+
+
+def test_a_table_that_names_its_json_is_checked_against_that_file(tmp_path: Path) -> None:
+    second = """
+<!-- bench_step:begin other.json -->
+| figure | JSON key | value |
+|---|---|---|
+| generated p50 | `step_ms.p50` | {p50} ms |
+<!-- bench_step:end -->
+"""
+    (tmp_path / "other.json").write_text(json.dumps({"step_ms": {"p50": 0.439}}))
+    both = README.format(p50="1.03", du="6.0e-11") + second
+    assert _run(tmp_path, both.format(p50="0.44"), REPORT).returncode == 0
+    stale = _run(tmp_path, both.format(p50="0.39"), REPORT)
+    assert stale.returncode == 1
+    assert "other.json: generated p50" in stale.stdout and "0.439" in stale.stdout
