@@ -181,6 +181,8 @@ def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[
         "step_ms": stats([step_t[i] for i in mpc]),
         "step_ms_by_mode": {m: stats(v) for m, v in sorted(by_mode.items())},
         "step_ms_by_start": {m: stats(v) for m, v in sorted(by_kind.items())},
+        "step_solve_ms": stats([results[i].solve_time for i in mpc]),
+        "step_iterations_p50": float(np.median([results[i].iterations for i in mpc])),
         "step_unpolished_ms": stats(list(times["unpolished"].values())),
         "original_form_clarabel_ms": stats(list(times["original"].values())),
         "cvxpy_dpp_ms": stats(list(times.get("cvxpy", {}).values())),
@@ -318,6 +320,7 @@ def render(report: dict[str, Any], console: Console) -> None:
         table.add_column(column, justify="right")
     rows = [(f"step, {m}", s) for m, s in report["step_ms_by_mode"].items()]
     rows += [(f"step, mpc, {k} states", s) for k, s in report["step_ms_by_start"].items()]
+    rows += [("  of which solver calls (warm-up pass)", report["step_solve_ms"])]
     rows += [("step without polish (mpc states)", report["step_unpolished_ms"])]
     rows += [("original form, bare Clarabel", report["original_form_clarabel_ms"])]
     rows += [("cvxpy DPP re-solve", report["cvxpy_dpp_ms"])]

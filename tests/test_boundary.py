@@ -319,8 +319,9 @@ def test_solver_panics(cache_file: Path) -> None:
     with pytest.raises(CacheError, match="panicked"):
         Controller.load(cache_file, backend=lambda p: _Panics(p, "setup"))
     c = Controller.load(cache_file, backend=lambda p: _Panics(p, "solve"), time_budget=np.inf)
-    res = c.step(COUNTEREXAMPLE, 0)  # the panic fails the attempt; Clarabel's retry answers
-    assert "index 12 solver panicked" in res.status and "retry 1" not in res.status
+    res = c.step(COUNTEREXAMPLE, 0)  # the panic fails the attempt; Clarabel's retries answer
+    assert res.status.count("solver panicked") == 1 and "index 12 solver panicked" in res.status
+    assert "retry 1) solver" not in res.status and "retry 2) solver" not in res.status
     assert res.mode == "mpc" and res.index == 12 and np.isfinite(res.u).all()
 
 

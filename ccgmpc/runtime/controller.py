@@ -38,7 +38,10 @@ Control law at tick k with measured state x (docs/runtime.md has the proofs):
 5. **Polish** (default; ``polish=False`` at load turns it off).  Each answer is
    first polished to the KKT point of its active set (:mod:`ccgmpc.runtime.polish`);
    a polished answer that passes the KKT check is judged first, then, if it fails
-   or is refused, the interior-point answer.  The rule below decides either way.
+   or is refused, the interior-point answer.  When the polish fails on the loose
+   first solve (or on a retry solved only to reduced accuracy) and a retry is left,
+   that answer is kept in reserve and the next retry tries for an exact one.  The
+   rule below decides acceptance either way.
    **Successor certificate** (robust mode).  An answer counts only if its
    u(0), pulled exactly into U (:class:`InputProjector`), gives a true
    successor A x + B u(0) that :class:`SuccessorCertificate` places within the
@@ -693,9 +696,11 @@ class Controller:
                 polished = not isinstance(answer, str)
                 if not polished:
                     answer = self._accept(idx, xv, b, z, ws)
-                    if self._polish and attempt == 0 and self._make_retries:
-                        # an unpolished answer of the loose first solve is kept in reserve
-                        # while the precise retry tries for an exact one
+                    last = attempt == len(self._make_retries)
+                    if self._polish and not last and (attempt == 0 or words != "solved"):
+                        # an unpolished answer of the loose first solve, or of a retry that
+                        # was only solved to reduced accuracy, is kept in reserve while the
+                        # next retry tries for an exact one
                         if not isinstance(answer, str):
                             spare = answer, words
                         failures.append(f"{label} polish not certified")

@@ -46,7 +46,7 @@ enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
 /* Newton gives up when its residual grows past this multiple of the first one: from an
  * interior-point start that happens only for a wrong active set, and the KKT check would
  * refuse the result anyway (a failed polish then costs one factorisation, not twelve). */
-#define DIVERGED 1e3
+#define DIVERGED 1e6
 /* Factorisations one polish may spend over all its active-set rounds: a converging polish
  * needs one to three; past this it is not converging and gives up. */
 #define MAX_FACTORS 8
