@@ -51,7 +51,8 @@ def test_missing_compiler_skips_the_generated_column(
     capsys: pytest.CaptureFixture[str],
     tmp_path: Path,
 ) -> None:
-    """Both sweeps on N = 2, n_horizons = 1 with CC pointing nowhere: one line says why, the
+    """Both sweeps on N = 2, n_horizons = 1 with CC pointing nowhere (or without qocogen):
+    one line says why, the
     portable step figures are there, and the cache the pipeline built (then deleted) holds
     the same largest problem as the direct compile + compact of the portable sweep."""
     monkeypatch.setenv("CC", "/nonexistent/cc")
@@ -62,7 +63,11 @@ def test_missing_compiler_skips_the_generated_column(
     argv = ["--backend", "both", "--configs", "2:1", "--states", "6", "--json", str(out)]
     bench.main([str(ROOT / "configs" / "phantom4pro.yaml"), *argv])
     printed = capsys.readouterr().out
-    line = "generated backend skipped: the C compiler CC='/nonexistent/cc' is not found"
+    from ccgmpc.build.codegen import codegen_available
+
+    why = codegen_available()  # without the [codegen] extra qocogen is named first
+    assert why in ("the C compiler CC='/nonexistent/cc' is not found", bench.codegen_missing())
+    line = f"generated backend skipped: {why}"
     assert printed.count(line) == 1
     assert "Traceback" not in printed
 
