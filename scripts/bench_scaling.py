@@ -274,7 +274,7 @@ def run_generated(
 
     missing = codegen_missing()
     if missing is not None:
-        console.print(f"generated backend skipped: {missing}", soft_wrap=True)
+        console.print(f"generated backend skipped: {missing}", soft_wrap=True, markup=False)
     rng = np.random.default_rng(seed)
     out = []
     for config in configs:
