@@ -32,7 +32,7 @@ reports failure and the caller keeps the interior-point answer.
 
 **Engines.**  The same algorithm runs in compiled C (``polish.c``, built by pip
 as the optional extension ``ccgmpc.runtime._polish`` and called through ctypes,
-about 20–60 µs per polish here) or in numpy (several hundred µs); ``"auto"``
+tens of microseconds per polish) or in numpy (about ten times slower); ``"auto"``
 takes C when the extension is present.  The C engine needs the duals y, so a
 call without them uses numpy.
 """
