@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from pathlib import Path
 
 import clarabel
@@ -195,3 +196,26 @@ def test_rows_violated_below_the_activity_threshold_join_the_active_set(cache_fi
     res = c.step(x, 2)
     assert res.mode == "mpc" and res.index == 10 and res.polished
     assert "index 10 polish not certified" in res.status
+
+
+class _SlowFailure:
+    def solve(self, b: np.ndarray) -> tuple[bool, str, None, int]:
+        time.sleep(0.15)
+        return False, "numerical error", None, 1
+
+
+def test_the_reserve_answer_flies_when_the_budget_ends_the_retries(cache_file: Path) -> None:
+    """A loose answer the successor certificate accepted but the polish did not certify
+    is applied, not the fallback, when the time budget runs out during the retries."""
+    c = Controller.load(cache_file, solver="clarabel", time_budget=0.1)
+    rng = np.random.default_rng(3)
+    m = c.indices[-1]
+    x = start_state(c, "interior", rng, index=m)
+    impossible = KKTTolerances(primal=-1.0, dual=-1.0, complementarity=-1.0, stationarity=-1.0)
+    c._polishers = {i: Polisher(p, impossible) for i, p in c.problems.items()}
+    c._make_retries = tuple(lambda p: _SlowFailure() for _ in c._make_retries)
+    c._local = threading.local()
+    res = c.step(x, c.sequence_length - m)
+    assert res.mode == "mpc" and res.index == m and not res.polished
+    assert res.budget_exceeded and "unpolished" in res.status
+    assert res.successor_miss is not None and res.successor_miss <= c.successor_tol
