@@ -8,8 +8,9 @@ a point (z, y) is optimal iff the KKT conditions hold: s = b − A z ∈ K
 (primal feasibility), y ∈ K* = ℝᵐᵉ × ℝ₊ᵐⁿ × SOC × … (dual feasibility),
 sᵀy = 0 cone by cone (complementarity) and P z + q + Aᵀ y = 0 (stationarity).
 
-**Polish.**  From the interior-point z the active set is read off the slacks
-(threshold ``ACTIVE_TOL``): a non-negative row with s_i ≈ 0 is an equality;
+**Polish.**  From the interior-point pair (z, y) the active set is read off by
+comparing slacks with duals (a row is active when its dual exceeds its slack; without
+duals, when its slack is below ``ACTIVE_TOL``): a non-negative row with s_i ≈ 0 is an equality;
 a second-order block with s ≈ 0 is pinned at the apex (all its rows are
 equalities, its dual free inside K*); a block with s₀ ≈ ‖s₁‖ is on the
 boundary, where complementarity forces y = α J s with J = diag(1, −I), α ≥ 0,
@@ -23,8 +24,11 @@ equality rows A_E (precomputed, orthonormal) and z_p = A_E⁺ b_E, so A_E z = b_
 holds exactly at every iterate.  The Hessian of the Lagrangian is
 P − Σ α_K A_Kᵀ J A_K.  The equality duals are y_E = −(A_Eᵀ)⁺ (P z + q + …)
 afterwards.  Everything that does not depend on the active set (A N, Nᵀ P N,
-A_E⁺, (A_Eᵀ)⁺) is factored once per problem; a tick solves one small dense
-system per Newton step (a few dozen unknowns, LAPACK).
+A_E⁺, (A_Eᵀ)⁺) is factored once per problem; a tick solves small dense systems
+of a few dozen unknowns (numpy: LAPACK at every step; C: one LU factorisation per
+active-set round, then chord steps while the residual falls 4× per step, giving up
+after eight factorisations or when the residual grows 10⁶-fold).  After each round,
+rows with a negative multiplier leave and violated rows join (``ACTIVE_SET_ROUNDS``).
 
 **Check.**  The polished pair counts as *certified* only if every KKT residual
 is within its tolerance (:class:`KKTTolerances`).  Otherwise the polish
