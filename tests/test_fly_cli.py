@@ -102,6 +102,7 @@ def test_missing_mission_file(cache_file, tmp_path) -> None:
         (["--wind", "3,0,0"], "--wind"),
         (["--max-ticks", "0"], "--max-ticks"),
         (["--every", "-1"], "--every"),
+        (["--sim", "rotorpy", "--disturbance", "worst"], "--disturbance worst draws"),
     ],
 )
 def test_bad_options_exit_2(cache_file, tmp_path, extra: list[str], words: str) -> None:

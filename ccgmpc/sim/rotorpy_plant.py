@@ -416,6 +416,11 @@ def make_plant(context: Any) -> RotorpyPlant:
     from ccgmpc.sim.vehicles import VEHICLES, load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
+    if getattr(context, "disturbance", "none") != "none":
+        raise ValueError(
+            f"--disturbance {context.disturbance} draws d ∈ D for the linear plant; on rotorpy "
+            "the disturbance is the real one: use --wind and --noise"
+        )
     try:
         require_rotorpy()
     except ImportError as err:
