@@ -103,6 +103,7 @@ def test_missing_mission_file(cache_file, tmp_path) -> None:
         (["--max-ticks", "0"], "--max-ticks"),
         (["--every", "-1"], "--every"),
         (["--sim", "rotorpy", "--disturbance", "worst"], "--disturbance worst draws"),
+        (["--time-budget", "0"], "--time-budget"),
     ],
 )
 def test_bad_options_exit_2(cache_file, tmp_path, extra: list[str], words: str) -> None:

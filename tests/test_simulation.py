@@ -148,6 +148,20 @@ def test_cli_run(cache_file: Path, tmp_path: Path) -> None:
     assert runner.invoke(app, ["run", str(tmp_path / "junk.h5")]).exit_code == 2
 
 
+def test_cli_run_time_budget(cache_file: Path) -> None:
+    """--time-budget reaches the controller: a budget nobody meets gives fallback ticks that
+    say so, inf removes it, and a value that is not a positive number is refused."""
+    runner = CliRunner()
+    tight = runner.invoke(app, ["run", str(cache_file), "--steps", "2", "--time-budget", "1e-6"])
+    assert "fallback ticks (no problem solved): 2" in tight.output
+    free = runner.invoke(app, ["run", str(cache_file), "--steps", "2", "--time-budget", "inf"])
+    assert free.exit_code == 0 and "fallback ticks (no problem solved): 0" in free.output
+    for bad in ("0", "-5", "abc", "nan"):
+        out = runner.invoke(app, ["run", str(cache_file), "--time-budget", bad])
+        assert out.exit_code == 2
+        assert out.output.strip().splitlines()[-1].startswith("error: --time-budget")
+
+
 def test_cli_run_from_a_spec_uses_the_cache(
     cache_file: Path, configs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -35,6 +35,29 @@ CacheOrSpecPath = Annotated[
 EXIT_BAD_INPUT = 2
 EXIT_VIOLATION = 1
 
+TimeBudget = Annotated[
+    str | None,
+    typer.Option(
+        "--time-budget",
+        help="Hard budget of one tick in milliseconds, or inf for none (default: half of Ts).",
+    ),
+]
+"""The --time-budget option of the commands that step a controller."""
+
+
+def time_budget(text: str | None) -> float | None:
+    """Seconds for ``Controller.load(time_budget=…)`` from the --time-budget text (ms);
+    None for the default.  A value that is not a positive number of ms exits with code 2."""
+    if text is None:
+        return None
+    try:
+        ms = float(text)
+    except ValueError:
+        ms = float("nan")
+    if not ms > 0:
+        fail(ValueError(f"--time-budget must be a positive number of ms or inf, got {text!r}"))
+    return ms / 1e3
+
 
 @app.callback(no_args_is_help=True)
 def main() -> None:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, app, fail
+from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, TimeBudget, app, fail, time_budget
 
 if TYPE_CHECKING:
     from ccgmpc.flight.loop import FlightLog
@@ -59,6 +59,7 @@ def fly(
     wind: Annotated[str | None, _plant_option("wind", "Wind model")] = None,
     noise: Annotated[str | None, _plant_option("noise", "Estimate noise")] = None,
     delay: Annotated[str | None, _plant_option("delay", "Estimate delay in ticks, 0 or 1")] = None,
+    budget: TimeBudget = None,
 ) -> None:
     """Fly a waypoint mission: the governor moves the setpoint only where the certificate holds.
 
@@ -91,6 +92,7 @@ def fly(
     for name, value in (("hold", hold), ("every", every)):
         if value < 0:
             fail(ValueError(f"--{name} must be non-negative, got {value}"))
+    seconds = time_budget(budget)
     try:
         plan = load_mission(mission)
     except MissionError as err:
@@ -100,7 +102,7 @@ def fly(
     file = cache_file(file)
     try:
         artifacts = read_artifacts(file)
-        controller = Controller.from_artifacts(artifacts)
+        controller = Controller.from_artifacts(artifacts, time_budget=seconds)
         airframe = Vehicle.from_artifacts(artifacts)
         options = dict(zip(PLANT_OPTIONS, (vehicle, wind, noise, delay), strict=True))
         context = PlantContext(

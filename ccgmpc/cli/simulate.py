@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, app, fail
+from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, TimeBudget, app, fail, time_budget
 from ccgmpc.cli.design import cache_file
 from ccgmpc.cli.render import campaign_table, plot_run, run_summary, run_table
 
@@ -44,6 +44,7 @@ def run(
     strict: Annotated[
         bool, typer.Option("--strict", help="Stop at the first tick no problem solves.")
     ] = False,
+    budget: TimeBudget = None,
 ) -> None:
     """Simulate the closed loop x⁺ = A x + B u + d with the compiled controller.
 
@@ -67,9 +68,10 @@ def run(
         )
     if steps is not None and steps < 0:
         fail(ValueError(f"--steps must be non-negative, got {steps}"))
+    seconds = time_budget(budget)
     file = cache_file(file)
     try:
-        controller = Controller.load(file, strict=strict)
+        controller = Controller.load(file, strict=strict, time_budget=seconds)
     except (CacheError, ValueError) as err:
         fail(err)
     if x0 is None:
