@@ -136,7 +136,7 @@ def test_compiled_polish_is_certified_by_the_numpy_kkt_check(cache_file: Path) -
     for m in c.indices:
         compiled = Polisher(c.problems[m], engine="c")
         numpy_engine = Polisher(c.problems[m], engine="numpy")
-        first = c._readouts[m].first_input
+        first = c.problems[m].first_input
         for kind in ("boundary", "interior", "interior"):
             x = start_state(c, kind, rng, index=m)
             b = c.problems[m].b(x)

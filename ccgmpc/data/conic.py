@@ -14,6 +14,7 @@ it, the runtime solves it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -114,17 +115,25 @@ class ConicProblem:
         out = self.lift @ z + self.lift_0  # type: ignore[operator]
         return out if x is None else out + self.lift_x @ x  # type: ignore[operator]
 
+    @functools.cached_property
+    def _readout(self) -> _Readout | None:
+        """The rows of the lift that hold u(0..N−1) and x(0..N), dense, built on first use
+        (compact problems only): a scipy row slice per call costs tens of microseconds,
+        these products about one."""
+        return None if self.lift is None else _Readout.of(self)
+
     def first_input(self, z: np.ndarray) -> np.ndarray:
         """u(0) from a solution vector z."""
-        start = self.u_slice[0]
-        if self.lift is None:
-            return z[start : start + self.n_u]
-        rows = slice(start, start + self.n_u)
-        return self.lift[rows] @ z + self.lift_0[rows]  # type: ignore[index]
+        r = self._readout
+        if r is None:
+            return z[self.u_slice[0] : self.u_slice[0] + self.n_u]
+        return r.inputs[: self.n_u] @ z + r.inputs_0[: self.n_u]
 
     def inputs(self, z: np.ndarray) -> np.ndarray:
         """u(0..N−1) as an (N, n_u) array."""
-        return self.full(z)[self.u_slice[0] : self.u_slice[1]].reshape(-1, self.n_u)
+        r = self._readout
+        out = np.asarray(z)[slice(*self.u_slice)] if r is None else r.inputs @ z + r.inputs_0
+        return out.reshape(-1, self.n_u)
 
     def states(self, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         """x(0..N) as an (N+1, n_x) array.
@@ -132,10 +141,35 @@ class ConicProblem:
         A compact problem has substituted x(0) = x; without the measured x its
         row 0 is NaN (rows 1..N never depend on it).
         """
-        out = self.full(z, x)[self.x_slice[0] : self.x_slice[1]].reshape(-1, self.n_x)
-        if self.lift is not None and x is None:
+        r = self._readout
+        if r is None:
+            return np.asarray(z)[slice(*self.x_slice)].reshape(-1, self.n_x)
+        out = r.states @ z + r.states_0
+        if x is not None:
+            out += r.states_x @ x
+        out = out.reshape(-1, self.n_x)
+        if x is None:
             out[0] = np.nan
         return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Readout:
+    """u(0..N−1) = inputs·y + inputs_0 and x(0..N) = states·y + states_x·x + states_0 for a
+    compact problem's solution y (the rows of z = lift·y + lift_x·x + lift_0)."""
+
+    inputs: np.ndarray
+    inputs_0: np.ndarray
+    states: np.ndarray
+    states_x: np.ndarray
+    states_0: np.ndarray
+
+    @classmethod
+    def of(cls, p: ConicProblem) -> _Readout:
+        lift = p.lift.toarray()  # type: ignore[union-attr]
+        u, x = slice(*p.u_slice), slice(*p.x_slice)
+        parts = (lift[u], p.lift_0[u], lift[x], p.lift_x[x], p.lift_0[x])  # type: ignore[index]
+        return cls(*(np.ascontiguousarray(a, dtype=float) for a in parts))
 
 
 def clarabel_cones(cones: Sequence[tuple[ConeName, int]]) -> list[Any]:

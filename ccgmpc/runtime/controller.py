@@ -104,7 +104,6 @@ from ccgmpc.runtime.checks import (
 )
 from ccgmpc.runtime.handover import BoxEllipsoidTest
 from ccgmpc.runtime.polish import Polisher
-from ccgmpc.runtime.readout import Readout
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -285,9 +284,7 @@ class Controller:
         self.groups = {g: tuple(int(i) for i in idx) for g, idx in (groups or {}).items()}
         self.solver = solver
         self.backend_note = f"{solver} on every problem"
-        if time_budget is None and np.isfinite(self.Ts) and self.Ts > 0:
-            time_budget = BUDGET_FRACTION * self.Ts
-        self.time_budget = None if time_budget is None or np.isinf(time_budget) else time_budget
+        self.time_budget = tick_budget(time_budget, self.Ts)
         time_budget = self.time_budget
         self.strict = strict
         self.n_x, self.n_u = self.B.shape
@@ -320,11 +317,9 @@ class Controller:
         self._b0 = {i: np.ascontiguousarray(p.b0, dtype=float) for i, p in self.problems.items()}
         self._Bx = {i: np.ascontiguousarray(p.Bx, dtype=float) for i, p in self.problems.items()}
         self._ladders = {i: self._ladder(i) for i in expected}
-        self._readouts = {i: Readout.of(p) for i, p in self.problems.items()}
         self._checks = (  # thesis mode's acceptance test; robust mode certifies successors
             {i: SolutionCheck(p) for i, p in self.problems.items()} if self.mode == "thesis" else {}
         )
-        self._polish = bool(polish)
         self._polishers = {i: Polisher(p) for i, p in self.problems.items()} if polish else {}
         engines = {pol.engine for pol in self._polishers.values()}
         self.polish_note = (
@@ -417,8 +412,8 @@ class Controller:
             from ccgmpc.runtime.generated import generated_factory
 
             loose = POLISHED_CLARABEL if polish else {}
-            limit = BUDGET_FRACTION * artifacts.Ts if time_budget is None else time_budget
-            budget = {"time_limit": float(limit)} if 0 < limit < np.inf else {}
+            limit = tick_budget(time_budget, artifacts.Ts)
+            budget = {} if limit is None else {"time_limit": limit}
             fallback = backend_factory("clarabel", {**budget, **loose, **(settings or {})})
             backend, note = generated_factory(
                 path,
@@ -543,7 +538,7 @@ class Controller:
     @property
     def polish(self) -> bool:
         """Whether answers are polished (fixed at construction; see :meth:`load`)."""
-        return self._polish
+        return bool(self._polishers)
 
     @property
     def tick(self) -> int:
@@ -697,7 +692,7 @@ class Controller:
                 if not polished:
                     answer = self._accept(idx, xv, b, z, ws)
                     last = attempt == len(self._make_retries)
-                    if self._polish and not last and (attempt == 0 or words != "solved"):
+                    if self._polishers and not last and (attempt == 0 or words != "solved"):
                         # an unpolished answer of the loose first solve, or of a retry that
                         # was only solved to reduced accuracy, is kept in reserve while the
                         # next retry tries for an exact one
@@ -753,10 +748,10 @@ class Controller:
         u, miss, z = answer
         late = self.time_budget is not None and perf_counter() - t0 > self.time_budget
         reason = self._mpc_reason + ("; the answer came after the budget" if late else "")
-        plan = self._readouts[idx]
+        problem = self.problems[idx]
         return StepResult(
             u, "mpc", idx, status, solve_time, perf_counter() - t0, iterations,
-            plan.states(z, x), plan.inputs(z), late, reason, tick, miss, polished,
+            problem.states(z, x), problem.inputs(z), late, reason, tick, miss, polished,
         )  # fmt: skip
 
     def _polished_answer(self, idx: int, backend: Any, b: np.ndarray, z: Any) -> Any:
@@ -797,7 +792,7 @@ class Controller:
         zv = np.asarray(z, dtype=float)
         if zv.shape != (self.problems[idx].n_variables,) or not np.isfinite(zv).all():
             return "answer is not a finite vector of the problem's size"
-        u = self._project(self._readouts[idx].first_input(zv))
+        u = self._project(self.problems[idx].first_input(zv))
         if self.mode == "thesis":
             v = self._checks[idx].violation(zv, b)
             if v > self.solution_tol:
@@ -818,6 +813,15 @@ class Controller:
             f"n_x={self.n_x}, n_u={self.n_u}, N={self.N}, n_horizons={self.n_horizons}, "
             f"problems={self.indices[0]}..{self.indices[-1]})"
         )
+
+
+def tick_budget(time_budget: float | None, Ts: float) -> float | None:
+    """The hard budget of a tick in seconds, None for none: ``time_budget`` as given
+    (``math.inf`` meaning none), or ``BUDGET_FRACTION``·Ts when it is None and Ts is a
+    positive number."""
+    if time_budget is None and np.isfinite(Ts) and Ts > 0:
+        time_budget = BUDGET_FRACTION * Ts
+    return None if time_budget is None or np.isinf(time_budget) else float(time_budget)
 
 
 def _frozen(value: npt.ArrayLike) -> np.ndarray:
