@@ -1,7 +1,9 @@
-"""The compiled part of ccgmpc: the active-set polish, built when a C compiler is present.
+"""The compiled parts of ccgmpc, built when a C compiler is present: the active-set polish
+and the dense interior-point solver.
 
-Everything else is configured in pyproject.toml.  The extension is optional: without a
-compiler the install succeeds and ``ccgmpc.runtime.polish`` uses its numpy engine.
+Everything else is configured in pyproject.toml.  Both extensions are optional: without a
+compiler the install succeeds, ``ccgmpc.runtime.polish`` uses its numpy engine and the
+controller solves with Clarabel.
 """
 
 from setuptools import Extension, setup
@@ -13,6 +15,12 @@ setup(
             sources=["ccgmpc/runtime/polish.c"],
             define_macros=[("CCG_PYTHON_MODULE", "1")],
             optional=True,
-        )
+        ),
+        Extension(
+            "ccgmpc.runtime._ipm",
+            sources=["ccgmpc/runtime/ipm.c"],
+            define_macros=[("CCG_PYTHON_MODULE", "1")],
+            optional=True,
+        ),
     ]
 )

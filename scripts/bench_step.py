@@ -373,7 +373,7 @@ def main() -> None:
     parser.add_argument(
         "--backend",
         default="clarabel",
-        choices=("clarabel", "generated", "qoco", "osqp", "auto"),
+        choices=("clarabel", "ipm", "generated", "qoco", "osqp", "auto"),
         help="solver the controller loads (default clarabel, the portable backend)",
     )
     parser.add_argument("--json", type=Path, default=None, help="also write the report here")

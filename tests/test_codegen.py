@@ -26,12 +26,12 @@ from ccgmpc.runtime.cache import read_artifacts
 from ccgmpc.runtime.controller import Controller
 from ccgmpc.runtime.generated import (
     GeneratedSolver,
-    LadderBackend,
     _GeneratedBackend,
     codegen_dir,
     library_name,
     verify_generated,
 )
+from ccgmpc.runtime.ladder import LadderBackend
 
 UNAVAILABLE = codegen_available()
 needs_codegen = pytest.mark.skipif(

@@ -142,8 +142,8 @@ def info(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.runtime.backends import auto_backend
     from ccgmpc.runtime.cache import read_artifacts, summary
-    from ccgmpc.runtime.generated import backend_status
     from ccgmpc.runtime.polish import compiled_library
 
     try:
@@ -154,7 +154,7 @@ def info(
     polish = "compiled (C)" if library is not None else f"numpy ({why})"
     facts = {
         **summary(artifacts),
-        "backend": backend_status(file, artifacts.problems),
+        "backend": auto_backend(file, artifacts.problems),
         "polish": f"on by default, {polish}",
     }
     if as_json:

@@ -9,7 +9,8 @@ between threads; the controller builds one set per thread.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import os
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal, Protocol
 
 import clarabel
@@ -19,10 +20,12 @@ import scipy.sparse as sp
 from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime.generated import QOCO_STATUS, qoco_rows
 
-SolverName = Literal["clarabel", "qoco", "osqp", "generated"]
-SOLVERS: tuple[SolverName, ...] = ("clarabel", "qoco", "osqp", "generated")
-"""``"generated"``: the build's compiled solvers with Clarabel behind them
-(:mod:`ccgmpc.runtime.generated`); only :meth:`Controller.load` can attach them."""
+SolverName = Literal["clarabel", "ipm", "qoco", "osqp", "generated"]
+SOLVERS: tuple[SolverName, ...] = ("clarabel", "ipm", "qoco", "osqp", "generated")
+"""``"ipm"``: the compiled dense interior-point solver with Clarabel behind it
+(:mod:`ccgmpc.runtime.ipm`); ``"generated"``: the build's compiled solvers with Clarabel
+behind them (:mod:`ccgmpc.runtime.generated`), which only :meth:`Controller.load` can
+attach."""
 
 # Clarabel statuses: (usable solution, plain words).
 _CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
@@ -91,13 +94,36 @@ def is_panic(exc: BaseException) -> bool:
     return type(exc).__name__ == "PanicException"
 
 
+def auto_backend(cache_file: str | os.PathLike[str], problems: Sequence[ConicProblem]) -> str:
+    """Which backend ``Controller.load(solver="auto")`` uses for ``cache_file``, in one
+    line (checks the files only; loads no problem): the compiled dense interior-point
+    solver when its extension loads (fastest: docs/performance.md), else the generated
+    solvers when they verify, else Clarabel."""
+    from ccgmpc.runtime.generated import backend_status
+    from ccgmpc.runtime.ipm import IPM_NOTE, compiled_library
+
+    lib, why = compiled_library()
+    if lib is not None:
+        return IPM_NOTE
+    return f"{backend_status(cache_file, problems)}; no dense interior-point solver: {why}"
+
+
 def backend_factory(
     solver: SolverName, settings: Mapping[str, Any] | None = None
 ) -> BackendFactory:
-    """The factory of the named backend with ``settings`` (solver-specific overrides)."""
+    """The factory of the named backend with ``settings`` (solver-specific overrides; for
+    ``"ipm"`` those of the Clarabel behind it).  ``"ipm"`` raises ValueError when its
+    compiled extension is missing."""
     if solver == "clarabel":
         cs = clarabel_settings(settings)
         return lambda problem: _ClarabelBackend(problem, cs)
+    if solver == "ipm":
+        from ccgmpc.runtime.ipm import compiled_library, dense_ipm_factory
+
+        lib, why = compiled_library()
+        if lib is None:
+            raise ValueError(f"the dense interior-point solver is not available: {why}")
+        return dense_ipm_factory(backend_factory("clarabel", settings))
     if solver == "generated":
         raise ValueError("the generated backend needs its cache file: use Controller.load")
     make = _QocoBackend if solver == "qoco" else _OsqpBackend

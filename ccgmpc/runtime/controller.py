@@ -103,6 +103,8 @@ from ccgmpc.runtime.checks import (
     SuccessorCertificate,
 )
 from ccgmpc.runtime.handover import BoxEllipsoidTest
+from ccgmpc.runtime.ipm import IPM_NOTE
+from ccgmpc.runtime.ipm import compiled_library as ipm_library
 from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sets import CCG
 
@@ -343,7 +345,7 @@ class Controller:
             self._make: BackendFactory = backend
         else:
             loose = POLISHED_CLARABEL if polish else {}
-            extra = {**budget, **loose} if solver == "clarabel" else {}
+            extra = {**budget, **loose} if solver in ("clarabel", "ipm") else {}
             self._make = backend_factory(solver, {**extra, **(settings or {})})
         self._make_retries: tuple[BackendFactory, ...] = tuple(
             backend_factory("clarabel", {**budget, **retry}) for retry in RETRY_CLARABEL
@@ -395,10 +397,12 @@ class Controller:
         removes it.  Raises
         :class:`ccgmpc.data.artifacts.CacheError` for a file the cache refuses
         or whose problems make a solver panic, and ValueError for artifacts
-        that are inconsistent with the runtime's rules.  ``solver="auto"`` (and
-        ``"generated"``) uses the build's generated solvers, Clarabel behind each,
-        when they exist for this platform and pass their SHA-256 checks, else
-        Clarabel; ``backend_note`` says which and why (``"generated"`` also warns).
+        that are inconsistent with the runtime's rules.  ``solver="auto"`` uses the
+        fastest backend present (:func:`~ccgmpc.runtime.backends.auto_backend`): the
+        compiled dense interior-point solver, else the build's generated solvers when
+        they exist for this platform and pass their SHA-256 checks, else Clarabel, each
+        with Clarabel behind it.  ``"generated"`` asks for the generated solvers (and
+        warns when it falls back); ``backend_note`` says which backend runs and why.
         ``polish`` (default on) polishes every interior-point answer and applies the
         polished u(0) when the KKT check certifies it (:attr:`StepResult.polished`);
         the interior-point solvers then stop at :data:`POLISHED_CLARABEL` /
@@ -408,6 +412,13 @@ class Controller:
 
         artifacts = read_artifacts(path)
         note = f"{solver} on every problem"
+        no_ipm = ""
+        if backend is None and solver == "auto":
+            lib, why = ipm_library()
+            if lib is not None:
+                solver, note = "ipm", IPM_NOTE
+            else:
+                no_ipm = f"; no dense interior-point solver: {why}"
         if backend is None and solver in ("auto", "generated"):
             from ccgmpc.runtime.generated import generated_factory
 
@@ -423,6 +434,7 @@ class Controller:
                 warn=solver == "generated",
             )
             solver = "clarabel" if backend is None else "generated"
+            note += no_ipm
         controller = cls.from_artifacts(
             artifacts,
             solver=solver,  # type: ignore[arg-type]

@@ -12,7 +12,7 @@ rows, then the second-order rows in their order, become (G, h)
 (:func:`qoco_rows`).  A tick only writes b_eq and h; the matrices are constants
 compiled into the solver.
 
-QOCO has no infeasibility certificate, so :class:`LadderBackend` tries the
+QOCO has no infeasibility certificate, so :class:`~ccgmpc.runtime.ladder.LadderBackend` tries the
 generated solver first and asks Clarabel whenever it does not report "solved":
 Clarabel then decides feasibility for that index as it does on the portable path.
 
@@ -39,6 +39,7 @@ import h5py
 import numpy as np
 
 from ccgmpc.data.conic import ConeRows, ConicProblem
+from ccgmpc.runtime.ladder import LadderBackend
 
 MANIFEST = "manifest.json"
 CODEGEN_GROUP = "codegen"
@@ -207,36 +208,6 @@ class _GeneratedBackend:
         if ok and not np.isfinite(x).all():
             ok, words = False, "non-finite solution"
         return ok, words, x, its
-
-
-class LadderBackend:
-    """Generated solver first; Clarabel whenever it does not report "solved".
-
-    QOCO cannot certify infeasibility, so a failed generated solve is never taken
-    as "infeasible": Clarabel answers for that index, and its answer (solved,
-    infeasible, …) is what the controller's ladder sees.  ``last_used`` is
-    ``"generated"`` or ``"clarabel"`` after each call.
-    """
-
-    __slots__ = ("_fallback", "_fast", "dual", "last_used")
-
-    def __init__(self, fast: Any, fallback: Any) -> None:
-        self._fast = fast
-        self._fallback = fallback
-        self.last_used = "generated"
-        self.dual: Any = None
-        """The dual y of the solver that answered last (read by the polish)."""
-
-    def solve(self, b: np.ndarray) -> tuple[bool, str, Any, int]:
-        ok, words, z, its = self._fast.solve(b)
-        if ok:
-            self.last_used = "generated"
-            self.dual = getattr(self._fast, "dual", None)
-            return ok, words, z, its
-        self.last_used = "clarabel"
-        ok2, words2, z2, its2 = self._fallback.solve(b)
-        self.dual = getattr(self._fallback, "dual", None)
-        return ok2, f"{words2} (Clarabel; the generated solver: {words})", z2, its + its2
 
 
 def stored_manifest_digest(cache_file: str | Path, tag: str | None = None) -> str | None:

@@ -44,17 +44,16 @@ call without them uses numpy.
 from __future__ import annotations
 
 import ctypes
-import functools
-import importlib.util
 import threading
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.linalg as la
 import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConeRows, ConicProblem
+from ccgmpc.runtime.elimination import eliminate
+from ccgmpc.runtime.native import load_extension
 
 ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active when no duals are given, and the
@@ -140,15 +139,8 @@ class Polisher:
         self._tails, self._seg = rows.soc_tails, rows.soc_segments
         pairs = zip(self._soc_start, self._soc_dim, strict=True)
         self._cone_rows = [np.arange(st, st + d) for st, d in pairs]
-        n = self._q.size
-        AE = self._A[self._eq]
-        if self._eq.size:
-            self._N, self._AE_pinv = _null_space_and_pinv(AE)
-            self._AEt_pinv = self._AE_pinv.T.copy()
-        else:
-            self._N = np.eye(n)
-            self._AE_pinv = np.zeros((n, 0))
-            self._AEt_pinv = np.zeros((0, n))
+        self._N, self._AE_pinv = eliminate(self._A, self._eq)
+        self._AEt_pinv = self._AE_pinv.T.copy()
         self._AN = self._A @ self._N
         self._NPN = self._N.T @ self._P @ self._N
         self._Nt = np.ascontiguousarray(self._N.T)
@@ -332,26 +324,17 @@ POLISH_ABI = 1
 """Version of polish.c's entry points that this module calls."""
 
 
-@functools.cache
 def compiled_library() -> tuple[ctypes.CDLL | None, str]:
     """The loaded extension ``ccgmpc.runtime._polish`` and a one-line note, or None and
-    why not (not built — no C compiler at install time — or of another ABI)."""
-    spec = importlib.util.find_spec("ccgmpc.runtime._polish")
-    if spec is None or spec.origin is None:
-        return None, "the extension ccgmpc.runtime._polish was not built (no C compiler at install)"
-    try:
-        lib = ctypes.CDLL(spec.origin)
-        abi = int(lib.ccg_polish_abi())
-    except (OSError, AttributeError) as err:
-        return None, f"the extension ccgmpc.runtime._polish cannot be loaded ({err})"
-    if abi != POLISH_ABI:
-        return None, f"the extension has entry points v{abi}, this module needs v{POLISH_ABI}"
-    lib.ccg_polish_dwork.restype = ctypes.c_size_t
-    lib.ccg_polish_iwork.restype = ctypes.c_size_t
-    lib.ccg_polish_dwork.argtypes = lib.ccg_polish_iwork.argtypes = [ctypes.c_void_p]
-    lib.ccg_polish.restype = ctypes.c_int
-    lib.ccg_polish.argtypes = [ctypes.c_void_p] * 9
-    return lib, f"compiled ({spec.origin.rsplit('/', 1)[-1]})"
+    why not (:func:`~ccgmpc.runtime.native.load_extension`)."""
+    lib, note = load_extension("ccgmpc.runtime._polish", "ccg_polish_abi", POLISH_ABI)
+    if lib is not None:
+        lib.ccg_polish_dwork.restype = ctypes.c_size_t
+        lib.ccg_polish_iwork.restype = ctypes.c_size_t
+        lib.ccg_polish_dwork.argtypes = lib.ccg_polish_iwork.argtypes = [ctypes.c_void_p]
+        lib.ccg_polish.restype = ctypes.c_int
+        lib.ccg_polish.argtypes = [ctypes.c_void_p] * 9
+    return lib, note
 
 
 class _CompiledPolish:
@@ -417,18 +400,3 @@ class _CompiledPolish:
         kkt = KKTReport(*(float(v) for v in report), bool(code == 1))
         reason = "KKT conditions hold" if kkt.certified else "KKT check failed"
         return PolishResult(z_out.copy(), y_out.copy(), kkt, kkt.certified, reason)
-
-
-def _null_space_and_pinv(AE: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An orthonormal basis of null(A_E) and A_E⁺, from a pivoted QR of A_Eᵀ when A_E has
-    full row rank (A_Eᵀ Π = Q R gives A_E⁺ = Q_r R_r⁻ᵀ Πᵀ), else from an SVD."""
-    Q, R, piv = la.qr(AE.T, pivoting=True)
-    d = np.abs(np.diag(R))
-    if d.size and d.min() > d.max() * 1e-12:
-        r = d.size
-        pinv = np.empty((AE.shape[1], AE.shape[0]))
-        pinv[:, piv] = Q[:, :r] @ la.solve_triangular(R[:r, :r], np.eye(r), trans="T")
-        return Q[:, r:], pinv
-    Us, sv, Vt = la.svd(AE, full_matrices=True)
-    rank = int((sv > sv.max() * 1e-12).sum()) if sv.size else 0
-    return Vt[rank:].T, (Vt[:rank].T / sv[:rank]) @ Us[:, :rank].T

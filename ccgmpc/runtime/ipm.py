@@ -1,0 +1,190 @@
+"""A dense interior-point solver for the compiled problems, in compiled C (``ipm.c``).
+
+For one problem in Clarabel form (:mod:`ccgmpc.data.conic`)
+
+    min ½ zᵀ P z + qᵀ z   s.t.   A z + s = b,   s ∈ {0}ᵐᵉ × K,   K = ℝ₊ˡ × Q^{d₁} × …,
+
+the equality rows are eliminated once per problem (:mod:`ccgmpc.runtime.elimination`):
+z = A_E⁺ b_E + N w.  What remains is the cone program in w
+
+    min ½ wᵀ H w + cᵀ w   s.t.   G w + s = h,   s ∈ K,
+
+with H = NᵀPN, G = A_K N, h = b_K − A_K A_E⁺ b_E and c = Nᵀq + NᵀP A_E⁺ b_E: only h
+and c depend on the state, through b.  It is solved by the primal–dual
+predictor–corrector method with Nesterov–Todd scaling of Vandenberghe's CVXOPT cone
+solvers (coneqp).  At (w, s, z) with s, z ∈ int K the scaling W (W = diag(√(sᵢ/zᵢ))
+on ℝ₊ˡ; W = η(2vvᵀ − J) with vᵀJv = 1 on each Q^d) satisfies W z = W⁻¹ s = λ, and
+a Newton direction for the complementarity target λ ∘ (W Δz + W⁻¹ Δs) = r_c is
+
+    (H + GᵀW⁻²G) Δw = −r_d − GᵀW⁻¹(W⁻¹ r_p + λ ⧹ r_c),
+
+with r_d = Hw + c + Gᵀz and r_p = Gw + s − h: one dense Cholesky factorisation of
+n_w × n_w per iteration, two solves (predictor r_c = −λ∘λ, corrector
+r_c = −λ∘λ − Δs_a∘Δz_a + σμe with Mehrotra's σ = (μ_aff/μ)³), and a step of 0.99
+of the largest one that stays in K (closed form per cone).  The start is CVXOPT's:
+(H + GᵀG) w = −c + Gᵀh, s = h − Gw, z = −s, each shifted into K.
+
+**What it does not do.**  It has no infeasibility certificate.  It stops with
+"solved" when the scaled residuals and the gap are below ``IPM_TOL``, else after
+``MAX_ITER`` iterations, when w grows past ``DIVERGED`` or when a point leaves K
+numerically — and it never reports "infeasible".  That is why the controller
+uses it only with Clarabel behind it (:class:`~ccgmpc.runtime.ladder.LadderBackend`):
+whenever this solver does not report "solved", Clarabel answers for the index.
+Its answer is not trusted either way: the active-set polish makes u(0) exact and the
+successor certificate decides acceptance, exactly as for every other backend.
+
+**Why dense.**  After the compact form and the elimination, the problems of a
+quadrotor design have n_w ≤ 50 unknowns and ≤ 130 cone rows; a dense factorisation
+of that size costs less than a sparse solver's bookkeeping
+(``scripts/bench_step.py --backend ipm`` measures it against Clarabel and the
+generated solvers in one process).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+
+import numpy as np
+
+from ccgmpc.data.conic import ConeRows, ConicProblem
+from ccgmpc.runtime.elimination import eliminate
+from ccgmpc.runtime.ladder import LadderBackend
+from ccgmpc.runtime.native import load_extension
+
+IPM_ABI = 1
+"""Version of ipm.c's entry points that this module calls."""
+IPM_TOL = 1e-7
+"""Stopping tolerance on the primal and dual residuals (each scaled by max(1, ‖h‖∞),
+max(1, ‖c‖∞)) and on the gap sᵀz (absolute, or relative to the objective).  The
+polish, not this tolerance, makes u(0) exact; 1e-7 is where the polish certified
+every benchmark state (docs/performance.md)."""
+MAX_ITER = 40
+STEP_FRACTION = 0.99
+REG = 1e-11
+"""Added to the diagonal of H + GᵀW⁻²G: H is singular on the stage sets' generator
+variables, and near the optimum W⁻² spans orders of magnitude."""
+DIVERGED = 1e10
+"""Bound on ‖w‖∞ past which the iteration is abandoned (an infeasible or unbounded
+problem, which Clarabel then classifies)."""
+
+IPM_NOTE = "ipm (compiled dense interior point, Clarabel behind it)"
+"""The backend note of a controller that solves with this module."""
+
+_STATUS: dict[int, tuple[bool, str]] = {
+    1: (True, "solved"),
+    0: (False, "iteration limit reached"),
+    -1: (False, "numerical error"),
+    -2: (False, "iterates diverge (likely infeasible)"),
+}
+
+
+class _ProblemC(ctypes.Structure):
+    """``ccg_ipm_problem`` of ipm.c (field order and types must match)."""
+
+    _fields_ = [
+        *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_w", "n_k", "n_nn", "n_soc")),
+        *((name, ctypes.c_void_p) for name in ("eq", "krow", "dim")),
+        *((name, ctypes.c_void_p) for name in ("Gt", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
+        *((name, ctypes.c_double) for name in ("tol", "step_fraction", "reg", "diverged")),
+        ("max_iter", ctypes.c_int),
+    ]
+
+
+def compiled_library() -> tuple[ctypes.CDLL | None, str]:
+    """The loaded extension ``ccgmpc.runtime._ipm`` and a one-line note, or None and why
+    not (:func:`~ccgmpc.runtime.native.load_extension`)."""
+    lib, note = load_extension("ccgmpc.runtime._ipm", "ccg_ipm_abi", IPM_ABI)
+    if lib is not None:
+        lib.ccg_ipm_dwork.restype = ctypes.c_size_t
+        lib.ccg_ipm_dwork.argtypes = [ctypes.c_void_p]
+        lib.ccg_ipm_solve.restype = ctypes.c_int
+        lib.ccg_ipm_solve.argtypes = [ctypes.c_void_p] * 6
+    return lib, note
+
+
+class DenseIPM:
+    """The dense interior-point solver of one problem (module docstring), in the
+    ``solve(b)`` protocol of :mod:`ccgmpc.runtime.backends`.
+
+    Raises ValueError when the compiled extension is missing.  ``dual`` holds the
+    cone duals of the last solve in Clarabel's row order (zero on the equality rows,
+    which the polish recomputes).  One object per thread, like every backend.
+    """
+
+    def __init__(self, problem: ConicProblem, tol: float = IPM_TOL, max_iter: int = MAX_ITER):
+        lib, why = compiled_library()
+        if lib is None:
+            raise ValueError(f"the dense interior-point solver is not available: {why}")
+        rows = ConeRows.of(problem.cones)
+        P = problem.P.toarray()
+        P = np.triu(P) + np.triu(P, 1).T
+        A = problem.A.toarray()
+        q = np.asarray(problem.q, dtype=float)
+        eq = rows.zero
+        soc = [np.arange(h, h + d) for h, d in zip(rows.soc_heads, rows.soc_dims, strict=True)]
+        krow = np.concatenate([rows.nonneg, *soc]).astype(np.int32)
+        N, AEp = eliminate(A, eq)
+        G = A[krow] @ N
+        H = N.T @ P @ N
+        L0 = np.linalg.cholesky(H + G.T @ G + REG * np.eye(H.shape[0]))
+        Gt = np.zeros((_pad4(G.shape[1]), _pad4(G.shape[0])))
+        Gt[: G.shape[1], : G.shape[0]] = G.T
+        self._keep = arrays = {
+            "eq": eq.astype(np.int32), "krow": krow, "dim": rows.soc_dims.astype(np.int32),
+            "Gt": Gt, "H": H, "L0": L0, "c0": N.T @ q, "Tc": N.T @ P @ AEp,
+            "Th": A[krow] @ AEp, "N": N, "AEp": AEp,
+        }  # fmt: skip
+        for name, a in arrays.items():
+            dtype = np.int32 if a.dtype == np.int32 else np.float64
+            arrays[name] = np.ascontiguousarray(a, dtype=dtype) if a.size else np.zeros(1, dtype)
+        n, m = q.size, problem.n_rows
+        self._problem = _ProblemC(
+            n, m, eq.size, N.shape[1], krow.size, rows.nonneg.size, len(soc),
+            *(arrays[k].ctypes.data for k in ("eq", "krow", "dim")),
+            *(arrays[k].ctypes.data for k in ("Gt", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
+            tol, STEP_FRACTION, REG, DIVERGED, max_iter,
+        )  # fmt: skip
+        self._work = np.zeros(int(lib.ccg_ipm_dwork(ctypes.addressof(self._problem))))
+        self._b = np.zeros(m)
+        self._z = np.zeros(n)
+        self.dual = np.zeros(m)
+        """The dual y of the last solve in Clarabel's row order (read by the polish)."""
+        self._info = np.zeros(4)
+        self._call = lib.ccg_ipm_solve
+        self._args = (
+            ctypes.addressof(self._problem),
+            *(a.ctypes.data for a in (self._work, self._b, self._z, self.dual, self._info)),
+        )
+
+    @property
+    def residuals(self) -> tuple[float, float, float]:
+        """(scaled primal residual, scaled dual residual, gap) at the last iterate."""
+        return float(self._info[1]), float(self._info[2]), float(self._info[3])
+
+    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        if b.shape != self._b.shape:
+            raise ValueError(f"b must have shape {self._b.shape}, got {b.shape}")
+        self._b[:] = b
+        code = int(self._call(*self._args))
+        ok, words = _STATUS.get(code, (False, f"unknown status {code}"))
+        if ok and not np.isfinite(self._z).all():
+            ok, words = False, "non-finite solution"
+        return ok, words, self._z.copy(), int(self._info[0])
+
+
+def _pad4(n: int) -> int:
+    """ipm.c's padding of G's dimensions (its vector kernels need no tail)."""
+    return (n + 3) // 4 * 4
+
+
+def dense_ipm_factory(
+    fallback: Callable[[ConicProblem], object],
+) -> Callable[[ConicProblem], object]:
+    """A backend factory: per problem the dense solver with ``fallback(problem)`` (Clarabel)
+    behind it, which answers whenever the dense solver does not report "solved"."""
+
+    def make(problem: ConicProblem) -> LadderBackend:
+        return LadderBackend(DenseIPM(problem), fallback(problem), name="ipm")
+
+    return make
