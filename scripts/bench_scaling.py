@@ -18,7 +18,10 @@ states of S_J: half boundary points pulled in by 1e-6, half interior samples.
 ``--backend portable`` (the default; all of :data:`SWEEPS`): problem J is compiled,
 put in compact form, and solved by Clarabel on the states once in each form, all
 in this process: p50/p99 of the solve (``update(b)`` + ``solve()``), iterations
-and size (variables × rows).
+and size (variables × rows); then, on the compact form and the same states, the
+compiled dense interior-point solver (:mod:`ccgmpc.runtime.ipm`; its columns stay
+empty without the extension): p50/p99 of ``solve(b)``, iterations and n_w, the
+unknowns left after the elimination of the equality rows.
 
 ``--backend generated`` (by default the configurations of :data:`GENERATED_CONFIGS`:
 a compile takes from seconds to minutes per problem index, growing with its size):
@@ -70,6 +73,8 @@ from ccgmpc.design.designer import make_design
 from ccgmpc.design.model import build_model
 from ccgmpc.design.spec import MAX_BYTES, MAX_DEPTH, SpecError, load_spec
 from ccgmpc.design.spec_errors import load_yaml_document
+from ccgmpc.runtime.ipm import DenseIPM
+from ccgmpc.runtime.ipm import compiled_library as ipm_library
 
 Config = tuple[int, int, int | None]
 """(N, n_horizons, terms of Ω_k); ``None`` terms: the spec's own."""
@@ -128,21 +133,16 @@ def _states(S: Any, n: int, rng: np.random.Generator) -> np.ndarray:
     return np.vstack([S.sample(n // 2, rng), *(p + 1e-6 * (centre - p) for p in boundary)])
 
 
-def _time(problem: ConicProblem, states: np.ndarray) -> dict[str, float]:
-    solver = clarabel.DefaultSolver(
-        sp.triu(problem.P, format="csc"), problem.q, problem.A, problem.b0,
-        clarabel_cones(problem.cones), clarabel_settings(),
-    )  # fmt: skip
+def _timed(problem: ConicProblem, states: np.ndarray, solve: Any) -> dict[str, float]:
+    """p50/p99 (ms) and median iterations of ``solve(b) -> iterations`` over the states."""
     times, iters = [], []
     gc.disable()
     try:
         for x in states:
             b = problem.b(x)
             t0 = time.perf_counter()
-            solver.update(b=b)
-            sol = solver.solve()
+            iters.append(solve(b))
             times.append(time.perf_counter() - t0)
-            iters.append(sol.iterations)
     finally:
         gc.enable()
     ms = np.asarray(times) * 1e3
@@ -150,9 +150,31 @@ def _time(problem: ConicProblem, states: np.ndarray) -> dict[str, float]:
         "p50_ms": float(np.percentile(ms, 50)),
         "p99_ms": float(np.percentile(ms, 99)),
         "iterations_median": float(np.median(iters)),
-        "variables": problem.n_variables,
-        "rows": problem.n_rows,
     }
+
+
+def _time(problem: ConicProblem, states: np.ndarray) -> dict[str, float]:
+    """Clarabel's ``update(b)`` + ``solve()`` on the states, and the problem's size."""
+    solver = clarabel.DefaultSolver(
+        sp.triu(problem.P, format="csc"), problem.q, problem.A, problem.b0,
+        clarabel_cones(problem.cones), clarabel_settings(),
+    )  # fmt: skip
+
+    def solve(b: np.ndarray) -> int:
+        solver.update(b=b)
+        return int(solver.solve().iterations)
+
+    figures = _timed(problem, states, solve)
+    return {**figures, "variables": problem.n_variables, "rows": problem.n_rows}
+
+
+def _time_ipm(problem: ConicProblem, states: np.ndarray) -> dict[str, float] | None:
+    """The compiled dense interior-point solver's ``solve(b)`` on the states, and its
+    number of unknowns n_w; None when the extension is missing."""
+    if ipm_library()[0] is None:
+        return None
+    solver = DenseIPM(problem)
+    return {**_timed(problem, states, lambda b: solver.solve(b)[3]), "unknowns": solver.unknowns}
 
 
 def run(
@@ -184,6 +206,7 @@ def run(
                 "index": member.index,
                 "original": _time(original, states),
                 "compact": _time(small, states),
+                "ipm": _time_ipm(small, states),
             }
         )
     return out
@@ -326,17 +349,22 @@ def run_generated(
 
 
 def render(records: list[dict[str, Any]], console: Console) -> None:
-    table = Table(title="Clarabel solve of the largest problem, original vs compact form")
+    table = Table(title="Solve of the largest problem: Clarabel original vs compact, dense IPM")
     for col in ("sweep", "N", "n_h", "gens", "size orig", "size compact",
-                "p50 orig", "p50 compact", "p99 compact", "its compact", "ratio p50"):  # fmt: skip
+                "p50 orig", "p50 compact", "p99 compact", "its compact", "ratio p50",
+                "n_w", "p50 ipm", "p99 ipm", "its ipm"):  # fmt: skip
         table.add_column(col, justify="right")
     for r in records:
-        o, c = r["original"], r["compact"]
+        o, c, d = r["original"], r["compact"], r.get("ipm")
+        dense = ["—"] * 4 if d is None else [
+            str(d["unknowns"]), f"{d['p50_ms']:.3f}", f"{d['p99_ms']:.3f}",
+            f"{d['iterations_median']:.0f}",
+        ]  # fmt: skip
         table.add_row(
             r["sweep"], str(r["N"]), str(r["n_horizons"]), str(r["terminal_generators"]),
             f"{o['variables']}×{o['rows']}", f"{c['variables']}×{c['rows']}",
             f"{o['p50_ms']:.3f}", f"{c['p50_ms']:.3f}", f"{c['p99_ms']:.3f}",
-            f"{c['iterations_median']:.0f}", f"{o['p50_ms'] / c['p50_ms']:.2f}×",
+            f"{c['iterations_median']:.0f}", f"{o['p50_ms'] / c['p50_ms']:.2f}×", *dense,
         )  # fmt: skip
     console.print(table)
 

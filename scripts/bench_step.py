@@ -3,7 +3,7 @@
 Usage::
 
     python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
-        [--backend clarabel|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
+        [--backend clarabel|ipm|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
         [--no-cvxpy]
 
 States: for every problem index, boundary points (support points pulled in by
@@ -108,8 +108,10 @@ def stats(values: list[float]) -> dict[str, float]:
 TARGETS: dict[str, dict[str, float]] = {
     "clarabel": {"p50": 0.6, "p99": 1.5},
     "generated": {"p50": 0.3, "p99": 1.0},
+    "ipm": {"p50": 0.3, "p99": 1.0},
 }
-"""Tick targets (ms) of the portable and the generated backend on configs/phantom4pro.yaml."""
+"""Tick targets (ms) on configs/phantom4pro.yaml: the portable backend (Clarabel) and the
+fast ones (the generated solvers, and the dense solver that replaced them as the default)."""
 DU0_TARGET = 1e-6
 CVXPY_SPEEDUP_TARGET = 5.0
 

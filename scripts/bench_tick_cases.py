@@ -2,6 +2,7 @@
 outside the certified region S_J, and the fallback count in each case.
 
     python scripts/bench_tick_cases.py [SPEC.yaml] [--repeat 3] [--dmax 0.4]
+        [--backend auto|ipm|clarabel|generated]
 
 Builds the spec (robust mode, cached under ``cache/``), then steps at k = 0:
 
@@ -50,6 +51,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="steps per state (max is kept)")
     ap.add_argument("--dmax", type=float, default=None, help="override disturbance.Dmax")
     ap.add_argument("--random", type=int, default=30, help="random directions")
+    ap.add_argument(
+        "--backend",
+        default="auto",
+        choices=("auto", "ipm", "clarabel", "generated"),
+        help="solver the controller loads (default auto, as shipped)",
+    )
     args = ap.parse_args(argv)
     spec = Path(args.spec)
     if args.dmax is not None:
@@ -60,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
         spec = Path(tempfile.mkdtemp()) / spec.name
         spec.write_text("\n".join(lines) + "\n")
-    c = Controller.load(build(spec, "robust", ROOT / "cache").path, solver="clarabel")
+    c = Controller.load(build(spec, "robust", ROOT / "cache").path, solver=args.backend)
     J = c.sequence_length
     S = c.sequence[J]
     centre = S.center_point()

@@ -282,23 +282,25 @@ def test_time_budget_stops_the_ladder_with_a_sleeping_backend(cache_file: Path) 
 
 
 @pytest.mark.parametrize(("budget", "limit"), [(None, 0.5 * 0.1), (0.02, 0.02), (np.inf, None)])
-def test_the_clarabel_behind_generated_solvers_gets_the_budget(
+def test_the_clarabel_behind_the_fast_solvers_gets_the_budget(
     cache_file: Path, monkeypatch: pytest.MonkeyPatch, budget: float | None, limit: float | None
 ) -> None:
+    """The first Clarabel built is the one behind the dense (or generated) solver."""
+    import ccgmpc.runtime.backends as backends
     import ccgmpc.runtime.controller as controller
 
     seen: list[dict] = []
-    real = controller.backend_factory
+    real = backends.backend_factory
 
     def recording(solver: str, settings: dict | None = None):  # type: ignore[no-untyped-def]
         seen.append({"solver": solver, **(settings or {})})
         return real(solver, settings)  # type: ignore[arg-type]
 
     monkeypatch.setattr(controller, "backend_factory", recording)
+    monkeypatch.setattr(backends, "backend_factory", recording)
     c = Controller.load(cache_file, solver="auto", time_budget=budget)
     assert c.Ts == 0.1
-    fallback = seen[0]  # built first, for the generated solvers (none here: portable)
-    assert fallback["solver"] == "clarabel"
+    fallback = next(entry for entry in seen if entry["solver"] == "clarabel")
     assert fallback.get("time_limit") == (None if limit is None else pytest.approx(limit))
 
 

@@ -34,6 +34,22 @@ from ccgmpc.runtime.generated import (
 from ccgmpc.runtime.ladder import LadderBackend
 
 UNAVAILABLE = codegen_available()
+
+
+@pytest.fixture
+def no_dense_solver(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``solver="auto"`` as on a machine without the compiled dense solver, which it would
+    otherwise prefer: these tests are about choosing between generated and Clarabel."""
+    import ccgmpc.runtime.controller as controller
+    import ccgmpc.runtime.ipm as ipm
+
+    def missing() -> tuple[None, str]:
+        return None, "disabled in this test"
+
+    monkeypatch.setattr(controller, "ipm_library", missing)
+    monkeypatch.setattr(ipm, "compiled_library", missing)
+
+
 needs_codegen = pytest.mark.skipif(
     UNAVAILABLE is not None, reason=f"generated solvers cannot be built here: {UNAVAILABLE}"
 )
@@ -173,7 +189,7 @@ def test_generated_duals_satisfy_the_kkt_conditions(generated: Path) -> None:
 def test_polished_answers_of_both_backends_agree(generated: Path) -> None:
     """Where the active-set polish certifies both answers, the generated and the portable
     backend apply the same KKT point: u(0) equal to 1e-9."""
-    fast = Controller.load(generated)
+    fast = Controller.load(generated, solver="generated")
     portable = Controller.load(generated, solver="clarabel")
     rng = np.random.default_rng(5)
     J = fast.sequence_length
@@ -189,8 +205,9 @@ def test_polished_answers_of_both_backends_agree(generated: Path) -> None:
 
 @needs_codegen
 def test_load_picks_the_generated_backend_and_steps_like_the_portable_one(
-    generated: Path,
+    generated: Path, no_dense_solver: None
 ) -> None:
+    """Without the dense interior-point solver, ``solver="auto"`` takes the generated ones."""
     fast = Controller.load(generated)
     portable = Controller.load(generated, solver="clarabel")
     assert fast.solver == "generated" and "verified" in fast.backend_note
@@ -228,7 +245,9 @@ def test_infeasible_index_is_decided_by_clarabel(generated: Path) -> None:
 
 
 @needs_codegen
-def test_tampered_or_missing_library_falls_back_to_portable(copied: Path) -> None:
+def test_tampered_or_missing_library_falls_back_to_portable(
+    copied: Path, no_dense_solver: None
+) -> None:
     lib = codegen_dir(copied) / library_name(1)
     data = bytearray(lib.read_bytes())
     data[len(data) // 2] ^= 0x01
@@ -249,7 +268,7 @@ def test_tampered_or_missing_library_falls_back_to_portable(copied: Path) -> Non
 
 
 @needs_codegen
-def test_a_changed_manifest_is_refused(copied: Path) -> None:
+def test_a_changed_manifest_is_refused(copied: Path, no_dense_solver: None) -> None:
     manifest = codegen_dir(copied) / "manifest.json"
     manifest.write_text(manifest.read_text().replace('"flags"', '"flags" '))
     ctrl = Controller.load(copied)
@@ -266,7 +285,7 @@ def test_the_cache_file_stays_intact_after_codegen(generated: Path) -> None:
 
 
 def test_without_a_compiler_the_build_succeeds_portable(
-    spec_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    spec_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, no_dense_solver: None
 ) -> None:
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     assert codegen_available() is not None
@@ -275,7 +294,7 @@ def test_without_a_compiler_the_build_succeeds_portable(
     )
     assert result.exit_code == 0, result.output
     path = Path(result.output.strip().splitlines()[-1])
-    assert "portable backend (Clarabel) will be used" in result.output
+    assert "the controller uses its other backends" in result.output
     assert not codegen_dir(path).exists()
     ctrl = Controller.load(path)
     assert ctrl.solver == "clarabel" and "no generated solvers" in ctrl.backend_note

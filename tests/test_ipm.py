@@ -307,23 +307,15 @@ def _contradiction(case: str) -> tuple[ConicProblem, np.ndarray]:
     return _hand_problem(np.eye(3), np.zeros(3), A, b, [*cones, ("soc", 4)]), b
 
 
-INCONSISTENT_EQUALITIES = (
-    "ipm.py eliminates the zero rows with z = A_E⁺ b_E + N w, the least-squares solution "
-    "when b_E is not in the range of A_E: with z₀ = 1 and z₀ = 2 it reports 'solved' at "
-    "z₀ = 1.5 (A_E z − b_E = ±0.5), so the ladder never asks Clarabel"
-)
-
-
 @needs_ipm
 @pytest.mark.parametrize(
     "case",
     [
         "nonneg rows",
         "zero row against a cone",
-        pytest.param(
-            "inconsistent zero rows",
-            marks=pytest.mark.xfail(strict=True, reason=INCONSISTENT_EQUALITIES),
-        ),
+        # z₀ = 1 and z₀ = 2: the elimination alone would return the least-squares point
+        # z₀ = 1.5 as "solved"; the rank-deficient rows' consistency check refuses it
+        "inconsistent zero rows",
     ],
 )
 def test_infeasible_problem_is_left_to_clarabel(case: str) -> None:
@@ -334,7 +326,8 @@ def test_infeasible_problem_is_left_to_clarabel(case: str) -> None:
     assert not ok and words != "solved"
     ladder = dense_ipm_factory(backend_factory("clarabel"))(problem)
     ok, words, _, _ = ladder.solve(b)
-    assert not ok and words.startswith("infeasible (Clarabel; the ipm solver: "), words
+    assert not ok and words.startswith("infeasible"), words
+    assert "(Clarabel; the ipm solver: " in words, words
     assert ladder.last_used == "clarabel"
 
 
@@ -455,3 +448,80 @@ def test_two_threads_give_the_sequential_answers(controller: Controller) -> None
         for j, (z, y) in enumerate(results[worker]):
             z0, y0 = expected[order[j % len(bs)]]
             assert np.array_equal(z, z0) and np.array_equal(y, y0)
+
+
+def _pulled_to(c: Controller, axis: int, sign: float, factor: float) -> np.ndarray:
+    """centre + factor·(p − centre) for the support point p of S_J in direction sign·e_axis."""
+    S = c.sequence[c.sequence_length]
+    centre = S.center_point()
+    return centre + factor * (S.support_point(sign * np.eye(S.dim)[axis]) - centre)
+
+
+@needs_ipm
+@pytest.mark.parametrize(("axis", "sign"), [(0, 1.0), (1, -1.0)])
+def test_refine_makes_a_barely_feasible_state_exact(
+    cache_file: Path, axis: int, sign: float
+) -> None:
+    """Regression (bench_tick_cases' boundary states, 1e-7 inside S_J): the polish of the
+    1e-7 answer fails there (the active set is ambiguous), and before ``refine`` every such
+    tick went on to two Clarabel retries (4.7 ms median).  Continuing the same iteration to
+    REFINE_TOL gives an answer whose polish certifies; the tick applies it without a retry,
+    equal to the polished tight Clarabel solution."""
+    c = Controller.load(cache_file)
+    J = c.sequence_length
+    x = _pulled_to(c, axis, sign, 1 - 1e-7)
+    problem = c.problems[J]
+    b = problem.b(x)
+    solver = DenseIPM(problem)
+    ok, words, z, _ = solver.solve(b)
+    assert ok, words
+    polisher = Polisher(problem)
+    assert not polisher.polish(z, b, solver.dual).certified
+    refined, more = solver.refine()
+    assert 0 < more <= ipm.MAX_ITER and polisher.polish(refined, b, solver.dual).certified
+
+    res = c.step(x, 0)
+    assert res.mode == "mpc" and res.index == J and res.polished, res.status
+    assert "retry" not in res.status
+    reference = clarabel.DefaultSolver(
+        sp.triu(problem.P, format="csc"), problem.q, problem.A, b,
+        clarabel_cones(problem.cones), clarabel_settings(TIGHT_CLARABEL),
+    ).solve()  # fmt: skip
+    exact = polisher.polish(np.array(reference.x), b, np.array(reference.z))
+    assert exact.certified
+    assert np.abs(res.u - problem.first_input(exact.z)).max() <= POLISHED_U_TOL
+
+
+@needs_ipm
+def test_an_infeasible_solve_stops_at_a_farkas_direction(cache_file: Path) -> None:
+    """Regression (bench_tick_cases' states 5 % outside S_J): the IPM ran to its iteration
+    limit on every infeasible index of the ladder.  It now stops within a few iterations
+    with a dual that is a Farkas direction, checked here in the original variables with
+    numpy: y_K ∈ K*, bᵀy < 0 and ‖Aᵀy‖∞ ≤ FARKAS·|bᵀy| once the equality duals are fitted
+    by least squares; Clarabel, asked independently, says infeasible."""
+    c = Controller.load(cache_file)
+    J = c.sequence_length
+    x = _pulled_to(c, 0, 1.0, 1.05)
+    problem = c.problems[J]
+    b = problem.b(x)
+    solver = DenseIPM(problem)
+    ok, words, _, its = solver.solve(b)
+    assert not ok and words.startswith("infeasible by a Farkas direction"), words
+    assert its <= ipm.MAX_ITER // 2
+    A = problem.A.toarray()
+    y = np.array(solver.dual)
+    eq = np.concatenate(
+        [np.arange(r.start, r.stop) for k, r in _blocks(problem) if k == "zero"] + [[]]
+    ).astype(int)
+    y[eq] = np.linalg.lstsq(A[eq].T, -(A.T @ y), rcond=None)[0]
+    for kind, rows in _blocks(problem):
+        if kind == "nonneg":
+            assert (y[rows] >= 0).all()
+        elif kind == "soc":
+            assert y[rows][0] >= np.linalg.norm(y[rows][1:])
+    assert b @ y < 0 and np.abs(A.T @ y).max() <= ipm.FARKAS * abs(b @ y)
+    verdict = clarabel.DefaultSolver(
+        sp.triu(problem.P, format="csc"), problem.q, problem.A, b,
+        clarabel_cones(problem.cones), clarabel_settings(None),
+    ).solve()  # fmt: skip
+    assert str(verdict.status) == "PrimalInfeasible"

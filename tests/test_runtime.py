@@ -248,9 +248,11 @@ def test_load_round_trip_and_refusal(
         spec_facts=spec_facts(CONFIG.read_text(), model.name),
     )  # fmt: skip
     path = write_artifacts(tmp_path / "toy.h5", art)
-    loaded = Controller.load(path)
+    loaded = Controller.load(path, solver="clarabel")
     x = small_states(model, 1, seed=2)[0]
     np.testing.assert_array_equal(loaded.step(x, 0).u, controller(model, *robust).step(x, 0).u)
+    # the default backend (the dense solver, when built) applies the same polished KKT point
+    np.testing.assert_allclose(Controller.load(path).step(x, 0).u, loaded.step(x, 0).u, atol=1e-9)
     assert loaded.mode == "robust" and not loaded.handover.lqr_allowed
     assert (
         len(loaded.sequence) == loaded.sequence_length + 1 and loaded.terminal is loaded.sequence[0]

@@ -304,9 +304,9 @@ def run_codegen(
 ) -> str:
     """The build's codegen step, as one line for the user; never raises a CodegenError.
 
-    Up-to-date verified solvers are kept.  Without qocogen or a compiler the portable
-    backend is used (said as such; ``required`` only changes the wording), and so
-    after a failed generation or compilation.
+    Up-to-date verified solvers are kept.  Without qocogen or a compiler the controller
+    uses its other backends (said as such; ``required`` only changes the wording), and
+    so after a failed generation or compilation.
     """
     done, why = verify_generated(cache_file, problems)
     if done is not None:
@@ -314,12 +314,12 @@ def run_codegen(
     missing = codegen_available()
     if missing is not None:
         lead = "--codegen not possible" if required else "no generated solvers"
-        return f"{lead}: {missing}; the portable backend (Clarabel) will be used"
+        return f"{lead}: {missing}; the controller uses its other backends"
     try:
         report = generate_solvers(cache_file, problems)
     except (CodegenError, OSError, ValueError) as err:
         detail = " ".join(str(err).split())[:300]
-        return f"generated solvers failed ({detail}); the portable backend (Clarabel) will be used"
+        return f"generated solvers failed ({detail}); the controller uses its other backends"
     worst = max(report.compile_seconds.values(), default=0.0)
     total = sum(report.compile_seconds.values())
     return (

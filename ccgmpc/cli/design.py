@@ -60,14 +60,15 @@ def build(
         ),
     ] = False,
     codegen: Annotated[
-        bool | None,
+        bool,
         typer.Option(
             "--codegen/--no-codegen",
-            help="Compile a generated C solver per problem (needs qocogen and a C compiler). "
-            "Default: when both are found.",
+            help="Also compile a generated QOCOGEN solver per problem (needs the [codegen] "
+            "extra and a C compiler; minutes). Off by default: the dense solver built at "
+            "install is faster (docs/performance.md).",
             show_default=False,
         ),
-    ] = None,
+    ] = False,
 ) -> None:
     """Compute the sets, the certificate and the compiled MPC problems into one HDF5 file.
 

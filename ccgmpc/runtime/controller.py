@@ -699,11 +699,20 @@ class Controller:
                         break
                     continue
                 polished_z = self._polished_answer(idx, backend, b, z)
+                refined = False
+                if polished_z is None and self._polishers:
+                    ts = perf_counter()
+                    more = self._refine(backend)
+                    solve_time += perf_counter() - ts
+                    if more is not None:
+                        refined = True
+                        iterations += more[1]
+                        polished_z = self._polished_answer(idx, backend, b, more[0])
                 answer = self._accept(idx, xv, b, polished_z, ws) if polished_z is not None else ""
                 polished = not isinstance(answer, str)
                 if not polished:
                     answer = self._accept(idx, xv, b, z, ws)
-                    last = attempt == len(self._make_retries)
+                    last = attempt == len(self._make_retries) or refined
                     if self._polishers and not last and (attempt == 0 or words != "solved"):
                         # an unpolished answer of the loose first solve, or of a retry that
                         # was only solved to reduced accuracy, is kept in reserve while the
@@ -779,6 +788,18 @@ class Controller:
         except Exception:
             return None
         return result.z if result.certified else None
+
+    @staticmethod
+    def _refine(backend: Any) -> tuple[Any, int] | None:
+        """The backend's continuation of its last solve to a tighter tolerance (the dense
+        solver's), or None when it has none or it fails."""
+        refine = getattr(backend, "refine", None)
+        if refine is None:
+            return None
+        try:
+            return refine()
+        except Exception:
+            return None
 
     @staticmethod
     def _solve(backend: Backend, b: np.ndarray) -> tuple[bool, str, Any, int]:

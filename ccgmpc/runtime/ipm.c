@@ -22,7 +22,7 @@
 #include <stddef.h>
 #include <string.h>
 
-#define CCG_IPM_ABI 1
+#define CCG_IPM_ABI 2
 
 typedef struct {
     int n, m, n_eq, n_w, n_k, n_nn, n_soc;
@@ -37,11 +37,11 @@ typedef struct {
     const double *Th;  /* n_k x n_eq: A_K A_E^+ */
     const double *N;   /* n x n_w */
     const double *AEp; /* n x n_eq: A_E^+ */
-    double tol, step_fraction, reg, diverged;
+    double step_fraction, reg, diverged, farkas;
     int max_iter;
 } ccg_ipm_problem;
 
-enum { IPM_SOLVED = 1, IPM_MAX_ITER = 0, IPM_NUMERICAL = -1, IPM_DIVERGED = -2 };
+enum { IPM_SOLVED = 1, IPM_MAX_ITER = 0, IPM_NUMERICAL = -1, IPM_DIVERGED = -2, IPM_FARKAS = -3 };
 
 int ccg_ipm_abi(void) { return CCG_IPM_ABI; }
 
@@ -364,8 +364,11 @@ INLINE void start(const ccg_ipm_problem *p, work_t *W) {
     shift_into_cone(p, W->z);
 }
 
-/* Residuals rd = H w + c + G'z and rp = G w + s - h; returns 1 when converged. */
-INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, double *info) {
+/* Residuals rd = H w + c + G'z and rp = G w + s - h; returns 1 when converged, -1 when z
+ * is a Farkas direction: z in K, h'z < 0 and |G'z|_inf <= farkas |h'z|, so that every
+ * feasible w has |w|_1 >= 1/farkas (0 <= s'z = h'z - w'G'z); else 0. */
+INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, double t,
+                     double *info) {
     int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k);
     gemv(p->H, nw, nw, nw, W->w, NULL, W->Hw);
     for (int a = 0; a < nw; ++a) W->rd[a] = W->Hw[a] + W->c[a] + dot4(p->Gt + (size_t)a * kp, W->z, kp);
@@ -376,18 +379,23 @@ INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, 
     info[1] = max_abs(W->rp, nk) / hn;
     info[2] = max_abs(W->rd, nw) / cn;
     info[3] = gap;
-    double t = p->tol;
-    return info[1] <= t && info[2] <= t && (gap <= t || gap <= t * fabs(pobj));
+    if (info[1] <= t && info[2] <= t && (gap <= t || gap <= t * fabs(pobj))) return 1;
+    double hz = dot(W->h, W->z, nk), gz = 0.0;
+    for (int a = 0; a < nw; ++a) gz = fmax(gz, fabs(W->rd[a] - W->Hw[a] - W->c[a]));
+    return hz < 0.0 && gz <= p->farkas * -hz ? -1 : 0;
 }
 
-/* The iteration (module docstring); returns the status and leaves the iterate in W. */
-HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double *info) {
+/* The iteration (module docstring) to tolerance t, from the start or (resume) from the
+ * iterate left in W; returns the status and leaves the iterate in W. */
+HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double t, int resume,
+                       double *info) {
     int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k), nu = p->n_nn + p->n_soc;
     double hn = fmax(1.0, max_abs(W->h, nk)), cn = fmax(1.0, max_abs(W->c, nw));
-    start(p, W);
+    if (!resume) start(p, W);
     for (int it = 0;; ++it) {
         info[0] = it;
-        if (residuals(p, W, hn, cn, info)) return IPM_SOLVED;
+        int verdict = residuals(p, W, hn, cn, t, info);
+        if (verdict) return verdict > 0 ? IPM_SOLVED : IPM_FARKAS;
         if (it == p->max_iter) return IPM_MAX_ITER;
         if (!(max_abs(W->w, nw) <= p->diverged)) return IPM_DIVERGED;
         if (scaling(p, W) < 0) return IPM_NUMERICAL;
@@ -424,13 +432,16 @@ HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double *info) {
     }
 }
 
-/* Solve for b; writes z (n) and y (m, Clarabel row order, zero on the equality rows) and
- * info = (iterations, scaled primal residual, scaled dual residual, gap).  Returns
+/* Solve for b to tolerance tol; writes z (n) and y (m, Clarabel row order, zero on the
+ * equality rows) and info = (iterations, scaled primal residual, scaled dual residual, gap).
+ * With resume != 0 the iteration continues from the iterate of the previous call with the
+ * same b and workspace (to a tighter tol) instead of starting afresh.  Returns
  * IPM_SOLVED, IPM_MAX_ITER, IPM_NUMERICAL (a point left K or a system was not positive
- * definite) or IPM_DIVERGED (|w| past `diverged`: typically an infeasible problem).
+ * definite), IPM_DIVERGED (|w| past `diverged`) or IPM_FARKAS (z is a Farkas direction:
+ * no feasible point within |w|_1 < 1/farkas; see residuals).
  * The workspace must be zero on entry to the first call (its padding stays zero). */
 int ccg_ipm_solve(const ccg_ipm_problem *p, double *work, const double *b, double *z_out,
-                  double *y_out, double *info) {
+                  double *y_out, double *info, double tol, int resume) {
     work_t W;
     carve(p, work, &W);
     int nw = p->n_w, nk = p->n_k;
@@ -438,7 +449,7 @@ int ccg_ipm_solve(const ccg_ipm_problem *p, double *work, const double *b, doubl
     gemv(p->Tc, nw, p->n_eq, p->n_eq, W.bE, p->c0, W.c);
     gemv(p->Th, nk, p->n_eq, p->n_eq, W.bE, NULL, W.h);
     for (int i = 0; i < nk; ++i) W.h[i] = b[p->krow[i]] - W.h[i];
-    int status = iterate(p, &W, info);
+    int status = iterate(p, &W, tol, resume, info);
     gemv(p->AEp, p->n, p->n_eq, p->n_eq, W.bE, NULL, z_out);
     for (int r = 0; r < p->n; ++r) z_out[r] += dot(p->N + (size_t)r * nw, W.w, nw);
     memset(y_out, 0, sizeof(double) * p->m);

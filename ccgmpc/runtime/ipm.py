@@ -52,14 +52,22 @@ from ccgmpc.runtime.elimination import eliminate
 from ccgmpc.runtime.ladder import LadderBackend
 from ccgmpc.runtime.native import load_extension
 
-IPM_ABI = 1
+IPM_ABI = 2
 """Version of ipm.c's entry points that this module calls."""
 IPM_TOL = 1e-7
 """Stopping tolerance on the primal and dual residuals (each scaled by max(1, ‖h‖∞),
 max(1, ‖c‖∞)) and on the gap sᵀz (absolute, or relative to the objective).  The
 polish, not this tolerance, makes u(0) exact; 1e-7 is where the polish certified
 every benchmark state (docs/performance.md)."""
-MAX_ITER = 40
+EQUALITY_TOL = 1e-9
+"""Largest scaled ‖(I − A_E A_E⁺) b_E‖∞ for which rank-deficient equality rows count as
+consistent (full-rank rows always are)."""
+REFINE_TOL = 1e-11
+"""Tolerance of :meth:`DenseIPM.refine`, the continuation run when the polish of the
+``IPM_TOL`` answer does not certify: on states barely inside their region the active set
+is only readable closer to the optimum (docs/performance.md)."""
+MAX_ITER = 30
+"""The most iterations of one solve; the benchmark states need at most 16 at ``IPM_TOL``."""
 STEP_FRACTION = 0.99
 REG = 1e-11
 """Added to the diagonal of H + GᵀW⁻²G: H is singular on the stage sets' generator
@@ -71,11 +79,20 @@ problem, which Clarabel then classifies)."""
 IPM_NOTE = "ipm (compiled dense interior point, Clarabel behind it)"
 """The backend note of a controller that solves with this module."""
 
+FARKAS = 1e-5
+"""The iteration stops once its dual z is a Farkas direction to this precision: z ∈ K,
+hᵀz < 0 and ‖Gᵀz‖∞ ≤ FARKAS·|hᵀz|.  Then 0 ≤ sᵀz = hᵀz − wᵀGᵀz for every feasible
+(w, s), so every feasible w has ‖w‖₁ ≥ 1/FARKAS = 10⁵, while the inputs are scaled to
+the unit ball and the generator variables have norm ≤ 1.  On an infeasible problem z
+grows along such a direction within about ten iterations, so the iteration stops
+there instead of at ``MAX_ITER``; the verdict is still Clarabel's."""
+
 _STATUS: dict[int, tuple[bool, str]] = {
     1: (True, "solved"),
     0: (False, "iteration limit reached"),
     -1: (False, "numerical error"),
     -2: (False, "iterates diverge (likely infeasible)"),
+    -3: (False, "infeasible by a Farkas direction (to precision)"),
 }
 
 
@@ -86,7 +103,8 @@ class _ProblemC(ctypes.Structure):
         *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_w", "n_k", "n_nn", "n_soc")),
         *((name, ctypes.c_void_p) for name in ("eq", "krow", "dim")),
         *((name, ctypes.c_void_p) for name in ("Gt", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
-        *((name, ctypes.c_double) for name in ("tol", "step_fraction", "reg", "diverged")),
+        *((name, ctypes.c_double) for name in ("step_fraction", "reg", "diverged")),
+        ("farkas", ctypes.c_double),
         ("max_iter", ctypes.c_int),
     ]
 
@@ -99,7 +117,7 @@ def compiled_library() -> tuple[ctypes.CDLL | None, str]:
         lib.ccg_ipm_dwork.restype = ctypes.c_size_t
         lib.ccg_ipm_dwork.argtypes = [ctypes.c_void_p]
         lib.ccg_ipm_solve.restype = ctypes.c_int
-        lib.ccg_ipm_solve.argtypes = [ctypes.c_void_p] * 6
+        lib.ccg_ipm_solve.argtypes = [*[ctypes.c_void_p] * 6, ctypes.c_double, ctypes.c_int]
     return lib, note
 
 
@@ -143,8 +161,15 @@ class DenseIPM:
             n, m, eq.size, N.shape[1], krow.size, rows.nonneg.size, len(soc),
             *(arrays[k].ctypes.data for k in ("eq", "krow", "dim")),
             *(arrays[k].ctypes.data for k in ("Gt", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
-            tol, STEP_FRACTION, REG, DIVERGED, max_iter,
+            STEP_FRACTION, REG, DIVERGED, FARKAS, max_iter,
         )  # fmt: skip
+        self._tol = float(tol)
+        self._eq = eq
+        self._residual_map: np.ndarray | None = None
+        if q.size - N.shape[1] < eq.size:
+            self._residual_map = np.eye(eq.size) - A[eq] @ AEp
+        """I − A_E A_E⁺ when A_E lacks full row rank: then b_E may lie outside the range of
+        A_E, the elimination would return the least-squares point, and ``solve`` refuses."""
         self._work = np.zeros(int(lib.ccg_ipm_dwork(ctypes.addressof(self._problem))))
         self._b = np.zeros(m)
         self._z = np.zeros(n)
@@ -158,15 +183,36 @@ class DenseIPM:
         )
 
     @property
+    def unknowns(self) -> int:
+        """n_w, the unknowns left after the elimination (the Cholesky factor's size)."""
+        return int(self._problem.n_w)
+
+    @property
     def residuals(self) -> tuple[float, float, float]:
         """(scaled primal residual, scaled dual residual, gap) at the last iterate."""
         return float(self._info[1]), float(self._info[2]), float(self._info[3])
 
     def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+        """Solve for b from the start to ``tol``."""
         if b.shape != self._b.shape:
             raise ValueError(f"b must have shape {self._b.shape}, got {b.shape}")
         self._b[:] = b
-        code = int(self._call(*self._args))
+        if self._residual_map is not None:
+            bE = b[self._eq]
+            gap = float(np.abs(self._residual_map @ bE).max(initial=0.0))
+            if not gap <= EQUALITY_TOL * max(1.0, float(np.abs(bE).max(initial=0.0))):
+                return False, "inconsistent equality rows", np.zeros(self._z.size), 0
+        return self._run(self._tol, resume=False)
+
+    def refine(self) -> tuple[np.ndarray, int]:
+        """Continue the last solve to ``REFINE_TOL`` from where it stopped; returns the
+        last iterate z (whatever the status: the polish's KKT check judges it, not this
+        solver) and the further iterations.  ``dual`` is updated."""
+        _, _, z, its = self._run(REFINE_TOL, resume=True)
+        return z, its
+
+    def _run(self, tol: float, resume: bool) -> tuple[bool, str, np.ndarray, int]:
+        code = int(self._call(*self._args, tol, int(resume)))
         ok, words = _STATUS.get(code, (False, f"unknown status {code}"))
         if ok and not np.isfinite(self._z).all():
             ok, words = False, "non-finite solution"

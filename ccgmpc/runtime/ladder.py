@@ -27,6 +27,16 @@ class LadderBackend:
         self.dual: Any = None
         """The dual y of the solver that answered last (read by the polish)."""
 
+    def refine(self) -> tuple[Any, int] | None:
+        """The fast solver's continuation of its last solve to a tighter tolerance, when it
+        answered last and can continue (:meth:`ccgmpc.runtime.ipm.DenseIPM.refine`)."""
+        refine = getattr(self._fast, "refine", None)
+        if self.last_used != self.name or refine is None:
+            return None
+        z, its = refine()
+        self.dual = getattr(self._fast, "dual", None)
+        return z, its
+
     def solve(self, b: np.ndarray) -> tuple[bool, str, Any, int]:
         ok, words, z, its = self._fast.solve(b)
         if ok:
