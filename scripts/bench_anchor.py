@@ -217,7 +217,7 @@ def run(
 
 def render(report: dict[str, Any], console: Console) -> None:
     """The report as one rich table plus the ratio, accuracy and load lines."""
-    backend = "auto" if report["backend"].startswith("generated") else "auto (clarabel)"
+    backend = f"auto ({report['backend'].split()[0]})"
     table = Table(title=f"step vs CVXPYgen + QOCOGEN (ms): {report['controller']}")
     for column in ("index", "method", "n", "p50", "p99", "max", "anchor/this"):
         table.add_column(column, justify="right")

@@ -36,10 +36,14 @@ needs_ipm = pytest.mark.skipif(_LIB is None, reason=f"no compiled dense IPM: {_W
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "max_iter": 400}
 """The reference solves (Clarabel's default static regularisation: with 1e-10 it ends in
 numerical errors on some boundary states of the build)."""
+ACCURACY_TOL = 1e-7
+"""The tolerance of the accuracy tests' solves (the controller's default, ``IPM_TOL``, is
+looser: the polish, with ``refine`` behind it, makes its answer exact)."""
 OBJECTIVE_RTOL = 1e-6
-"""The IPM stops when its scaled residuals and the gap sᵀy are below 1e-7 (absolute or
-relative to the objective); the objective error of such a point is bounded by the gap plus
-residual·‖dual‖ terms, so 1e-6 relative leaves a factor 10.  Measured: ≤ 3e-8."""
+"""At ``ACCURACY_TOL`` the IPM stops when its scaled residuals and the gap sᵀy are below
+1e-7 (absolute or relative to the objective); the objective error of such a point is
+bounded by the gap plus residual·‖dual‖ terms, so 1e-6 relative leaves a factor 10.
+Measured: ≤ 3e-8."""
 POLISHED_U_TOL = 1e-8
 """Two pairs that pass the polish's KKT check (residuals ≤ 1e-9 scaled) differ in u(0) by at
 most the residual over the curvature of the cost in the inputs (R = 0.1-ish weights), about
@@ -207,19 +211,19 @@ def controller(cache_file: Path) -> Controller:
 @needs_ipm
 def test_every_problem_of_the_build_agrees_with_tight_clarabel(controller: Controller) -> None:
     """Per problem, on boundary and interior states: the IPM's objective matches Clarabel's
-    (1e-10 tolerances); its raw (z, y) passes the KKT check above at the IPM's own tolerance
+    (1e-10 tolerances); its raw (z, y) passes the KKT check above at the solve's tolerance
     (measured: primal and stationarity ≤ 3e-11 scaled, |sᵀy| per cone ≤ 4e-8); the polish
     certifies it, and the polished u(0) equals the polished Clarabel u(0)."""
     rng = np.random.default_rng(0)
     worst = {"objective": 0.0, "u": 0.0}
     for m, problem in controller.problems.items():
-        solver = DenseIPM(problem)
+        solver = DenseIPM(problem, tol=ACCURACY_TOL)
         polisher = Polisher(problem)
         for kind in ("boundary", "boundary", "interior", "interior"):
             b = problem.b(start_state(controller, kind, rng, index=m))
             ok, words, z, iterations = solver.solve(b)
             assert ok and words == "solved" and 0 < iterations <= ipm.MAX_ITER, (m, kind, words)
-            assert max(solver.residuals) <= ipm.IPM_TOL
+            assert max(solver.residuals) <= ACCURACY_TOL
             status, zc, yc = _clarabel(problem, b)
             assert status in ("Solved", "AlmostSolved"), (m, kind, status)
             f, fc = _objective(problem, z), _objective(problem, zc)
@@ -227,8 +231,8 @@ def test_every_problem_of_the_build_agrees_with_tight_clarabel(controller: Contr
             kkt = _kkt(problem, b, z, solver.dual)
             scale = max(1.0, float(np.abs(b).max()), float(np.abs(problem.q).max()))
             assert kkt["y_eq"] == 0.0 and kkt["dual"] <= 1e-12, (m, kind, kkt)
-            assert max(kkt["primal"], kkt["stat"]) <= ipm.IPM_TOL * scale, (m, kind, kkt)
-            assert kkt["comp"] <= 10 * ipm.IPM_TOL * max(1.0, abs(f)), (m, kind, kkt)
+            assert max(kkt["primal"], kkt["stat"]) <= ACCURACY_TOL * scale, (m, kind, kkt)
+            assert kkt["comp"] <= 10 * ACCURACY_TOL * max(1.0, abs(f)), (m, kind, kkt)
             mine, theirs = polisher.polish(z, b, solver.dual), polisher.polish(zc, b, yc)
             assert mine.certified and theirs.certified, (m, kind, mine.reason, theirs.reason)
             du = np.abs(problem.first_input(mine.z) - problem.first_input(theirs.z)).max()
@@ -269,7 +273,7 @@ def test_hand_built_problem_reaches_its_known_optimum(case: str, seed: int) -> N
       non-degenerate vertex the error is of the order of the gap (≤ 1e-5);
     * polished, z = z* to 1e-9 (what the controller applies)."""
     problem, b, z_star, _ = _built_around_optimum(case, seed)
-    solver = DenseIPM(problem)
+    solver = DenseIPM(problem, tol=ACCURACY_TOL)
     ok, words, z, _ = solver.solve(b)
     assert ok, words
     f, f_star = _objective(problem, z), _objective(problem, z_star)
@@ -278,7 +282,7 @@ def test_hand_built_problem_reaches_its_known_optimum(case: str, seed: int) -> N
     assert kkt["y_eq"] == 0.0 and kkt["dual"] <= 1e-12, kkt
     assert max(kkt["primal"], kkt["stat"]) <= 1e-8 * max(1.0, float(np.abs(problem.q).max()))
     assert -1e-8 * scale <= f - f_star <= 1.01 * kkt["gap"] + 1e-8 * scale
-    assert kkt["gap"] <= 10 * ipm.IPM_TOL * scale and f - f_star <= OBJECTIVE_RTOL * scale
+    assert kkt["gap"] <= 10 * ACCURACY_TOL * scale and f - f_star <= OBJECTIVE_RTOL * scale
     f_cvx, z_cvx = _cvxpy(problem, b)
     assert abs(f_cvx - f_star) <= 1e-8 * scale
     if HAND_CASES[case][2] == "pd":
@@ -463,7 +467,7 @@ def test_refine_makes_a_barely_feasible_state_exact(
     cache_file: Path, axis: int, sign: float
 ) -> None:
     """Regression (bench_tick_cases' boundary states, 1e-7 inside S_J): the polish of the
-    1e-7 answer fails there (the active set is ambiguous), and before ``refine`` every such
+    loose answer fails there (the active set is ambiguous), and before ``refine`` every such
     tick went on to two Clarabel retries (4.7 ms median).  Continuing the same iteration to
     REFINE_TOL gives an answer whose polish certifies; the tick applies it without a retry,
     equal to the polished tight Clarabel solution."""

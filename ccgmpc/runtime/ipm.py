@@ -54,11 +54,13 @@ from ccgmpc.runtime.native import load_extension
 
 IPM_ABI = 2
 """Version of ipm.c's entry points that this module calls."""
-IPM_TOL = 1e-7
+IPM_TOL = 1e-5
 """Stopping tolerance on the primal and dual residuals (each scaled by max(1, ‖h‖∞),
 max(1, ‖c‖∞)) and on the gap sᵀz (absolute, or relative to the objective).  The
-polish, not this tolerance, makes u(0) exact; 1e-7 is where the polish certified
-every benchmark state (docs/performance.md)."""
+polish, not this tolerance, makes u(0) exact: it only needs the active set, and where
+that is not yet readable :meth:`DenseIPM.refine` continues to ``REFINE_TOL``.  Measured
+with ``scripts/bench_step.py`` on the default config: 1e-7, 1e-6, 1e-5 and 1e-4 all end
+polished on every state; 1e-5 has the lowest p99 (docs/performance.md)."""
 EQUALITY_TOL = 1e-9
 """Largest scaled ‖(I − A_E A_E⁺) b_E‖∞ for which rank-deficient equality rows count as
 consistent (full-rank rows always are)."""
