@@ -529,3 +529,26 @@ def test_an_infeasible_solve_stops_at_a_farkas_direction(cache_file: Path) -> No
         clarabel_cones(problem.cones), clarabel_settings(None),
     ).solve()  # fmt: skip
     assert str(verdict.status) == "PrimalInfeasible"
+
+
+@needs_ipm
+def test_without_the_polish_the_dense_solver_stops_at_the_tight_tolerance(
+    cache_file: Path,
+) -> None:
+    """Regression: with ``polish=False`` the dense solver kept the polish's loose stop
+    (1e-5) and applied u(0) up to 2.5e-2 from the KKT point (bench_step's "unpolished"
+    figure); it now stops at UNPOLISHED_IPM_TOL, as close as Clarabel's own unpolished
+    answer (within 1.5e-3 there, so the bound is 5e-3)."""
+    plain = Controller.load(cache_file, polish=False)
+    exact = Controller.load(cache_file)
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for m in (1, 6, plain.sequence_length):
+        k = plain.sequence_length - m
+        for kind in ("boundary", "interior") * 3:
+            x = start_state(plain, kind, rng, index=m)
+            one, two = plain.step(x, k), exact.step(x, k)
+            assert one.mode == two.mode == "mpc" and two.polished and not one.polished
+            worst = max(worst, float(np.abs(one.u - two.u).max()))
+    assert plain._workspace().backend(plain.indices[-1], 0)._fast._tol == ipm.UNPOLISHED_IPM_TOL
+    assert worst <= 5e-3, worst

@@ -103,7 +103,7 @@ from ccgmpc.runtime.checks import (
     SuccessorCertificate,
 )
 from ccgmpc.runtime.handover import BoxEllipsoidTest
-from ccgmpc.runtime.ipm import IPM_NOTE
+from ccgmpc.runtime.ipm import IPM_NOTE, IPM_TOL, UNPOLISHED_IPM_TOL, dense_ipm_factory
 from ccgmpc.runtime.ipm import compiled_library as ipm_library
 from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sets import CCG
@@ -346,7 +346,12 @@ class Controller:
         else:
             loose = POLISHED_CLARABEL if polish else {}
             extra = {**budget, **loose} if solver in ("clarabel", "ipm") else {}
-            self._make = backend_factory(solver, {**extra, **(settings or {})})
+            if solver == "ipm":
+                tol = IPM_TOL if polish else UNPOLISHED_IPM_TOL
+                behind = backend_factory("clarabel", {**extra, **(settings or {})})
+                self._make = dense_ipm_factory(behind, tol=tol)
+            else:
+                self._make = backend_factory(solver, {**extra, **(settings or {})})
         self._make_retries: tuple[BackendFactory, ...] = tuple(
             backend_factory("clarabel", {**budget, **retry}) for retry in RETRY_CLARABEL
         )
@@ -595,8 +600,10 @@ class Controller:
                 float(np.linalg.norm(xi[sl])) <= 1.0 for sl in self._l2
             ):
                 return True
-        if self._box_ellipsoid is not None and self._box_ellipsoid(x):
-            return True
+        if self._box_ellipsoid is not None:
+            verdict = self._box_ellipsoid.decide(x, 1.0 + self.handover.tol)
+            if verdict is not None:
+                return verdict
         return self._workspace().handover.depth(x) <= 1.0 + self.handover.tol
 
     def region_depth(self, x: npt.ArrayLike, m: int) -> float:

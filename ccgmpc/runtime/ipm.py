@@ -61,6 +61,10 @@ polish, not this tolerance, makes u(0) exact: it only needs the active set, and 
 that is not yet readable :meth:`DenseIPM.refine` continues to ``REFINE_TOL``.  Measured
 with ``scripts/bench_step.py`` on the default config: 1e-7, 1e-6, 1e-5 and 1e-4 all end
 polished on every state; 1e-5 has the lowest p99 (docs/performance.md)."""
+UNPOLISHED_IPM_TOL = 1e-8
+"""The stopping tolerance when the controller does not polish (``polish=False``): the
+answer is then applied as the solver leaves it, so it stops where Clarabel does by
+default."""
 EQUALITY_TOL = 1e-9
 """Largest scaled ‖(I − A_E A_E⁺) b_E‖∞ for which rank-deficient equality rows count as
 consistent (full-rank rows always are)."""
@@ -227,12 +231,13 @@ def _pad4(n: int) -> int:
 
 
 def dense_ipm_factory(
-    fallback: Callable[[ConicProblem], object],
+    fallback: Callable[[ConicProblem], object], tol: float = IPM_TOL
 ) -> Callable[[ConicProblem], object]:
-    """A backend factory: per problem the dense solver with ``fallback(problem)`` (Clarabel)
-    behind it, which answers whenever the dense solver does not report "solved"."""
+    """A backend factory: per problem the dense solver (stopping at ``tol``) with
+    ``fallback(problem)`` (Clarabel) behind it, which answers whenever the dense solver
+    does not report "solved"."""
 
     def make(problem: ConicProblem) -> LadderBackend:
-        return LadderBackend(DenseIPM(problem), fallback(problem), name="ipm")
+        return LadderBackend(DenseIPM(problem, tol=tol), fallback(problem), name="ipm")
 
     return make
