@@ -6,8 +6,8 @@ Usage::
         [--json out.json]
 
 The cache file must have been built with ``ccgmpc build --codegen``.  Four
-controllers are loaded from it: the generated backend (``Controller.load``'s
-default when the generated solvers verify), the portable one
+controllers are loaded from it: the generated backend (``solver="generated"``, when
+the generated solvers verify), the portable one
 (``solver="clarabel"``), the QOCO library on the same data (``solver="qoco"``: the
 same algorithm, not specialised) and a reference (Clarabel with the precise settings of
 the runtime's retry).  The states are those of ``bench_step.py`` (boundary and
@@ -42,7 +42,7 @@ from ccgmpc.runtime.generated import MANIFEST, codegen_dir
 
 def run(path: Path, samples: int, seed: int) -> dict[str, Any]:
     """Every figure of the benchmark, as a JSON-ready dict."""
-    fast = Controller.load(path)
+    fast = Controller.load(path, solver="generated")
     if fast.solver != "generated":
         raise SystemExit(f"{path}: the generated backend is not active ({fast.backend_note})")
     portable = Controller.load(path, solver="clarabel")

@@ -28,7 +28,7 @@ a compile takes from seconds to minutes per problem index, growing with its size
 each configuration is built as by ``ccgmpc build --codegen`` (one QOCOGEN C solver
 per problem index, ``-O1``, two compilers at once) into a temporary cache
 directory, removed afterwards.  Two controllers load the file, the generated
-backend (``solver="auto"``, Clarabel behind each generated solver) and the
+backend (``solver="generated"``, Clarabel behind each generated solver) and the
 portable one (``solver="clarabel"``), as loaded (``polish`` in the JSON), and step
 the same states at tick 0 in this process, taking turns at going first.
 Only states where both answer from problem J count.  Reported per backend: step
@@ -312,7 +312,7 @@ def run_generated(
             note = "not built"
             compile_s: list[float] = []
             if missing is None:
-                fast = Controller.load(report.path, solver="auto")
+                fast = Controller.load(report.path, solver="generated")
                 note = fast.backend_note
                 if fast.solver != "generated":
                     console.print(f"N={N} n_horizons={h}: generated backend not used: {note}")

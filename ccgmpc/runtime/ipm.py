@@ -24,10 +24,12 @@ r_c = −λ∘λ − Δs_a∘Δz_a + σμe with Mehrotra's σ = (μ_aff/μ)³), 
 of the largest one that stays in K (closed form per cone).  The start is CVXOPT's:
 (H + GᵀG) w = −c + Gᵀh, s = h − Gw, z = −s, each shifted into K.
 
-**What it does not do.**  It has no infeasibility certificate.  It stops with
-"solved" when the scaled residuals and the gap are below ``IPM_TOL``, else after
+**What it does not do.**  It gives no infeasibility verdict.  It stops with
+"solved" when the scaled residuals and the gap are below ``IPM_TOL``; otherwise when
+its dual is a Farkas direction to ``FARKAS`` (a strong hint, not a verdict), after
 ``MAX_ITER`` iterations, when w grows past ``DIVERGED`` or when a point leaves K
-numerically — and it never reports "infeasible".  That is why the controller
+numerically — and it never reports "infeasible".  :meth:`DenseIPM.refine` continues
+the last iteration to ``REFINE_TOL`` when the polish asks for it.  That is why the controller
 uses it only with Clarabel behind it (:class:`~ccgmpc.runtime.ladder.LadderBackend`):
 whenever this solver does not report "solved", Clarabel answers for the index.
 Its answer is not trusted either way: the active-set polish makes u(0) exact and the
@@ -58,9 +60,8 @@ IPM_TOL = 1e-5
 """Stopping tolerance on the primal and dual residuals (each scaled by max(1, ‖h‖∞),
 max(1, ‖c‖∞)) and on the gap sᵀz (absolute, or relative to the objective).  The
 polish, not this tolerance, makes u(0) exact: it only needs the active set, and where
-that is not yet readable :meth:`DenseIPM.refine` continues to ``REFINE_TOL``.  Measured
-with ``scripts/bench_step.py`` on the default config: 1e-7, 1e-6, 1e-5 and 1e-4 all end
-polished on every state; 1e-5 has the lowest p99 (docs/performance.md)."""
+that is not yet readable :meth:`DenseIPM.refine` continues to ``REFINE_TOL``
+(``scripts/sweep_ipm_tol.py`` measures the choice; docs/performance.md)."""
 UNPOLISHED_IPM_TOL = 1e-8
 """The stopping tolerance when the controller does not polish (``polish=False``): the
 answer is then applied as the solver leaves it, so it stops where Clarabel does by
