@@ -75,6 +75,11 @@ def test_config_builds_or_refuses(
     res = c.step(x, 0)
     assert res.mode in ("mpc", "lqr"), res.status
     assert np.isfinite(res.u).all()
+    # the default backend (the dense solver when built) applies the same certified KKT point
+    default = Controller.load(built, time_budget=np.inf).step(x, 0)
+    assert (default.mode, default.index) == (res.mode, res.index), default.status
+    if res.mode == "mpc" and res.polished:
+        assert default.polished and np.abs(default.u - res.u).max() <= 1e-8
 
 
 def test_thesis_certificate_says_where_it_is_not_recursively_feasible(
