@@ -38,10 +38,14 @@ Control law at tick k with measured state x (docs/runtime.md has the proofs):
 5. **Polish** (default; ``polish=False`` at load turns it off).  Each answer is
    first polished to the KKT point of its active set (:mod:`ccgmpc.runtime.polish`);
    a polished answer that passes the KKT check is judged first, then, if it fails
-   or is refused, the interior-point answer.  When the polish fails on the loose
-   first solve (or on a retry solved only to reduced accuracy) and a retry is left,
-   that answer is kept in reserve and the next retry tries for an exact one.  The
-   rule below decides acceptance either way.
+   or is refused, the interior-point answer.  When the polish fails on the answer of
+   a solver that can continue its iteration (the dense solver's ``refine``), the
+   iteration continues to a tight tolerance and that answer is polished; if that
+   fails too the loose answer is judged, with no retry unless it is refused.  When
+   the polish fails on the loose first solve of another solver (or on a retry solved
+   only to reduced accuracy) and a retry is left, that answer is kept in reserve and
+   the next retry tries for an exact one.  The rule below decides acceptance either
+   way.
    **Successor certificate** (robust mode).  An answer counts only if its
    u(0), pulled exactly into U (:class:`InputProjector`), gives a true
    successor A x + B u(0) that :class:`SuccessorCertificate` places within the
