@@ -13,12 +13,14 @@ setup(
         Extension(
             "ccgmpc.runtime._polish",
             sources=["ccgmpc/runtime/polish.c"],
+            depends=["ccgmpc/runtime/ccg_hot.h"],
             define_macros=[("CCG_PYTHON_MODULE", "1")],
             optional=True,
         ),
         Extension(
             "ccgmpc.runtime._ipm",
             sources=["ccgmpc/runtime/ipm.c"],
+            depends=["ccgmpc/runtime/ccg_hot.h"],
             define_macros=[("CCG_PYTHON_MODULE", "1")],
             optional=True,
         ),

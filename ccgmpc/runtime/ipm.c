@@ -22,6 +22,8 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "ccg_hot.h"
+
 #define CCG_IPM_ABI 2
 
 typedef struct {
@@ -73,16 +75,6 @@ static void carve(const ccg_ipm_problem *p, double *x, work_t *W) {
     W->bE = x;
 }
 
-/* x86-64-v3 = AVX2 + FMA, dispatched on the CPU's features (GCC >= 12); else AVX2. */
-#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
-#if __GNUC__ >= 12
-#define HOT __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define HOT __attribute__((target_clones("avx2", "default")))
-#endif
-#else
-#define HOT
-#endif
 #define INLINE static inline __attribute__((always_inline))
 #pragma GCC diagnostic ignored "-Wpsabi" /* v4d never crosses a call: all users inline */
 

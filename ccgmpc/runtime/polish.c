@@ -18,6 +18,8 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "ccg_hot.h"
+
 #define CCG_POLISH_ABI 1
 
 typedef struct {
@@ -99,16 +101,6 @@ static void carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w) {
     w->bcone = iw;
 }
 
-/* x86-64-v3 = AVX2 + FMA, dispatched on the CPU's features (GCC >= 12); else AVX2. */
-#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
-#if __GNUC__ >= 12
-#define HOT __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define HOT __attribute__((target_clones("avx2", "default")))
-#endif
-#else
-#define HOT
-#endif
 
 /* a'b with four partial sums (no loop-carried dependency on one accumulator). */
 static inline double dot(const double *a, const double *b, int n) {

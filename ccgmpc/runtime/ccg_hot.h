@@ -1,0 +1,21 @@
+/*
+ * HOT: the attribute of the compiled extensions' hot functions (polish.c, ipm.c).
+ *
+ * GCC on x86-64 Linux compiles such a function twice and picks one at load time from
+ * the CPU's features: x86-64-v3 (AVX2 + FMA; GCC >= 12) or AVX2 (older GCC), and the
+ * baseline.  Elsewhere the attribute is empty and the baseline is all there is.
+ */
+#ifndef CCG_HOT_H
+#define CCG_HOT_H
+
+#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
+#if __GNUC__ >= 12
+#define HOT __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define HOT __attribute__((target_clones("avx2", "default")))
+#endif
+#else
+#define HOT
+#endif
+
+#endif
