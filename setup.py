@@ -11,18 +11,12 @@ from setuptools import Extension, setup
 setup(
     ext_modules=[
         Extension(
-            "ccgmpc.runtime._polish",
-            sources=["ccgmpc/runtime/polish.c"],
-            depends=["ccgmpc/runtime/ccg_hot.h"],
+            f"ccgmpc.runtime._{name}",
+            sources=[f"ccgmpc/runtime/{name}.c"],
+            depends=["ccgmpc/runtime/ccg_common.h"],
             define_macros=[("CCG_PYTHON_MODULE", "1")],
             optional=True,
-        ),
-        Extension(
-            "ccgmpc.runtime._ipm",
-            sources=["ccgmpc/runtime/ipm.c"],
-            depends=["ccgmpc/runtime/ccg_hot.h"],
-            define_macros=[("CCG_PYTHON_MODULE", "1")],
-            optional=True,
-        ),
+        )
+        for name in ("polish", "ipm")
     ]
 )

@@ -4,8 +4,8 @@ Usage::
 
     python scripts/compare_backends.py [--samples 120] [--seed 1]
 
-Builds every ``configs/*.yaml`` in each mode its ``# Modes:`` comment claims (into a
-temporary cache; refused modes are reported in one line), loads it twice — as shipped
+Builds every ``configs/*.yaml`` in both modes (into a temporary cache; a mode the build
+refuses is reported in one line with the build's reason), loads each build twice — as shipped
 (``solver="auto"``) and with ``solver="clarabel"`` — and steps the states of
 :func:`bench_step.sample_states` with both.  Printed per build: the backend auto chose,
 the modes of its steps, how many MPC steps were polished, steps where only the default
@@ -20,7 +20,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import re
 import tempfile
 from collections import Counter
 from pathlib import Path
@@ -33,13 +32,6 @@ from ccgmpc.design.spec import SpecError
 from ccgmpc.runtime import Controller
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-
-
-def claimed(spec: Path) -> list[str]:
-    """The modes of the spec's ``# Modes:`` comment (both without one)."""
-    found = re.search(r"^#\s*Modes:\s*([^.;\n]*)", spec.read_text(), flags=re.MULTILINE)
-    modes = ("robust", "thesis")
-    return list(modes) if found is None else [m for m in modes if m in found.group(1)]
 
 
 def compare(path: Path, samples: int, seed: int) -> str:
@@ -70,11 +62,11 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="ccgmpc-compare-") as tmp:
         for spec in sorted(CONFIGS.glob("*.yaml")):
-            for mode in claimed(spec):
+            for mode in ("robust", "thesis"):
                 try:
                     path = build(spec, mode, Path(tmp)).path  # type: ignore[arg-type]
                 except (SpecError, ValueError) as err:
-                    print(f"{spec.name} {mode}: not built ({' '.join(str(err).split())[:100]})")
+                    print(f"{spec.name} {mode}: not built ({' '.join(str(err).split())[:200]})")
                     continue
                 print(f"{spec.name} {mode}: {compare(path, args.samples, args.seed)}", flush=True)
 

@@ -118,11 +118,8 @@ def backend_factory(
         cs = clarabel_settings(settings)
         return lambda problem: _ClarabelBackend(problem, cs)
     if solver == "ipm":
-        from ccgmpc.runtime.ipm import compiled_library, dense_ipm_factory
+        from ccgmpc.runtime.ipm import dense_ipm_factory
 
-        lib, why = compiled_library()
-        if lib is None:
-            raise ValueError(f"the dense interior-point solver is not available: {why}")
         return dense_ipm_factory(backend_factory("clarabel", settings))
     if solver == "generated":
         raise ValueError("the generated backend needs its cache file: use Controller.load")

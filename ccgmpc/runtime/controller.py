@@ -709,16 +709,9 @@ class Controller:
                     if words.startswith(("infeasible", "unbounded")):
                         break
                     continue
-                polished_z = self._polished_answer(idx, backend, b, z)
-                refined = False
-                if polished_z is None and self._polishers:
-                    ts = perf_counter()
-                    more = self._refine(backend)
-                    solve_time += perf_counter() - ts
-                    if more is not None:
-                        refined = True
-                        iterations += more[1]
-                        polished_z = self._polished_answer(idx, backend, b, more[0])
+                polished_z, refined, more, seconds = self._exact_answer(idx, backend, b, z)
+                iterations += more
+                solve_time += seconds
                 answer = self._accept(idx, xv, b, polished_z, ws) if polished_z is not None else ""
                 polished = not isinstance(answer, str)
                 if not polished:
@@ -800,17 +793,26 @@ class Controller:
             return None
         return result.z if result.certified else None
 
-    @staticmethod
-    def _refine(backend: Any) -> tuple[Any, int] | None:
-        """The backend's continuation of its last solve to a tighter tolerance (the dense
-        solver's), or None when it has none or it fails."""
+    def _exact_answer(
+        self, idx: int, backend: Any, b: np.ndarray, z: Any
+    ) -> tuple[Any, bool, int, float]:
+        """(polished z or None, whether the backend refined, its further iterations, the
+        seconds they took): the polish of z, and when that does not certify and the backend
+        can continue its last solve to a tighter tolerance (the dense solver's ``refine``),
+        the polish of the refined answer."""
+        polished = self._polished_answer(idx, backend, b, z)
         refine = getattr(backend, "refine", None)
-        if refine is None:
-            return None
+        if polished is not None or not self._polishers or refine is None:
+            return polished, False, 0, 0.0
+        ts = perf_counter()
         try:
-            return refine()
+            more = refine()
         except Exception:
-            return None
+            more = None
+        seconds = perf_counter() - ts
+        if more is None:
+            return None, False, 0, seconds
+        return self._polished_answer(idx, backend, b, more[0]), True, more[1], seconds
 
     @staticmethod
     def _solve(backend: Backend, b: np.ndarray) -> tuple[bool, str, Any, int]:

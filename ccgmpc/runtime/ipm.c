@@ -22,7 +22,7 @@
 #include <stddef.h>
 #include <string.h>
 
-#include "ccg_hot.h"
+#include "ccg_common.h"
 
 #define CCG_IPM_ABI 2
 
@@ -51,29 +51,35 @@ int ccg_ipm_abi(void) { return CCG_IPM_ABI; }
  * multiple of 4 rows) with zeros, so that the vector kernels need no tail. */
 static int pad4(int n) { return (n + 3) & ~3; }
 
-size_t ccg_ipm_dwork(const ccg_ipm_problem *p) {
-    size_t nw = (size_t)p->n_w, kp = (size_t)pad4(p->n_k), nwp = (size_t)pad4(p->n_w);
-    return nw * nw + nwp * kp + 5 * nw + 15 * kp + (size_t)p->n_soc + (size_t)p->n_eq;
-}
-
 typedef struct {
     double *M, *Ght, *w, *c, *rd, *Hw, *dw;
     double *h, *s, *z, *lam, *rp, *wrp, *rc, *lrc, *ds, *dz, *dsa, *dza, *d, *v, *tmp_k;
     double *eta, *bE;
 } work_t;
 
-static void carve(const ccg_ipm_problem *p, double *x, work_t *W) {
-    size_t nw = (size_t)p->n_w, nk = (size_t)pad4(p->n_k);
-    double **wvec[] = {&W->w, &W->c, &W->rd, &W->Hw, &W->dw};
-    double **kvec[] = {&W->h,  &W->s,  &W->z,   &W->lam, &W->rp, &W->wrp, &W->rc,
-                       &W->lrc, &W->ds, &W->dz, &W->dsa, &W->dza, &W->d, &W->v, &W->tmp_k};
-    W->M = x; x += nw * nw;
-    W->Ght = x; x += (size_t)pad4(p->n_w) * nk;
-    for (size_t i = 0; i < sizeof wvec / sizeof *wvec; ++i) { *wvec[i] = x; x += nw; }
-    for (size_t i = 0; i < sizeof kvec / sizeof *kvec; ++i) { *kvec[i] = x; x += nk; }
-    W->eta = x; x += p->n_soc;
-    W->bE = x;
+/* Points W's arrays into x and returns the doubles they take; with x = NULL (and W = NULL)
+ * it only measures, so the layout is the one source of the workspace's size. */
+static size_t carve(const ccg_ipm_problem *p, double *x, work_t *W) {
+    work_t unused;
+    if (W == NULL) W = &unused;
+    size_t nw = (size_t)p->n_w, kp = (size_t)pad4(p->n_k);
+    struct { double **at; size_t n; } parts[] = {
+        {&W->M, nw * nw}, {&W->Ght, (size_t)pad4(p->n_w) * kp},
+        {&W->w, nw}, {&W->c, nw}, {&W->rd, nw}, {&W->Hw, nw}, {&W->dw, nw},
+        {&W->h, kp}, {&W->s, kp}, {&W->z, kp}, {&W->lam, kp}, {&W->rp, kp}, {&W->wrp, kp},
+        {&W->rc, kp}, {&W->lrc, kp}, {&W->ds, kp}, {&W->dz, kp}, {&W->dsa, kp},
+        {&W->dza, kp}, {&W->d, kp}, {&W->v, kp}, {&W->tmp_k, kp},
+        {&W->eta, (size_t)p->n_soc}, {&W->bE, (size_t)p->n_eq},
+    };
+    size_t used = 0;
+    for (size_t i = 0; i < sizeof parts / sizeof *parts; ++i) {
+        *parts[i].at = x ? x + used : NULL;
+        used += parts[i].n;
+    }
+    return used;
 }
+
+size_t ccg_ipm_dwork(const ccg_ipm_problem *p) { return carve(p, NULL, NULL); }
 
 #define INLINE static inline __attribute__((always_inline))
 #pragma GCC diagnostic ignored "-Wpsabi" /* v4d never crosses a call: all users inline */
@@ -109,15 +115,6 @@ INLINE double dot(const double *a, const double *b, int n) {
     double t = hsum(s0);
     for (; i < n; ++i) t += a[i] * b[i];
     return t;
-}
-
-INLINE double max_abs(const double *v, int n) {
-    double m = 0.0;
-    for (int i = 0; i < n; ++i) {
-        double a = fabs(v[i]);
-        if (!(a <= m)) m = a; /* NaN propagates */
-    }
-    return m;
 }
 
 /* out = M v (+ add) for M row-major rows x cols (row stride ld). */

@@ -138,9 +138,7 @@ class DenseIPM:
     """
 
     def __init__(self, problem: ConicProblem, tol: float = IPM_TOL, max_iter: int = MAX_ITER):
-        lib, why = compiled_library()
-        if lib is None:
-            raise ValueError(f"the dense interior-point solver is not available: {why}")
+        lib = _required_library()
         rows = ConeRows.of(problem.cones)
         P = problem.P.toarray()
         P = np.triu(P) + np.triu(P, 1).T
@@ -226,6 +224,14 @@ class DenseIPM:
         return ok, words, self._z.copy(), int(self._info[0])
 
 
+def _required_library() -> ctypes.CDLL:
+    """The extension, or ValueError naming why it is not available."""
+    lib, why = compiled_library()
+    if lib is None:
+        raise ValueError(f"the dense interior-point solver is not available: {why}")
+    return lib
+
+
 def _pad4(n: int) -> int:
     """ipm.c's padding of G's dimensions (its vector kernels need no tail)."""
     return (n + 3) // 4 * 4
@@ -236,7 +242,8 @@ def dense_ipm_factory(
 ) -> Callable[[ConicProblem], object]:
     """A backend factory: per problem the dense solver (stopping at ``tol``) with
     ``fallback(problem)`` (Clarabel) behind it, which answers whenever the dense solver
-    does not report "solved"."""
+    does not report "solved".  Raises ValueError at once when the extension is missing."""
+    _required_library()
 
     def make(problem: ConicProblem) -> LadderBackend:
         return LadderBackend(DenseIPM(problem, tol=tol), fallback(problem), name="ipm")

@@ -18,7 +18,7 @@
 #include <stddef.h>
 #include <string.h>
 
-#include "ccg_hot.h"
+#include "ccg_common.h"
 
 #define CCG_POLISH_ABI 1
 
@@ -57,50 +57,49 @@ int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
 
 static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_soc; }
 
-/* Doubles and ints the caller must provide for one workspace. */
-size_t ccg_polish_dwork(const ccg_polish_problem *p) {
-    size_t S = (size_t)size_cap(p);
-    return S * S + 6 * S + 4 * (size_t)p->n + 5 * (size_t)p->m + (size_t)p->n_soc * p->n_w;
-}
-
-size_t ccg_polish_iwork(const ccg_polish_problem *p) {
-    return (size_t)size_cap(p) + 4 * (size_t)p->m + 2 * (size_t)p->n_soc;
-}
-
 typedef struct {
     double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *Ck, *w, *c, *g0, *weight;
     int *piv, *lin, *brows, *bseg, *active, *cone, *bcone;
     int nl, nb, nk, factors;
 } work_t;
 
-static void carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w) {
-    int S = size_cap(p);
-    w->K = d; d += (size_t)S * S;
-    w->F = d; d += S;
-    w->step = d; d += S;
-    w->ylin = d; d += S;
-    w->alpha = d; d += S;
-    w->w = d; d += S;
-    w->g0 = d; d += S;
-    w->zp = d; d += p->n;
-    w->z = d; d += p->n;
-    w->grad = d; d += p->n;
-    w->tmp = d; d += p->n;
-    w->s = d; d += p->m;
-    w->sk = d; d += p->m;
-    w->ybase = d; d += p->m;
-    w->c = d; d += p->m;
-    w->weight = d; d += p->m;
-    w->Ck = d;
-    w->piv = iw; iw += S;
-    w->lin = iw; iw += p->m;
-    w->brows = iw; iw += p->m;
-    w->bseg = iw; iw += p->m;
-    w->active = iw; iw += p->m;
-    w->cone = iw; iw += p->n_soc;
-    w->bcone = iw;
+/* Points w's arrays into d and iw and returns the doubles (ints: *ints) they take; with
+ * d = iw = NULL (and w = NULL) it only measures, so the layout is the one source of the
+ * workspace's size. */
+static size_t carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w, size_t *ints) {
+    work_t unused;
+    if (w == NULL) w = &unused;
+    size_t S = (size_t)size_cap(p), n = (size_t)p->n, m = (size_t)p->m, k = (size_t)p->n_soc;
+    struct { double **at; size_t n; } dparts[] = {
+        {&w->K, S * S}, {&w->F, S}, {&w->step, S}, {&w->ylin, S}, {&w->alpha, S}, {&w->w, S},
+        {&w->g0, S}, {&w->zp, n}, {&w->z, n}, {&w->grad, n}, {&w->tmp, n}, {&w->s, m},
+        {&w->sk, m}, {&w->ybase, m}, {&w->c, m}, {&w->weight, m}, {&w->Ck, k * (size_t)p->n_w},
+    };
+    struct { int **at; size_t n; } iparts[] = {
+        {&w->piv, S}, {&w->lin, m}, {&w->brows, m}, {&w->bseg, m}, {&w->active, m},
+        {&w->cone, k}, {&w->bcone, k},
+    };
+    size_t used = 0, iused = 0;
+    for (size_t i = 0; i < sizeof dparts / sizeof *dparts; ++i) {
+        *dparts[i].at = d ? d + used : NULL;
+        used += dparts[i].n;
+    }
+    for (size_t i = 0; i < sizeof iparts / sizeof *iparts; ++i) {
+        *iparts[i].at = iw ? iw + iused : NULL;
+        iused += iparts[i].n;
+    }
+    if (ints) *ints = iused;
+    return used;
 }
 
+/* Doubles and ints the caller must provide for one workspace. */
+size_t ccg_polish_dwork(const ccg_polish_problem *p) { return carve(p, NULL, NULL, NULL, NULL); }
+
+size_t ccg_polish_iwork(const ccg_polish_problem *p) {
+    size_t ints = 0;
+    carve(p, NULL, NULL, NULL, &ints);
+    return ints;
+}
 
 /* a'b with four partial sums (no loop-carried dependency on one accumulator). */
 static inline double dot(const double *a, const double *b, int n) {
@@ -202,15 +201,6 @@ HOT static void lu_apply(const double *K, int S, const int *piv, double *rhs) {
         const double *row = K + (size_t)r * S;
         rhs[r] = (rhs[r] - dot(row + r + 1, rhs + r + 1, S - r - 1)) / row[r];
     }
-}
-
-static double max_abs(const double *v, int n) {
-    double m = 0.0;
-    for (int i = 0; i < n; ++i) {
-        double a = fabs(v[i]);
-        if (!(a <= m)) m = a; /* NaN propagates */
-    }
-    return m;
 }
 
 /* Apply the step to (w, ylin, alpha); returns max |step| (NaN when not finite). */
@@ -357,7 +347,7 @@ static void upd(double *cur, double v) {
 int ccg_kkt(const ccg_polish_problem *p, double *dwork, int *iwork, const double *z,
             const double *y, const double *b, double *report) {
     work_t W;
-    carve(p, dwork, iwork, &W);
+    carve(p, dwork, iwork, &W, NULL);
     double *s = W.s;
     slack(p, b, z, s);
     double primal = 0.0, dual = 0.0, comp = 0.0, stat = 0.0;
@@ -390,7 +380,7 @@ int ccg_kkt(const ccg_polish_problem *p, double *dwork, int *iwork, const double
 int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const double *z0,
                const double *y0, const double *b, double *z, double *y, double *report) {
     work_t W;
-    carve(p, dwork, iwork, &W);
+    carve(p, dwork, iwork, &W, NULL);
     W.factors = 0;
     double *w = W.w, *s = W.s;
     for (int i = 0; i < p->n; ++i) {
