@@ -5,7 +5,7 @@ Usage (normally driven by ``scripts/bench_anchor.py``)::
     python scripts/anchor_cvxpygen.py generate CACHE --index 12 [--root DIR]
     python scripts/anchor_cvxpygen.py probe CACHE --index 12 [--root DIR]
 
-The problem of index m is the DPP problem of eq. 4.22 as ``ccgmpc.build.compile``
+The problem of index m is the DPP problem of eq. 4.22 as ``ccgmpc.offline.compile``
 writes it (``mpc_problem(c, m.stage_sets)``, parameter ``x0`` = x̂), before any compact
 form.  ``generate`` hands it to ``cvxpygen.cpg.generate_code(solver="QOCOGEN")``, which
 canonicalises it, has QOCOGEN write a custom QOCO solver for its sparsity and cone
@@ -89,7 +89,7 @@ def original_problem(cache: Path, index: int) -> Any:
     in traversal order: cvxpy names them after a process-wide id counter, and the
     wrapper CVXPYgen writes looks them up by that name.
     """
-    from ccgmpc.build import compile as cc
+    from ccgmpc.offline import compile as cc
     from ccgmpc.runtime import Controller
 
     c = Controller.load(cache, solver="clarabel")

@@ -35,9 +35,9 @@ from rich.table import Table
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_step import sample_states, stats
 
+from ccgmpc.data.codegen_layout import MANIFEST, codegen_dir
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.backends import PRECISE_CLARABEL
-from ccgmpc.runtime.generated import MANIFEST, codegen_dir
 
 
 def run(path: Path, samples: int, seed: int) -> dict[str, Any]:

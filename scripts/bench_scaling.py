@@ -66,13 +66,13 @@ from rich.table import Table
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_step import stats
 
-from ccgmpc.build import compile as cc
-from ccgmpc.build.compact import compact
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.data.documents import load_yaml_document
 from ccgmpc.design.designer import make_design
 from ccgmpc.design.model import build_model
 from ccgmpc.design.spec import MAX_BYTES, MAX_DEPTH, SpecError, load_spec
-from ccgmpc.design.spec_errors import load_yaml_document
+from ccgmpc.offline import compile as cc
+from ccgmpc.offline.compact import compact
 from ccgmpc.runtime.ipm import DenseIPM
 from ccgmpc.runtime.ipm import compiled_library as ipm_library
 
@@ -118,7 +118,7 @@ def sweep_label(config: Config) -> str:
 
 def codegen_missing() -> str | None:
     """``None`` when generated solvers can be built here, else the one-line reason."""
-    from ccgmpc.build.codegen import codegen_available
+    from ccgmpc.offline.codegen import codegen_available
 
     return codegen_available()
 
@@ -291,9 +291,9 @@ def run_generated(
 ) -> tuple[list[dict[str, Any]], str | None]:
     """The generated sweep (module docstring): one record per configuration and the
     reason the generated column is empty (``None`` when it is not)."""
-    from ccgmpc.build.pipeline import build
+    from ccgmpc.data.codegen_layout import MANIFEST, codegen_dir
+    from ccgmpc.offline.pipeline import build
     from ccgmpc.runtime import Controller
-    from ccgmpc.runtime.generated import MANIFEST, codegen_dir
 
     missing = codegen_missing()
     if missing is not None:

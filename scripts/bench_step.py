@@ -18,7 +18,7 @@ On every MPC state the script times, all in this process:
   interior-point answer at the solver's default tolerances);
 * ``original form``: a Clarabel solver on the problem as compiled (before the
   compact form), timed around ``update(b)`` + ``solve()`` only;
-* ``cvxpy DPP``: the problem rebuilt by :mod:`ccgmpc.build.compile` and re-solved
+* ``cvxpy DPP``: the problem rebuilt by :mod:`ccgmpc.offline.compile` and re-solved
   by cvxpy (Clarabel) after setting the parameter.
 
 Accuracy: the reference u(0) is the original form solved by Clarabel at 1e-9
@@ -81,7 +81,7 @@ def sample_states(
 
 def original_problems(c: Controller) -> tuple[dict[int, ConicProblem], dict[int, Any]]:
     """The problems as compiled (before the compact form) and their cvxpy DPP problems."""
-    from ccgmpc.build import compile as cc
+    from ccgmpc.offline import compile as cc
 
     dpp = {m.index: (cc.mpc_problem(c, m.stage_sets), m) for m in cc.family(c, c.design)}
     conic = {i: cc.compile_problem(mpc, i, m.role) for i, (mpc, m) in dpp.items()}

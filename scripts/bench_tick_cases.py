@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ccgmpc.build.pipeline import build
+from ccgmpc.offline.pipeline import build
 from ccgmpc.runtime import Controller
 from ccgmpc.sets.zonotope import zonotope_vertices
 

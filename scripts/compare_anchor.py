@@ -49,12 +49,13 @@ def fly_both(
     max_ticks: int | None = None,
 ) -> dict[str, Any]:
     """Fly one mission with the MPC and the anchor; their summaries and traces."""
-    from ccgmpc.build.pipeline import build
-    from ccgmpc.flight.loop import PlantContext, fly, make_plant
+    from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.flight.loop import fly, make_plant
     from ccgmpc.flight.mission import load_mission
-    from ccgmpc.flight.vehicle import Vehicle
+    from ccgmpc.offline.pipeline import build
+    from ccgmpc.plant.interface import PlantContext
+    from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
-    from ccgmpc.runtime.cache import read_artifacts
     from ccgmpc.sim.anchor import anchor_summary, fly_anchor
     from ccgmpc.sim.rotorpy_plant import velocity_limits
     from ccgmpc.sim.vehicles import load_vehicle

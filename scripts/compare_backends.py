@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 from bench_step import sample_states
 
-from ccgmpc.build.pipeline import build
 from ccgmpc.design.spec import SpecError
+from ccgmpc.offline.pipeline import build
 from ccgmpc.runtime import Controller
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"

@@ -28,7 +28,7 @@ def configs() -> Path:
 @pytest.fixture(scope="session")
 def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The robust build of configs/phantom4pro.yaml, made once per test session."""
-    from ccgmpc.build.pipeline import build
+    from ccgmpc.offline.pipeline import build
 
     return build(CONFIGS / "phantom4pro.yaml", "robust", tmp_path_factory.mktemp("cache")).path
 

@@ -1,14 +1,15 @@
-"""The layer rule, read from the import graph of the source (not from sys.modules).
+"""The layer rules, read from the import graph of the source (not from sys.modules).
 
 Every ``import`` and ``from … import`` statement of every module under
 ``ccgmpc/`` counts, wherever it sits: at the top, inside a function, or under
-``if TYPE_CHECKING:``.  The rule (docs/architecture.md, "The layer rule"):
+``if TYPE_CHECKING:``.  The rules (docs/architecture.md, "The layer rules"):
 
-1. ``ccgmpc.runtime`` reaches, transitively, only ``ccgmpc.sets``,
-   ``ccgmpc.data``, itself and third-party numerics; never cvxpy.
-2. ``ccgmpc.sets`` and ``ccgmpc.data`` import nothing from the design, build or
-   runtime layers.
-3. Only ``ccgmpc.build``, ``ccgmpc.cli`` and ``ccgmpc.studies`` import ``ccgmpc.build``.
+1. Every package imports only the ccgmpc packages :data:`ALLOWED` lists for it, so
+   the packages form one acyclic order from the set library up to the CLI.
+2. Onboard code (:data:`ONBOARD`: the runtime, the plant layer and the parts of
+   ``flight`` a vehicle runs) reaches, transitively, only ``ccgmpc.sets``,
+   ``ccgmpc.data``, ``ccgmpc.runtime``, ``ccgmpc.plant``, the standard library and
+   third-party numerics; never cvxpy, the design or the offline build.
 """
 
 from __future__ import annotations
@@ -20,13 +21,37 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "ccgmpc"
-RUNTIME_MAY_REACH = ("ccgmpc.sets", "ccgmpc.data", "ccgmpc.runtime")
-BUILD_FREE = ("ccgmpc.runtime", "ccgmpc.flight.vehicle")
-"""Modules that run on the vehicle: they may reach only what the runtime may reach."""
+_LOW = ("ccgmpc.sets", "ccgmpc.data")
+ALLOWED: dict[str, tuple[str, ...]] = {
+    "ccgmpc.sets": ("ccgmpc.sets",),
+    "ccgmpc.data": _LOW,
+    "ccgmpc.design": ("ccgmpc.design", *_LOW),
+    "ccgmpc.offline": ("ccgmpc.offline", "ccgmpc.design", *_LOW),
+    "ccgmpc.runtime": ("ccgmpc.runtime", *_LOW),
+    "ccgmpc.plant": ("ccgmpc.plant", "ccgmpc.runtime", *_LOW),
+    "ccgmpc.plotting": ("ccgmpc.plotting", "ccgmpc.design", *_LOW),
+    "ccgmpc.flight": ("ccgmpc.flight", "ccgmpc.plant", "ccgmpc.runtime", "ccgmpc.plotting", *_LOW),
+    "ccgmpc.sim": ("ccgmpc.sim", "ccgmpc.flight", "ccgmpc.plant", "ccgmpc.runtime", *_LOW),
+    "ccgmpc.studies": (
+        "ccgmpc.studies",
+        "ccgmpc.sim",
+        "ccgmpc.flight",
+        "ccgmpc.plant",
+        "ccgmpc.runtime",
+        "ccgmpc.offline",
+        "ccgmpc.design",
+        "ccgmpc.plotting",
+        *_LOW,
+    ),
+    "ccgmpc.cli": ("ccgmpc",),
+    "ccgmpc": ("ccgmpc.sets",),
+}
+"""Package → the ccgmpc packages its modules may import (the package itself included)."""
+ONBOARD = ("ccgmpc.runtime", "ccgmpc.plant", "ccgmpc.flight.vehicle", "ccgmpc.flight.governor")
+"""Modules that run on the vehicle."""
+ONBOARD_MAY_REACH = ("ccgmpc.sets", "ccgmpc.data", "ccgmpc.runtime", "ccgmpc.plant")
 THIRD_PARTY_NUMERICS = ("numpy", "scipy", "clarabel", "osqp", "qoco", "h5py")
-"""Third-party packages the runtime may import (solvers, arrays, the cache format)."""
-FORBIDDEN_FOR_SET_AND_DATA = ("ccgmpc.design", "ccgmpc.build", "ccgmpc.runtime")
-BUILD_IMPORTERS = ("ccgmpc.build", "ccgmpc.cli", "ccgmpc.studies")
+"""Third-party packages onboard code may import (solvers, arrays, the cache format)."""
 
 Graph = Mapping[str, frozenset[str]]
 
@@ -108,31 +133,71 @@ def reachable(start: str, graph: Graph) -> dict[str, str]:
     return seen
 
 
-def _runtime_may_reach(target: str, graph: Graph) -> bool:
+def _onboard_may_reach(target: str, graph: Graph) -> bool:
     if target.split(".")[0] != "ccgmpc":
         return _is_stdlib(target) or _within(target, THIRD_PARTY_NUMERICS)
     local = _resolve(target, graph) or target
-    return local == "ccgmpc" or _within(local, RUNTIME_MAY_REACH)
+    return local == "ccgmpc" or _within(local, ONBOARD_MAY_REACH)
+
+
+def package_of(module: str) -> str:
+    """The entry of :data:`ALLOWED` a module belongs to (the longest matching prefix)."""
+    return max((p for p in ALLOWED if _within(module, (p,))), key=len)
 
 
 def violations(graph: Graph) -> list[str]:
-    """Every edge of ``graph`` that breaks the layer rule, one line each."""
+    """Every edge of ``graph`` that breaks a layer rule, one line each."""
     out = []
     for module in sorted(graph):
-        if _within(module, BUILD_FREE):
+        if _within(module, ONBOARD):
             out += [
-                f"{module} reaches {target} (imported by {via})"
+                f"{module} (onboard) reaches {target} (imported by {via})"
                 for target, via in reachable(module, graph).items()
-                if not _runtime_may_reach(target, graph)
+                if not _onboard_may_reach(target, graph)
             ]
+        allowed = ALLOWED[package_of(module)]
         for target in graph[module]:
-            if _within(module, ("ccgmpc.sets", "ccgmpc.data")) and _within(
-                target, FORBIDDEN_FOR_SET_AND_DATA
-            ):
-                out.append(f"{module} imports {target}")
-            if _within(target, ("ccgmpc.build",)) and not _within(module, BUILD_IMPORTERS):
-                out.append(f"{module} imports {target}")
+            if target.split(".")[0] == "ccgmpc" and target != "ccgmpc":
+                local = _resolve(target, graph) or target
+                if local != "ccgmpc" and not _within(local, allowed):
+                    out.append(f"{module} imports {target} (not allowed for {package_of(module)})")
     return sorted(set(out))
+
+
+def package_graph(graph: Graph) -> dict[str, set[str]]:
+    """Package → the other packages its modules import."""
+    out: dict[str, set[str]] = {}
+    for module, targets in graph.items():
+        here = package_of(module)
+        out.setdefault(here, set())
+        for target in targets:
+            local = _resolve(target, graph)
+            if local is not None and package_of(local) not in (here, "ccgmpc"):
+                out[here].add(package_of(local))
+    return out
+
+
+def cycle(edges: Mapping[str, Iterable[str]]) -> list[str] | None:
+    """One cycle of the directed graph ``edges``, or None (depth-first search)."""
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in edges.get(node, ()):
+            if state.get(nxt) == 1:
+                return [*path[path.index(nxt) :], nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        state[node] = 2
+        path.pop()
+        return None
+
+    for node in sorted(edges):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
 
 
 def _is_stdlib(name: str) -> bool:
@@ -166,22 +231,52 @@ def _graph_with(**edges: tuple[str, ...]) -> dict[str, frozenset[str]]:
     return graph
 
 
-@pytest.mark.parametrize(
-    ("edges", "expected"),
-    [
-        ({"ccgmpc__runtime__checks": ("ccgmpc.design.designer",)}, "ccgmpc.design.designer"),
-        ({"ccgmpc__runtime__backends": ("cvxpy",)}, "cvxpy"),
-        ({"ccgmpc__sets__ccg": ("ccgmpc.build.compile",)}, "ccgmpc.build.compile"),
-        ({"ccgmpc__data__design": ("ccgmpc.runtime.cache",)}, "ccgmpc.runtime.cache"),
-        ({"ccgmpc__sim__linear": ("ccgmpc.build.pipeline",)}, "ccgmpc.build.pipeline"),
-        ({"ccgmpc__flight__vehicle": ("ccgmpc.design.spec",)}, "ccgmpc.design.spec"),
-    ],
-)
-def test_the_check_catches_a_synthetic_bad_edge(
-    edges: dict[str, tuple[str, ...]], expected: str
-) -> None:
-    found = violations(_graph_with(**edges))
-    assert any(expected in line for line in found), found
+BAD_EDGES = [
+    ("ccgmpc.sets.ccg", "ccgmpc.data.conic"),
+    ("ccgmpc.data.design", "ccgmpc.design.model"),
+    ("ccgmpc.design.model", "ccgmpc.offline.compile"),
+    ("ccgmpc.offline.pipeline", "ccgmpc.runtime.controller"),
+    ("ccgmpc.runtime.checks", "ccgmpc.design.designer"),
+    ("ccgmpc.plant.interface", "ccgmpc.flight.loop"),
+    ("ccgmpc.plotting", "ccgmpc.runtime.controller"),
+    ("ccgmpc.flight.loop", "ccgmpc.sim.linear"),
+    ("ccgmpc.flight.mission", "ccgmpc.design.spec"),
+    ("ccgmpc.sim.linear", "ccgmpc.offline.pipeline"),
+    ("ccgmpc.studies.common", "ccgmpc.cli.app"),
+    ("ccgmpc", "ccgmpc.runtime"),
+]
+"""One edge each rule forbids: (importing module, imported module)."""
+
+
+def test_there_is_a_rule_for_every_package() -> None:
+    graph = import_graph()
+    top = {".".join(m.split(".")[:2]) for m in graph}
+    assert top <= set(ALLOWED), top - set(ALLOWED)
+    assert {package_of(module) for module, _ in BAD_EDGES} == set(ALLOWED) - {"ccgmpc.cli"}
+
+
+@pytest.mark.parametrize(("module", "target"), BAD_EDGES)
+def test_the_check_catches_a_synthetic_bad_edge(module: str, target: str) -> None:
+    found = violations(_graph_with(**{module.replace(".", "__"): (target,)}))
+    assert any(line.startswith(module) and target in line for line in found), found
+
+
+def test_onboard_code_never_reaches_the_offline_side() -> None:
+    """flight.vehicle → (synthetic) flight.mission → data.documents → pydantic: transitive."""
+    graph = _graph_with(ccgmpc__flight__vehicle=("ccgmpc.flight.mission",))
+    found = violations(graph)
+    assert any(line.startswith("ccgmpc.flight.vehicle (onboard)") for line in found), found
+
+
+def test_the_packages_form_no_cycle() -> None:
+    assert cycle(package_graph(import_graph())) is None
+
+
+def test_the_cycle_check_finds_a_cycle() -> None:
+    graph = _graph_with(ccgmpc__plant__frames=("ccgmpc.sim.wind",))
+    assert cycle(package_graph(graph)) is not None
+    assert cycle({"a": ["b"], "b": ["c"], "c": ["a"]}) == ["a", "b", "c", "a"]
+    assert cycle({"a": ["b"], "b": [], "c": ["a"]}) is None
 
 
 def test_a_bad_edge_two_steps_away_is_caught() -> None:

@@ -63,7 +63,7 @@ def test_missing_compiler_skips_the_generated_column(
     argv = ["--backend", "both", "--configs", "2:1", "--states", "6", "--json", str(out)]
     bench.main([str(ROOT / "configs" / "phantom4pro.yaml"), *argv])
     printed = capsys.readouterr().out
-    from ccgmpc.build.codegen import codegen_available
+    from ccgmpc.offline.codegen import codegen_available
 
     why = codegen_available()  # without the [codegen] extra qocogen is named first
     assert why in ("the C compiler CC='/nonexistent/cc' is not found", bench.codegen_missing())

@@ -52,7 +52,7 @@ def phantom(cache_file: Path) -> Controller:
 @pytest.fixture(scope="module")
 def planar(configs: Path, tmp_path_factory: pytest.TempPathFactory) -> Controller:
     """configs/thesis_planar.yaml with Dmax 0.2, where a robust design exists."""
-    from ccgmpc.build.pipeline import build
+    from ccgmpc.offline.pipeline import build
 
     tmp = tmp_path_factory.mktemp("planar")
     text = (configs / "thesis_planar.yaml").read_text().replace("Dmax: 1.0", "Dmax: 0.2")

@@ -11,13 +11,13 @@ from test_compile import hand_design, small_spec_text
 from typer.testing import CliRunner
 
 import ccgmpc.design.designer
-from ccgmpc.build.pipeline import BuildError, build
 from ccgmpc.cli import app
 from ccgmpc.data.artifacts import SCHEMA_VERSION
 from ccgmpc.data.design import Design
+from ccgmpc.data.reader import read_artifacts
 from ccgmpc.design.model import Model
 from ccgmpc.design.spec import SpecError
-from ccgmpc.runtime.cache import read_artifacts
+from ccgmpc.offline.pipeline import BuildError, build
 
 STAGES = ["spec", "model", "design", "compile", "verify", "compact", "write"]
 

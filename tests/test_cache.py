@@ -12,13 +12,13 @@ import pytest
 import scipy.sparse as sp
 from test_compile import hand_design, small_model, small_spec_text
 
-from ccgmpc.build.cache_writer import cache_path, write_artifacts
-from ccgmpc.build.compile import problem_family
-from ccgmpc.build.pipeline import assemble_artifacts
 from ccgmpc.data import hdf5
 from ccgmpc.data.artifacts import SCHEMA_VERSION, Artifacts, CacheError
 from ccgmpc.data.conic import ConicProblem
-from ccgmpc.runtime.cache import read_artifacts, summary
+from ccgmpc.data.reader import read_artifacts, summary
+from ccgmpc.offline.cache_writer import cache_path, write_artifacts
+from ccgmpc.offline.compile import problem_family
+from ccgmpc.offline.pipeline import assemble_artifacts
 from ccgmpc.sets import CCG
 
 
@@ -204,5 +204,5 @@ def test_interrupted_overwrite_keeps_the_old_file(
 
 
 def test_cache_does_not_import_cvxpy() -> None:
-    code = "import sys, ccgmpc.runtime.cache; sys.exit('cvxpy' in sys.modules)"
+    code = "import sys, ccgmpc.data.reader; sys.exit('cvxpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

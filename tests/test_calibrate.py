@@ -21,8 +21,8 @@ from typer.testing import CliRunner
 
 from ccgmpc.cli import app
 from ccgmpc.cli.calibrate import fly_calibration, recommend
+from ccgmpc.data.reader import read_artifacts
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.cache import read_artifacts
 
 ALPHA = 1e-6
 DMAX = 0.2  # configs/phantom4pro.yaml

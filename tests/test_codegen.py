@@ -17,20 +17,15 @@ import scipy.sparse as sp
 from test_compile import small_spec_text
 from typer.testing import CliRunner
 
-from ccgmpc.build.codegen import codegen_available, run_codegen
-from ccgmpc.build.pipeline import build
 from ccgmpc.cli import app
+from ccgmpc.data.codegen_layout import codegen_dir, library_name, verify_generated
 from ccgmpc.data.conic import clarabel_settings
+from ccgmpc.data.reader import read_artifacts
+from ccgmpc.offline.codegen import codegen_available, run_codegen
+from ccgmpc.offline.pipeline import build
 from ccgmpc.runtime.backends import _ClarabelBackend
-from ccgmpc.runtime.cache import read_artifacts
 from ccgmpc.runtime.controller import Controller
-from ccgmpc.runtime.generated import (
-    GeneratedSolver,
-    _GeneratedBackend,
-    codegen_dir,
-    library_name,
-    verify_generated,
-)
+from ccgmpc.runtime.generated import GeneratedSolver, _GeneratedBackend
 from ccgmpc.runtime.ladder import LadderBackend
 
 UNAVAILABLE = codegen_available()

@@ -10,11 +10,11 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from ccgmpc.build import compile as cc
-from ccgmpc.build.compact import CompactResult, compact, conditioning
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.design.designer import make_design
 from ccgmpc.design.model import Model
+from ccgmpc.offline import compile as cc
+from ccgmpc.offline.compact import CompactResult, compact, conditioning
 from ccgmpc.runtime.checks import SolutionCheck
 from ccgmpc.runtime.polish import Polisher
 

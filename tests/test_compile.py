@@ -14,7 +14,11 @@ import pytest
 import scipy.sparse as sp
 import yaml
 
-from ccgmpc.build.compile import (
+from ccgmpc.data.certificate import Certificate, Claim
+from ccgmpc.data.design import Design, Handover
+from ccgmpc.design.model import Model, build_model, triple_integrator
+from ccgmpc.design.spec import parse_spec
+from ccgmpc.offline.compile import (
     ROLE_ROBUST,
     ROLE_THESIS,
     CompileError,
@@ -26,10 +30,6 @@ from ccgmpc.build.compile import (
     solve_conic,
     verify_against_cvxpy,
 )
-from ccgmpc.data.certificate import Certificate, Claim
-from ccgmpc.data.design import Design, Handover
-from ccgmpc.design.model import Model, build_model, triple_integrator
-from ccgmpc.design.spec import parse_spec
 from ccgmpc.sets import CCG
 from ccgmpc.sets.norms import norm_blocks
 

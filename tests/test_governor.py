@@ -6,6 +6,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from ccgmpc.data.reader import read_artifacts
 from ccgmpc.flight.governor import (
     LineProblem,
     ReferenceGovernor,
@@ -15,9 +16,8 @@ from ccgmpc.flight.governor import (
 )
 from ccgmpc.flight.loop import LinearPlant, fly
 from ccgmpc.flight.mission import parse_mission
-from ccgmpc.flight.vehicle import Vehicle
+from ccgmpc.plant.vehicle import Vehicle
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.cache import read_artifacts
 from ccgmpc.sets import CCG
 
 MISSION_30M = """

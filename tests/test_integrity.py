@@ -24,11 +24,11 @@ import pytest
 from test_compile import small_spec_text
 from typer.testing import CliRunner
 
-import ccgmpc.build.pipeline as pipeline
+import ccgmpc.offline.pipeline as pipeline
 from ccgmpc.cli import app
 from ccgmpc.data import hdf5
 from ccgmpc.data.artifacts import CacheError
-from ccgmpc.runtime.cache import read_artifacts
+from ccgmpc.data.reader import read_artifacts
 
 STATES = [[0.0, 0.0, 0.0], [1.5, -0.5, 0.2], [-3.0, 1.0, -1.0], [0.3, 0.1, 0.0]]
 
@@ -537,8 +537,8 @@ def test_concurrent_builds_stay_correct(spec_file: Path, tmp_path: Path) -> None
 
 def test_zero_order_hold_is_eq_4_3() -> None:
     """The runtime's exp([[A_c, B_c], [0, 0]]·Ts) against the closed form of eq. 4.3."""
+    from ccgmpc.data.validate import _zero_order_hold
     from ccgmpc.design.model import triple_integrator
-    from ccgmpc.runtime.validate import _zero_order_hold
 
     for Ts in (0.02, 0.1, 0.37):
         for axes in (2, 3):
@@ -574,9 +574,9 @@ def test_writer_killed_mid_write_leaves_a_temporary_file_the_next_build_removes(
     code = textwrap.dedent(
         f"""
         import time
-        from ccgmpc.build import cache_writer
+        from ccgmpc.offline import cache_writer
         from ccgmpc.data import hdf5
-        from ccgmpc.runtime.cache import read_artifacts
+        from ccgmpc.data.reader import read_artifacts
         artifacts = read_artifacts({str(robust)!r})
         hdf5.write_record = lambda group, record: time.sleep(120)
         cache_writer.write_artifacts({str(target)!r}, artifacts)

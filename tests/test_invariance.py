@@ -247,7 +247,7 @@ def test_design_sub_timings_add_up_to_the_stage(default: Model) -> None:
 
 
 def test_build_design_stage_is_the_sum_of_its_parts(cache_file) -> None:
-    from ccgmpc.runtime.cache import read_artifacts
+    from ccgmpc.data.reader import read_artifacts
 
     art = read_artifacts(cache_file)
     parts = sum(art.design.timings.values())

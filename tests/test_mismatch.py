@@ -64,7 +64,7 @@ def test_robust_design_handles_a_per_component_box(configs, tmp_path):
     plant with d at vertices of that box the true mismatch lies in D and nothing is violated."""
     import yaml
 
-    from ccgmpc.build.pipeline import build
+    from ccgmpc.offline.pipeline import build
 
     data = yaml.safe_load((configs / "phantom4pro.yaml").read_text())
     data["disturbance"] = {"box": BOX}

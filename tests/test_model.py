@@ -217,7 +217,7 @@ def test_box_disturbance_build_flies_under_worst_case_disturbance(
     configs: Path, tmp_path: Path
 ) -> None:
     """End to end: build the box-D spec, then worst-vertex runs from the boundary of S_J."""
-    from ccgmpc.build.pipeline import build
+    from ccgmpc.offline.pipeline import build
     from ccgmpc.runtime import Controller
     from ccgmpc.sim.linear import simulate, start_state
 

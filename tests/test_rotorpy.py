@@ -9,9 +9,9 @@ from ccgmpc.sim.wind import WindError, parse_wind
 
 rotorpy = pytest.importorskip("rotorpy", reason="rotorpy is the [sim] extra; .ci/run installs it")
 
+from ccgmpc.data.reader import read_artifacts  # noqa: E402
 from ccgmpc.flight.vehicle import Vehicle  # noqa: E402
 from ccgmpc.runtime import Controller  # noqa: E402
-from ccgmpc.runtime.cache import read_artifacts  # noqa: E402
 from ccgmpc.sim.anchor import anchor_summary, fly_anchor  # noqa: E402
 from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold, summarize  # noqa: E402
 from ccgmpc.sim.vehicles import derived_spec_text, load_vehicle  # noqa: E402

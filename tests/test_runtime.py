@@ -18,15 +18,15 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from ccgmpc.build import compile as cc
-from ccgmpc.build.cache_writer import write_artifacts
-from ccgmpc.build.pipeline import build, spec_facts
 from ccgmpc.data.artifacts import Artifacts, CacheError
 from ccgmpc.data.certificate import Certificate
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Handover
 from ccgmpc.design.model import Model, build_model
 from ccgmpc.design.spec import load_spec
+from ccgmpc.offline import compile as cc
+from ccgmpc.offline.cache_writer import write_artifacts
+from ccgmpc.offline.pipeline import build, spec_facts
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.checks import InputProjector, SolutionCheck
 from ccgmpc.sets import CCG
@@ -113,7 +113,7 @@ def test_parity_with_cvxpy_every_index(model: Model, robust: tuple[Design, list]
 
 def test_runtime_import_does_not_load_cvxpy() -> None:
     code = (
-        "import sys, ccgmpc.runtime, ccgmpc.sim.linear, ccgmpc.runtime.cache; "
+        "import sys, ccgmpc.runtime, ccgmpc.sim.linear, ccgmpc.data.reader; "
         "print('cvxpy' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ccgmpc.build import compile as cc
-from ccgmpc.build.pipeline import BuildError, build
 from ccgmpc.cli import app
 from ccgmpc.data.certificate import Certificate, Claim
+from ccgmpc.offline import compile as cc
+from ccgmpc.offline.pipeline import BuildError, build
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 TOY = CONFIGS / "thesis_toy2d.yaml"

@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ccgmpc.build import compile as cc
 from ccgmpc.cli import app
+from ccgmpc.offline import compile as cc
+from ccgmpc.plant.disturbance import disturbance_vertices
 from ccgmpc.runtime import Controller
-from ccgmpc.sim.linear import disturbance_vertices, next_set, simulate, start_state
+from ccgmpc.sim.linear import next_set, simulate, start_state
 
 
 @pytest.fixture(scope="session")

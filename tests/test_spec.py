@@ -564,7 +564,7 @@ def test_spec_errors_serve_any_schema() -> None:
 
     from pydantic import BaseModel, ConfigDict, Field
 
-    from ccgmpc.design.spec_errors import (
+    from ccgmpc.data.documents import (
         FieldError,
         bounded,
         load_yaml_document,

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccgmpc.build.pipeline import build
 from ccgmpc.design.model import Model
 from ccgmpc.design.reachability import with_obstacle
+from ccgmpc.offline.pipeline import build
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
 from ccgmpc.studies import algorithm3, conservatism, obstacles, regulator, tables, timing

@@ -7,17 +7,16 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from ccgmpc.flight.vehicle import (
-    Vehicle,
-    command_from_jerk,
+from ccgmpc.flight.vehicle import command_from_jerk, state_from_estimate
+from ccgmpc.plant.frames import (
     enu_to_ned,
     enu_to_ned_attitude,
     ned_to_enu,
     ned_to_enu_attitude,
     quaternion,
     rotation_matrix,
-    state_from_estimate,
 )
+from ccgmpc.plant.vehicle import Vehicle
 
 VEHICLE = Vehicle(mass=1.375, g=9.8, max_thrust=18.0, rate_thrust=3.0, max_rate=2 * np.pi)
 E3 = np.array([0.0, 0.0, 1.0])
@@ -138,7 +137,7 @@ def test_enu_estimate_gives_the_same_state_as_ned() -> None:
 
 
 def test_vehicle_from_the_stored_spec_facts(configs) -> None:
-    from ccgmpc.build.pipeline import spec_facts
+    from ccgmpc.offline.pipeline import spec_facts
 
     facts = spec_facts((configs / "phantom4pro.yaml").read_text(), "phantom4pro")
     assert Vehicle.from_facts(facts) == VEHICLE

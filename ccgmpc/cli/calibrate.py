@@ -43,10 +43,10 @@ def design_exists(spec_text: str, disturbance: dict[str, Any]) -> tuple[bool, st
 
     The spec text is read as ``ccgmpc build`` read it (YAML 1.2, the spec loader's
     limits); only its ``disturbance`` section is replaced."""
+    from ccgmpc.data.documents import load_yaml_document
     from ccgmpc.design.designer import make_design
     from ccgmpc.design.model import build_model
     from ccgmpc.design.spec import MAX_BYTES, MAX_DEPTH, SpecError, spec_from_dict
-    from ccgmpc.design.spec_errors import load_yaml_document
 
     try:
         data = load_yaml_document(
@@ -84,8 +84,8 @@ def fly_calibration(
             traj = simulate(controller, x0, steps, "random", rng)
             rows.append(mismatch.realised(traj.states, traj.inputs, controller.A, controller.B))
         return np.vstack(rows)
-    from ccgmpc.build.pipeline import spec_facts
-    from ccgmpc.flight.vehicle import Vehicle
+    from ccgmpc.offline.pipeline import spec_facts
+    from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
@@ -110,8 +110,9 @@ def _fly_missions(
     controller: Any, model_vehicle: Any, missions: list[Path], runs: int, steps: int | None,
     rng: np.random.Generator, vehicle: str, wind: str,
 ) -> np.ndarray:  # fmt: skip
-    from ccgmpc.flight.loop import PlantContext, fly, make_plant
+    from ccgmpc.flight.loop import fly, make_plant
     from ccgmpc.flight.mission import load_mission
+    from ccgmpc.plant.interface import PlantContext
     from ccgmpc.sim import mismatch
 
     rows = []
@@ -243,8 +244,8 @@ def calibrate(
     """
     from ccgmpc.cli.design import cached_build
     from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.data.reader import read_artifacts
     from ccgmpc.runtime import Controller
-    from ccgmpc.runtime.cache import read_artifacts
 
     if sim not in SIMS:
         fail(ValueError(f"--sim must be one of {', '.join(SIMS)}, got {sim!r}"))

@@ -79,12 +79,12 @@ def build(
     """
     from rich.console import Console
 
-    from ccgmpc.build.pipeline import BuildError
-    from ccgmpc.build.pipeline import build as run_build
     from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.data.reader import summary
     from ccgmpc.design.designer import NoRobustDesign
     from ccgmpc.design.spec import SpecError
-    from ccgmpc.runtime.cache import summary
+    from ccgmpc.offline.pipeline import BuildError
+    from ccgmpc.offline.pipeline import build as run_build
 
     console = Console()
     with console.status("build") as status:
@@ -111,11 +111,11 @@ def build(
 
 def cached_build(spec: Path) -> Path:
     """The robust cache file of ``spec`` in cache/, building it if missing."""
-    from ccgmpc.build.pipeline import BuildError
-    from ccgmpc.build.pipeline import build as run_build
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.design.designer import NoRobustDesign
     from ccgmpc.design.spec import SpecError
+    from ccgmpc.offline.pipeline import BuildError
+    from ccgmpc.offline.pipeline import build as run_build
 
     try:
         report = run_build(spec, "robust", Path("cache"), False)
@@ -143,8 +143,8 @@ def info(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.data.reader import read_artifacts, summary
     from ccgmpc.runtime.backends import auto_backend
-    from ccgmpc.runtime.cache import read_artifacts, summary
     from ccgmpc.runtime.polish import compiled_library
 
     try:

@@ -70,14 +70,15 @@ def fly(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.governor import ReferenceGovernor, geofence_margin, position_envelope
-    from ccgmpc.flight.loop import PLANTS, PlantContext, make_plant, mission_path
+    from ccgmpc.flight.loop import PLANTS, make_plant, mission_path
     from ccgmpc.flight.loop import fly as fly_mission
     from ccgmpc.flight.mission import MissionError, load_mission
-    from ccgmpc.flight.vehicle import Vehicle
+    from ccgmpc.plant.disturbance import DISTURBANCES
+    from ccgmpc.plant.interface import PlantContext
+    from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
-    from ccgmpc.runtime.cache import read_artifacts
-    from ccgmpc.sim.linear import DISTURBANCES
 
     if disturbance not in DISTURBANCES:
         fail(

@@ -150,7 +150,7 @@ def campaign_table(campaign: Campaign) -> object:
 
 
 def print_summary(console: Console, facts: dict[str, Any]) -> None:
-    """Render :func:`ccgmpc.runtime.cache.summary`: model, sets, certificate, problems, times."""
+    """Render :func:`ccgmpc.data.reader.summary`: model, sets, certificate, problems, times."""
     from rich.table import Table
 
     console.print(

@@ -55,8 +55,9 @@ def run(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
+    from ccgmpc.plant.disturbance import DISTURBANCES
     from ccgmpc.runtime import Controller
-    from ccgmpc.sim.linear import DISTURBANCES, STARTS, simulate, start_state
+    from ccgmpc.sim.linear import STARTS, simulate, start_state
 
     if start not in STARTS:
         fail(ValueError(f"--start must be one of {', '.join(STARTS)}, got {start!r}"))

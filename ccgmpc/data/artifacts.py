@@ -22,8 +22,8 @@ Layout (``NNN`` are zero-padded indices; records are encoded by
 depth one or two of the file and of the members of deeper groups of groups (see
 :func:`ccgmpc.data.hdf5.part_digests`), so a mismatch names the damaged part.
 docs/cache.md describes the checks made on reading and the atomic write.  The
-writer lives in :mod:`ccgmpc.build.cache_writer`, the reader in
-:mod:`ccgmpc.runtime.cache`.
+writer lives in :mod:`ccgmpc.offline.cache_writer`, the reader in
+:mod:`ccgmpc.data.reader`.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ class Artifacts:
     package_version: str = __version__
     schema_version: int = SCHEMA_VERSION
     code_fingerprint: str = ""
-    """SHA-256 of the build-side sources and ``build_constants`` (see ccgmpc.build.pipeline)."""
+    """SHA-256 of the build-side sources and ``build_constants`` (see ccgmpc.offline.pipeline)."""
     build_constants: Mapping[str, float] = field(default_factory=dict)
     """The margins and tolerances the build used, by name (``solver_margin``, …)."""
     spec_facts: Mapping[str, Any] = field(default_factory=dict)

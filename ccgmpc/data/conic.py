@@ -42,7 +42,7 @@ class ConicProblem:
     robust mode).  ``u_slice`` covers u(0..N−1) stacked, ``x_slice`` covers
     x(0..N) stacked; u(0) is the first ``n_u`` entries of ``u_slice``.
 
-    A compact problem (:mod:`ccgmpc.build.compact`) solves for a smaller vector
+    A compact problem (:mod:`ccgmpc.offline.compact`) solves for a smaller vector
     y; then ``lift``, ``lift_x`` and ``lift_0`` map it back to the original
     layout, z = lift·y + lift_x·x + lift_0, and the slices refer to that z.
     They are ``None`` for a problem in its compiled layout (z = y).

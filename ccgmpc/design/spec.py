@@ -36,7 +36,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
-from ccgmpc.design.spec_errors import (
+from ccgmpc.data.documents import (
     FieldError,
     bounded,
     load_yaml_document,
@@ -598,7 +598,7 @@ class Spec(_Section):
 def load_spec(path: str | Path) -> Spec:
     """Read and validate the YAML spec at ``path``; the name defaults to the file stem.
 
-    The file is read with :func:`~ccgmpc.design.spec_errors.load_yaml_document`
+    The file is read with :func:`~ccgmpc.data.documents.load_yaml_document`
     (YAML 1.2, at most :data:`MAX_BYTES` bytes and :data:`MAX_DEPTH` levels).
     """
     p = Path(path)

@@ -24,21 +24,22 @@ from __future__ import annotations
 import csv
 import importlib
 import json
-from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from ccgmpc.flight.governor import ReferenceGovernor, ReferencePath
 from ccgmpc.flight.mission import Mission
-from ccgmpc.flight.vehicle import CTBR, Vehicle, command_from_jerk
+from ccgmpc.flight.vehicle import command_from_jerk
+from ccgmpc.plant.disturbance import DISTURBANCES, MEMBERSHIP_TOL, DisturbanceLaw
+from ccgmpc.plant.interface import Command, Estimate, Plant, PlantContext, PlantFactory
+from ccgmpc.plant.vehicle import Vehicle
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.checks import MembershipSolver
 from ccgmpc.sets import CCG
-from ccgmpc.sim.linear import DISTURBANCES, MEMBERSHIP_TOL, DisturbanceLaw
 
 YAW_GAIN = 1.0
 """1/s: the yaw rate commanded per radian of heading error (clipped to ±Ω)."""
@@ -46,55 +47,6 @@ RATE_TOL = 1e-9
 """Relative slack of the rate check ‖(p, q)‖ ≤ Ω."""
 
 
-@dataclass(frozen=True, eq=False)
-class Estimate:
-    """What a plant reports: the model state x (NED, [p; v; a]), the heading ψ (rad, NED)
-    and, when the plant has one, the attitude (body FRD → NED rotation matrix)."""
-
-    x: np.ndarray
-    yaw: float = 0.0
-    attitude: np.ndarray | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Command:
-    """One tick's command: the jerk u (model), its CTBR realisation, the setpoint x̄(r)
-    (absolute, NED) and ``next_region``, the set the certificate puts e⁺ = x⁺ − x̄(r) in."""
-
-    u: np.ndarray
-    ctbr: CTBR
-    setpoint: np.ndarray
-    next_region: CCG
-    tick: int
-
-
-class Plant(Protocol):
-    """A vehicle to fly: the linear model, or a simulator behind the vehicle interface."""
-
-    def reset(self, x0: np.ndarray, yaw: float) -> None:
-        """Start at model state x0 (NED) with heading yaw."""
-
-    def advance(self, command: Command) -> None:
-        """Move on by one tick Ts under ``command``."""
-
-    def estimate(self) -> Estimate:
-        """The current state estimate."""
-
-
-@dataclass(frozen=True)
-class PlantContext:
-    """What a plant factory gets: the controller, the vehicle, the disturbance law of the
-    linear plant, a random generator and the plant options of the command line (name →
-    text or None, e.g. ``{"wind": "3,0,0", "noise": None}``)."""
-
-    controller: Controller
-    vehicle: Vehicle
-    disturbance: str = "none"
-    rng: np.random.Generator = field(default_factory=np.random.default_rng)
-    options: Mapping[str, str | None] = field(default_factory=dict)
-
-
-PlantFactory = Callable[[PlantContext], Plant]
 PLANTS: dict[str, PlantFactory | str] = {
     "linear": "ccgmpc.flight.loop:linear_plant",
     "rotorpy": "ccgmpc.sim.rotorpy_plant:make_plant",

@@ -17,7 +17,7 @@ setpoint's speed.  The vehicle starts hovering at ``start`` (default: the first 
 positions are absolute, in ``frame``; :meth:`Mission.path_ned` gives them in the
 model's NED frame.  :func:`load_mission` and :func:`parse_mission` validate a
 file; every problem is one :class:`MissionError` line ``field: problem; fix``
-(the translator of :mod:`ccgmpc.design.spec_errors`).  The geofence is an
+(the translator of :mod:`ccgmpc.data.documents`).  The geofence is an
 axis-aligned box that must contain the start and every waypoint; what it
 certifies about the flown path is stated in docs/flight.md.
 """
@@ -30,8 +30,8 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
-from ccgmpc.design.spec_errors import FieldError, load_yaml_document, validate_document
-from ccgmpc.flight.vehicle import enu_to_ned
+from ccgmpc.data.documents import FieldError, load_yaml_document, validate_document
+from ccgmpc.plant.frames import enu_to_ned
 
 MAX_WAYPOINTS = 1000
 

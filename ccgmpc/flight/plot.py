@@ -14,7 +14,7 @@ import numpy as np
 
 from ccgmpc.flight.loop import FlightLog
 from ccgmpc.flight.mission import Mission
-from ccgmpc.flight.vehicle import ned_to_enu
+from ccgmpc.plant.frames import ned_to_enu
 from ccgmpc.runtime import Controller
 
 

@@ -17,8 +17,9 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from ccgmpc.data.codegen_layout import qoco_rows
 from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_cones, clarabel_settings
-from ccgmpc.runtime.generated import QOCO_STATUS, qoco_rows
+from ccgmpc.runtime.generated import QOCO_STATUS
 
 SolverName = Literal["clarabel", "ipm", "qoco", "osqp", "generated"]
 SOLVERS: tuple[SolverName, ...] = ("clarabel", "ipm", "qoco", "osqp", "generated")

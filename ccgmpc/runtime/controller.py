@@ -417,7 +417,7 @@ class Controller:
         the interior-point solvers then stop at :data:`POLISHED_CLARABEL` /
         :data:`POLISHED_GENERATED`, since the polish, not the solver, makes u(0) exact.
         """
-        from ccgmpc.runtime.cache import read_artifacts
+        from ccgmpc.data.reader import read_artifacts
 
         artifacts = read_artifacts(path)
         note = f"{solver} on every problem"

@@ -1,6 +1,6 @@
 """The generated backend: one custom C interior-point solver per problem, called through ctypes.
 
-At build time :mod:`ccgmpc.build.codegen` writes, for every problem of a cache file,
+At build time :mod:`ccgmpc.offline.codegen` writes, for every problem of a cache file,
 a QOCO-algorithm solver specialised to that problem's sparsity and data (QOCOGEN),
 compiles it into ``idx_NNN.so`` and records each file's SHA-256 in a manifest.
 QOCO's form is
@@ -26,27 +26,16 @@ and the caller uses the portable backend.
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import json
-import sys
-import sysconfig
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
-from ccgmpc.data.conic import ConeRows, ConicProblem
+from ccgmpc.data.codegen_layout import GLUE_ABI, qoco_rows, verify_generated
+from ccgmpc.data.conic import ConicProblem
 from ccgmpc.runtime.ladder import LadderBackend
-
-MANIFEST = "manifest.json"
-CODEGEN_GROUP = "codegen"
-"""HDF5 group of the cache file whose attrs map a platform tag to its manifest's SHA-256."""
-GENERATOR = "qocogen"
-GLUE_ABI = 2
-"""Version of the entry points below; a library of another version is refused."""
 
 QOCO_STATUS: dict[str, tuple[bool, str]] = {
     "QOCO_UNSOLVED": (False, "not solved"),
@@ -71,53 +60,10 @@ DEFAULT_SETTINGS: dict[str, float] = {
 off the Clarabel solution at the thesis' weights)."""
 
 
-def platform_tag() -> str:
-    """``<sysconfig platform>-<interpreter cache tag>``, e.g. ``linux-x86_64-cpython-312``:
-    shared objects are only used on the platform they were compiled for."""
-    tag = f"{sysconfig.get_platform()}-{sys.implementation.cache_tag}"
-    return tag.replace("/", "_").replace(" ", "_")
-
-
-def codegen_dir(cache_file: str | Path) -> Path:
-    """``<cache dir>/<cache file stem>.codegen/<platform tag>``."""
-    path = Path(cache_file)
-    return path.with_name(f"{path.stem}.codegen") / platform_tag()
-
-
-def library_name(index: int) -> str:
-    return f"idx_{index:03d}.so"
-
-
-def qoco_rows(problem: ConicProblem) -> tuple[np.ndarray, np.ndarray, int, list[int]]:
-    """(equality rows, cone rows, l, SOC sizes) of the QOCO form in the module docstring."""
-    rows = ConeRows.of(problem.cones)
-    cone_rows = np.concatenate([rows.nonneg, np.flatnonzero(rows.kinds == "soc")]).astype(np.intp)
-    soc = [d for k, d in problem.cones if k == "soc"]
-    return rows.zero, cone_rows, int(rows.nonneg.size), soc
-
-
-def problem_digest(problem: ConicProblem) -> str:
-    """SHA-256 over everything a generated solver is specialised to: P, q, A (CSC arrays),
-    b₀, the cone list and the index (b₀ enters the generated defaults only)."""
-    h = hashlib.sha256()
-    h.update(f"{problem.index}:{problem.cones}:{problem.A.shape}".encode())
-    for mat in (problem.P.tocsc(), problem.A.tocsc()):
-        for arr in (mat.data.astype(np.float64), mat.indices.astype(np.int64)):
-            h.update(np.ascontiguousarray(arr).tobytes())
-        h.update(np.ascontiguousarray(mat.indptr.astype(np.int64)).tobytes())
-    for vec in (problem.q, problem.b0):
-        h.update(np.ascontiguousarray(vec, dtype=np.float64).tobytes())
-    return h.hexdigest()
-
-
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 class GeneratedSolver:
     """One compiled solver (``idx_NNN.so``) with its own workspace.
 
-    The shared object exports (see the glue in :mod:`ccgmpc.build.codegen`)
+    The shared object exports (see the glue in :mod:`ccgmpc.offline.codegen`)
     ``ccg_abi()`` → :data:`GLUE_ABI`, ``ccg_workspace_size``, ``ccg_dims(int[3])`` →
     (n, m, p), ``ccg_init(ws, max_iters, abstol, reltol, abstol_inacc, reltol_inacc)``
     and ``ccg_solve(ws, b_eq, h, x, y, z, iters)`` → status, with y the equality duals
@@ -208,59 +154,6 @@ class _GeneratedBackend:
         if ok and not np.isfinite(x).all():
             ok, words = False, "non-finite solution"
         return ok, words, x, its
-
-
-def stored_manifest_digest(cache_file: str | Path, tag: str | None = None) -> str | None:
-    """The manifest SHA-256 recorded in the cache file for ``tag`` (this platform)."""
-    try:
-        with h5py.File(cache_file, "r", locking=False) as f:
-            group = f.get(CODEGEN_GROUP)
-            if not isinstance(group, h5py.Group):
-                return None
-            value = group.attrs.get(tag or platform_tag())
-    except OSError:
-        return None
-    return None if value is None else str(value)
-
-
-def verify_generated(
-    cache_file: str | Path, problems: Sequence[ConicProblem]
-) -> tuple[dict[int, Path] | None, str]:
-    """The verified shared object of every problem by index, or ``None`` and the reason.
-
-    Checks, in order and without loading anything: the manifest exists, its SHA-256
-    equals the digest the cache file records for this platform, it lists every
-    problem with the digest of exactly this problem's data, and every shared
-    object's SHA-256 matches its entry.
-    """
-    directory = codegen_dir(cache_file)
-    manifest_path = directory / MANIFEST
-    if not manifest_path.is_file():
-        return None, f"no generated solvers for {platform_tag()} (build with --codegen)"
-    raw = manifest_path.read_bytes()
-    expected = stored_manifest_digest(cache_file)
-    if expected is None:
-        return None, "the cache file records no generated solvers for this platform"
-    if hashlib.sha256(raw).hexdigest() != expected:
-        return None, f"{manifest_path} does not match the digest in the cache file"
-    try:
-        entries = {int(e["index"]): e for e in json.loads(raw)["libraries"]}
-    except (ValueError, KeyError, TypeError) as err:
-        return None, f"{manifest_path} is unreadable ({err})"
-    libraries: dict[int, Path] = {}
-    for problem in problems:
-        entry = entries.get(problem.index)
-        if entry is None:
-            return None, f"no generated solver for index {problem.index}"
-        if entry.get("problem_sha256") != problem_digest(problem):
-            return None, f"the generated solver for index {problem.index} is for other data"
-        lib = directory / library_name(problem.index)
-        if not lib.is_file():
-            return None, f"{lib} is missing"
-        if file_sha256(lib) != entry.get("sha256"):
-            return None, f"{lib} fails its SHA-256 check"
-        libraries[problem.index] = lib
-    return libraries, f"{len(libraries)} generated solvers verified ({platform_tag()})"
 
 
 def generated_factory(

@@ -28,6 +28,7 @@ from itertools import pairwise
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.plant.frames import enu_to_ned, ned_to_enu
 from ccgmpc.sim.rotorpy_plant import (
     limit_figures,
     model_state,
@@ -85,7 +86,6 @@ def fly_anchor(
     from rotorpy.trajectories.minsnap import MinSnap
     from rotorpy.vehicles.multirotor import Multirotor
 
-    from ccgmpc.flight.vehicle import enu_to_ned, ned_to_enu
 
     if seed is not None:
         np.random.seed(seed)

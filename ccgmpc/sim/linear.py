@@ -26,24 +26,18 @@ Only numpy and the runtime are imported; no cvxpy.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.plant.disturbance import DISTURBANCES, MEMBERSHIP_TOL, DisturbanceKind, DisturbanceLaw
 from ccgmpc.runtime import Controller, StepResult
 from ccgmpc.sets import CCG
-from ccgmpc.sets.zonotope import require_zonotope
-from ccgmpc.sets.zonotope import zonotope_vertices as disturbance_vertices
 
-DisturbanceKind = Literal["none", "random", "vertex", "worst"]
 StartKind = Literal["boundary", "interior", "terminal", "outside"]
-DISTURBANCES: tuple[DisturbanceKind, ...] = ("none", "random", "vertex", "worst")
 STARTS: tuple[StartKind, ...] = ("boundary", "interior", "terminal", "outside")
-MEMBERSHIP_TOL = 1e-6
-"""Tolerance of the constraint checks: x ∈ X and u ∈ U up to a relative 1e-6 on block norms."""
 BOUNDARY_PULL = 1e-6
 """Boundary starts are pulled this fraction of the way towards the set's centre."""
 OUTSIDE_PUSH = 0.05
@@ -92,37 +86,6 @@ class Trajectory:
     def solve_times(self) -> np.ndarray:
         """Solver wall time of every MPC or fallback tick (LQR ticks excluded), in s."""
         return np.array([r.solve_time for r in self.records if r.mode != "lqr"])
-
-
-class DisturbanceLaw:
-    """Draws d ∈ D by one of :data:`DISTURBANCES` (module docstring); the law of
-    :func:`simulate` and of the ``linear`` plant of ``ccgmpc fly``.
-
-    ValueError when D does not suit the law (``random``, ``vertex`` and ``worst``
-    need a zonotope small enough to enumerate).  The caller checks ``kind``.
-    """
-
-    def __init__(self, D: CCG, kind: DisturbanceKind, rng: np.random.Generator) -> None:
-        if kind == "random":
-            require_zonotope(D, "D of the disturbance law")
-        self.vertices = disturbance_vertices(D) if kind in ("vertex", "worst") else None
-        self.D, self.kind, self.rng = D, kind, rng
-
-    def draw(
-        self, nominal: np.ndarray, depth: Callable[[np.ndarray], float] | None = None
-    ) -> np.ndarray:
-        """d for the successor ``nominal`` + d; ``worst`` maximises ``depth(nominal + v)``
-        over the vertices v of D (the membership depth in the set x⁺ must lie in)."""
-        D, kind, vertices = self.D, self.kind, self.vertices
-        if kind == "random":
-            return D.G @ self.rng.uniform(-1.0, 1.0, D.n_generators) + D.c
-        if kind == "vertex":
-            assert vertices is not None
-            return vertices[self.rng.integers(len(vertices))]
-        if kind == "worst":
-            assert vertices is not None and depth is not None
-            return vertices[int(np.argmax([depth(nominal + v) for v in vertices]))]
-        return np.zeros(D.dim)
 
 
 def next_set(controller: Controller, result: StepResult, k: int) -> CCG:

@@ -63,15 +63,9 @@ from typing import Literal
 
 import numpy as np
 
+from ccgmpc.plant.disturbance import DISTURBANCES, DisturbanceKind
 from ccgmpc.runtime import Controller
-from ccgmpc.sim.linear import (
-    DISTURBANCES,
-    STARTS,
-    DisturbanceKind,
-    StartKind,
-    simulate,
-    start_state,
-)
+from ccgmpc.sim.linear import STARTS, StartKind, simulate, start_state
 
 ExecutorKind = Literal["local", "dask"]
 EXECUTORS: tuple[ExecutorKind, ...] = ("local", "dask")

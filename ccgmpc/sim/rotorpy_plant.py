@@ -35,6 +35,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.flight.vehicle import body_frame, command_from_jerk, state_from_estimate
+from ccgmpc.plant.frames import enu_to_ned_attitude, ned_to_enu, ned_to_enu_attitude
+from ccgmpc.plant.interface import Estimate
 from ccgmpc.sim.vehicles import SimVehicle
 from ccgmpc.sim.wind import WindSpec
 
@@ -66,7 +69,6 @@ def model_state(params: Any, state: dict, model_vehicle: Any) -> np.ndarray:
     position, velocity, attitude and rotor thrust in rotorpy's ENU/FLU frames."""
     from scipy.spatial.transform import Rotation
 
-    from ccgmpc.flight.vehicle import state_from_estimate
 
     R = Rotation.from_quat(state["q"]).as_matrix()
     return state_from_estimate(
@@ -138,7 +140,6 @@ class RotorpyPlant:
     def _attitude_ned(self, state: dict) -> np.ndarray:
         from scipy.spatial.transform import Rotation
 
-        from ccgmpc.flight.vehicle import enu_to_ned_attitude
 
         return enu_to_ned_attitude(Rotation.from_quat(state["q"]).as_matrix())
 
@@ -153,7 +154,6 @@ class RotorpyPlant:
         """The rotorpy state, body rates zero and heading ``yaw``, whose model state is x0."""
         from scipy.spatial.transform import Rotation
 
-        from ccgmpc.flight.vehicle import body_frame, ned_to_enu, ned_to_enu_attitude
 
         v = self.model_vehicle
         thrust = v.mass * float(np.linalg.norm(x0[6:9] - np.array([0.0, 0.0, v.g])))
@@ -188,7 +188,6 @@ class RotorpyPlant:
         self._min_thrust: list[float] = []
 
     def _observe(self, state: dict) -> Any:
-        from ccgmpc.flight.loop import Estimate
 
         x = self.model_state(state)
         if self.noise:
@@ -284,7 +283,6 @@ def hold(
     The guarantee covers the flight when x0 − [r; 0; 0] lies in the region of
     attraction and every d_k ∈ D; longer hops need the reference governor.
     """
-    from ccgmpc.flight.vehicle import command_from_jerk
 
     r = np.asarray(setpoint, dtype=float)
     ref = np.concatenate([r, np.zeros(6)])

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ccgmpc.flight.vehicle import ned_to_enu
+from ccgmpc.plant.frames import ned_to_enu
 
 DRYDEN_INSTALL = "Dryden wind needs torch: pip install 'ccgmpc[dryden]' (CPU build: torch==2.13.0)"
 W20 = {"dryden-light": 7.7, "dryden-moderate": 15.4}

@@ -16,13 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ccgmpc.build.compile import problem_family
-from ccgmpc.build.pipeline import assemble_artifacts
 from ccgmpc.data.design import Design
 from ccgmpc.design.designer import make_design
 from ccgmpc.design.model import Model, build_model
 from ccgmpc.design.reachability import with_obstacle
 from ccgmpc.design.spec import parse_spec
+from ccgmpc.offline.compile import problem_family
+from ccgmpc.offline.pipeline import assemble_artifacts
 from ccgmpc.plotting import plot_projection
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
@@ -284,7 +284,7 @@ is the centre (1.5, 0, 0): X_8 spans x, y ∈ ±1.94 m, so 𝕆 cuts it down to 
 with N = 3) the same rule keeps x ≥ 0.1 only; a fixed centre (1.5, 0, 0) would miss X_4
 entirely (empty intersection).  The N = 3 case rebuilds the model with `controller.N: 3`
 (J = 9) through `ccgmpc.design.spec.parse_spec` and puts 𝕆 at X_4.  Each obstacle sequence is
-compiled with `ccgmpc.build.compile.problem_family` on `dataclasses.replace(design,
+compiled with `ccgmpc.offline.compile.problem_family` on `dataclasses.replace(design,
 sequence=…)` and run through `Controller.from_artifacts`.  No disturbance.  A run is *feasible*
 if the index-rule problem is solved at every tick (the thesis stops a run at the first
 infeasible problem; our ladder, which would try other indices, is not counted as success — its

@@ -148,7 +148,7 @@ def render(rep: Report, res: RegulatorResult) -> None:
         f"""
 ## 4. MPC regulator (§5.5)
 
-`ccgmpc.sim.montecarlo.run_campaign` over cache files built by `ccgmpc.build.pipeline.build`:
+`ccgmpc.sim.montecarlo.run_campaign` over cache files built by `ccgmpc.offline.pipeline.build`:
 the default config `configs/phantom4pro.yaml` (Dmax 0.2) with the thesis-mode (nominal,
 Algorithm 2 from F_s) build and with the robust build (certified RPI terminal set, robust
 backward sets), and the thesis config `configs/thesis_phantom.yaml` (Dmax 1, thesis mode).

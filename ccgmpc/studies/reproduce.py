@@ -79,9 +79,9 @@ def _timed(rep: Report, study: str, fn: Any, *args: Any) -> Any:
 
 def run(args: argparse.Namespace, rep: Report, cache: Path) -> None:
     """The studies of ``args.only`` in order, each computed and then rendered into ``rep``."""
-    from ccgmpc.build.pipeline import build
     from ccgmpc.design.model import build_model
     from ccgmpc.design.spec import load_spec
+    from ccgmpc.offline.pipeline import build
     from ccgmpc.runtime import Controller
 
     only = args.only

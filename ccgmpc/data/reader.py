@@ -4,7 +4,7 @@ Order of the checks: the file is HDF5 with ``/meta format="ccgmpc"``, the
 schema is this package's, the write completed, the checksum over every
 dataset and attribute matches (:mod:`ccgmpc.data.hdf5`; a mismatch names the
 damaged parts), every object is decoded with bounded reads, and the artifacts
-pass :func:`ccgmpc.runtime.validate.validate`.  Any failure is one
+pass :func:`ccgmpc.data.validate.validate`.  Any failure is one
 :class:`~ccgmpc.data.artifacts.CacheError`.  Imports neither cvxpy nor any
 build-side code.
 """
@@ -32,7 +32,7 @@ from ccgmpc.data.artifacts import (
 from ccgmpc.data.certificate import Certificate
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Handover, Mode
-from ccgmpc.runtime.validate import validate
+from ccgmpc.data.validate import validate
 from ccgmpc.sets import CCG
 
 MAX_DAMAGED_NAMED = 4

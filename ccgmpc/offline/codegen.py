@@ -39,8 +39,7 @@ import h5py
 import numpy as np
 import scipy.sparse as sp
 
-from ccgmpc.data.conic import ConicProblem
-from ccgmpc.runtime.generated import (
+from ccgmpc.data.codegen_layout import (
     CODEGEN_GROUP,
     GENERATOR,
     GLUE_ABI,
@@ -53,6 +52,7 @@ from ccgmpc.runtime.generated import (
     qoco_rows,
     verify_generated,
 )
+from ccgmpc.data.conic import ConicProblem
 
 OPT_FLAGS = ("-O1", "-fPIC", "-shared", "-DDISABLE_PRINTING")
 SOURCES = ("qoco_custom.c", "cone.c", "utils.c", "ldl.c", "kkt.c")

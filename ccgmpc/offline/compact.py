@@ -1,6 +1,6 @@
 """The compact form: a compiled problem turned into an exactly equivalent smaller one.
 
-A compiled problem (:mod:`ccgmpc.build.compile`) solves for z = (u(0..N−1),
+A compiled problem (:mod:`ccgmpc.offline.compile`) solves for z = (u(0..N−1),
 x(0..N), w), w the auxiliary variables (generator vectors of the stage sets,
 cvxpy's own), with the rows x(0) = x̂ and x(i+1) = A x(i) + B u(i).  The
 compact problem solves for a vector y and recovers z = T y + t₀ + T_x x̂

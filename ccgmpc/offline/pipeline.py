@@ -6,7 +6,7 @@ certificate), ``compile`` (the problem family as conic data), ``verify`` (the
 conic data solved by Clarabel directly against cvxpy's solve of the same
 problem: first inputs must agree to ``PARITY_TOL``·max(1, r_U), r_U a sound upper
 bound on ‖u‖ over U, and feasibility must agree), ``compact`` (each problem
-rewritten in its exactly equivalent compact form, :mod:`ccgmpc.build.compact`,
+rewritten in its exactly equivalent compact form, :mod:`ccgmpc.offline.compact`,
 with a certificate claim per problem for the implied rows it removed) and
 ``write`` (the atomic HDF5 file).
 
@@ -14,7 +14,7 @@ Cache hit (unless ``force``): the file at :func:`cache_path` of the spec text
 and mode passes every check of :func:`read_artifacts` (checksum and
 validation), and its stored spec digest, mode and code fingerprint equal the
 requested ones.  The fingerprint (:func:`code_fingerprint`) is SHA-256 over
-the build-side sources (``ccgmpc/sets``, ``data``, ``design``, ``build``, read
+the build-side sources (``ccgmpc/sets``, ``data``, ``design``, ``offline``, read
 from the installed package) and :func:`build_constants`, so changed code or a
 changed margin rebuilds; ``BuildReport.rebuilt_because`` says why.  The cache
 directory is probed for writing before the model stage, and temporary files of
@@ -36,24 +36,24 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 import ccgmpc
-from ccgmpc.build.cache_writer import cache_path, prepare_directory, write_artifacts
 from ccgmpc.data.artifacts import Artifacts, CacheError, spec_digest
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Mode
-from ccgmpc.runtime.cache import read_artifacts
+from ccgmpc.data.reader import read_artifacts
+from ccgmpc.offline.cache_writer import cache_path, prepare_directory, write_artifacts
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
-    from ccgmpc.build.compile import FamilyMember
     from ccgmpc.design.model import Model
     from ccgmpc.design.spec import Spec
+    from ccgmpc.offline.compile import FamilyMember
 
 PARITY_TOL = 1e-6
 """Largest admitted ‖Δu(0)‖∞ between the conic data and cvxpy, relative to max(1, r_U)."""
 SAMPLES_PER_PROBLEM = 2
 """Random states of the problem's region checked besides its central point."""
 
-FINGERPRINT_PACKAGES = ("sets", "data", "design", "build")
+FINGERPRINT_PACKAGES = ("sets", "data", "design", "offline")
 """Subpackages of ccgmpc whose sources enter the code fingerprint."""
 
 Progress = Callable[[str, "float | None"], None]
@@ -81,7 +81,7 @@ class BuildReport:
     timings: dict[str, float]
     parity: tuple[tuple[int, float, int], ...] = ()
     codegen: str = ""
-    """One line on the generated solvers (:mod:`ccgmpc.build.codegen`); empty if not asked."""
+    """One line on the generated solvers (:mod:`ccgmpc.offline.codegen`); empty if not asked."""
 
 
 def _ignore(stage: str, seconds: float | None) -> None:
@@ -107,10 +107,10 @@ def build(
     fast solvers (True), do so when qocogen and a C compiler are found (None), or
     not (False); a failure there is one line in ``BuildReport.codegen``, never an error.
     """
-    from ccgmpc.build import compile as cc
     from ccgmpc.design.designer import make_design
     from ccgmpc.design.model import build_model
     from ccgmpc.design.spec import load_spec
+    from ccgmpc.offline import compile as cc
 
     if mode not in ("robust", "thesis"):
         raise BuildError(f"unknown mode {mode!r}; use robust or thesis")
@@ -176,10 +176,10 @@ def build(
 
 
 def _with_codegen(report: BuildReport, codegen: bool | None, progress: Progress) -> BuildReport:
-    """``report`` with the outcome of :func:`ccgmpc.build.codegen.run_codegen`."""
+    """``report`` with the outcome of :func:`ccgmpc.offline.codegen.run_codegen`."""
     if codegen is False:
         return report
-    from ccgmpc.build.codegen import run_codegen
+    from ccgmpc.offline.codegen import run_codegen
 
     start = time.perf_counter()
     progress("codegen", None)
@@ -195,10 +195,10 @@ def compact_family(
     problems: Sequence[ConicProblem],
     members: Sequence[FamilyMember],
 ) -> tuple[tuple[ConicProblem, ...], Design]:
-    """The compact form of every problem (:mod:`ccgmpc.build.compact`) and the design with
+    """The compact form of every problem (:mod:`ccgmpc.offline.compact`) and the design with
     one certificate claim per problem that had implied rows removed; a problem whose rows
     do not have the expected structure stays as compiled (a certificate note says so)."""
-    from ccgmpc.build.compact import CompactError, compact
+    from ccgmpc.offline.compact import CompactError, compact
 
     out, claims, notes = [], [], []
     for problem, member in zip(problems, members, strict=True):
