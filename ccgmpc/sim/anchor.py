@@ -86,7 +86,6 @@ def fly_anchor(
     from rotorpy.trajectories.minsnap import MinSnap
     from rotorpy.vehicles.multirotor import Multirotor
 
-
     if seed is not None:
         np.random.seed(seed)
     p0 = np.asarray(start, dtype=float)

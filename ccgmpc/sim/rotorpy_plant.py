@@ -69,7 +69,6 @@ def model_state(params: Any, state: dict, model_vehicle: Any) -> np.ndarray:
     position, velocity, attitude and rotor thrust in rotorpy's ENU/FLU frames."""
     from scipy.spatial.transform import Rotation
 
-
     R = Rotation.from_quat(state["q"]).as_matrix()
     return state_from_estimate(
         state["x"], state["v"], R, rotor_thrust(params, state), model_vehicle, frame="enu"
@@ -140,7 +139,6 @@ class RotorpyPlant:
     def _attitude_ned(self, state: dict) -> np.ndarray:
         from scipy.spatial.transform import Rotation
 
-
         return enu_to_ned_attitude(Rotation.from_quat(state["q"]).as_matrix())
 
     def _thrust(self, state: dict) -> float:
@@ -153,7 +151,6 @@ class RotorpyPlant:
     def _initial_state(self, x0: np.ndarray, yaw: float) -> dict:
         """The rotorpy state, body rates zero and heading ``yaw``, whose model state is x0."""
         from scipy.spatial.transform import Rotation
-
 
         v = self.model_vehicle
         thrust = v.mass * float(np.linalg.norm(x0[6:9] - np.array([0.0, 0.0, v.g])))
