@@ -106,7 +106,7 @@ from ccgmpc.runtime.checks import (
     SolutionCheck,
     SuccessorCertificate,
 )
-from ccgmpc.runtime.handover import BoxEllipsoidTest
+from ccgmpc.runtime.handover_decision import HandoverDecision
 from ccgmpc.runtime.ipm import IPM_NOTE, IPM_TOL, UNPOLISHED_IPM_TOL, dense_ipm_factory
 from ccgmpc.runtime.ipm import compiled_library as ipm_library
 from ccgmpc.runtime.polish import Polisher
@@ -361,20 +361,7 @@ class Controller:
         )
 
         h = self.handover
-        self._box_lo = np.ascontiguousarray(h.box_lo, dtype=float)
-        self._box_hi = np.ascontiguousarray(h.box_hi, dtype=float)
-        self._inner_map = self._checked_inner_map(h.inner_map)
-        self._box_ellipsoid: BoxEllipsoidTest | None = None
-        if BoxEllipsoidTest.applies(self.terminal):
-            try:  # a sufficient fast test only: without it the exact test decides
-                self._box_ellipsoid = BoxEllipsoidTest(self.terminal)
-            except ValueError:
-                self._box_ellipsoid = None
-        F = self.terminal
-        self._linf = np.concatenate(
-            [np.arange(sl.start, sl.stop) for kind, sl in F.blocks() if kind == "linf"] or [[]]
-        ).astype(int)
-        self._l2 = tuple(sl for kind, sl in F.blocks() if kind == "l2")
+        self._handover_decision = HandoverDecision(self.terminal, h)
         self._project = InputProjector(U)
         self._mpc_reason = (
             "x outside the LQR handover set"
@@ -579,36 +566,9 @@ class Controller:
             return max((self.n_horizons - 1) * self.N - k, 0)
         return max(self.sequence_length - k, 1)
 
-    def _checked_inner_map(self, inner_map: np.ndarray | None) -> np.ndarray | None:
-        """The stored G⁺, refused unless X_0 is unconstrained and G G⁺ = I (so ξ = G⁺(x − c)
-        really satisfies G ξ + c = x and the stage-2 test is sound)."""
-        if inner_map is None:
-            return None
-        F = self.terminal
-        M = np.ascontiguousarray(inner_map, dtype=float)
-        if (
-            not F.is_unconstrained
-            or M.shape != (F.n_generators, F.dim)
-            or not np.allclose(F.G @ M, np.eye(F.dim), rtol=0.0, atol=1e-9)
-        ):
-            raise ValueError("the handover's inner map is not a right inverse of X_0's generators")
-        return M
-
     def in_handover_set(self, x: np.ndarray) -> bool:
-        """x ∈ X_0, decided in the three stages of the module docstring."""
-        if (x < self._box_lo).any() or (x > self._box_hi).any():
-            return False
-        if self._inner_map is not None:
-            xi = self._inner_map @ (x - self.terminal.c)
-            if (self._linf.size == 0 or np.abs(xi[self._linf]).max() <= 1.0) and all(
-                float(np.linalg.norm(xi[sl])) <= 1.0 for sl in self._l2
-            ):
-                return True
-        if self._box_ellipsoid is not None:
-            verdict = self._box_ellipsoid.decide(x, 1.0 + self.handover.tol)
-            if verdict is not None:
-                return verdict
-        return self._workspace().handover.depth(x) <= 1.0 + self.handover.tol
+        """x ∈ X_0, decided in the stages of :mod:`ccgmpc.runtime.handover_decision`."""
+        return self._handover_decision.contains(x, self._workspace().handover)
 
     def region_depth(self, x: npt.ArrayLike, m: int) -> float:
         """The membership depth of x in S_m (X_m in thesis mode): x ∈ S_m iff ≤ 1."""
