@@ -4,22 +4,25 @@ Usage::
 
     python scripts/compare_anchor.py [--spec configs/phantom4pro.yaml]
         [--mission configs/missions/climb_traverse.yaml ...] [--vehicle phantom]
-        [--wind none] [--seed 0] [--anchor-speed V] [--max-ticks N] [--plot FILE] [--json FILE]
+        [--wind none] [--seed 0] [--anchor-speed V ...] [--max-ticks N] [--plot FILE]
+        [--json FILE]
 
 For each mission, the MPC flies it on rotorpy through the reference governor
-(``ccgmpc fly --sim rotorpy``), and the anchor (:mod:`ccgmpc.sim.anchor`:
-SE3Control with default gains along MinSnap through the same start and
-waypoints) flies it on the same vehicle and wind.  The min-snap time
-allocation uses the MPC's average speed (path length / MPC time to goal)
-unless ``--anchor-speed`` is given, so both take about as long.  Printed per
-mission: goal reached and time to goal, RMS error (MPC: position against the
-governor's setpoint; anchor: against its trajectory), the largest speed per
-axis, thrust and roll/pitch rate against the spec's limits, the ticks over each
-limit, and for the MPC the X/U violations and the mismatch against D.
+(``ccgmpc fly --sim rotorpy``, the shipped default backend), and the anchor
+(:mod:`ccgmpc.sim.anchor`: SE3Control with default gains along MinSnap through the
+same start and waypoints) flies it on the same vehicle and wind, once at the speed
+that matches the MPC's time to goal (path length / MPC time) and once at every
+``--anchor-speed``.  Printed per mission, for every flight: goal reached and held,
+time to goal against the jerk-limited reference time through the same waypoints
+(:mod:`ccgmpc.sim.profile`: the mission's speed, the thrust ball's acceleration and
+the input ball's jerk, at rest at each waypoint), the RMS distance to the *path*
+(the polyline through the waypoints, not a setpoint that runs ahead), the largest
+speed against the limit, thrust and roll/pitch rate against the spec's limits, the
+ticks over any limit, and for the MPC the X/U violations and the mismatch against D.
 ``--plot`` draws the paths (in the plane of the two widest axes), thrust and rate
-traces with the limits.
-The solver has no time budget here (simulated time is not wall time; on a
-loaded machine the default budget of Ts/2 would turn slow solves into fallbacks).
+traces with the limits.  The solver has no time budget here (simulated time is not
+wall time; on a loaded machine the default budget of Ts/2 would turn slow solves
+into fallbacks).
 """
 
 from __future__ import annotations
@@ -45,10 +48,10 @@ def fly_both(
     vehicle: str,
     wind: str,
     seed: int,
-    speed: float | None,
+    speeds: list[float],
     max_ticks: int | None = None,
 ) -> dict[str, Any]:
-    """Fly one mission with the MPC and the anchor; their summaries and traces."""
+    """Fly one mission with the MPC and the anchor at the matched speed and at ``speeds``."""
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.loop import fly, make_plant
     from ccgmpc.flight.mission import load_mission
@@ -57,6 +60,7 @@ def fly_both(
     from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
     from ccgmpc.sim.anchor import anchor_summary, fly_anchor
+    from ccgmpc.sim.profile import jerk_limited_time
     from ccgmpc.sim.rotorpy_plant import velocity_limits
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
@@ -74,34 +78,76 @@ def fly_both(
     )  # fmt: skip
     mpc, flight = plant.flight_report(controller, log)  # type: ignore[attr-defined]
     path = mission.path_ned()
+    vmax = velocity_limits(controller)
+    limit = mission.max_speed or float(vmax.max())
     ttg = mpc["time_to_goal"] or len(flight.inputs) * controller.Ts
-    v_avg = speed or log.path_length / ttg
     steps = len(flight.inputs)
-    anchor = fly_anchor(
-        load_vehicle(vehicle), model_vehicle, path[0], path[1:], controller.Ts, steps,
-        parse_wind(wind), v_avg=v_avg, v_max=float(velocity_limits(controller).max()), seed=seed,
-    )  # fmt: skip
-    ref = anchor_summary(anchor, model_vehicle, velocity_limits(controller), path[-1])
+    peaks = (flight.states, flight.telemetry.thrust, flight.telemetry.rates)
+    runs = {"MPC (ccgmpc)": _figures(mpc, *peaks, path, model_vehicle, vmax)}
+    traces = {"MPC (ccgmpc)": peaks}
+    for v_avg in [log.path_length / ttg, *speeds]:
+        try:
+            anchor = fly_anchor(
+                load_vehicle(vehicle), model_vehicle, path[0], path[1:], controller.Ts, steps,
+                parse_wind(wind), v_avg=v_avg, v_max=float(vmax.max()), seed=seed,
+            )  # fmt: skip
+        except RuntimeError as err:
+            print(f"SE3 at {v_avg:.2f} m/s: {err}", file=sys.stderr)
+            continue
+        name = f"SE3 + min-snap at {v_avg:.2f} m/s"
+        ref = anchor_summary(anchor, model_vehicle, vmax, path[-1])
+        runs[name] = _figures(
+            ref, anchor.states, anchor.thrust, anchor.rates, path, model_vehicle, vmax
+        )
+        traces[name] = (anchor.states, anchor.thrust, anchor.rates)
     return {
         "mission": mission.name,
         "vehicle": vehicle,
         "wind": wind,
-        "anchor_v_avg": v_avg,
-        "mpc": mpc,
-        "anchor": ref,
+        "speed_limit": limit,
+        "reference_time": jerk_limited_time(path[0], path[1:], model_vehicle, vmax, limit),
+        "mismatch": mpc["mismatch"],
+        "violations": (mpc["violations_X"], mpc["violations_U"]),
+        "runs": runs,
         "traces": {
             "Ts": controller.Ts,
-            "mpc_p": flight.states[:, :3],
-            "anchor_p": anchor.states[:, :3],
             "waypoints": path,
-            "mpc_thrust": flight.telemetry.thrust,
-            "anchor_thrust": anchor.thrust,
-            "mpc_rate": flight.telemetry.rates,
-            "anchor_rate": anchor.rates,
+            "runs": traces,
             "thrust_limit": model_vehicle.max_thrust,
             "rate_thrust": model_vehicle.rate_thrust,
             "rate_limit": model_vehicle.max_rate,
         },
+    }
+
+
+def _figures(
+    summary: dict[str, Any],
+    states: np.ndarray,
+    thrust: np.ndarray,
+    rates: np.ndarray,
+    path: np.ndarray,
+    vehicle: Any,
+    velocity_max: np.ndarray,
+) -> dict[str, Any]:
+    """The side-by-side figures of one flight from its states and per-tick peaks."""
+    from ccgmpc.sim.profile import path_distance
+
+    v = states[1:, 3:6]
+    over = (
+        (np.abs(v) > velocity_max * (1 + 1e-6)).any(axis=1)
+        | (thrust > vehicle.max_thrust * (1 + 1e-6))
+        | (rates > vehicle.max_rate * (1 + 1e-6))
+    )
+    lim = summary["limits"]
+    return {
+        "goal_held": summary["goal_reached"],
+        "time_to_goal": summary["time_to_goal"],
+        "rms_path_distance": float(np.sqrt(np.mean(path_distance(states[:, :3], path) ** 2))),
+        "max_speed": float(np.linalg.norm(states[:, 3:6], axis=1).max()),
+        "max_abs_velocity": lim["max_abs_velocity"],
+        "max_thrust": lim["max_thrust"],
+        "max_rate": lim["max_rate"],
+        "ticks_over_a_limit": int(over.sum()),
     }
 
 
@@ -118,39 +164,45 @@ def _fmt(v: Any) -> str:
 
 
 def table(result: dict[str, Any]) -> str:
-    """The side-by-side table of one mission, as Markdown."""
-    m, a = result["mpc"], result["anchor"]
-    lm, la = m["limits"], a["limits"]
-    rows = [
-        ("goal reached", m["goal_reached"], a["goal_reached"], ""),
-        ("time to goal (s)", m["time_to_goal"], a["time_to_goal"], ""),
-        ("RMS error (m)", m["rms_tracking_error"], a["rms_tracking_error"], ""),
-        ("max \\|v\\| N, E, D (m/s)", lm["max_abs_velocity"], la["max_abs_velocity"],
-         _fmt(lm["velocity_limit"])),
-        ("max thrust (N)", lm["max_thrust"], la["max_thrust"], f"Tmax {lm['thrust_limit']:g}"),
-        ("min thrust (N)", lm["min_thrust"], la["min_thrust"], f"T̃ {lm['rate_thrust']:g}"),
-        ("max roll/pitch rate (rad/s)", lm["max_rate"], la["max_rate"],
-         f"Ω {lm['rate_limit']:.3g}"),
-        ("ticks over a velocity limit", lm["velocity_exceeded"], la["velocity_exceeded"], "0"),
-        ("ticks over Tmax", lm["thrust_exceeded"], la["thrust_exceeded"], "0"),
-        ("ticks over Ω", lm["rate_exceeded"], la["rate_exceeded"], "0"),
-        ("X / U violations", f"{m['violations_X']} / {m['violations_U']}", "not checked", "0"),
+    """The side-by-side table of one mission, as Markdown: one column per flight."""
+    runs, t_ref = result["runs"], result["reference_time"]
+    tr = result["traces"]
+
+    def ratio(run: dict[str, Any]) -> str:
+        ttg = run["time_to_goal"]
+        return "–" if ttg is None else f"{ttg / t_ref:.2f}×"
+
+    rows: list[tuple[str, list[Any], str]] = [
+        ("goal reached and held", [r["goal_held"] for r in runs.values()], ""),
+        ("time to goal (s)", [r["time_to_goal"] for r in runs.values()], f"ref. {t_ref:.3g}"),
+        ("time / jerk-limited reference", [ratio(r) for r in runs.values()], "≤ 1.25×"),
+        ("RMS distance to the path (m)", [r["rms_path_distance"] for r in runs.values()], ""),
+        ("max speed (m/s)", [r["max_speed"] for r in runs.values()],
+         f"{result['speed_limit']:g}"),
+        ("max \\|v\\| N, E, D (m/s)", [r["max_abs_velocity"] for r in runs.values()], ""),
+        ("max thrust (N)", [r["max_thrust"] for r in runs.values()],
+         f"Tmax {tr['thrust_limit']:g}"),
+        ("max roll/pitch rate (rad/s)", [r["max_rate"] for r in runs.values()],
+         f"Ω {tr['rate_limit']:.3g}"),
+        ("ticks over any limit", [r["ticks_over_a_limit"] for r in runs.values()], "0"),
     ]  # fmt: skip
-    mm = m["mismatch"]
-    acc = (mm["D_half_widths"] or {}).get("acceleration")
+    vx, vu = result["violations"]
+    mm = result["mismatch"]
+    others = len(runs) - 1
+    rows.append(("X / U violations", [f"{vx} / {vu}", *["not checked"] * others], "0"))
     rows.append((
         "max \\|d\\| p, v, a; ticks with d ∉ D",
-        ", ".join(f"{mm['max_abs'][q]:.3g}" for q in ("position", "velocity", "acceleration"))
-        + f"; {100 * mm['outside_D_fraction']:.0f} % (a alone "
-        f"{100 * (mm['outside_D_acceleration_fraction'] or 0):.0f} %)",
-        "–", f"D: a ±{max(acc):g}" if acc else "D: not a box",
+        [", ".join(f"{mm['max_abs'][q]:.3g}" for q in ("position", "velocity", "acceleration"))
+         + f"; {100 * mm['outside_D_fraction']:.0f} %", *["–"] * others],
+        "",
     ))  # fmt: skip
     head = (
-        f"{result['mission']} ({result['vehicle']}, wind {result['wind']}; "
-        f"anchor min-snap at {result['anchor_v_avg']:.2f} m/s)\n\n"
-        "| | MPC (ccgmpc) | SE3 + min-snap (rotorpy) | spec limit |\n|---|---|---|---|\n"
+        f"{result['mission']} ({result['vehicle']}, wind {result['wind']})\n\n"
+        f"| | {' | '.join(runs)} | limit |\n|---|{'---|' * len(runs)}---|\n"
     )
-    return head + "\n".join(f"| {r[0]} | {_fmt(r[1])} | {_fmt(r[2])} | {r[3]} |" for r in rows)
+    return head + "\n".join(
+        f"| {name} | {' | '.join(_fmt(v) for v in values)} | {lim} |" for name, values, lim in rows
+    )
 
 
 def plot(results: list[dict[str, Any]], path: Path) -> Path:
@@ -163,32 +215,33 @@ def plot(results: list[dict[str, Any]], path: Path) -> Path:
     fig, axes = plt.subplots(len(results), 3, figsize=(15, 4 * len(results)), squeeze=False)
     for row, res in zip(axes, results, strict=True):
         tr = res["traces"]
-        ax = row[0]
         flip = np.array([1.0, 1.0, -1.0])  # north, east, up
         spread = np.ptp(tr["waypoints"] * flip, axis=0)
         h, v = sorted(np.argsort(spread)[-2:], key=lambda i: (i == 2, i))
         names = ("north", "east", "altitude")
-        for key, style, label in (("mpc_p", "-", "MPC"), ("anchor_p", "--", "SE3 + min-snap"),
-                                  ("waypoints", "ko", "waypoints")):  # fmt: skip
-            pts = tr[key] * flip
-            ax.plot(pts[:, h], pts[:, v], style, label=label)
-        ax.set(xlabel=f"{names[h]} (m)", ylabel=f"{names[v]} (m)", title=f"{res['mission']}: path")
-        ax.axis("equal")
-        ax.legend()
+        for i, (label, (states, thrust, rates)) in enumerate(tr["runs"].items()):
+            style = "-" if i == 0 else "--"
+            pts = states[:, :3] * flip
+            row[0].plot(pts[:, h], pts[:, v], style, label=label)
+            t = np.arange(1, len(thrust) + 1) * tr["Ts"]
+            row[1].plot(t, thrust, style, label=label)
+            row[2].plot(t, rates, style, label=label)
+        way = tr["waypoints"] * flip
+        row[0].plot(way[:, h], way[:, v], "ko", label="waypoints")
+        row[0].set(xlabel=f"{names[h]} (m)", ylabel=f"{names[v]} (m)",
+                   title=f"{res['mission']}: path")  # fmt: skip
+        row[0].axis("equal")
         for ax, key, limit, unit in (
             (row[1], "thrust", tr["thrust_limit"], "N"),
             (row[2], "rate", tr["rate_limit"], "rad/s"),
         ):
-            t = np.arange(1, len(tr[f"mpc_{key}"]) + 1) * tr["Ts"]
-            ta = np.arange(1, len(tr[f"anchor_{key}"]) + 1) * tr["Ts"]
-            ax.plot(t, tr[f"mpc_{key}"], label="MPC")
-            ax.plot(ta, tr[f"anchor_{key}"], "--", label="SE3 + min-snap")
             ax.axhline(limit, color="r", lw=1, label="limit")
             if key == "thrust":
                 ax.axhline(tr["rate_thrust"], color="r", lw=1, ls=":", label="T̃")
             what = "thrust" if key == "thrust" else "roll/pitch rate"
             ax.set(xlabel="t (s)", ylabel=f"{key} ({unit})", title=f"largest {what} per tick")
-            ax.legend()
+        for ax in row:
+            ax.legend(fontsize="small")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
@@ -203,7 +256,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vehicle", default="phantom")
     parser.add_argument("--wind", default="none")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--anchor-speed", type=float, default=None)
+    parser.add_argument(
+        "--anchor-speed", type=float, action="append", default=[],
+        help="also fly the anchor at this min-snap speed (repeatable)",
+    )
     parser.add_argument("--max-ticks", type=int, default=None, help="default: the mission's")
     parser.add_argument("--plot", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None)
