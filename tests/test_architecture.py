@@ -8,8 +8,8 @@ Every ``import`` and ``from … import`` statement of every module under
    the packages form one acyclic order from the set library up to the CLI.
 2. Onboard code (:data:`ONBOARD`: the runtime, the plant layer and the parts of
    ``flight`` a vehicle runs) reaches, transitively, only ``ccgmpc.sets``,
-   ``ccgmpc.data``, ``ccgmpc.runtime``, ``ccgmpc.plant``, the standard library and
-   third-party numerics; never cvxpy, the design or the offline build.
+   ``ccgmpc.data``, ``ccgmpc.runtime``, ``ccgmpc.plant``, other onboard modules, the
+   standard library and third-party numerics; never cvxpy, the design or the offline build.
 """
 
 from __future__ import annotations
@@ -47,7 +47,13 @@ ALLOWED: dict[str, tuple[str, ...]] = {
     "ccgmpc": ("ccgmpc.sets",),
 }
 """Package → the ccgmpc packages its modules may import (the package itself included)."""
-ONBOARD = ("ccgmpc.runtime", "ccgmpc.plant", "ccgmpc.flight.vehicle", "ccgmpc.flight.governor")
+ONBOARD = (
+    "ccgmpc.runtime",
+    "ccgmpc.plant",
+    "ccgmpc.flight.vehicle",
+    "ccgmpc.flight.governor",
+    "ccgmpc.flight.px4",
+)
 """Modules that run on the vehicle."""
 ONBOARD_MAY_REACH = ("ccgmpc.sets", "ccgmpc.data", "ccgmpc.runtime", "ccgmpc.plant")
 THIRD_PARTY_NUMERICS = ("numpy", "scipy", "clarabel", "osqp", "qoco", "h5py")
@@ -137,7 +143,7 @@ def _onboard_may_reach(target: str, graph: Graph) -> bool:
     if target.split(".")[0] != "ccgmpc":
         return _is_stdlib(target) or _within(target, THIRD_PARTY_NUMERICS)
     local = _resolve(target, graph) or target
-    return local == "ccgmpc" or _within(local, ONBOARD_MAY_REACH)
+    return local == "ccgmpc" or _within(local, (*ONBOARD_MAY_REACH, *ONBOARD))
 
 
 def package_of(module: str) -> str:
