@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ccgmpc.data.design import Design
-from ccgmpc.design.designer import make_design
+from ccgmpc.design.designer import SOLVER_MARGIN, make_design
 from ccgmpc.design.model import Model
 from ccgmpc.design.reachability import (
     nominal_sequence,
@@ -72,16 +72,42 @@ def test_nominal_sets_have_the_promised_input(model: Model, thesis: Design, j: i
         assert thesis.sequence[j - 1].contains(model.A @ x + model.B @ u, tol=1e-5)
 
 
+MEMBERSHIP_TOL = 1e-8
+"""Tolerance of the membership tests below, a hundredth of the solver margin ε it checks."""
+
+
+def _solver_errors(dim: int, rng: int) -> np.ndarray:
+    """Corners e of 0.9ε·B∞ (±1 and random signs): successor errors that ε must absorb."""
+    signs = np.random.default_rng(rng).choice([-1.0, 1.0], size=(2, dim))
+    return 0.9 * SOLVER_MARGIN * np.vstack([np.ones(dim), -np.ones(dim), signs])
+
+
 @pytest.mark.parametrize("j", [1, 5, 12])
 def test_robust_successor_lands_in_previous_set_for_every_vertex(
     model: Model, robust: Design, j: int
 ) -> None:
+    """A x + B u + d + e ∈ S_{j−1} for every vertex d of D and solver error e, ‖e‖∞ ≤ 0.9ε,
+    u from a separate cvxpy solve into Ŝ_{j−1}, tested at a tolerance below ε."""
+    assert MEMBERSHIP_TOL < SOLVER_MARGIN
     S_prev = robust.sequence[j - 1]
     for x in robust.sequence[j].sample(3, rng=j):
         u = _input_into(model, x, robust.tightened[j - 1])
         assert u is not None
         for d in _vertices(model.D):
-            assert S_prev.contains(model.A @ x + model.B @ u + d, tol=1e-6)
+            for e in _solver_errors(model.n_x, j):
+                assert S_prev.contains(model.A @ x + model.B @ u + d + e, tol=MEMBERSHIP_TOL)
+
+
+@pytest.mark.parametrize("j", [1, 5, 12])
+def test_membership_tolerance_rejects_a_point_ten_margins_outside(robust: Design, j: int) -> None:
+    """The other side: a point 10ε beyond a support point of S_{j−1} (outside by the support
+    function) fails the same test, so the test above resolves distances of order ε."""
+    S_prev = robust.sequence[j - 1]
+    for direction in np.random.default_rng(j).standard_normal((3, S_prev.dim)):
+        unit = direction / np.linalg.norm(direction)
+        outside = S_prev.support_point(unit) + 10 * SOLVER_MARGIN * unit
+        assert unit @ outside > S_prev.support(unit) + 5 * SOLVER_MARGIN
+        assert not S_prev.contains(outside, tol=MEMBERSHIP_TOL)
 
 
 def test_tightened_set_is_inside_pontryagin_difference(model: Model, robust: Design) -> None:

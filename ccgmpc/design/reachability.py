@@ -26,6 +26,10 @@ import numpy as np
 from ccgmpc.sets import CCG
 from ccgmpc.sets.norms import box_extent, norm_blocks
 
+SHRINK_MARGIN = 1e-7
+"""μ: the Γ program of :func:`pontryagin_inner` asks for every shrink ≤ 1 − μ (its
+feasibility tolerance is ~1e-9), so a shrink filled to the limit stays below 1."""
+
 
 @dataclass(frozen=True, eq=False)
 class PontryaginStep:
@@ -100,7 +104,11 @@ def pontryagin_inner(S: CCG, D: CCG, margin: float = 0.0) -> PontryaginStep:
     guarantees it.  Γ for D
     minimises the generator-length-weighted shrink (a small conic program) and
     is then corrected to satisfy the equations to machine precision; the ε box
-    uses the least-norm Γ_ε, and the shrinks add (Γ = [Γ_D, Γ_ε]).  Factors
+    uses the least-norm Γ_ε, and the shrinks add (Γ = [Γ_D, Γ_ε]).  The program
+    asks for shrinks ≤ 1 − μ (μ = ``SHRINK_MARGIN``, a hundred times its
+    feasibility tolerance), so a shrink it fills to the limit cannot come out
+    above 1 by solver error; the result is then checked against 1 exactly, and
+    a shrink above 1 refuses D.  Factors
     below 10⁻⁶ are set to 0 and those generators dropped: setting ξ_i = 0 only
     shrinks the set, so the result stays inner, and the solver is spared
     columns of norm 10⁻¹⁰ that would spoil its scaling.
@@ -113,12 +121,12 @@ def pontryagin_inner(S: CCG, D: CCG, margin: float = 0.0) -> PontryaginStep:
     Gamma_eps = np.linalg.lstsq(M, T_eps, rcond=None)[0]
     room = 1.0 - _block_shrink(S, Gamma_eps)
     T_D = np.vstack([D.G, pad[:, : D.n_generators]])
-    Gamma_D = _choose_gamma(S, M, T_D, room)
+    Gamma_D = _choose_gamma(S, M, T_D, room - SHRINK_MARGIN)
     Gamma_D = Gamma_D + np.linalg.lstsq(M, T_D - M @ Gamma_D, rcond=None)[0]
     Gamma, T = np.hstack([Gamma_D, Gamma_eps]), np.hstack([T_D, T_eps])
     residual = float(np.abs(M @ Gamma - T).max(initial=0.0))
     shrink = _block_shrink(S, Gamma)
-    if shrink.max(initial=0.0) > 1.0 + 1e-9:
+    if shrink.max(initial=0.0) > 1.0:
         raise ValueError(
             f"D does not fit inside S: a generator would shrink by {shrink.max():.3f} > 1"
         )
