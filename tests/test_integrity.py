@@ -537,13 +537,13 @@ def test_concurrent_builds_stay_correct(spec_file: Path, tmp_path: Path) -> None
 
 def test_zero_order_hold_is_eq_4_3() -> None:
     """The runtime's exp([[A_c, B_c], [0, 0]]·Ts) against the closed form of eq. 4.3."""
-    from ccgmpc.data.validate import _zero_order_hold
+    from ccgmpc.data.validate import zero_order_hold
     from ccgmpc.design.model import triple_integrator
 
     for Ts in (0.02, 0.1, 0.37):
         for axes in (2, 3):
             A, B = triple_integrator(Ts, axes)
-            A_zoh, B_zoh = _zero_order_hold(Ts, axes)
+            A_zoh, B_zoh = zero_order_hold(Ts, np.zeros(axes))
             assert np.allclose(A_zoh, A, rtol=0, atol=1e-15)
             assert np.allclose(B_zoh, B, rtol=0, atol=1e-15)
 

@@ -38,9 +38,9 @@ def test_matrices_follow_eq_4_3(
         for c in range(3 * axes):
             (qr, ar), (qc, ac) = divmod(r, axes), divmod(c, axes)
             expected = (1.0 if qr == qc else coefficients.get((qr, qc), 0.0)) * (ar == ac)
-            assert m.A[r, c] == expected, (r, c)
+            assert m.A[r, c] == pytest.approx(expected, rel=1e-15, abs=1e-18), (r, c)
     blocks = [Ts**3 / 6 * eye, Ts**2 / 2 * eye, Ts * eye]
-    np.testing.assert_array_equal(m.B, np.vstack(blocks))
+    np.testing.assert_allclose(m.B, np.vstack(blocks), rtol=1e-15, atol=1e-18)
     if axes == 3:
         assert m.A[0, 6] == pytest.approx(0.005) and m.B[0, 0] == pytest.approx(1e-3 / 6)
 

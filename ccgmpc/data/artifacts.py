@@ -37,7 +37,7 @@ import numpy as np
 
 from ccgmpc import __version__
 from ccgmpc.data.conic import ConicProblem
-from ccgmpc.data.design import Design, Mode
+from ccgmpc.data.design import Design, Estimate, Mode
 from ccgmpc.sets import CCG
 
 SCHEMA_VERSION = 3
@@ -86,7 +86,30 @@ class Artifacts:
     """The margins and tolerances the build used, by name (``solver_margin``, …)."""
     spec_facts: Mapping[str, Any] = field(default_factory=dict)
     """What the build's spec parser read from ``spec_text`` that the model must match:
-    ``kind``, ``Ts`` and ``axes`` (triple integrator) or ``A``, ``B`` (linear)."""
+    ``kind``, ``Ts`` and ``axes`` (triple integrator) or ``A``, ``B`` (linear); for a
+    triple integrator also ``drag`` (K_d per axis, 1/s) and, with an estimate,
+    ``estimate_bound`` (W) and ``estimate_rate`` (δ), read by :attr:`drag` and
+    :attr:`estimate`."""
+
+    @property
+    def drag(self) -> np.ndarray:
+        """K_d's diagonal (1/s per axis) of a triple integrator; zeros when the file stores
+        none (no drag, or a file written before drag existed); empty for a linear system."""
+        facts = self.spec_facts
+        axes = facts.get("axes")
+        if facts.get("kind") != "triple_integrator" or not isinstance(axes, int):
+            return np.zeros(0)
+        return np.array(facts.get("drag", [0.0] * axes), dtype=float)
+
+    @property
+    def estimate(self) -> Estimate | None:
+        """The estimate budget (W, δ) the design holds, or None (no estimate)."""
+        bound, rate = (self.spec_facts.get(k) for k in ("estimate_bound", "estimate_rate"))
+        if bound is None and rate is None:
+            return None
+        if bound is None or rate is None:
+            raise ValueError("the stored spec facts give only one of estimate_bound and _rate")
+        return Estimate(float(bound), float(rate))
 
 
 def spec_digest(spec_text: str, mode: Mode) -> str:

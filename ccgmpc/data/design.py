@@ -1,4 +1,5 @@
-"""Stored value types of a controller design: the handover rule and the design itself.
+"""Stored value types of a controller design: the estimate budget, the handover rule and the
+design itself.
 
 A :class:`Design` is everything the offline stage proves about one spec before
 problems are compiled.  It is a plain value: the cache stores it and the
@@ -16,6 +17,21 @@ from ccgmpc.data.certificate import Certificate
 from ccgmpc.sets import CCG
 
 Mode = Literal["robust", "thesis"]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The budget of an onboard estimate â of the external acceleration (m/s², per axis).
+
+    |â|∞ ≤ ``bound`` (W) and |â⁺ − â|∞ ≤ ``rate`` (δ) per tick.  The controller
+    then acts on the error e = x − [r; 0; −â]; the build tightens the acceleration
+    set by W and certifies that the acceleration part of D holds the δ-box
+    (docs/design.md, "Drag and the external-acceleration estimate").  The
+    estimator must saturate â to the bound and rate-limit it to the rate.
+    """
+
+    bound: float
+    rate: float
 
 
 @dataclass(frozen=True, eq=False)

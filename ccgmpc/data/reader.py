@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -234,6 +235,8 @@ def summary(artifacts: Artifacts) -> dict[str, Any]:
         "N": a.N,
         "n_horizons": a.n_horizons,
         "Ts": a.Ts,
+        "drag": a.drag.tolist(),
+        "estimate": None if a.estimate is None else asdict(a.estimate),
         "terminal_method": d.terminal_method,
         "handover": {"lqr_allowed": d.handover.lqr_allowed, "reason": d.handover.reason},
         "sets": sets,

@@ -1,4 +1,4 @@
-"""Structural validation of artifacts read from a cache file (numpy only, no build code).
+"""Structural validation of artifacts read from a cache file (numpy/scipy only, no build code).
 
 The checksum (:mod:`ccgmpc.data.hdf5`) shows that a file is the one the build
 wrote; these checks show that what it holds is self-consistent, so a file
@@ -10,16 +10,21 @@ damaged before it was sealed, or sealed by something else, is refused too:
   state groups index 0 … n−1; labels one per state and input.
 * **Model.**  Ts > 0 equals the stored spec's (``spec_facts``: what the build's
   spec parser read from the stored spec text) and, for ``triple_integrator``
-  specs, A and B equal the zero-order hold of the chain ṗ = v, v̇ = a, ȧ = u
-  over the stored Ts (eq. 4.3), computed as exp([[A_c, B_c], [0, 0]]·Ts), a
-  finite series because the matrix is nilpotent; for ``linear`` specs A and B
-  equal the stored spec's matrices.  Both to a relative :data:`MODEL_RTOL`.  Q = Qᵀ ⪰ 0, R = Rᵀ ≻ 0.
+  specs, A and B equal the zero-order hold of ṗ = v, v̇ = a − K_d v, ȧ = u over
+  the stored Ts (eq. 4.3 when the stored ``drag`` K_d is 0 or absent, as in
+  files written before drag existed), computed as exp([[A_c, B_c], [0, 0]]·Ts)
+  (:func:`zero_order_hold`); the stored drag rates are non-negative and the
+  stored estimate (``estimate_bound`` W > 0, ``estimate_rate`` δ ≥ 0, both or
+  neither) finite; for ``linear`` specs A and B equal the stored spec's
+  matrices.  Both to a relative :data:`MODEL_RTOL`.  Q = Qᵀ ⪰ 0, R = Rᵀ ≻ 0.
 * **LQR.**  With S = R + BᵀPB: ‖K − S⁻¹BᵀPA‖ ≤ :data:`RICCATI_RTOL`·‖K‖,
   ‖P − (AᵀPA − AᵀPB S⁻¹BᵀPA + Q)‖ ≤ RICCATI_RTOL·‖P‖ (the discrete Riccati
   equation, §4.2.2), P = Pᵀ, A_cl = A − BK to MODEL_RTOL, ρ(A_cl) < 1.
-* **Problems.**  One per index of the mode's family with the mode's role;
-  n_x = n, n_u = m; cone dimensions positive; ``u_slice`` and ``x_slice``
-  inside z, N·m and (N+1)·n long and disjoint.  The zero-cone rows must imply
+* **Problems.**  Each problem passed the checks of its constructor on the way in
+  (:class:`~ccgmpc.data.conic.ConicProblem`: cone kinds and dimensions ≥ 1 covering
+  the rows, shapes, finite data, P symmetric positive semidefinite, slices inside z).
+  Here: one per index of the mode's family with the mode's role; n_x = n, n_u = m;
+  ``u_slice`` and ``x_slice`` N·m and (N+1)·n long and disjoint.  The zero-cone rows must imply
   x(0) = x̂ and x(1) = A x(0) + B u(0) on the variables the slices name
   (:func:`_first_step_rows`), so the runtime reads u(0) where the dynamics put it.
 * **Certificate.**  Every margin a number (not NaN); a passed claim has margin ≥ 0; the
@@ -37,6 +42,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from ccgmpc.data.artifacts import Artifacts
 from ccgmpc.data.conic import ConeRows, ConicProblem
@@ -132,7 +138,8 @@ def _sets(a: Artifacts, n: int, m: int) -> None:
 
 
 def _spec_matrices(a: Artifacts) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) the stored spec defines (``spec_facts``): its own matrices, or eq. 4.3 at its Ts."""
+    """(A, B) the stored spec defines (``spec_facts``): its own matrices, or the zero-order
+    hold of the triple integrator with the stored drag (eq. 4.3 without) at its Ts."""
     facts = a.spec_facts
     kind, Ts = facts.get("kind"), facts.get("Ts")
     _fail_unless(
@@ -147,15 +154,35 @@ def _spec_matrices(a: Artifacts) -> tuple[np.ndarray, np.ndarray]:
     _fail_unless(kind == "triple_integrator", f"the stored spec has system.kind {kind!r}")
     axes = facts.get("axes")
     _fail_unless(axes in (2, 3) and _is_int(axes), f"the stored spec has system.axes {axes!r}")
-    return _zero_order_hold(a.Ts, int(axes))  # type: ignore[arg-type]
+    _fail_unless(
+        a.estimate is None or (a.estimate.bound > 0 and a.estimate.rate >= 0),
+        f"the stored estimate {a.estimate!r} is not W > 0, δ ≥ 0",
+    )
+    drag = a.drag
+    _fail_unless(
+        drag.shape == (axes,) and bool((drag >= 0).all()),
+        f"the stored spec's model.drag {drag.tolist()} is not {axes} rates ≥ 0",
+    )
+    return zero_order_hold(a.Ts, drag)
 
 
-def _zero_order_hold(Ts: float, axes: int) -> tuple[np.ndarray, np.ndarray]:
-    """exp(M) = I + M + M²/2 + M³/6 for M = [[A_c, B_c], [0, 0]]·Ts, M⁴ = 0 (chain p, v, a, u)."""
-    chain = np.diag(np.ones(3), 1)
-    M = np.kron(chain, np.eye(axes)) * Ts
-    E = np.eye(4 * axes) + M + M @ M / 2 + M @ M @ M / 6
-    n = 3 * axes
+def zero_order_hold(Ts: float, drag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of ṗ = v, v̇ = a − K_d v, ȧ = u held over Ts, K_d = diag(drag), one axis per entry.
+
+    States p, v, a (one block of ``len(drag)`` each), input the jerk u.  With
+    M = [[A_c, B_c], [0, 0]]·Ts, A_c = [[0, I, 0], [0, −K_d, I], [0, 0, 0]] and
+    B_c = [0; 0; I], exp(M) = [[A, B], [0, I]] (scipy.linalg.expm).  K_d = 0 gives
+    eq. 4.3.  The a-rows are exactly [0, 0, I] and Ts·I: drag acts on v only.
+    """
+    k = np.asarray(drag, dtype=float)
+    axes = k.size
+    eye, n = np.eye(axes), 3 * axes
+    M = np.zeros((4 * axes, 4 * axes))
+    M[:axes, axes : 2 * axes] = eye
+    M[axes : 2 * axes, axes : 2 * axes] = -np.diag(k)
+    M[axes : 2 * axes, 2 * axes : n] = eye
+    M[2 * axes : n, n:] = eye
+    E = scipy.linalg.expm(M * Ts)
     return E[:n, :n], E[:n, n:]
 
 
@@ -212,7 +239,6 @@ def _problems(a: Artifacts, n: int, m: int) -> None:
         n_full = p.lift_0.size if p.lift_0 is not None else p.n_variables
         _fail_unless(p.role == role, f"{where} has role {p.role!r}, expected {role!r}")
         _fail_unless((p.n_x, p.n_u) == (n, m), f"{where} has n_x={p.n_x}, n_u={p.n_u}")
-        _fail_unless(all(_is_int(d, 1) for _, d in p.cones), f"{where} has a cone of dimension < 1")
         for name, length in (("u_slice", a.N * m), ("x_slice", (a.N + 1) * n)):
             lo, hi = getattr(p, name)
             _fail_unless(

@@ -3,7 +3,8 @@
 :func:`make_design` runs five timed steps, and the times it stores add up to
 the design stage (apart from bookkeeping of a few microseconds):
 
-``checks``        the drift check of :mod:`ccgmpc.design.drift`;
+``checks``        the drift check of :mod:`ccgmpc.design.drift` and the claims of an
+                  external-acceleration estimate (:mod:`ccgmpc.design.estimate`);
 ``terminal set``  the terminal set and its claims (RPI, F ⊆ X, −K F ⊆ U);
 ``sequence``      the robust (or thesis) backward sequence and its claim;
 ``certificate``   the region of attraction is non-empty;
@@ -25,6 +26,8 @@ import numpy as np
 from ccgmpc.data.certificate import Certificate, Claim
 from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.design.drift import DRIFT_CLAIM, drift_claim
+from ccgmpc.design.estimate import FIXES as ESTIMATE_FIXES
+from ccgmpc.design.estimate import estimate_claims
 from ccgmpc.design.thrust import thrust_certificate
 from ccgmpc.sets import CCG
 
@@ -62,11 +65,14 @@ def make_design(
     timings: dict[str, float] = {}
     with _timed(timings, "checks"):
         drift = drift_claim(model)
+        claims = ([drift] if drift is not None else []) + estimate_claims(model)
+    if mode == "robust":
+        _require_robust(claims)
     with _timed(timings, "terminal set"):
         term, terminal_claims = _terminal_with_claims(
             model, method, model.terminal_terms if terms is None else terms
         )
-    claims = ([drift] if drift is not None else []) + terminal_claims
+    claims += terminal_claims
     if mode == "robust":
         _require_robust(claims)
     with _timed(timings, "sequence"):
@@ -211,7 +217,8 @@ def _require_robust(claims: list[Claim]) -> None:
             f"no robust design: {first.statement} fails "
             f"(margin {first.margin:+.3g}, {first.method})"
         )
-    raise NoRobustDesign(f"{reason}; reduce disturbance.Dmax or build with --mode thesis")
+    fix = ESTIMATE_FIXES.get(first.name, "reduce disturbance.Dmax")
+    raise NoRobustDesign(f"{reason}; {fix} or build with --mode thesis")
 
 
 def _handover(model: Model, term: TerminalSet, claims: list[Claim]) -> Handover:

@@ -1,10 +1,13 @@
 """From a validated :class:`~ccgmpc.design.spec.Spec` to the matrices and sets of the MPC.
 
 For a triple integrator with ``axes`` = 3 (thesis §4.2.1) the state is
-x = [p; v; a] ∈ R⁹, the input is the jerk u ∈ R³ and, with Ts the sampling time,
+x = [p; v; a] ∈ R⁹, a the thrust-plus-gravity acceleration (so the flatness map
+and the thrust ball keep their meaning), the input is the jerk u ∈ R³ and, with
+Ts the sampling time and K_d = diag(``model.drag``) ⪰ 0 a linear drag,
 
+    ṗ = v,  v̇ = a − K_d v,  ȧ = u,   (A, B) its zero-order hold over Ts
     A = [[I, Ts I, Ts²/2 I], [0, I, Ts I], [0, 0, I]],
-    B = [Ts³/6 I; Ts²/2 I; Ts I]                                  (eq. 4.3)
+    B = [Ts³/6 I; Ts²/2 I; Ts I]                    for K_d = 0 (eq. 4.3)
 
     X = P × V × 𝔸,  P = box(p_max), V = box(v_max)                (eq. 4.4, 4.7)
     𝔸 = {a : ‖a − (0, 0, g)‖₂ ≤ Tmax/m}                          (eq. 4.5–4.6)
@@ -19,6 +22,14 @@ acceleration set is the slice a_z = 0 of the ball of eq. 4.5:
 {a ∈ R² : ‖a‖₂ ≤ √((Tmax/m)² − g²)}.  The spec may replace 𝔸 by a box
 (``vehicle.acceleration_box``) and T̃Ω/m by ``vehicle.input_radius``.
 
+With an estimate |â|∞ ≤ W (``disturbance.estimate``) the state is the error
+e = x − [r; 0; −â] and its acceleration set is an inner approximation of the
+Pontryagin difference 𝔸 ⊖ box(W), so that e_a − â ∈ 𝔸 for every such â: the
+ball of radius ρ − √axes·W (ρ the radius of 𝔸; the box 𝕎 lies in the ball of
+radius √axes·W, and a ball minus a ball is a ball), or the box of half-widths
+h − W, less :data:`ROUNDING_ROOM` of the radius (resp. of h).  P and V are
+unchanged: â does not move the equilibrium's p and v.
+
 The LQR is the thesis' dlqr (§4.2.2): P solves the discrete algebraic Riccati
 equation P = AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA + Q, K = (R + BᵀPB)⁻¹ BᵀPA, the LQR
 input is u = −K x and the closed loop is A_cl = A − B K.
@@ -26,15 +37,20 @@ input is u = −K x and the closed loop is A_cl = A − B K.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
+from ccgmpc.data.design import Estimate
+from ccgmpc.data.validate import zero_order_hold
 from ccgmpc.design.spec import LinearSystem, Spec, SpecError, Vehicle
 from ccgmpc.sets import CCG
 
 AXIS_NAMES = ("x", "y", "z")
+ROUNDING_ROOM = 1e-9
+"""Relative room the estimate's tightening leaves, so that the sound containment check of
+:mod:`ccgmpc.design.estimate` passes despite rounding."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +61,9 @@ class Model:
     ``terminal_terms`` is the spec's number of terms k of the certified Ω_k
     (None: the designer picks the smallest admissible k); ``groups`` maps a
     physical quantity to its state indices; ``vehicle`` is the spec's vehicle section
-    (mass, thrust and rate limits; None for a linear system).
+    (mass, thrust and rate limits; None for a linear system); ``drag`` is K_d's
+    diagonal (empty for a linear system) and ``estimate`` the budget (W, δ) of the
+    external-acceleration estimate (None: no estimate; X is then not tightened).
     """
 
     name: str
@@ -68,6 +86,8 @@ class Model:
     input_labels: tuple[str, ...]
     terminal_terms: int | None = None
     vehicle: Vehicle | None = None
+    drag: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    estimate: Estimate | None = None
 
     @property
     def n_x(self) -> int:
@@ -100,7 +120,8 @@ class Model:
 
 
 def triple_integrator(Ts: float, axes: int) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) of eq. 4.3 for ``axes`` axes, states ordered p(axes), v(axes), a(axes)."""
+    """(A, B) of eq. 4.3 in closed form for ``axes`` axes, states ordered p, v, a: the
+    zero-order hold :func:`~ccgmpc.data.validate.zero_order_hold` without drag."""
     eye = np.eye(axes)
     A1 = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
     B1 = np.array([[Ts**3 / 6], [Ts**2 / 2], [Ts]])
@@ -129,10 +150,14 @@ def build_model(spec: Spec) -> Model:
         groups = {"state": tuple(range(n))}
         state_labels = tuple(f"x{i + 1}" for i in range(n))
         input_labels = tuple(f"u{i + 1}" for i in range(B.shape[1]))
+        drag, estimate = np.zeros(0), None
     else:
         axes = spec.system.axes
-        A, B = triple_integrator(c.Ts, axes)
+        drag = spec.drag_rates()
+        A, B = zero_order_hold(c.Ts, drag)
         X, U, D = _vehicle_sets(spec, axes)
+        est = spec.disturbance.estimate if spec.disturbance is not None else None
+        estimate = None if est is None else Estimate(est.bound, est.rate)
         terminal = None
         names = AXIS_NAMES[:axes]
         groups = {
@@ -143,14 +168,14 @@ def build_model(spec: Spec) -> Model:
         input_labels = tuple(f"u{a}" for a in names)
     Q, R = np.array(c.Q, dtype=float), np.array(c.R, dtype=float)
     K, P, A_cl = _stabilising_lqr(A, B, Q, R)
-    for arr in (A, B, Q, R, K, P, A_cl):
+    for arr in (A, B, Q, R, K, P, A_cl, drag):
         arr.setflags(write=False)
     return Model(
         name=spec.name, A=A, B=B, Ts=c.Ts, Q=Q, R=R, K=K, P=P, A_cl=A_cl, N=c.N,
         n_horizons=c.n_horizons,
         X=X, U=U, D=D, terminal=terminal, groups=groups,
         state_labels=state_labels, input_labels=input_labels,
-        terminal_terms=c.terminal_terms, vehicle=spec.vehicle,
+        terminal_terms=c.terminal_terms, vehicle=spec.vehicle, drag=drag, estimate=estimate,
     )  # fmt: skip
 
 
@@ -173,15 +198,27 @@ def _stabilising_lqr(
 
 
 def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:
-    """X = P × V × 𝔸, U and D of eq. 4.4–4.11 (or the spec's box D) for the triple integrator."""
+    """X = P × V × 𝔸_W, U and D of eq. 4.4–4.11 (or the spec's box D) for the triple
+    integrator, 𝔸_W the acceleration set tightened by the estimate's bound W (0 without)."""
     v, d = spec.vehicle, spec.disturbance
     assert v is not None and d is not None
-    if v.acceleration_box is not None:
-        acc = CCG.box(v.acceleration_box)
-    elif axes == 3:
-        acc = CCG.ball(v.acceleration_radius(), 3, [0.0, 0.0, v.g])
-    else:
-        acc = CCG.ball(float(np.sqrt(v.acceleration_radius() ** 2 - v.g**2)), 2)
-    X = CCG.box(v.position_max) * CCG.box(v.velocity_max) * acc
+    W = 0.0 if d.estimate is None else d.estimate.bound
+    X = CCG.box(v.position_max) * CCG.box(v.velocity_max) * acceleration_set(v, axes, W)
     U = CCG.ball(v.jerk_radius(), axes)
     return X, U, CCG.box(d.half_widths(axes))
+
+
+def acceleration_set(vehicle: Vehicle, axes: int, bound: float = 0.0) -> CCG:
+    """𝔸 of eq. 4.5 (ball, its planar slice, or the spec's box) for ``bound`` = 0; for W > 0
+    the inner approximation of 𝔸 ⊖ box(W) of the module docstring."""
+    v, W = vehicle, bound
+    if v.acceleration_box is not None:
+        h = np.asarray(v.acceleration_box, dtype=float)
+        return CCG.box((h - W) * (1 - ROUNDING_ROOM) if W else h)
+    centre = [0.0, 0.0, v.g] if axes == 3 else None
+    radius = (
+        v.acceleration_radius() if axes == 3 else np.sqrt(v.acceleration_radius() ** 2 - v.g**2)
+    )
+    if W:
+        radius = (radius - np.sqrt(axes) * W) * (1 - ROUNDING_ROOM)
+    return CCG.ball(float(radius), axes, centre)

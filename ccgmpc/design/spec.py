@@ -16,7 +16,12 @@ The disturbance of a triple integrator is either ``Dmax`` (per-step bound on
 each acceleration, eq. 4.11) or ``box`` (per-step half-widths on position,
 velocity and acceleration: D = box(h_p) × box(h_v) × box(h_a)).
 ``controller.terminal_terms`` fixes the number of terms k of the certified
-terminal set Ω_k (default: the smallest admissible k).
+terminal set Ω_k (default: the smallest admissible k).  ``model.drag`` adds a
+linear drag v̇ = a − K_d v per axis (K_d = diag(drag) in 1/s, default 0: the
+triple integrator), and ``disturbance.estimate: {bound: W, rate: δ}`` declares
+an onboard estimate â of the external acceleration with |â|∞ ≤ W and
+|â⁺ − â|∞ ≤ δ per tick, whose budget the build tightens X and checks D by
+(docs/design.md, "Drag and the external-acceleration estimate").
 
 Every numeric field is bounded (docs/spec.md lists the bounds and their
 reasons); ``N·n_horizons`` is at most :data:`MAX_SEQUENCE` so that a build
@@ -166,6 +171,13 @@ VelocityBox = _physical_vector(1e-3, 1e3, "m/s", "speeds from 1 mm/s to 1 km/s")
 AccelerationBox = _physical_vector(1e-3, 1e3, "m/s²", "accelerations from 1e-3 to 1000 m/s²")
 Jerk = _physical(1e-3, 1e5, "m/s³", "jerk bounds from 1e-3 to 1e5 m/s³")
 DisturbanceBound = _physical_vector(0.0, 1e3, "", "a per-step disturbance of at most 1000")
+DragVector = _physical_vector(
+    0.0, 100.0, "1/s", "a drag rate is not negative and beyond 100 1/s is not a flying vehicle"
+)
+EstimateBound = _physical(
+    0.0, 100.0, "m/s²", "an external acceleration of at most 100 m/s²", low_open=True
+)
+EstimateRate = _physical(0.0, 100.0, "m/s²", "a per-tick step of the estimate of at most 100")
 SamplingTime = _physical(1e-4, 10.0, "s", "sampling from 10 kHz down to one sample per 10 s")
 Horizon = Annotated[int, Field(ge=1, le=50)]
 TerminalTerms = Annotated[int, Field(ge=1, le=100)]
@@ -440,15 +452,26 @@ class DisturbanceBox(_Section):
     acceleration: DisturbanceBound | None = None
 
 
+class EstimateSpec(_Section):
+    """The onboard estimate â of the external acceleration: |â|∞ ≤ ``bound`` (W, m/s² per
+    axis) and |â⁺ − â|∞ ≤ ``rate`` (δ, m/s² per tick)."""
+
+    bound: EstimateBound
+    rate: EstimateRate
+
+
 class Disturbance(_Section):
-    """Exactly one of ``Dmax`` or ``box``.
+    """Exactly one of ``Dmax`` or ``box``, and optionally an ``estimate``.
 
     ``Dmax``: D = {[0; 0; diag(Dmax) θ] : ‖θ‖∞ ≤ 1} on the accelerations (eq. 4.11).
     ``box``: D = box(h_p) × box(h_v) × box(h_a) on the whole state.
+    ``estimate``: the residual D is that of the error dynamics about the shifted
+    equilibrium [r; 0; −â] (docs/design.md); absent, there is no estimate.
     """
 
     Dmax: DisturbanceBound | None = None
     box: DisturbanceBox | None = None
+    estimate: EstimateSpec | None = None
 
     @model_validator(mode="after")
     def _one_form(self) -> Disturbance:
@@ -479,14 +502,32 @@ class Disturbance(_Section):
         )
 
 
+class ModelSpec(_Section):
+    """Terms of the continuous model beyond the triple integrator: ``drag`` K_d (1/s per
+    axis) in v̇ = a − K_d v (default 0)."""
+
+    drag: DragVector = Field(default_factory=lambda: [0.0])
+
+    def drag_rates(self, axes: int) -> np.ndarray:
+        """K_d's diagonal, one entry per axis (one entry given is used on every axis)."""
+        return np.broadcast_to(np.asarray(self.drag, dtype=float), (axes,)).copy()
+
+
 class Spec(_Section):
     """A validated spec.  Build it with :func:`load_spec` or :func:`parse_spec`."""
 
     name: Annotated[str, AfterValidator(_check_name)]
     system: System
     vehicle: Vehicle | None = None
+    model: ModelSpec | None = None
     controller: ControllerSpec
     disturbance: Disturbance | None = None
+
+    def drag_rates(self) -> np.ndarray:
+        """K_d's diagonal of a triple integrator (zeros without a ``model`` section)."""
+        assert isinstance(self.system, TripleIntegratorSystem)
+        axes = self.system.axes
+        return np.zeros(axes) if self.model is None else self.model.drag_rates(axes)
 
     @property
     def n_x(self) -> int:
@@ -503,7 +544,7 @@ class Spec(_Section):
         if isinstance(self.system, TripleIntegratorSystem):
             self._check_vehicle(self.system.axes)
         else:
-            for section in ("vehicle", "disturbance"):
+            for section in ("vehicle", "model", "disturbance"):
                 if getattr(self, section) is not None:
                     raise SpecError(
                         section,
@@ -535,13 +576,17 @@ class Spec(_Section):
                     f"has {len(values)} entries for {axes} axes",
                     f"give {axes} entries",
                 )
-        for field, values in d.parts().items():
+        vectors = {f"disturbance.{k}": values for k, values in d.parts().items()}
+        if self.model is not None:
+            vectors["model.drag"] = self.model.drag
+        for field, values in vectors.items():
             if values is not None and len(values) not in (1, axes):
                 raise SpecError(
-                    f"disturbance.{field}",
+                    field,
                     f"has {len(values)} entries for {axes} axes",
                     f"give one number or {axes}",
                 )
+        self._check_estimate(v, d, axes)
         if v.acceleration_box is None:
             assert v.mass is not None and v.max_thrust is not None
             weight = v.mass * v.g
@@ -552,6 +597,30 @@ class Spec(_Section):
                     f"{v.mass} kg vehicle (needs > m·g = {weight:.2f} N)",
                     "raise max_thrust",
                 )
+
+    @staticmethod
+    def _check_estimate(v: Vehicle, d: Disturbance, axes: int) -> None:
+        """The estimate's budget must leave an acceleration set: √axes·W < radius of 𝔸
+        (ball) or W < every half-width (``acceleration_box``)."""
+        if d.estimate is None:
+            return
+        W = d.estimate.bound
+        if v.acceleration_box is not None:
+            room, what = min(v.acceleration_box), "the smallest vehicle.acceleration_box"
+            needed, how = W, "W"
+        else:
+            assert v.mass is not None and v.max_thrust is not None
+            radius = v.acceleration_radius()
+            room = radius if axes == 3 else math.sqrt(radius**2 - v.g**2)
+            what = "Tmax/m" if axes == 3 else "the horizontal thrust acceleration √((Tmax/m)² − g²)"
+            needed, how = math.sqrt(axes) * W, f"√{axes}·W"
+        if needed >= room:
+            raise SpecError(
+                "disturbance.estimate.bound",
+                f"{how} = {number(needed)} m/s² is not below {what} = {number(room)} m/s², "
+                "so no acceleration is admissible for every estimate",
+                "lower the bound",
+            )
 
     def _check_weights(self) -> None:
         for name, size, definite in (("Q", self.n_x, False), ("R", self.n_u, True)):

@@ -277,6 +277,11 @@ def _facts_of(spec: Spec) -> dict[str, object]:
         facts["B"] = [[float(v) for v in row] for row in spec.system.B]
     else:
         facts["axes"] = int(spec.system.axes)
+        facts["drag"] = [float(k) for k in spec.drag_rates()]
+        estimate = spec.disturbance.estimate if spec.disturbance is not None else None
+        if estimate is not None:
+            facts["estimate_bound"] = float(estimate.bound)
+            facts["estimate_rate"] = float(estimate.rate)
     if spec.vehicle is not None:
         v = spec.vehicle
         facts["vehicle"] = {
