@@ -21,6 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import scipy.linalg
 from test_compile import small_spec_text
 from typer.testing import CliRunner
 
@@ -29,6 +30,7 @@ from ccgmpc.cli import app
 from ccgmpc.data import hdf5
 from ccgmpc.data.artifacts import CacheError
 from ccgmpc.data.reader import read_artifacts
+from ccgmpc.design.model import Model
 
 STATES = [[0.0, 0.0, 0.0], [1.5, -0.5, 0.2], [-3.0, 1.0, -1.0], [0.3, 0.1, 0.0]]
 
@@ -535,17 +537,37 @@ def test_concurrent_builds_stay_correct(spec_file: Path, tmp_path: Path) -> None
     assert [p.name for p in cache.iterdir() if p.suffix == ".tmp"] == []
 
 
-def test_zero_order_hold_is_eq_4_3() -> None:
-    """The runtime's exp([[A_c, B_c], [0, 0]]·Ts) against the closed form of eq. 4.3."""
-    from ccgmpc.data.validate import zero_order_hold
+def _expm_hold(Ts: float, axes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) = blocks of scipy.linalg.expm([[A_c, B_c], [0, 0]]·Ts) (Van Loan) for the
+    continuous chain ṗ = v, v̇ = a, ȧ = u written out here, independently of the package."""
+    eye, zero = np.eye(axes), np.zeros((axes, axes))
+    A_c = np.block([[zero, eye, zero], [zero, zero, eye], [zero, zero, zero]])
+    B_c = np.vstack([zero, zero, eye])
+    M = np.block([[A_c, B_c], [np.zeros((axes, 4 * axes))]])
+    E = scipy.linalg.expm(M * Ts)
+    return E[: 3 * axes, : 3 * axes], E[: 3 * axes, 3 * axes :]
+
+
+def test_zero_order_hold_is_the_matrix_exponential(model_of: Callable[[str], Model]) -> None:
+    """The model's A, B (eq. 4.3) against scipy.linalg.expm of the continuous model, and the
+    entries by hand: p⁺ = p + Ts v + Ts²/2 a + Ts³/6 u, v⁺ = v + Ts a + Ts²/2 u, a⁺ = a + Ts u."""
     from ccgmpc.design.model import triple_integrator
 
     for Ts in (0.02, 0.1, 0.37):
         for axes in (2, 3):
             A, B = triple_integrator(Ts, axes)
-            A_zoh, B_zoh = zero_order_hold(Ts, np.zeros(axes))
-            assert np.allclose(A_zoh, A, rtol=0, atol=1e-15)
-            assert np.allclose(B_zoh, B, rtol=0, atol=1e-15)
+            A_ref, B_ref = _expm_hold(Ts, axes)
+            assert np.allclose(A, A_ref, rtol=0, atol=1e-14)
+            assert np.allclose(B, B_ref, rtol=0, atol=1e-14)
+            p, v, a = (slice(k * axes, (k + 1) * axes) for k in range(3))
+            by_hand = [(A[p, v], Ts), (A[v, a], Ts), (A[p, a], Ts**2 / 2)]
+            by_hand += [(B[p], Ts**3 / 6), (B[v], Ts**2 / 2), (B[a], Ts)]
+            for block, value in by_hand:
+                assert np.allclose(block, value * np.eye(axes), rtol=0, atol=1e-15)
+    model = model_of("phantom4pro")
+    A_ref, B_ref = _expm_hold(model.Ts, 3)
+    assert np.allclose(model.A, A_ref, rtol=0, atol=1e-14)
+    assert np.allclose(model.B, B_ref, rtol=0, atol=1e-14)
 
 
 def test_triple_integrator_file_checks_A_and_B_against_Ts(cache_file: Path, tmp_path: Path) -> None:
