@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -236,8 +238,6 @@ def test_thesis_mode_is_marked_disturbance_free(default: Model) -> None:
 
 
 def test_design_sub_timings_add_up_to_the_stage(default: Model) -> None:
-    import time
-
     start = time.perf_counter()
     design = make_design(default, "robust")
     total = time.perf_counter() - start
@@ -246,12 +246,39 @@ def test_design_sub_timings_add_up_to_the_stage(default: Model) -> None:
     assert not any(n.startswith("terminal set (") for n in design.certificate.notes)
 
 
-def test_build_design_stage_is_the_sum_of_its_parts(cache_file) -> None:
-    from ccgmpc.data.reader import read_artifacts
+def _delayed(fn: Callable[..., object], seconds: float) -> Callable[..., object]:
+    def wrapper(*args: object, **kwargs: object) -> object:
+        time.sleep(seconds)
+        return fn(*args, **kwargs)
 
-    art = read_artifacts(cache_file)
-    parts = sum(art.design.timings.values())
-    assert parts == pytest.approx(art.timings["design"], rel=0.02, abs=0.01)
+    return wrapper
+
+
+def test_stored_build_timings_hold_injected_delays(
+    configs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Known sleeps in two design steps are the reference clock: the file's sub-timings hold
+    them, its design stage holds their sum and is the sum of its parts, and all stored
+    stages together take no longer than the wall clock around the build."""
+    from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.design import designer
+    from ccgmpc.offline.pipeline import build
+
+    delays = {"terminal set": 0.15, "sequence": 0.25}
+    for name, step in (
+        ("terminal set", "_terminal_with_claims"),
+        ("sequence", "_nominal_sequence"),
+    ):
+        monkeypatch.setattr(designer, step, _delayed(getattr(designer, step), delays[name]))
+    start = time.perf_counter()
+    art = read_artifacts(build(configs / "thesis_toy2d.yaml", "thesis", tmp_path).path)
+    wall = time.perf_counter() - start
+    parts = art.design.timings
+    assert all(parts[name] >= delay for name, delay in delays.items()), parts
+    assert parts["terminal set"] < delays["sequence"], parts  # each sleep in its own stage
+    assert art.timings["design"] >= sum(delays.values())
+    assert sum(parts.values()) == pytest.approx(art.timings["design"], rel=0.02, abs=0.01)
+    assert sum(art.timings.values()) <= wall
 
 
 def test_finf_comparison_is_opt_in(thesis: Model) -> None:
