@@ -10,9 +10,10 @@ import typer
 from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, TimeBudget, app, fail, time_budget
 
 if TYPE_CHECKING:
+    from ccgmpc.flight.estimator import EstimatorConfig
     from ccgmpc.flight.loop import FlightLog
 
-PLANT_OPTIONS = ("vehicle", "wind", "noise", "delay")
+PLANT_OPTIONS = ("vehicle", "wind", "noise", "delay", "inner")
 """Options handed to the plant factory as text (``PlantContext.options``); plants that
 do not use one refuse it."""
 
@@ -59,6 +60,17 @@ def fly(
     wind: Annotated[str | None, _plant_option("wind", "Wind model")] = None,
     noise: Annotated[str | None, _plant_option("noise", "Estimate noise")] = None,
     delay: Annotated[str | None, _plant_option("delay", "Estimate delay in ticks, 0 or 1")] = None,
+    inner: Annotated[
+        str | None, _plant_option("inner", "Inner attitude and thrust loop, on (default) or off")
+    ] = None,
+    estimate: Annotated[
+        str,
+        typer.Option(
+            "--estimate",
+            help="External-acceleration estimate: auto (the build's disturbance.estimate "
+            "budget, none without one), none, or W,DELTA (m/s², m/s² per tick).",
+        ),
+    ] = "auto",
     budget: TimeBudget = None,
 ) -> None:
     """Fly a waypoint mission: the governor moves the setpoint only where the certificate holds.
@@ -105,7 +117,9 @@ def fly(
         artifacts = read_artifacts(file)
         controller = Controller.from_artifacts(artifacts, time_budget=seconds)
         airframe = Vehicle.from_artifacts(artifacts)
-        options = dict(zip(PLANT_OPTIONS, (vehicle, wind, noise, delay), strict=True))
+        certified = certified_estimate(artifacts)
+        estimator = estimator_config(estimate, certified)
+        options = dict(zip(PLANT_OPTIONS, (vehicle, wind, noise, delay, inner), strict=True))
         context = PlantContext(
             controller, airframe, disturbance, np.random.default_rng(seed), options
         )
@@ -129,10 +143,11 @@ def fly(
         f"position box is relative to r) keeps {fence_margin:+.3g} m inside the geofence",
         markup=False,
     )
+    console.print(estimator_line(estimator, certified), markup=False)
     try:
         log = fly_mission(
             controller, airframe, plan, plant, plant_name=sim, disturbance=disturbance,
-            max_ticks=max_ticks, hold_ticks=hold,
+            max_ticks=max_ticks, hold_ticks=hold, estimator=estimator,
         )  # fmt: skip
     except ValueError as err:
         fail(err)
@@ -141,7 +156,7 @@ def fly(
     for line in flight_summary(log):
         console.print(line, markup=False)
     plant_report = getattr(plant, "flight_report", None)  # rotorpy: true-state figures, mismatch
-    extra = plant_report(controller, log) if plant_report is not None else None
+    extra = plant_report(controller, log, certified) if plant_report is not None else None
     if extra is not None:
         from ccgmpc.sim.rotorpy_plant import plot_traces, report_lines
 
@@ -165,6 +180,49 @@ def fly(
         console.print(f"wrote {csv_path} and {json_path}", markup=False)
     if log.constraint_violations or log.violations["fallback"]:
         raise typer.Exit(EXIT_VIOLATION)
+
+
+def certified_estimate(artifacts: object) -> tuple[float, float] | None:
+    """(W, δ) of the build's ``disturbance.estimate``, or None (none, or a file without it)."""
+    budget = getattr(artifacts, "estimate", None)
+    return None if budget is None else (float(budget.bound), float(budget.rate))
+
+
+def estimator_config(text: str, certified: tuple[float, float] | None) -> EstimatorConfig | None:
+    """The estimator of ``--estimate``: ``auto`` the build's budget (None without one),
+    ``none``, or ``W,DELTA``; ValueError in one line otherwise."""
+    from ccgmpc.flight.estimator import EstimatorConfig
+
+    if text == "none" or (text == "auto" and certified is None):
+        return None
+    if text == "auto":
+        return EstimatorConfig(*certified)  # type: ignore[misc]
+    parts = text.split(",")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if len(values) != 2:
+        raise ValueError(f"--estimate must be auto, none or W,DELTA (two numbers), got {text!r}")
+    return EstimatorConfig(*values)
+
+
+def estimator_line(estimator: EstimatorConfig | None, certified: tuple[float, float] | None) -> str:
+    """Which estimate the flight runs and whether the build certifies its budget."""
+    if estimator is None:
+        return "external-acceleration estimate: none (x̄ = [r; 0; 0])"
+    cover = (
+        "certified by the build"
+        if certified is not None
+        and estimator.bound <= certified[0]
+        and estimator.rate <= certified[1]
+        else "NOT certified by the build"
+        + ("" if certified is None else f" (its W {certified[0]:g}, δ {certified[1]:g})")
+    )
+    return (
+        f"external-acceleration estimate: |â| ≤ W = {estimator.bound:g} m/s², |Δâ| ≤ "
+        f"δ = {estimator.rate:g} m/s² per tick, gain {estimator.gain:g}, x̄ = [r; 0; −â]; {cover}"
+    )
 
 
 def _vec(v: object) -> str:

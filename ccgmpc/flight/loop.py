@@ -1,14 +1,25 @@
 """Fly a mission: the closed loop of governor, controller and vehicle interface on a plant.
 
-One tick k, with the plant's estimate (x, ψ):
+One tick k, with the plant's estimate (x, ψ) and, when the loop runs an
+:class:`~ccgmpc.flight.estimator.AccelerationEstimator`, the estimate â_k of the
+external acceleration (else â_k = 0):
 
 1. the :class:`~ccgmpc.flight.governor.ReferenceGovernor` decides r (and the
-   certified index m) from x;
-2. the controller computes u for e = x − x̄(r) at tick J − max(m, 1);
+   certified index m) from x − [0; 0; −â_k];
+2. the controller computes u for e = x − x̄ at tick J − max(m, 1), with the
+   equilibrium x̄ = [r; 0; −â_k] (hover at r against â_k: A x̄ − x̄ = −E â_k, E the
+   one-tick effect of an external acceleration, so a constant one that â_k has
+   found leaves no steady offset);
 3. :func:`~ccgmpc.flight.vehicle.command_from_jerk` turns u into a CTBR
    command, with yaw rate ψ̇ = clip(ψ_ref − ψ, ±Ω) (1/s gain, wrapped error);
-4. the plant advances one Ts under :class:`Command` (u, CTBR, x̄(r) and the set
-   e⁺ must lie in).
+4. the plant advances one Ts under :class:`Command` (u, CTBR, x̄ and the set
+   e⁺ must lie in);
+5. the estimator takes the realised mismatch x_{k+1} − A x_k − B u_k of the
+   estimates and moves â to â_{k+1} (‖â‖∞ ≤ W, ‖Δâ‖∞ ≤ δ).
+
+The error then obeys e⁺ = A e + B u + (d_k − E â_k) + S(â_{k+1} − â_k), S the
+acceleration rows: the design's D has to cover the residual d_k − E â_k, and
+the estimate's step δ (docs/flight.md).
 
 A plant is anything with ``reset(x0, yaw)``, ``advance(command)`` and
 ``estimate()`` (:class:`Plant`).  Plants are made by name from
@@ -31,6 +42,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig
 from ccgmpc.flight.governor import ReferenceGovernor, ReferencePath
 from ccgmpc.flight.mission import Mission
 from ccgmpc.flight.vehicle import command_from_jerk
@@ -153,13 +165,17 @@ class FlightTick:
     in_geofence: bool
     rate_ok: bool
     status: str
+    estimate: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
 class FlightLog:
     """A flown mission of T ticks: ``ticks``, ``states`` (T+1, 9) the estimates,
     ``references`` (T+1, 3) the setpoint r of each tick (the last row repeats it),
-    ``goal_reached_at`` the first tick with r at the final waypoint and e ∈ F, or None."""
+    ``goal_reached_at`` the first tick with r at the final waypoint and e ∈ F, or None,
+    ``estimates`` (T+1, 3) the estimate â_k of each tick (the last row â_T, after the
+    last tick; zeros without an estimator), ``estimator`` its configuration (None: no
+    estimate, â = 0)."""
 
     mission: str
     plant: str
@@ -171,6 +187,8 @@ class FlightLog:
     path_length: float
     Ts: float
     rate_limit: float
+    estimates: np.ndarray
+    estimator: EstimatorConfig | None = None
 
     @property
     def goal_reached(self) -> bool:
@@ -224,6 +242,8 @@ class FlightLog:
             "rate_limit": self.rate_limit,
             "min_thrust": min((r.thrust for r in self.ticks), default=float("nan")),
             "solve_time": self.solve_time_percentiles(),
+            "estimator": None if self.estimator is None else asdict(self.estimator),
+            "max_abs_estimate": float(np.abs(self.estimates).max(initial=0.0)),
         }
 
     def write(self, out: str | Path) -> tuple[Path, Path]:
@@ -280,34 +300,44 @@ def fly(
     max_ticks: int | None = None,
     hold_ticks: int = 0,
     x0: npt.ArrayLike | None = None,
+    estimator: EstimatorConfig | None = None,
+    initial_estimate: npt.ArrayLike | None = None,
 ) -> FlightLog:
     """Fly ``mission`` on ``plant`` (the tick of the module docstring).
 
-    Starts hovering at the mission start (or at ``x0``), stops ``hold_ticks``
-    after the goal (final waypoint, e ∈ F) or after ``max_ticks`` (default the
-    mission's).  A fallback tick (the certificate lost, e.g. by a plant outside
-    the model) is recorded and the flight goes on; the governor holds r until
-    x − x̄(r) is back in S_J.  ValueError if the start is outside the region of
-    attraction.
+    Starts hovering at the mission start against ``initial_estimate`` (or at
+    ``x0``), stops ``hold_ticks`` after the goal (final waypoint, e ∈ F) or after
+    ``max_ticks`` (default the mission's).  ``estimator`` runs the external-
+    acceleration estimate (None: â = 0, x̄ = [r; 0; 0]).  A fallback tick (the
+    certificate lost, e.g. by a plant outside the model) is recorded and the
+    flight goes on; the governor holds r until x − x̄ is back in S_J.  ValueError
+    if the start is outside the region of attraction.
     """
     c = controller
     path = mission_path(mission)
     governor = ReferenceGovernor(c, path, mission.max_speed)
     fence_lo, fence_hi = mission.geofence_ned()
-    start = governor.setpoint(path.at(0.0)) if x0 is None else np.asarray(x0, dtype=float)
+    acc = c.groups.get("acceleration", (6, 7, 8))
+    observer = (
+        None if estimator is None else AccelerationEstimator(estimator, c.A, acc, initial_estimate)
+    )
+    offset = _offset(observer, c.n_x, acc)
+    start = governor.setpoint(path.at(0.0)) + offset if x0 is None else np.asarray(x0, dtype=float)
     plant.reset(start, float(path.yaws[0]))
     est = plant.estimate()
-    decision = governor.start(est.x)
+    decision = governor.start(est.x - offset)
     limit = mission.max_ticks if max_ticks is None else max_ticks
     in_X, in_U = MembershipSolver(c.X), MembershipSolver(c.U)
     ticks: list[FlightTick] = []
     states, refs = [est.x.copy()], []
+    estimates = [-offset[list(acc)]]
     goal_at: int | None = None
     k = 0
     while k < limit:
         if k > 0:
-            decision = governor.decide(est.x)
-        e = est.x - governor.setpoint(decision.reference)
+            decision = governor.decide(est.x - offset)
+        setpoint = governor.setpoint(decision.reference) + offset
+        e = est.x - setpoint
         result = c.step(e, k=decision.tick)
         yaw_rate = _yaw_rate(path.yaw_at(decision.s) - est.yaw, vehicle.max_rate)
         ctbr = command_from_jerk(
@@ -326,24 +356,37 @@ def fly(
                 in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
                 bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
                 ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + RATE_TOL), result.status,
+                _triple(estimates[-1]),
             )
         )  # fmt: skip
         refs.append(decision.reference)
         if goal_at is None and governor.finished and _in_terminal(c, e, result.mode):
             goal_at = k
-        plant.advance(
-            Command(result.u, ctbr, governor.setpoint(decision.reference), next_region, k)
-        )
-        est = plant.estimate()
+        plant.advance(Command(result.u, ctbr, setpoint, next_region, k))
+        previous, est = est, plant.estimate()
+        if observer is not None:
+            observer.update(est.x - c.A @ previous.x - c.B @ result.u)
+            offset = _offset(observer, c.n_x, acc)
         states.append(est.x.copy())
+        estimates.append(-offset[list(acc)])
         k += 1
         if goal_at is not None and k > goal_at + hold_ticks:
             break
     refs.append(refs[-1] if refs else path.at(0.0))
     return FlightLog(
         mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
-        goal_at, path.length, c.Ts, vehicle.max_rate,
+        goal_at, path.length, c.Ts, vehicle.max_rate, np.array(estimates), estimator,
     )  # fmt: skip
+
+
+def _offset(
+    observer: AccelerationEstimator | None, n_x: int, acceleration: tuple[int, ...]
+) -> np.ndarray:
+    """x̄ − [r; 0; 0] = −â on the acceleration rows (zero without an estimator)."""
+    out = np.zeros(n_x)
+    if observer is not None:
+        out[list(acceleration)] = -observer.value
+    return out
 
 
 def _in_terminal(controller: Controller, e: np.ndarray, mode: str) -> bool:

@@ -11,6 +11,19 @@ every tick.  :func:`measure` reports, per physical quantity (position,
 velocity, acceleration), the largest ‖d_k‖∞ over the run, and the fraction of
 ticks with d_k ∉ D.
 
+With an onboard estimate â_k of the external acceleration the controller
+regulates e_k = x_k − x̄_k, x̄_k = [r_k; 0; −â_k], and since A x̄ − x̄ = −E â
+(E = (A − I) S, S the acceleration rows, :mod:`ccgmpc.flight.estimator`) and
+x̄_{k+1} − x̄_k = [Δr; 0; −Δâ_k] with A[Δr; 0; 0] = [Δr; 0; 0], the error obeys
+e_{k+1} = A e_k + B u_k + d_e,k (r_{k+1} taken as the r the tick was flown with) with
+
+    d_e,k = d_k − E â_k + S (â_{k+1} − â_k)                          (:func:`residual`),
+
+the residual mismatch: what neither the model nor the estimate accounts for,
+plus the estimate's own step.  The certificate covers the flight iff d_e,k ∈ D,
+‖â_k‖∞ ≤ W and ‖â_{k+1} − â_k‖∞ ≤ δ at every tick, for the W and δ the build
+certified (:func:`certificate`); without an estimate â ≡ 0 and d_e = d.
+
 Membership d ∈ D is decided exactly when D is an axis-aligned box, i.e. a
 zonotope whose generator matrix has at most one non-zero per row and per
 column (the quadrotor's D of eq. 4.11 and the per-component box): then
@@ -26,7 +39,7 @@ bounds :mod:`ccgmpc.cli.calibrate` recommends.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -135,6 +148,96 @@ def measure(
     return MismatchReport(
         max_norm, len(rows), float(out.mean()) if len(rows) else 0.0, acc_out, widths
     )
+
+
+def residual(
+    d: npt.ArrayLike, estimates: npt.ArrayLike, A: npt.ArrayLike, acceleration: Sequence[int]
+) -> np.ndarray:
+    """d_e,k = d_k − E â_k + S (â_{k+1} − â_k) for k = 0 … T−1 (module docstring).
+
+    ``d`` holds d_0 … d_{T−1} (T rows), ``estimates`` â_0 … â_T (T+1 rows).
+    """
+    rows = np.atleast_2d(np.asarray(d, dtype=float))
+    est = np.asarray(estimates, dtype=float)
+    A_ = np.asarray(A, dtype=float)
+    acc = list(acceleration)
+    if est.shape != (len(rows) + 1, len(acc)):
+        raise ValueError(f"estimates must be ({len(rows) + 1}, {len(acc)}), got {est.shape}")
+    S = np.eye(A_.shape[0])[:, acc]
+    E = (A_ - np.eye(A_.shape[0])) @ S
+    return rows - est[:-1] @ E.T + np.diff(est, axis=0) @ S.T
+
+
+@dataclass(frozen=True)
+class EstimateReport:
+    """The estimate â_0 … â_T of one flight against its budget: ``bound`` W and ``rate`` δ,
+    the largest ‖â_k‖∞ and ‖â_{k+1} − â_k‖∞, and the fractions of ticks k = 0 … T−1 with
+    ‖â_k‖∞ > W or ‖â_{k+1} − â_k‖∞ > δ (exact comparisons: the estimator's bounds hold in
+    floating point).  ``certified``: the build's certificate holds this budget."""
+
+    bound: float
+    rate: float
+    max_abs: float
+    max_step: float
+    outside_bound_fraction: float
+    outside_rate_fraction: float
+    certified: bool
+
+    @classmethod
+    def of(
+        cls, estimates: npt.ArrayLike, bound: float, rate: float, certified: bool
+    ) -> EstimateReport:
+        """The report of the estimates (T+1 rows) against W = ``bound`` and δ = ``rate``."""
+        est = np.atleast_2d(np.asarray(estimates, dtype=float))
+        size = np.abs(est[:-1]).max(axis=1, initial=0.0)
+        step = np.abs(np.diff(est, axis=0)).max(axis=1, initial=0.0)
+        ticks = len(step)
+        return cls(
+            float(bound), float(rate), float(np.abs(est).max(initial=0.0)),
+            float(step.max(initial=0.0)),
+            float((size > bound).mean()) if ticks else 0.0,
+            float((step > rate).mean()) if ticks else 0.0, bool(certified),
+        )  # fmt: skip
+
+    @property
+    def held(self) -> bool:
+        """The budget is certified and held at every tick."""
+        return self.certified and self.outside_bound_fraction == self.outside_rate_fraction == 0
+
+
+def certificate(
+    d: npt.ArrayLike,
+    estimates: npt.ArrayLike | None,
+    A: npt.ArrayLike,
+    D: CCG,
+    groups: Mapping[str, Sequence[int]] | None = None,
+    budget: tuple[float, float] | None = None,
+    certified: tuple[float, float] | None = None,
+) -> dict:
+    """The per-flight certificate report (module docstring): ``max_abs`` of the realised
+    d_k, and for the residual d_e,k of :func:`residual` the :class:`MismatchReport` entries
+    (``outside_D_fraction`` the share of ticks with d_e,k ∉ D, decided as :func:`outside`),
+    ``residual_max_abs``, ``estimate`` (an :class:`EstimateReport` of the estimates against
+    ``budget`` (W, δ) the estimator ran with, certified when the build's ``certified``
+    (W, δ) holds it; None without an estimate) and ``guarantee_held``."""
+    rows = np.atleast_2d(np.asarray(d, dtype=float))
+    slices = component_slices(rows.shape[1], groups)
+    raw = measure(rows, D, groups)
+    if estimates is None:
+        report, est = raw, None
+    else:
+        if budget is None:
+            raise ValueError("an estimate needs its budget (W, δ)")
+        d_e = residual(rows, estimates, A, slices["acceleration"])
+        report = measure(d_e, D, groups)
+        covered = certified is not None and budget[0] <= certified[0] and budget[1] <= certified[1]
+        est = EstimateReport.of(estimates, *budget, covered)
+    out = report.as_dict()
+    out["residual_max_abs"] = out["max_abs"]
+    out["max_abs"] = dict(raw.max_norm)
+    out["estimate"] = None if est is None else asdict(est)
+    out["guarantee_held"] = report.outside_fraction == 0 and (est is None or est.held)
+    return out
 
 
 def quantile_box(d: npt.ArrayLike, q: float, tol: float = ROUNDING_TOL) -> np.ndarray:

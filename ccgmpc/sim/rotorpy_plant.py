@@ -35,14 +35,18 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.flight.inner import InnerGains, InnerLoop, TickPlan
 from ccgmpc.flight.vehicle import body_frame, command_from_jerk, state_from_estimate
 from ccgmpc.plant.frames import enu_to_ned_attitude, ned_to_enu, ned_to_enu_attitude
 from ccgmpc.plant.interface import Estimate
+from ccgmpc.plant.vehicle import CTBR
 from ccgmpc.sim.vehicles import SimVehicle
 from ccgmpc.sim.wind import WindSpec
 
 ROTORPY_INSTALL = "the rotorpy simulator is an extra: pip install 'ccgmpc[sim]'"
 MIN_SIM_RATE = 100.0
+_FLU_FRD = np.array([1.0, -1.0, -1.0])
+"""Body rates FRD ↔ FLU (an involution): ω_FLU = diag(1, −1, −1) ω_FRD."""
 
 
 def require_rotorpy() -> None:
@@ -109,6 +113,7 @@ class RotorpyPlant:
         noise: float = 0.0,
         delay: int = 0,
         seed: int | None = None,
+        inner: InnerGains | None = None,
     ) -> None:
         require_rotorpy()
         from rotorpy.vehicles.multirotor import Multirotor
@@ -123,6 +128,7 @@ class RotorpyPlant:
         self.model_vehicle = model_vehicle
         self.Ts = float(Ts)
         self.substeps, self.dt = tick_substeps(self.Ts, sim_rate)
+        self.inner = None if inner is None else InnerLoop(model_vehicle, self.dt, inner)  # type: ignore[arg-type]
         self.noise = float(noise)
         self.delay = int(delay)
         self.rng = np.random.default_rng(seed)
@@ -199,10 +205,18 @@ class RotorpyPlant:
             raise RuntimeError("call reset(x0) before estimate()")
         return self._estimates[max(0, len(self._estimates) - 1 - self.delay)]
 
-    def flight_report(self, controller: Any, log: Any) -> tuple[dict, Flight]:
-        """(:func:`summarize` of the flight a mission loop flew, the flight) for ``ccgmpc fly``."""
-        flight = flight_of(self, log.references, tuple(t.mode for t in log.ticks))
-        return summarize(flight, controller, self.model_vehicle), flight
+    def flight_report(
+        self, controller: Any, log: Any, certified: tuple[float, float] | None = None
+    ) -> tuple[dict, Flight]:
+        """(:func:`summarize` of the flight a mission loop flew, the flight) for ``ccgmpc fly``;
+        ``certified`` the estimate budget (W, δ) the build certifies (None: none)."""
+        estimates = None if log.estimator is None else log.estimates
+        flight = flight_of(self, log.references, tuple(t.mode for t in log.ticks), estimates)
+        budget = None if log.estimator is None else (log.estimator.bound, log.estimator.rate)
+        report = summarize(
+            flight, controller, self.model_vehicle, budget=budget, certified=certified
+        )
+        return report, flight
 
     def advance(self, command: Any) -> None:
         """Fly one tick under ``command`` (its CTBR; its jerk u is recorded for the mismatch)."""
@@ -212,20 +226,25 @@ class RotorpyPlant:
         """Hold the body rates of the CTBR ``cmd`` and ramp its thrust over one tick."""
         if self._state is None or self._wind is None:
             raise RuntimeError("call reset(x0) before advance()")
-        rates_flu = np.asarray(cmd.body_rates, dtype=float) * np.array([1.0, -1.0, -1.0])
         state = self._state
+        plan = (
+            None
+            if self.inner is None
+            else TickPlan.of_tick(self.estimate().x, cmd, u, self.model_vehicle.g)
+        )
         peak_rate, peak_thrust, low_thrust, peak_cmd = 0.0, 0.0, math.inf, -math.inf
+        peak_rate_cmd = 0.0
         for i in range(self.substeps):
-            t_mid = (i + 0.5) * self.dt
-            thrust = float(cmd.thrust - cmd.thrust_rate * (self.Ts - t_mid))
+            sub = self._substep_command(cmd, plan, i * self.dt, state)
             state["wind"] = np.asarray(self._wind.update(self.t, state["x"]), dtype=float)
-            control = {"cmd_thrust": thrust, "cmd_w": rates_flu}
+            control = {"cmd_thrust": sub.thrust, "cmd_w": sub.body_rates * _FLU_FRD}
             state = self._sim.step(state, control, self.dt)
             self.t += self.dt
             peak_rate = max(peak_rate, float(np.linalg.norm(state["w"][:2])))
             now = self._thrust(state)
             low_thrust, peak_thrust = min(low_thrust, now), max(peak_thrust, now)
-            peak_cmd = max(peak_cmd, thrust)
+            peak_cmd = max(peak_cmd, sub.thrust)
+            peak_rate_cmd = max(peak_rate_cmd, sub.roll_pitch_rate)
         self._state = state
         true = self.model_state(state)
         if not np.isfinite(true).all():
@@ -236,8 +255,18 @@ class RotorpyPlant:
         self._thrusts.append(peak_thrust)
         self._thrust_cmd.append(peak_cmd)
         self._rates.append(peak_rate)
-        self._rates_cmd.append(float(np.hypot(*np.asarray(cmd.body_rates)[:2])))
+        self._rates_cmd.append(peak_rate_cmd)
         self._min_thrust.append(low_thrust)
+
+    def _substep_command(self, cmd: CTBR, plan: TickPlan | None, t: float, state: dict) -> CTBR:
+        """The command held over the sub-step from t: the tick's rates and the thrust ramp
+        T_cmd − Ṫ (Ts − t_mid) without an inner loop, else the inner loop's command."""
+        if plan is None or self.inner is None:
+            t_mid = t + 0.5 * self.dt
+            return CTBR(cmd.thrust - cmd.thrust_rate * (self.Ts - t_mid), 0.0, cmd.body_rates)
+        return self.inner.command(
+            plan, t, self._attitude_ned(state), state["w"] * _FLU_FRD, self._thrust(state)
+        )
 
     def telemetry(self) -> Telemetry:
         """Everything recorded since the last :meth:`reset`."""
@@ -252,7 +281,8 @@ class RotorpyPlant:
 class Flight:
     """A closed-loop flight: true states x_0 … x_T (model coordinates, absolute),
     the inputs u_0 … u_{T−1}, the setpoint r_k held at each tick (T+1 rows, the
-    last repeated), the plant's telemetry and the sampling time."""
+    last repeated), the plant's telemetry, the sampling time and, when the flight
+    ran one, the external-acceleration estimates â_0 … â_T (T+1 rows)."""
 
     states: np.ndarray
     inputs: np.ndarray
@@ -260,11 +290,15 @@ class Flight:
     telemetry: Telemetry
     Ts: float
     modes: tuple[str, ...]
+    estimates: np.ndarray | None = None
 
     def errors(self) -> np.ndarray:
-        """x_k − x_ref,k with x_ref = [r_k; 0; 0]: the coordinates the controller regulates."""
+        """x_k − x̄_k with x̄_k = [r_k; 0; −â_k] (â = 0 without estimates): the coordinates the
+        controller regulates."""
         out = self.states.copy()
         out[:, 0:3] -= self.setpoints
+        if self.estimates is not None:
+            out[:, 6:9] += self.estimates
         return out
 
 
@@ -348,18 +382,31 @@ def limit_figures(
 
 
 def summarize(
-    flight: Flight, controller: object, vehicle: object, velocity_max: npt.ArrayLike | None = None
+    flight: Flight,
+    controller: object,
+    vehicle: object,
+    velocity_max: npt.ArrayLike | None = None,
+    budget: tuple[float, float] | None = None,
+    certified: tuple[float, float] | None = None,
 ) -> dict:
-    """The per-run figures: mismatch against D, X and U violations by the true state, limits,
-    goal reached and time to goal, RMS tracking error ‖p − r‖ (module docstrings)."""
+    """The per-run figures: the certificate report of :func:`ccgmpc.sim.mismatch.certificate`
+    (the residual mismatch against D, the estimates against ``budget`` (W, δ) and the build's
+    ``certified`` budget), X and U violations by the true state, limits, goal reached and
+    time to goal, RMS tracking error ‖p − r‖ (module docstrings)."""
     from ccgmpc.sim import mismatch
 
     c = controller
     err = flight.errors()
-    # absolute states: A x̄ = x̄ for x̄ = [r; 0; 0], so d_k is the same in error coordinates
-    # with r_k held over the tick, and a moving setpoint adds nothing to it
     d = mismatch.realised(flight.states, flight.inputs, c.A, c.B)  # type: ignore[attr-defined]
-    report = mismatch.measure(d, c.D, getattr(c, "groups", None))  # type: ignore[attr-defined]
+    report = mismatch.certificate(
+        d,
+        flight.estimates,
+        c.A,
+        c.D,
+        getattr(c, "groups", None),
+        budget,
+        certified,  # type: ignore[attr-defined]
+    )
     tol = 1e-6
     x_viol = sum(not c.X.contains(e, tol) for e in err)  # type: ignore[attr-defined]
     u_viol = sum(not c.U.contains(u, tol) for u in flight.inputs)  # type: ignore[attr-defined]
@@ -381,7 +428,7 @@ def summarize(
             vehicle,
             velocity_limits(c) if velocity_max is None else velocity_max,
         ),
-        "mismatch": report.as_dict(),
+        "mismatch": report,
     }
 
 
@@ -392,21 +439,30 @@ def velocity_limits(controller: Any) -> np.ndarray:
     return np.minimum(controller.X.support(E), controller.X.support(-E))
 
 
-def flight_of(plant: RotorpyPlant, references: npt.ArrayLike, modes: tuple[str, ...]) -> Flight:
-    """The :class:`Flight` a mission loop flew on ``plant``, with the setpoint r_k of each tick."""
+def flight_of(
+    plant: RotorpyPlant,
+    references: npt.ArrayLike,
+    modes: tuple[str, ...],
+    estimates: npt.ArrayLike | None = None,
+) -> Flight:
+    """The :class:`Flight` a mission loop flew on ``plant``, with the setpoint r_k and, when
+    given, the estimate â_k of each tick (T+1 rows each)."""
     tel = plant.telemetry()
     T = len(tel.inputs)
     refs = np.asarray(references, dtype=float)[: T + 1]
     refs = np.vstack([refs, np.repeat(refs[-1:], T + 1 - len(refs), axis=0)])
-    return Flight(tel.true_states, tel.inputs, refs, tel, plant.Ts, tuple(modes[:T]))
+    est = None if estimates is None else np.asarray(estimates, dtype=float)[: T + 1]
+    return Flight(tel.true_states, tel.inputs, refs, tel, plant.Ts, tuple(modes[:T]), est)
 
 
 def make_plant(context: Any) -> RotorpyPlant:
     """The ``rotorpy`` factory of ``ccgmpc fly --sim rotorpy``.
 
     Options (text, None for the default): ``vehicle`` (phantom), ``wind`` (none),
-    ``noise`` σ (0), ``delay`` ticks (0), ``sim_rate`` Hz (200).  The seed comes
-    from the context's random generator.
+    ``noise`` σ (0), ``delay`` ticks (0), ``sim_rate`` Hz (200), ``inner`` on or off
+    (on: the inner attitude and thrust loop of :mod:`ccgmpc.flight.inner` runs at
+    ``sim_rate``; off: the tick's CTBR command is held).  The seed comes from the
+    context's random generator.
     """
     from ccgmpc.sim.vehicles import VEHICLES, load_vehicle
     from ccgmpc.sim.wind import parse_wind
@@ -421,7 +477,7 @@ def make_plant(context: Any) -> RotorpyPlant:
     except ImportError as err:
         raise ValueError(f"--sim rotorpy: {err}") from None
     opts = {k: v for k, v in context.options.items() if v is not None}
-    unknown = sorted(set(opts) - {"vehicle", "wind", "noise", "delay", "sim_rate"})
+    unknown = sorted(set(opts) - {"vehicle", "wind", "noise", "delay", "sim_rate", "inner"})
     if unknown:
         raise ValueError(f"--{unknown[0]}: not an option of --sim rotorpy")
     name = opts.get("vehicle", "phantom")
@@ -442,11 +498,15 @@ def make_plant(context: Any) -> RotorpyPlant:
     delay = number("delay", 0)
     if delay not in (0, 1):
         raise ValueError(f"--delay must be 0 or 1 ticks, got {opts['delay']}")
+    inner = opts.get("inner", "on")
+    if inner not in ("on", "off"):
+        raise ValueError(f"--inner must be on or off, got {inner!r}")
     return RotorpyPlant(
         load_vehicle(name), context.vehicle, context.controller.Ts,
         wind, sim_rate=number("sim_rate", 200.0),
         noise=number("noise", 0.0), delay=int(delay),
         seed=int(context.rng.integers(2**31 - 1)),
+        inner=InnerGains() if inner == "on" else None,
     )  # fmt: skip
 
 
@@ -457,6 +517,7 @@ def report_lines(summary: dict) -> list[str]:
     widths = mm["D_half_widths"] or {}
     acc_out = mm["outside_D_acceleration_fraction"]
     return [
+        guarantee_line(mm),
         f"true state: X violations {summary['violations_X']}, U violations "
         f"{summary['violations_U']}; goal (‖p − goal‖, ‖v‖ ≤ {GOAL_RADIUS:g}) "
         + (f"held from {ttg:.1f} s" if ttg is not None else "NOT reached")
@@ -470,9 +531,35 @@ def report_lines(summary: dict) -> list[str]:
             f"{q} {v:.3g}" + (f" (D ±{max(widths[q]):.3g})" if q in widths else "")
             for q, v in mm["max_abs"].items()
         )
-        + f"; ticks with d ∉ D {100 * mm['outside_D_fraction']:.1f} %"
+        + "; residual "
+        + ", ".join(f"{q} {v:.3g}" for q, v in mm["residual_max_abs"].items())
+        + f"; ticks with residual ∉ D {100 * mm['outside_D_fraction']:.1f} %"
         + (f" (acceleration part alone {100 * acc_out:.1f} %)" if acc_out is not None else ""),
     ]
+
+
+def guarantee_line(mismatch: dict) -> str:
+    """One line: whether the certificate covered this flight, and if not, why."""
+    est = mismatch["estimate"]
+    reasons = []
+    if mismatch["outside_D_fraction"]:
+        reasons.append(f"residual ∉ D on {100 * mismatch['outside_D_fraction']:.1f} % of ticks")
+    if est is not None:
+        if not est["certified"]:
+            reasons.append(
+                f"the build does not certify the estimate (W {est['bound']:g}, δ {est['rate']:g})"
+            )
+        for key, what in (
+            ("outside_bound_fraction", "|â| > W"),
+            ("outside_rate_fraction", "|Δâ| > δ"),
+        ):
+            if est[key]:
+                reasons.append(f"{what} on {100 * est[key]:.1f} % of ticks")
+    if mismatch["guarantee_held"]:
+        return "guarantee HELD for this flight: every residual in D" + (
+            "" if est is None else ", |â| ≤ W and |Δâ| ≤ δ at every tick"
+        )
+    return "guarantee NOT covered for this flight: " + "; ".join(reasons)
 
 
 def plot_traces(flight: Flight, vehicle: Any, path: str | Path) -> Path:

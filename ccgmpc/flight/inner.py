@@ -1,0 +1,130 @@
+"""The inner attitude and thrust loop: what a flight stack runs at its rate-loop rate.
+
+Over one tick the model moves the thrust acceleration linearly,
+
+    a_T(t) = a_T,k + t u_k,    t ∈ [0, Ts],   a_T,k = a_k − (0, 0, g)     (eq. 3.26b, 4.3)
+
+so the thrust T_d(t) = m ‖a_T(t)‖, its rate Ṫ_d = m e_Tᵀu (e_T = a_T/‖a_T‖) and the
+thrust direction z_d(t) = −e_T(t) (FRD: thrust along −z_B) are known at every
+instant of the tick.  A CTBR command held over the tick meets them only as well
+as the motors and the rate loop follow it: with motors of time constant τ_m the
+thrust lags by τ_m Ṫ, and a rate loop ω̇ = k_w (ω_c − ω) leaves the thrust axis
+behind by (ω_c − ω)/k_w.  Both show up in the realised mismatch d_a.  Run every
+``period`` (a sub-step of the tick), with the measured attitude R (body FRD →
+NED), body rates ω (FRD) and collective rotor thrust T, the loop commands
+
+    T_c = clip(T_d(t⁺) + τ_m Ṫ_d + k_T (T_d(t) − T), 0, Tmax)            (lead + thrust feedback)
+    ω_d = ω_ff(t⁺) + k_R [Rᵀ(z_B × z_d(t))]_xy                           (rates: eq. 4.8 + attitude)
+    ω_c = ω_d + k_D (ω_d − ω_xy),  scaled to ‖ω_c‖ ≤ Ω                   (rate damping, limit)
+
+with t⁺ = t + period/2 the middle of the sub-step, ω_ff the rates of eq. 4.8,
+p = (m/T_d) y_Bᵀu, q = −(m/T_d) x_Bᵀu, on the measured body axes, and the yaw rate
+of the tick's CTBR command.  z_B × z_d is the rotation axis that turns z_B
+towards z_d at a rate proportional to the angle between them (|z_B × z_d| =
+sin θ), expressed in the body frame by Rᵀ; its body-z component is zero.
+
+For a motor that is first order in thrust, Ṫ = (T_c − T)/τ_m, the thrust error
+ε = T − T_d obeys ε̇ = −(1 + k_T) ε/τ_m: the lead removes the lag and k_T speeds
+the decay.  For a rate loop ω̇ = k_w (ω_c − ω) the attitude error θ obeys
+θ̈ + k_w (1 + k_D) θ̇ + k_w (1 + k_D) k_R θ = −ω̇_ff.  The limits keep the
+command within Tmax and Ω; what the vehicle then does is measured, not
+certified.
+
+Build-free: numpy and the plant layer only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc.plant.vehicle import CTBR, Vehicle
+
+_E3 = np.array([0.0, 0.0, 1.0])
+MIN_THRUST_ACCELERATION = 1e-6
+"""‖a_T‖ below this (m/s²) leaves the thrust direction undefined; the loop keeps the attitude."""
+
+
+@dataclass(frozen=True)
+class InnerGains:
+    """``motor_time_constant`` τ_m (s), ``thrust_gain`` k_T, ``attitude_gain`` k_R (1/s),
+    ``rate_damping`` k_D (module docstring)."""
+
+    motor_time_constant: float = 0.03
+    thrust_gain: float = 2.0
+    attitude_gain: float = 15.0
+    rate_damping: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("motor_time_constant", "thrust_gain", "attitude_gain", "rate_damping"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"inner loop {name} must be a non-negative number, got {value!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class TickPlan:
+    """One tick of the model: a_T(t) = ``thrust_acceleration`` + t·``jerk`` (NED, m/s², m/s³)
+    and the body yaw rate ``yaw_rate`` (rad/s) of the tick's CTBR command."""
+
+    thrust_acceleration: np.ndarray
+    jerk: np.ndarray
+    yaw_rate: float
+
+    @classmethod
+    def of_tick(cls, x: npt.ArrayLike, command: CTBR, u: npt.ArrayLike, g: float) -> TickPlan:
+        """The plan of the tick that starts at model state x under jerk u and its ``command``."""
+        xv = np.asarray(x, dtype=float)
+        return cls(xv[6:9] - g * _E3, np.asarray(u, dtype=float), float(command.body_rates[2]))
+
+    def at(self, t: float) -> np.ndarray:
+        """a_T(t)."""
+        return self.thrust_acceleration + t * self.jerk
+
+
+class InnerLoop:
+    """The loop of the module docstring for one vehicle, run every ``period`` seconds."""
+
+    def __init__(self, vehicle: Vehicle, period: float, gains: InnerGains | None = None) -> None:
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"inner loop period must be a positive number of s, got {period!r}")
+        self.vehicle = vehicle
+        self.period = float(period)
+        self.gains = gains or InnerGains()
+
+    def command(
+        self,
+        plan: TickPlan,
+        t: float,
+        attitude: np.ndarray,
+        rates: np.ndarray,
+        thrust: float,
+    ) -> CTBR:
+        """The thrust (N) and body rates (FRD, rad/s) to hold from t to t + period, from the
+        measured ``attitude`` (FRD → NED), ``rates`` (FRD) and rotor ``thrust`` (N).
+
+        The returned :class:`CTBR` has ``thrust_rate`` = Ṫ_d, the planned thrust rate.
+        """
+        v, k = self.vehicle, self.gains
+        t_mid = t + 0.5 * self.period
+        a_now, a_mid = plan.at(t), plan.at(t_mid)
+        n_now, n_mid = float(np.linalg.norm(a_now)), float(np.linalg.norm(a_mid))
+        R = np.asarray(attitude, dtype=float)
+        if min(n_now, n_mid) < MIN_THRUST_ACCELERATION:
+            return CTBR(float(np.clip(v.mass * n_mid, 0.0, v.max_thrust)), 0.0, np.zeros(3))
+        e_mid = a_mid / n_mid
+        T_mid = v.mass * n_mid
+        thrust_rate = float(v.mass * (e_mid @ plan.jerk))
+        lead = T_mid + k.motor_time_constant * thrust_rate
+        T_c = float(np.clip(lead + k.thrust_gain * (v.mass * n_now - thrust), 0.0, v.max_thrust))
+        x_B, y_B, z_B = R.T
+        feed = (v.mass / T_mid) * np.array([y_B @ plan.jerk, -(x_B @ plan.jerk)])
+        tilt = (R.T @ np.cross(z_B, -a_now / n_now))[:2]
+        desired = feed + k.attitude_gain * tilt
+        rp = desired + k.rate_damping * (desired - np.asarray(rates, dtype=float)[:2])
+        norm = float(np.linalg.norm(rp))
+        if norm > v.max_rate:
+            rp *= v.max_rate / norm
+        return CTBR(T_c, thrust_rate, np.array([rp[0], rp[1], plan.yaw_rate]))
