@@ -34,6 +34,21 @@ def cache_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, str], Path]:
+    """``built("crazyflie", "thesis")``: the build of a bundled spec in a mode, made once per
+    session and shared by the tests that fly it."""
+    from ccgmpc.offline.pipeline import build
+
+    root = tmp_path_factory.mktemp("builds")
+
+    @cache
+    def get(name: str, mode: str) -> Path:
+        return build(CONFIGS / f"{name}.yaml", mode, root).path  # type: ignore[arg-type]
+
+    return get
+
+
+@pytest.fixture(scope="session")
 def model_of() -> Callable[[str], Model]:
     """``model_of("phantom4pro")``: the (immutable, cached) model of a bundled spec."""
     return _model
