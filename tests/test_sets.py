@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ccgmpc.data.hdf5 import Limits, read_record, write_record
-from ccgmpc.sets import CCG, _conic, sphere_directions
+from ccgmpc.sets import CCG, HalfSpace, _conic, sphere_directions
 
 SETTINGS = settings(
     max_examples=int(os.environ.get("CCGMPC_HYPOTHESIS_EXAMPLES", "40")),
@@ -581,3 +581,69 @@ def test_norm_blocks_read_a_product_of_box_and_ball() -> None:
     assert not is_norm_product(Z.intersect(CCG.box([5.0, 5.0, 5.0])))
     margin, _ = containment_margin(CCG.box([1.0, 1.0, 1.0], [1.0, 0.0, 1.0]), Z)
     assert margin == pytest.approx(0.5)  # the x-box [0, 2] fills half of [-1, 3]
+
+
+# ---------------------------------------------------------------------- half-spaces
+def _cvxpy_max(Z: CCG, direction: np.ndarray, H: HalfSpace | None = None) -> float:
+    """max lᵀx over Z (∩ H) by an independent cvxpy solve."""
+    import cvxpy as cp
+
+    xi = cp.Variable(Z.n_generators)
+    x = Z.G @ xi + Z.c
+    cons = [cp.norm(xi[sl], "inf" if kind == "linf" else 2) <= 1 for kind, sl in Z.blocks()]
+    if Z.n_constraints:
+        cons.append(Z.A @ xi == Z.b)
+    if H is not None:
+        cons.append(H.normal @ x <= H.offset)
+    problem = cp.Problem(cp.Maximize(direction @ x), cons)
+    problem.solve(solver=cp.CLARABEL)
+    return float(problem.value)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("n_con", [0, 2])
+def test_halfspace_cut_is_exact(seed: int, n_con: int) -> None:
+    """h_{Z∩H}(l) equals cvxpy's max lᵀx over Z with hᵀx ≤ β, for a β through the middle."""
+    Z = make_ccg(seed, 3, [("linf", 3), ("l2", 2)], n_con).Z
+    rng = np.random.default_rng(seed)
+    h = rng.standard_normal(3)
+    lo, hi = -Z.support(-h), Z.support(h)
+    H = HalfSpace(h, lo + 0.4 * (hi - lo))
+    cut = H.cut(Z)
+    assert cut.n_generators == Z.n_generators + 1
+    for direction in [h, -h, *directions(3, 5, seed)]:
+        assert_close(cut.support(direction), _cvxpy_max(Z, direction, H))
+
+
+def test_halfspace_margin_decides_containment_from_both_sides() -> None:
+    """margin ≥ 0 iff β ≥ h_Z(h) (cvxpy), to within the bound's slack; a contained set is
+    returned by ``cut`` unchanged."""
+    Z = make_ccg(4, 3, [("l2", 3), ("linf", 2)], 1).Z
+    h = np.array([0.3, -1.0, 0.5])
+    top = _cvxpy_max(Z, h)
+    assert HalfSpace(h, top + 1e-5).margin(Z) > 0
+    assert HalfSpace(h, top + 1e-5).cut(Z) is Z
+    assert HalfSpace(h, top - 1e-5).margin(Z) < 0
+    assert HalfSpace(h, top - 1e-5).margin(Z) == pytest.approx(-1e-5, abs=1e-6)
+
+
+def test_halfspace_bound_is_above_the_support_of_a_constrained_set() -> None:
+    """The certified upper bound sits above every sampled point and the cvxpy maximum."""
+    Z = make_ccg(5, 3, [("linf", 4), ("l2", 2)], 2).Z
+    h = np.array([1.0, 2.0, -0.5])
+    upper, exact = HalfSpace(h, 0.0).upper(Z), _cvxpy_max(Z, h)
+    assert upper >= exact - 1e-9
+    assert upper >= float((Z.sample(200, 0) @ h).max())
+    assert upper <= exact + 2e-7 * max(1.0, abs(exact))
+
+
+def test_halfspace_refusals() -> None:
+    box = CCG.box([1.0, 1.0])
+    with pytest.raises(ValueError, match="misses the set"):
+        HalfSpace([1.0, 0.0], -2.0).cut(box)
+    with pytest.raises(ValueError, match="non-zero normal"):
+        HalfSpace([0.0, 0.0], 1.0)
+    with pytest.raises(ValueError, match="finite offset"):
+        HalfSpace([1.0, 0.0], np.inf)
+    with pytest.raises(ValueError, match="R\\^3 against a set in R\\^2"):
+        HalfSpace([1.0, 0.0, 0.0], 0.0).cut(box)

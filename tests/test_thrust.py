@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ccgmpc.design.designer import SOLVER_MARGIN
+from ccgmpc.design.reachability import robust_sequence
 from ccgmpc.design.thrust import THRUST_CLAIM, min_norm_bounds, thrust_certificate
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
@@ -44,16 +46,17 @@ def test_bound_is_below_every_sample_of_a_constrained_set(controller) -> None:
     assert lower <= primal <= sampled + 1e-9
 
 
-def test_region_of_attraction_reaches_free_fall_so_the_claim_is_a_note(
+def test_without_the_thrust_floor_the_sets_reach_free_fall_so_the_claim_is_a_note(
     controller, model_of
 ) -> None:
     model = model_of("phantom4pro")
-    claims, notes = thrust_certificate(model, controller.sequence)
+    unfloored = robust_sequence(
+        model.A, model.B, model.X, model.U, model.D, controller.sequence[0], 12, SOLVER_MARGIN
+    ).sets
+    claims, notes = thrust_certificate(model, unfloored)
     assert claims == [] and len(notes) == 1 and "NOT certified" in notes[0]
-    assert notes[0] in controller.certificate.notes
-    assert THRUST_CLAIM not in {c.name for c in controller.certificate.claims}
     # brute force backs it up: S_J holds states whose thrust is below T̃ = 3 N
-    samples = controller.sequence[-1].sample(600, np.random.default_rng(1))
+    samples = unfloored[-1].sample(600, np.random.default_rng(1))
     thrust = model.vehicle.mass * np.linalg.norm(samples[:, 6:9] - G_VEC, axis=1)
     assert thrust.min() >= 0.0
     assert thrust.min() < model.vehicle.rate_thrust

@@ -7,7 +7,8 @@ the design stage (apart from bookkeeping of a few microseconds):
                   external-acceleration estimate (:mod:`ccgmpc.design.estimate`);
 ``terminal set``  the terminal set and its claims (RPI, F ⊆ X, −K F ⊆ U);
 ``sequence``      the robust (or thesis) backward sequence and its claim;
-``certificate``   the region of attraction is non-empty;
+``certificate``   the region of attraction is non-empty, and the thrust claim (on the
+                  true states e + [r; 0; −â] when there is an estimate);
 ``handover``      the precomputed tests of the LQR handover;
 
 plus ``F∞ comparison`` when asked for (``compare_finf``): the distance of the
@@ -28,7 +29,7 @@ from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.design.drift import DRIFT_CLAIM, drift_claim
 from ccgmpc.design.estimate import FIXES as ESTIMATE_FIXES
 from ccgmpc.design.estimate import estimate_claims
-from ccgmpc.design.thrust import thrust_certificate
+from ccgmpc.design.thrust import thrust_certificate, thrust_floor
 from ccgmpc.sets import CCG
 
 if TYPE_CHECKING:
@@ -80,8 +81,10 @@ def make_design(
         sequence, tightened, sequence_claim, disturbance = build(model, term)
     with _timed(timings, "certificate"):
         claims += [sequence_claim, _roa_claim(sequence[-1], len(sequence) - 1)]
-        thrust_claims, thrust_notes = thrust_certificate(model, sequence)
+        thrust_claims, thrust_notes = thrust_certificate(model, _true_states(model, sequence))
         claims += thrust_claims
+    if mode == "robust":
+        _require_robust(claims)
     with _timed(timings, "handover"):
         handover = _handover(model, term, claims)
     notes: tuple[str, ...] = thrust_notes
@@ -101,6 +104,18 @@ def make_design(
     return Design(
         mode, method, tuple(sequence), tuple(tightened), handover, cert, timings, SOLVER_MARGIN
     )
+
+
+def _true_states(model: Model, sets: tuple[CCG, ...]) -> tuple[CCG, ...]:
+    """The sets of true states x = e + [r; 0; −â] whose thrust the vehicle produces: each set
+    ⊕ {[0; 0; −â] : |â|∞ ≤ W} with an estimate (p does not enter the thrust), else the sets."""
+    if model.estimate is None:
+        return sets
+    acc = list(model.groups["acceleration"])
+    half = np.zeros(model.n_x)
+    half[acc] = model.estimate.bound
+    shift = CCG.box(half)
+    return tuple(S + shift for S in sets)
 
 
 def _terminal_with_claims(
@@ -142,6 +157,7 @@ def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
             term.set,
             model.N * model.n_horizons,
             SOLVER_MARGIN,
+            thrust_floor(model),
         )
     except ValueError as err:
         raise NoRobustDesign(

@@ -9,9 +9,10 @@
 ``robust_sequence``
     S_j = X ∩ A⁻¹(Ŝ_{j−1} ⊕ (−B)U) with Ŝ_{j−1} ⊆ S_{j−1} ⊖ D_ε an inner
     Pontryagin difference (:func:`pontryagin_inner`), D_ε = D ⊕ ε·B∞ absorbing
-    solver error.  Every x ∈ S_j has a u ∈ U with A x + B u + d ∈ S_{j−1} for
-    every d ∈ D: the guarantee holds under disturbance.  Each approximation is
-    an inner one, so the guarantee is never overstated.
+    solver error, optionally cut by half-spaces (the thrust floor).  Every
+    x ∈ S_j has a u ∈ U with A x + B u + d ∈ S_{j−1} for every d ∈ D: the
+    guarantee holds under disturbance.  Each approximation is an inner one, so
+    the guarantee is never overstated.
 
 Also Algorithm 3 (:func:`shrink_thesis`) and Algorithm 4 (:func:`with_obstacle`).
 """
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccgmpc.sets import CCG
+from ccgmpc.sets import CCG, HalfSpace
 from ccgmpc.sets.norms import box_extent, norm_blocks
 
 SHRINK_MARGIN = 1e-7
@@ -191,8 +192,15 @@ def robust_sequence(
     terminal: CCG,
     steps: int,
     solver_margin: float = 1e-6,
+    floors: Sequence[HalfSpace] = (),
 ) -> RobustSequence:
-    """S_j = X ∩ (A⁻¹ Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ_{j−1} ⊆ S_{j−1} ⊖ (D ⊕ ε B∞), ε = ``solver_margin``."""
+    """S_j = X ∩ H_1 ∩ … ∩ H_f ∩ (A⁻¹ Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ_{j−1} ⊆ S_{j−1} ⊖ (D ⊕ ε B∞).
+
+    ε = ``solver_margin``; H_i are the half-spaces ``floors`` (the thrust floor of
+    :func:`ccgmpc.design.thrust.thrust_floor`), cut exactly by :meth:`HalfSpace.cut`.
+    A smaller S_j keeps the step's proof: each of its states still has a u ∈ U
+    with A x + B u + d ∈ S_{j−1} for every d ∈ D.
+    """
     A_inv = _inverse(A)
     sets, tight, shrink, residual = [terminal], [], [], 0.0
     for _ in range(steps):
@@ -200,7 +208,10 @@ def robust_sequence(
         tight.append(step.set)
         shrink.append(step.max_shrink)
         residual = max(residual, step.residual)
-        sets.append(intersect_admissible(backward_step(step.set, A_inv, B, U), X).reduce())
+        S = intersect_admissible(backward_step(step.set, A_inv, B, U), X)
+        for H in floors:
+            S = H.cut(S)
+        sets.append(S.reduce())
     return RobustSequence(tuple(sets), tuple(tight), tuple(shrink), residual)
 
 

@@ -18,6 +18,17 @@ lower bound on the minimum by weak duality (any dual-feasible point bounds the
 primal from below), so the certified value is min(dual objective, primal value)
 minus a slack of 1e-7 relative for the dual residual.  For a planar model (two
 axes at constant altitude) a_T = (a_x, a_y, −g) and ‖a_T‖ = √(‖a‖² + g²).
+
+The thrust floor.  The set of states with ‖a_T‖ ≥ r_U/Ω is not convex, but
+‖a_T‖ ≥ |g − a_z| ≥ g − a_z, so the half-space
+
+    H = {x : a_z ≤ g − r_U/Ω − δ},   δ = ``FLOOR_MARGIN``,
+
+lies inside it.  The robust sequence is cut by H (:func:`thrust_floor`), and
+g − sup {a_z : x ∈ S_m}, with the supremum bounded from above by a support
+function with its dual bound (:func:`ccgmpc.sets.halfspace.support_bound`), is a
+second sound lower bound on min ‖a_T‖ over S_m; the claim takes the larger of
+the two.  δ keeps the claim's margin above the solver error of that bound.
 """
 
 from __future__ import annotations
@@ -30,8 +41,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ccgmpc.data.certificate import Claim
-from ccgmpc.sets import CCG
+from ccgmpc.sets import CCG, HalfSpace
 from ccgmpc.sets._conic import SOLVED, _block_rows
+from ccgmpc.sets.halfspace import support_bound
 from ccgmpc.sets.solver import clarabel_settings
 
 if TYPE_CHECKING:
@@ -40,6 +52,20 @@ if TYPE_CHECKING:
 THRUST_CLAIM = "thrust.rate_bound"
 DUAL_SLACK = 1e-7
 """Relative slack subtracted from the dual objective (its residual is ~1e-8)."""
+FLOOR_MARGIN = 1e-4
+"""δ (m/s²): the thrust floor a_z ≤ g − r_U/Ω − δ sits this far inside the claim's bound."""
+
+
+def thrust_floor(model: Model) -> tuple[HalfSpace, ...]:
+    """(H,) with H = {x : a_z ≤ g − r_U/Ω − δ} for a three-axis vehicle with a rate limit Ω,
+    else () (module docstring, "The thrust floor")."""
+    v = model.vehicle
+    rows = model.groups.get("acceleration", ())
+    if v is None or v.max_rate is None or len(rows) != 3:
+        return ()
+    normal = np.zeros(model.n_x)
+    normal[rows[2]] = 1.0
+    return (HalfSpace(normal, float(v.g) - model.r_U / v.max_rate - FLOOR_MARGIN),)
 
 
 def min_norm_bounds(S: CCG, rows: Sequence[int], center: np.ndarray) -> tuple[float, float]:
@@ -81,17 +107,22 @@ def min_norm_bounds(S: CCG, rows: Sequence[int], center: np.ndarray) -> tuple[fl
 
 def min_thrust_acceleration(model: Model, sets: Sequence[CCG]) -> tuple[float, float, int]:
     """(certified lower bound, primal value, index m of the minimising set) of
-    min ‖a_T‖ over the union of ``sets`` (module docstring)."""
+    min ‖a_T‖ over the union of ``sets``: per set the larger of the SOCP's dual bound
+    and, with three axes, g − (upper bound on sup a_z) (module docstring)."""
     assert model.vehicle is not None
     g = float(model.vehicle.g)
     rows = model.groups["acceleration"]
     planar = len(rows) == 2
     center = np.zeros(2) if planar else np.array([0.0, 0.0, g])
     best = (np.inf, np.inf, 0)
+    vertical = np.zeros(model.n_x)
+    vertical[rows[-1]] = 1.0
     for m, S in enumerate(sets):
         lower, primal = min_norm_bounds(S, rows, center)
         if planar:
             lower, primal = float(np.hypot(lower, g)), float(np.hypot(primal, g))
+        else:
+            lower = max(lower, g - support_bound(S, vertical))
         if lower < best[0]:
             best = (lower, primal, m)
     return best
@@ -127,7 +158,8 @@ def thrust_certificate(model: Model, sets: Sequence[CCG]) -> tuple[list[Claim], 
         THRUST_CLAIM,
         f"roll/pitch rates ≤ Ω on S_0 … S_{last}: ‖a − (0,0,g)‖ ≥ r_U/Ω "
         f"= {threshold:.4g} m/s² (eq. 4.8–4.9)",
-        "min ‖a_T‖ over each S_m: SOCP, Clarabel dual objective as lower bound (weak duality)",
+        "min ‖a_T‖ over each S_m: SOCP dual bound, or g − sup a_z by a support-function bound "
+        "(weak duality), whichever is larger",
         lower - threshold,
         found,
     )
