@@ -14,6 +14,8 @@ if TYPE_CHECKING:
     from ccgmpc.flight.loop import FlightLog
 
 PLANT_OPTIONS = ("vehicle", "wind", "noise", "delay", "inner")
+PREFLIGHT_TICKS = 50
+"""Default ticks of the pre-flight hover that initialises the estimate (5 s at Ts = 0.1 s)."""
 """Options handed to the plant factory as text (``PlantContext.options``); plants that
 do not use one refuse it."""
 
@@ -71,6 +73,14 @@ def fly(
             "budget, none without one), none, or W,DELTA (m/s², m/s² per tick).",
         ),
     ] = "auto",
+    preflight: Annotated[
+        int,
+        typer.Option(
+            "--preflight",
+            help="Ticks of hover at the start that initialise the estimate before the "
+            "mission (0: start from â = 0; ignored without an estimate).",
+        ),
+    ] = PREFLIGHT_TICKS,
     budget: TimeBudget = None,
 ) -> None:
     """Fly a waypoint mission: the governor moves the setpoint only where the certificate holds.
@@ -84,7 +94,7 @@ def fly(
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.governor import ReferenceGovernor, geofence_margin, position_envelope
-    from ccgmpc.flight.loop import PLANTS, make_plant, mission_path
+    from ccgmpc.flight.loop import PLANTS, make_plant, mission_path, preflight_estimate
     from ccgmpc.flight.loop import fly as fly_mission
     from ccgmpc.flight.mission import MissionError, load_mission
     from ccgmpc.plant.disturbance import DISTURBANCES
@@ -102,7 +112,7 @@ def fly(
         fail(ValueError(f"--sim must be one of {', '.join(sorted(PLANTS))}, got {sim!r}"))
     if max_ticks is not None and max_ticks < 1:
         fail(ValueError(f"--max-ticks must be positive, got {max_ticks}"))
-    for name, value in (("hold", hold), ("every", every)):
+    for name, value in (("hold", hold), ("every", every), ("preflight", preflight)):
         if value < 0:
             fail(ValueError(f"--{name} must be non-negative, got {value}"))
     seconds = time_budget(budget)
@@ -115,7 +125,7 @@ def fly(
     file = cache_file(file)
     try:
         artifacts = read_artifacts(file)
-        controller = Controller.from_artifacts(artifacts, time_budget=seconds)
+        controller = Controller.from_artifacts(artifacts, time_budget=seconds, cache_file=file)
         airframe = Vehicle.from_artifacts(artifacts)
         certified = certified_estimate(artifacts)
         estimator = estimator_config(estimate, certified)
@@ -132,6 +142,7 @@ def fly(
 
     console = Console()
     console.print(f"{controller!r}\n{controller.certificate.summary()}", markup=False)
+    console.print(f"backend: {controller.backend_note}", markup=False)
     for claim in controller.certificate.claims:
         if claim.name.startswith("thrust."):
             mark = "PASS" if claim.passed else "FAIL"
@@ -145,9 +156,15 @@ def fly(
     )
     console.print(estimator_line(estimator, certified), markup=False)
     try:
+        initial = None
+        if estimator is not None and preflight:
+            initial = preflight_estimate(controller, airframe, plan, plant, estimator, preflight)
+            console.print(
+                f"pre-flight hover of {preflight} ticks: â = {_vec(initial)} m/s²", markup=False
+            )
         log = fly_mission(
             controller, airframe, plan, plant, plant_name=sim, disturbance=disturbance,
-            max_ticks=max_ticks, hold_ticks=hold, estimator=estimator,
+            max_ticks=max_ticks, hold_ticks=hold, estimator=estimator, initial_estimate=initial,
         )  # fmt: skip
     except ValueError as err:
         fail(err)
@@ -170,13 +187,14 @@ def fly(
             traces = plot.with_name(f"{plot.stem}-traces{plot.suffix or '.png'}")
             console.print(f"wrote {plot_traces(extra[1], airframe, traces)}", markup=False)
     if out is not None:
-        csv_path, json_path = log.write(out)
-        if extra is not None:
-            import json
+        import json
 
-            summary = json.loads(json_path.read_text(encoding="utf-8"))
+        csv_path, json_path = log.write(out)
+        summary = json.loads(json_path.read_text(encoding="utf-8"))
+        summary["backend"] = controller.backend_note
+        if extra is not None:
             summary["simulator"] = extra[0]
-            json_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        json_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         console.print(f"wrote {csv_path} and {json_path}", markup=False)
     if log.constraint_violations or log.violations["fallback"]:
         raise typer.Exit(EXIT_VIOLATION)

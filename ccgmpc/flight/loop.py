@@ -379,6 +379,28 @@ def fly(
     )  # fmt: skip
 
 
+def preflight_estimate(
+    controller: Controller,
+    vehicle: Vehicle,
+    mission: Mission,
+    plant: Plant,
+    estimator: EstimatorConfig,
+    ticks: int,
+) -> np.ndarray:
+    """â after hovering ``ticks`` ticks at the mission's start with the estimate running from
+    â = 0: its initialisation before take-off, for :func:`fly`'s ``initial_estimate`` (which
+    then starts the plant hovering at x̄ = [r; 0; −â], as the hover left it)."""
+    if ticks < 1:
+        raise ValueError(f"the pre-flight hover needs at least one tick, got {ticks}")
+    start = mission.start if mission.start is not None else mission.waypoints[0].position
+    first = mission.waypoints[0].model_copy(update={"position": list(start)})
+    hover = mission.model_copy(update={"start": None, "waypoints": [first], "max_speed": None})
+    log = fly(
+        controller, vehicle, hover, plant, max_ticks=ticks, hold_ticks=ticks, estimator=estimator
+    )
+    return log.estimates[-1].copy()
+
+
 def _offset(
     observer: AccelerationEstimator | None, n_x: int, acceleration: tuple[int, ...]
 ) -> np.ndarray:

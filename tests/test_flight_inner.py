@@ -1,0 +1,117 @@
+"""The inner attitude and thrust loop against closed forms and finite differences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from ccgmpc.flight.inner import InnerGains, InnerLoop, TickPlan
+from ccgmpc.plant.vehicle import Vehicle
+
+VEHICLE = Vehicle(mass=1.375, g=9.8, max_thrust=18.0, rate_thrust=3.0, max_rate=2 * math.pi)
+DT = 0.005
+G = np.array([0.0, 0.0, VEHICLE.g])
+
+
+def _frame_of(a_T: np.ndarray, yaw: float = 0.3) -> np.ndarray:
+    """An FRD → NED attitude whose thrust axis −z_B is along a_T (built with scipy)."""
+    z_B = -a_T / np.linalg.norm(a_T)
+    align, _ = Rotation.align_vectors([z_B], [[0.0, 0.0, 1.0]])
+    return align.as_matrix() @ Rotation.from_euler("z", yaw).as_matrix()
+
+
+def _plan(a_T, u, yaw_rate=0.0) -> TickPlan:
+    return TickPlan(np.asarray(a_T, dtype=float), np.asarray(u, dtype=float), yaw_rate)
+
+
+def test_hover_commands_hover():
+    loop = InnerLoop(VEHICLE, DT)
+    cmd = loop.command(_plan(-G, np.zeros(3)), 0.0, np.eye(3), np.zeros(3), VEHICLE.hover_thrust)
+    assert cmd.thrust == pytest.approx(VEHICLE.hover_thrust, rel=1e-12)
+    assert np.abs(cmd.body_rates).max() < 1e-12
+
+
+def test_rates_on_the_plan_turn_the_thrust_axis_as_the_plan_does():
+    """Aligned and with the measured rates equal to the command, the body rates make
+    ż_B = R (ω × e₃) equal to d z_d/dt, the finite difference of the planned direction."""
+    a_T, u = np.array([1.5, -0.8, -9.0]), np.array([2.0, 1.0, -0.5])
+    plan = _plan(a_T, u)
+    gains = InnerGains(attitude_gain=0.0, rate_damping=0.0)
+    loop = InnerLoop(VEHICLE, 1e-7, gains)
+    R = _frame_of(a_T)
+    cmd = loop.command(plan, 0.0, R, np.zeros(3), VEHICLE.mass * np.linalg.norm(a_T))
+    h = 1e-6
+    z_d = [-plan.at(t) / np.linalg.norm(plan.at(t)) for t in (-h, h)]
+    dz_dt = (z_d[1] - z_d[0]) / (2 * h)
+    omega = np.array([cmd.body_rates[0], cmd.body_rates[1], 0.0])
+    assert np.abs(R @ np.cross(omega, [0.0, 0.0, 1.0]) - dz_dt).max() < 1e-6
+
+
+@pytest.mark.parametrize("axis", [np.array([1.0, 0.0, 0.0]), np.array([0.3, -1.0, 0.0])])
+def test_tilt_feedback_turns_the_body_towards_the_plan(axis):
+    a_T = -G
+    theta = 0.05
+    R = Rotation.from_rotvec(theta * axis / np.linalg.norm(axis)).as_matrix()
+    gains = InnerGains(attitude_gain=10.0, rate_damping=0.0)
+    cmd = InnerLoop(VEHICLE, DT, gains).command(
+        _plan(a_T, np.zeros(3)), 0.0, R, np.zeros(3), VEHICLE.hover_thrust
+    )
+    omega = np.array([cmd.body_rates[0], cmd.body_rates[1], 0.0])
+    assert np.linalg.norm(omega) == pytest.approx(10.0 * math.sin(theta), rel=1e-9)
+    R_next = R @ Rotation.from_rotvec(omega * 1e-3).as_matrix()
+    angle = [math.acos(np.clip(M[:, 2] @ [0.0, 0.0, 1.0], -1, 1)) for M in (R, R_next)]
+    assert angle[1] < angle[0]
+
+
+def test_rate_damping_scales_the_rate_error():
+    gains = InnerGains(attitude_gain=0.0, rate_damping=0.7)
+    R = _frame_of(-G)
+    measured = np.array([0.2, -0.1, 0.0])
+    cmd = InnerLoop(VEHICLE, DT, gains).command(
+        _plan(-G, np.zeros(3)), 0.0, R, measured, VEHICLE.hover_thrust
+    )
+    assert np.abs(cmd.body_rates[:2] - (-0.7 * measured[:2])).max() < 1e-12
+
+
+def test_limits_hold_on_huge_errors():
+    loop = InnerLoop(VEHICLE, DT, InnerGains(thrust_gain=50.0, attitude_gain=100.0))
+    R = Rotation.from_rotvec([2.5, 0.5, 0.0]).as_matrix()
+    cmd = loop.command(_plan([0.0, 0.0, -40.0], [300.0, 0.0, -300.0]), 0.02, R, np.zeros(3), 0.0)
+    assert cmd.thrust <= VEHICLE.max_thrust
+    assert cmd.roll_pitch_rate <= VEHICLE.max_rate * (1 + 1e-12)
+    low = loop.command(_plan([0.0, 0.0, -1.0], np.zeros(3)), 0.0, np.eye(3), np.zeros(3), 17.0)
+    assert low.thrust == 0.0
+
+
+def _ramp_lag(gains: InnerGains, tau: float) -> float:
+    """|T − T_d| at the end of a ramp, on the motor Ṫ = (T_c − T)/τ integrated exactly over
+    each held sub-step (T⁺ = T_c + (T − T_c) e^{−dt/τ})."""
+    u = np.array([0.0, 0.0, -5.0])
+    plan = _plan(-G, u)
+    loop = InnerLoop(VEHICLE, DT, gains)
+    T = VEHICLE.hover_thrust
+    decay = math.exp(-DT / tau)
+    for i in range(20):
+        c = loop.command(plan, i * DT, np.eye(3), np.zeros(3), T).thrust
+        T = c + (T - c) * decay
+    return abs(T - VEHICLE.mass * np.linalg.norm(plan.at(20 * DT)))
+
+
+def test_thrust_lead_and_feedback_remove_the_motor_lag():
+    tau = 0.03
+    plain = _ramp_lag(InnerGains(motor_time_constant=0.0, thrust_gain=0.0), tau)
+    ramp_rate = VEHICLE.mass * 5.0
+    assert plain == pytest.approx(tau * ramp_rate * (1 - math.exp(-0.1 / tau)), rel=0.05)
+    led = _ramp_lag(InnerGains(motor_time_constant=tau, thrust_gain=2.0), tau)
+    assert led < 0.05 * plain
+
+
+@pytest.mark.parametrize("field", ["motor_time_constant", "thrust_gain", "rate_damping"])
+def test_bad_gains_are_one_value_error(field):
+    with pytest.raises(ValueError, match=field):
+        InnerGains(**{field: -1.0})
+    with pytest.raises(ValueError, match="period"):
+        InnerLoop(VEHICLE, 0.0)
