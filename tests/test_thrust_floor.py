@@ -11,8 +11,11 @@ from collections.abc import Callable
 import cvxpy as cp
 import numpy as np
 import pytest
+import yaml
 
-from ccgmpc.design.model import Model
+from ccgmpc.design.designer import make_design
+from ccgmpc.design.model import Model, build_model
+from ccgmpc.design.spec import spec_from_dict
 from ccgmpc.design.thrust import FLOOR_MARGIN, THRUST_CLAIM, thrust_floor
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
@@ -72,3 +75,17 @@ def test_no_floor_without_a_vertical_axis(model_of: Callable[[str], Model]) -> N
     assert thrust_floor(model_of("thesis_planar")) == ()
     (H,) = thrust_floor(model_of("phantom4pro"))
     assert np.flatnonzero(H.normal).tolist() == [A_Z]
+
+
+def test_with_an_estimate_the_floor_holds_on_the_true_states(configs) -> None:
+    """The sets hold e; the true acceleration a = e_a − â, |â|∞ ≤ W, so cvxpy's max e_az over
+    S_J plus W stays below g − T̃/m, and the claim (on the true states) passes."""
+    data = yaml.safe_load((configs / "phantom4pro.yaml").read_text())
+    data["name"] = "estimate"
+    data["disturbance"]["estimate"] = {"bound": 1.0, "rate": 0.05}
+    model = build_model(spec_from_dict(data))
+    design = make_design(model, "robust")
+    v = model.vehicle
+    assert _max_a_z(design.sequence[-1]) + 1.0 <= v.g - v.rate_thrust / v.mass
+    claims = {c.name: c for c in design.certificate.claims}
+    assert claims[THRUST_CLAIM].passed

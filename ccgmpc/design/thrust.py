@@ -57,15 +57,20 @@ FLOOR_MARGIN = 1e-4
 
 
 def thrust_floor(model: Model) -> tuple[HalfSpace, ...]:
-    """(H,) with H = {x : a_z ≤ g − r_U/Ω − δ} for a three-axis vehicle with a rate limit Ω,
-    else () (module docstring, "The thrust floor")."""
+    """(H,) with H = {x : a_z ≤ g − r_U/Ω − δ − W} for a three-axis vehicle with a rate
+    limit Ω, else () (module docstring, "The thrust floor").
+
+    W is the bound |â|∞ ≤ W of the external-acceleration estimate (0 without one): the
+    sets hold the error state, whose true acceleration a − â has a_z at most W higher.
+    """
     v = model.vehicle
     rows = model.groups.get("acceleration", ())
     if v is None or v.max_rate is None or len(rows) != 3:
         return ()
+    W = 0.0 if model.estimate is None else float(model.estimate.bound)
     normal = np.zeros(model.n_x)
     normal[rows[2]] = 1.0
-    return (HalfSpace(normal, float(v.g) - model.r_U / v.max_rate - FLOOR_MARGIN),)
+    return (HalfSpace(normal, float(v.g) - model.r_U / v.max_rate - FLOOR_MARGIN - W),)
 
 
 def min_norm_bounds(S: CCG, rows: Sequence[int], center: np.ndarray) -> tuple[float, float]:
