@@ -1,5 +1,6 @@
 """Paths that refuse or warn, run on purpose: a compiled problem that disagrees with cvxpy,
-a certificate with failed claims, and the figures the CLI writes on request."""
+a certificate with failed claims, and the figures the CLI writes on request (their plotted
+data read back from the matplotlib Figure and checked against the sets' support functions)."""
 
 from __future__ import annotations
 
@@ -7,14 +8,20 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
+import cvxpy as cp
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from typer.testing import CliRunner
 
 from ccgmpc.cli import app
 from ccgmpc.data.certificate import Certificate, Claim
 from ccgmpc.offline import compile as cc
 from ccgmpc.offline.pipeline import BuildError, build
+from ccgmpc.runtime import Controller
+from ccgmpc.sets import CCG
+from ccgmpc.sim.linear import start_state
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 TOY = CONFIGS / "thesis_toy2d.yaml"
@@ -22,9 +29,9 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def toy_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def toy_cache(built: Callable[[str, str], Path]) -> Path:
     """The thesis-mode build of the 2-D toy spec (fractions of a second)."""
-    return build(TOY, "thesis", tmp_path_factory.mktemp("toy")).path
+    return built(TOY.stem, "thesis")
 
 
 def _corrupt(field: str, change: float) -> Callable[..., object]:
@@ -88,25 +95,114 @@ def test_not_certified_rendering_names_every_failed_claim() -> None:
     assert Certificate.from_json(cert.to_json()) == cert
 
 
-def _png_size(path: Path) -> tuple[int, int]:
-    data = path.read_bytes()
-    assert data.startswith(PNG_MAGIC)
-    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+@pytest.fixture
+def saved_figures(monkeypatch: pytest.MonkeyPatch) -> list[Figure]:
+    """Every matplotlib Figure saved during the test (the file is still written)."""
+    saved: list[Figure] = []
+    original = Figure.savefig
+
+    def savefig(self: Figure, *args: object, **kwargs: object) -> None:
+        saved.append(self)
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    return saved
 
 
-def test_sets_command_writes_the_plot(tmp_path: Path) -> None:
+def cvxpy_support(Z: CCG, dims: tuple[int, int]) -> Callable[[np.ndarray], float]:
+    """l ↦ max lᵀ(G_P ξ + c_P) s.t. A ξ = b, ‖ξ_block‖ ≤ 1: the support function of the
+    projection of Z on ``dims``, by cvxpy (one parametric problem for all directions)."""
+    xi, direction = cp.Variable(Z.n_generators), cp.Parameter(2)
+    cons = [cp.norm(xi[sl], "inf" if kind == "linf" else 2) <= 1 for kind, sl in Z.blocks()]
+    if Z.n_constraints:
+        cons.append(Z.A @ xi == Z.b)
+    G, c = Z.G[list(dims)], Z.c[list(dims)]
+    problem = cp.Problem(cp.Maximize(direction @ (G @ xi + c)), cons)
+
+    def h(value: np.ndarray) -> float:
+        direction.value = value
+        problem.solve(solver=cp.CLARABEL)
+        return float(problem.value)
+
+    return h
+
+
+def assert_outline_of(line: Line2D, h: Callable[[np.ndarray], float]) -> None:
+    """The plotted closed polygon is the outline of the convex set with support function h:
+    in the eight directions at multiples of 45° (directions the outline samples) its extent
+    is h, and in eight others it does not reach beyond h."""
+    xy = np.asarray(line.get_xydata())
+    assert len(xy) > 8 and np.array_equal(xy[0], xy[-1])
+    for offset, exact in ((0.0, True), (0.37, False)):
+        for t in (np.arange(8) + offset) * np.pi / 4:
+            direction = np.array([np.cos(t), np.sin(t)])
+            extent, bound = float((xy @ direction).max()), h(direction)
+            tol = 1e-6 * max(1.0, abs(bound))
+            assert extent <= bound + tol and (not exact or extent >= bound - tol), (t, extent)
+
+
+POSITION_MAX, VELOCITY_MAX = (20.0, 15.0, 10.0), (10.0, 8.0, 6.0)
+BOX = dict(zip(("x", "y", "z", "vx", "vy", "vz"), POSITION_MAX + VELOCITY_MAX, strict=True))
+THRUST_CENTRE = {"ax": 0.0, "ay": 0.0, "az": 9.8}
+
+
+def _box(half: np.ndarray) -> Callable[[np.ndarray], float]:
+    return lambda d: float(half @ np.abs(d))
+
+
+def _ball(radius: float, centre: np.ndarray) -> Callable[[np.ndarray], float]:
+    return lambda d: float(radius * np.linalg.norm(d) + centre @ d)
+
+
+def spec_support(title: str, names: tuple[str, str]) -> Callable[[np.ndarray], float]:
+    """The support function of a panel's set in closed form from the spec's numbers."""
+    if title == "U":
+        return _ball(3 * 2 * np.pi / 1.375, np.zeros(2))
+    if title == "D":
+        return _box(np.array([0.2, 0.2]))
+    if title == "X, acceleration":
+        return _ball(18.0 / 1.375, np.array([THRUST_CENTRE[n] for n in names]))
+    return _box(np.array([BOX[n] for n in names]))
+
+
+def test_sets_command_plots_the_projections_of_X_U_D(
+    tmp_path: Path, saved_figures: list[Figure]
+) -> None:
+    """Every panel of ``ccgmpc sets --plot`` is the outline of X, U or D projected on the
+    coordinates its axis labels name, against support functions in closed form: boxes
+    Σ wᵢ|lᵢ| (position, velocity, D = 0.2 box), the thrust ball r‖l‖ + cᵀl with
+    r = Tmax/m = 18/1.375 and c = (0, 0, g = 9.8) (eq. 4.5), U the ball of r_U = T̃Ω/m =
+    3·2π/1.375 (eq. 4.9).  The boxes differ per axis, so swapped axes would show."""
+    text = (CONFIGS / "phantom4pro.yaml").read_text()
+    for old, new in (("[20, 20, 20]", POSITION_MAX), ("[10, 10, 6]", VELOCITY_MAX)):
+        assert old in text
+        text = text.replace(old, str(list(new)))
+    spec = tmp_path / "p4.yaml"
+    spec.write_text(text)
     out = tmp_path / "figs" / "sets.png"
-    result = CliRunner().invoke(
-        app, ["sets", str(CONFIGS / "phantom4pro.yaml"), "--plot", str(out)]
-    )
+    result = CliRunner().invoke(app, ["sets", str(spec), "--plot", str(out)])
     assert result.exit_code == 0, result.output
     assert f"wrote {out}" in " ".join(result.output.split())
-    width, height = _png_size(out)
-    assert 800 <= width <= 3000 and 400 <= height <= 3000
     assert "ρ(A_cl)" in result.output
+    assert out.read_bytes().startswith(PNG_MAGIC)
+    (fig,) = saved_figures
+    titles = [ax.get_title() for ax in fig.axes]
+    assert sorted(titles) == sorted(
+        ["X, position"] * 2 + ["X, velocity"] * 2 + ["X, acceleration"] * 2 + ["U"] * 2 + ["D"]
+    )
+    for ax, title in zip(fig.axes, titles, strict=True):
+        names = (ax.get_xlabel(), ax.get_ylabel())
+        if title == "U":
+            assert names[0] == "ux" and names[1] in ("uy", "uz")
+        assert_outline_of(ax.lines[0], spec_support(title, names))
 
 
-def test_run_command_writes_the_plot(tmp_path: Path, toy_cache: Path) -> None:
+def test_run_command_plots_the_sequence_and_the_trajectory(
+    tmp_path: Path, toy_cache: Path, saved_figures: list[Figure]
+) -> None:
+    """``ccgmpc run --plot``: the outlines of X_4 and X_0 against cvxpy's support function, and
+    the plotted trajectory is the run's 7 states, which obey the toy's dynamics
+    x⁺ = [[2, 1], [0, 2]] x + u with ‖u‖ ≤ 2 (configs/thesis_toy2d.yaml)."""
     out = tmp_path / "run.png"
     result = CliRunner().invoke(
         app, ["run", str(toy_cache), "--start", "interior", "--steps", "6", "--plot", str(out)]
@@ -114,6 +210,16 @@ def test_run_command_writes_the_plot(tmp_path: Path, toy_cache: Path) -> None:
     assert result.exit_code == 0, result.output
     assert f"wrote {out}" in " ".join(result.output.split())
     assert "constraint violations: 0" in result.output
-    width, height = _png_size(out)
-    assert 400 <= width <= 2000 and 300 <= height <= 1500
-    assert np.prod([width, height]) > 2e5
+    assert out.read_bytes().startswith(PNG_MAGIC)
+    c = Controller.load(toy_cache)
+    ((ax,),) = [fig.axes for fig in saved_figures]
+    lines = {line.get_label(): line for line in ax.lines}
+    assert {"X_4", "X_0", "trajectory"} <= set(lines)
+    for j in (4, 0):
+        assert_outline_of(lines[f"X_{j}"], cvxpy_support(c.sequence[j], (0, 1)))
+    states = np.asarray(lines["trajectory"].get_xydata())
+    assert states.shape == (7, 2)
+    assert np.array_equal(states[0], start_state(c, "interior", 0))
+    inputs = states[1:] - states[:-1] @ np.array([[2.0, 1.0], [0.0, 2.0]]).T
+    assert (np.linalg.norm(inputs, axis=1) <= 2 + 1e-6).all()
+    assert np.linalg.norm(states[-1]) < 1e-2 * np.linalg.norm(states[0])  # regulated
