@@ -23,11 +23,25 @@ acceleration set is the slice a_z = 0 of the ball of eq. 4.5:
 (``vehicle.acceleration_box``) and T̃Ω/m by ``vehicle.input_radius``.
 
 With an estimate |â|∞ ≤ W (``disturbance.estimate``) the state is the error
-e = x − [r; 0; −â] and its acceleration set is an inner approximation of the
-Pontryagin difference 𝔸 ⊖ box(W), so that e_a − â ∈ 𝔸 for every such â: the
-ball of radius ρ − √axes·W (ρ the radius of 𝔸; the box 𝕎 lies in the ball of
-radius √axes·W, and a ball minus a ball is a ball), or the box of half-widths
-h − W, less :data:`ROUNDING_ROOM` of the radius (resp. of h).  P and V are
+e = x − [r; 0; −â] and its acceleration set 𝔸_W is an inner approximation of
+the Pontryagin difference 𝔸 ⊖ 𝕎, 𝕎 = box(W), so that e_a − â ∈ 𝔸 for every
+â ∈ 𝕎.  𝔸 ⊖ 𝕎 = ∩_w B(c + w, ρ) over the vertices w of 𝕎 (𝔸 = B(c, ρ); the
+maximum of a convex function over 𝕎 is at a vertex).  A ball B(o, r) lies in
+all of them iff r ≤ ρ − max_w ‖o − c − w‖ (triangle inequality, tight at the
+far point).  For the planar slice (c = 0 = hover) the best ball is centred:
+r = ρ − √2·W.  For the thrust ball (c = (0, 0, g), hover e_a = 0) the centre o =
+(0, 0, s), s ∈ [0, g], gives r(s) = ρ − ‖(W, W, g − s + W)‖, and the build takes
+the s that maximises the horizontal room at hover, r(s)² − s²: setting its
+derivative to 0 gives
+
+    s = g + W − q,   q = √2·W (g + W) / √(ρ² − (g + W)²),   clipped to [0, g]
+
+(s = g, the untightened centre, when W = 0; the centred ball of radius
+ρ − √3·W is the case s = g, which keeps only 0.69 m/s² of upward acceleration at
+hover on the Phantom with W = 1.5 against 1.21 here, and 3.75 against 4.49 m/s²
+sideways).  If ρ ≤ g + W no ball holds hover (``estimate.hover`` fails) and the
+centred ball is used.  A box 𝔸 = box(h) gives box(h − W) exactly.  The radius
+(resp. h − W) is reduced by :data:`ROUNDING_ROOM` relative.  P and V are
 unchanged: â does not move the equilibrium's p and v.
 
 The LQR is the thesis' dlqr (§4.2.2): P solves the discrete algebraic Riccati
@@ -210,15 +224,22 @@ def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:
 
 def acceleration_set(vehicle: Vehicle, axes: int, bound: float = 0.0) -> CCG:
     """𝔸 of eq. 4.5 (ball, its planar slice, or the spec's box) for ``bound`` = 0; for W > 0
-    the inner approximation of 𝔸 ⊖ box(W) of the module docstring."""
+    the inner approximation 𝔸_W of 𝔸 ⊖ box(W) of the module docstring."""
     v, W = vehicle, bound
     if v.acceleration_box is not None:
         h = np.asarray(v.acceleration_box, dtype=float)
         return CCG.box((h - W) * (1 - ROUNDING_ROOM) if W else h)
-    centre = [0.0, 0.0, v.g] if axes == 3 else None
-    radius = (
-        v.acceleration_radius() if axes == 3 else np.sqrt(v.acceleration_radius() ** 2 - v.g**2)
-    )
-    if W:
-        radius = (radius - np.sqrt(axes) * W) * (1 - ROUNDING_ROOM)
-    return CCG.ball(float(radius), axes, centre)
+    if axes == 2:
+        radius = float(np.sqrt(v.acceleration_radius() ** 2 - v.g**2))
+        return CCG.ball((radius - np.sqrt(2) * W) * (1 - ROUNDING_ROOM) if W else radius, 2)
+    rho, g = v.acceleration_radius(), v.g
+    if not W:
+        return CCG.ball(rho, 3, [0.0, 0.0, g])
+    s = g
+    if rho > g + W:
+        q = np.sqrt(2) * W * (g + W) / np.sqrt(rho**2 - (g + W) ** 2)
+        s = float(np.clip(g + W - q, 0.0, g))
+    radius = rho - float(np.linalg.norm([W, W, g - s + W]))
+    if radius <= 0:
+        s, radius = g, rho - np.sqrt(3) * W
+    return CCG.ball(radius * (1 - ROUNDING_ROOM), 3, [0.0, 0.0, s])
