@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from ccgmpc.studies.common import TOY_CFG, polygon_area
 
@@ -37,8 +36,10 @@ def test_entry_point_rejects_bad_runs() -> None:
     assert "Traceback" not in res.stderr
 
 
-@pytest.mark.slow
 def test_toy_conservatism_near_thesis_32_percent() -> None:
+    """The thesis' 32 % (Fig. 5.7): the share of 400 points sampled uniformly in the CZ
+    reading of the toy's X_J that fall outside the exact CCG X_J, and the exact area gap of
+    the two outlines; with an ℓ∞ input set the two regions coincide (about 7 s, in CI)."""
     from ccgmpc.design.model import build_model
     from ccgmpc.design.spec import load_spec
     from ccgmpc.plotting import outline
