@@ -9,12 +9,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import cvxpy as cp
 import numpy as np
 import pytest
+from test_configs import cvxpy_depth
 
 from ccgmpc.design.model import Model
 from ccgmpc.design.reachability import with_obstacle
-from ccgmpc.offline.pipeline import build
+from ccgmpc.offline import compile as cc
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
 from ccgmpc.studies import algorithm3, conservatism, obstacles, regulator, tables, timing
@@ -31,9 +33,9 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Report:
 
 
 @pytest.fixture(scope="module")
-def thesis_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def thesis_build(built: Callable[[str, str], Path]) -> Path:
     """The thesis-mode build of the thesis config (no generated solvers)."""
-    return build(THESIS_CFG, "thesis", tmp_path_factory.mktemp("cache")).path
+    return built(THESIS_CFG.stem, "thesis")
 
 
 @pytest.fixture(scope="module")
@@ -137,13 +139,59 @@ def test_obstacle_sets_at_x8() -> None:
     assert [Z.n_generators for Z in seq][:9] == [816, 774, 720, 654, 576, 486, 384, 270, 144]
 
 
+def _cvxpy_u0(mpc: cc.MPCProblem, x: np.ndarray) -> np.ndarray | None:
+    """u(0) of cvxpy's own solve of eq. 4.22 at x̂ = x, None when cvxpy finds it infeasible."""
+    mpc.x_param.value = x
+    mpc.problem.solve(solver=cp.CLARABEL)
+    if mpc.problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        return None
+    assert mpc.problem.status == cp.OPTIMAL, mpc.problem.status
+    return np.asarray(mpc.u.value)[:, 0]
+
+
 @pytest.mark.slow
-def test_obstacle_case_at_x8_flies(report: Report) -> None:
-    """The compiled obstacle controller (about 30 s of CPU for 13 problems)."""
+def test_obstacle_case_at_x8_flies(report: Report, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The compiled obstacle controller (about 30 s of CPU for 13 problems), every run
+    replayed against cvxpy's own solve of the obstacle problem: each tick the run calls
+    feasible is feasible for cvxpy with the same u(0) (to 10⁻⁴ r_U), the tick it ends at
+    is infeasible for cvxpy, and "reached" is X_0 membership of the last states by cvxpy."""
     case = obstacles.CASES[0]
+    made: list[tuple[Controller, Model]] = []
+    original = obstacles.obstacle_controller
+
+    def capture(model: Model, *args: object) -> tuple[Controller, tuple[CCG, ...]]:
+        c, seq = original(model, *args)  # type: ignore[arg-type]
+        made.append((c, model))
+        return c, seq
+
+    monkeypatch.setattr(obstacles, "obstacle_controller", capture)
     res = obstacles.compute(runs=1, seed=0, cases=(case,))[case.label]
-    for s in res.stats.values():
-        assert s.runs == 1 and 0 <= s.reached <= s.feasible <= 1
+    ((c, model),) = made
+    problems = {m.index: cc.mpc_problem(model, m.stage_sets) for m in cc.family(model, c.design)}
+    tol = 1e-4 * max(model.U.norm_bound(), 1.0)
+    runs = {kind: (states, k_fail) for kind, states, k_fail in res.shown_runs}
+    assert set(runs) == set(obstacles.START_KINDS)
+
+    def problem_at(t: int) -> cc.MPCProblem:  # the thesis' index rule j = max((n_h − 1)N − t, 0)
+        return problems[max((c.n_horizons - 1) * c.N - t, 0)]
+
+    for kind, (states, k_fail) in runs.items():
+        flown = len(states) - 1
+        for t in range(flown):
+            u0 = _cvxpy_u0(problem_at(t), states[t])
+            assert u0 is not None, (kind, t)
+            u_run = np.linalg.lstsq(c.B, states[t + 1] - c.A @ states[t], rcond=None)[0]
+            assert np.abs(u_run - u0).max() <= tol, (kind, t, np.abs(u_run - u0).max())
+        if k_fail is not None:
+            assert k_fail == flown
+            assert (
+                _cvxpy_u0(problems[max((c.n_horizons - 1) * c.N - k_fail, 0)], states[-1]) is None
+            )
+        reached = k_fail is None and any(
+            cvxpy_depth(c.terminal, y) <= 1 + 1e-6 for y in states[-3:]
+        )
+        s = res.stats[kind]
+        assert (s.runs, s.feasible, s.reached) == (1, int(k_fail is None), int(reached))
     with pytest.raises(KeyError):  # the headline needs both cases
         obstacles.render(report, {case.label: res})
 
