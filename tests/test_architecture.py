@@ -43,6 +43,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "ccgmpc.plotting",
         *_LOW,
     ),
+    "ccgmpc.export": ("ccgmpc.export", "ccgmpc.runtime", *_LOW),
     "ccgmpc.cli": ("ccgmpc",),
     "ccgmpc": ("ccgmpc.sets",),
 }
@@ -249,6 +250,7 @@ BAD_EDGES = [
     ("ccgmpc.flight.mission", "ccgmpc.design.spec"),
     ("ccgmpc.sim.linear", "ccgmpc.offline.pipeline"),
     ("ccgmpc.studies.common", "ccgmpc.cli.app"),
+    ("ccgmpc.export.c_library", "ccgmpc.offline.compile"),
     ("ccgmpc", "ccgmpc.runtime"),
 ]
 """One edge each rule forbids: (importing module, imported module)."""

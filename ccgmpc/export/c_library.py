@@ -1,0 +1,510 @@
+"""The whole tick of a robust build as a self-contained C99 library (``ccgmpc export --c``).
+
+The library is the Python runtime's tick (:meth:`ccgmpc.runtime.Controller.step`) without
+the interpreter and without Clarabel, on the build's data as ``static const`` arrays:
+
+* ``PREFIX.h``: the API (``PREFIX_init``, ``PREFIX_step``, ``PREFIX_reset``,
+  ``PREFIX_set_deadline``, ``PREFIX_set_iteration_budget``, ``PREFIX_build_id``), the
+  result and the workspace (one per thread; no dynamic allocation, no mutable globals);
+* ``PREFIX.c`` + ``PREFIX_data.h``: the handover, the ladder, the acceptance rule, the
+  successor certificate, Π_U and the fallback;
+* ``PREFIX_ipm.c`` + ``ipm.c`` and ``PREFIX_polish.c`` + ``polish.c``: the package's own
+  solver sources, copied verbatim and compiled without ``CCG_PYTHON_MODULE``, with the
+  exported problems in their form (their entry points renamed with the prefix);
+* ``Makefile``, ``example.c`` (stdin → one line per tick) and ``bench.c`` (timing).
+
+Every constant is read from the objects the Python runtime builds at load
+(:class:`~ccgmpc.runtime.ipm.DenseIPM`, :class:`~ccgmpc.runtime.polish.Polisher`,
+:class:`~ccgmpc.runtime.checks.SuccessorCertificate`, the handover test, the ladder's
+interval hulls and the generator hints), so the C tick works on the same numbers; the
+semantics and where they differ are in docs/export.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import shutil
+import subprocess
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ccgmpc.data.conic import ConeRows, ConicProblem
+from ccgmpc.data.reader import read_artifacts
+from ccgmpc.runtime import handover as handover_test
+from ccgmpc.runtime import ipm, polish
+from ccgmpc.runtime.checks import SuccessorCertificate
+from ccgmpc.runtime.controller import Controller
+from ccgmpc.runtime.handover import BoxEllipsoidTest
+from ccgmpc.sets import CCG
+
+PREFIX_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,31}")
+RUNTIME_SOURCES = ("ipm.c", "polish.c", "ccg_common.h")
+"""The package's C files the library compiles as they are."""
+TEMPLATES = {
+    "controller.h": "{p}.h",
+    "runtime.c": "{p}.c",
+    "solvers.h": "{p}_solvers.h",
+    "ipm_unit.c": "{p}_ipm.c",
+    "polish_unit.c": "{p}_polish.c",
+    "example.c": "example.c",
+    "bench.c": "bench.c",
+    "Makefile": "Makefile",
+}
+"""Template → file name in the output directory ({p}: the prefix)."""
+LINE = 100
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What :func:`export_c` wrote: the directory, the files, the build's SHA-256, and the
+    flash (text + rodata of the library's objects) and RAM (one workspace) in bytes, each
+    with how it was obtained (``size`` on the compiled objects, or counted from the
+    arrays)."""
+
+    directory: Path
+    prefix: str
+    files: tuple[str, ...]
+    build_id: str
+    flash: int
+    flash_source: str
+    ram: int
+    ram_source: str
+
+
+def default_prefix(name: str) -> str:
+    """A C identifier from a build name: non-identifier characters become ``_``."""
+    text = re.sub(r"[^A-Za-z0-9_]", "_", name) or "ccgmpc"
+    return ("c_" + text if text[0].isdigit() else text)[:32]
+
+
+def export_c(
+    cache_file: str | Path, directory: str | Path, prefix: str | None = None, build: bool = True
+) -> ExportReport:
+    """Write the C library of the robust build ``cache_file`` into ``directory`` and, with
+    ``build`` and a C compiler and make on the PATH, compile it there (``make``) to measure
+    its sizes.
+
+    Raises ValueError (one line) for a thesis-mode build, an input set that is not a box,
+    ball or ellipsoid, a prefix that is not a C identifier, or missing compiled
+    extensions (their problem descriptions are what the library exports)."""
+    path = Path(cache_file)
+    artifacts = read_artifacts(path)
+    name = default_prefix(artifacts.name) if prefix is None else prefix
+    if not PREFIX_PATTERN.fullmatch(name):
+        raise ValueError(f"--prefix must be a C identifier of at most 32 characters, got {name!r}")
+    if artifacts.mode != "robust":
+        raise ValueError(f"only robust builds export to C; {path} is a {artifacts.mode} build")
+    ctrl = Controller.from_artifacts(
+        artifacts, solver="ipm", time_budget=math.inf, source=str(path)
+    )
+    build_id = hashlib.sha256(path.read_bytes()).hexdigest()
+    solvers = _SolverData(ctrl)
+    data = _runtime_data(ctrl, build_id, solvers.residual_maps)
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    files = _write(out, name, path, build_id, (ctrl.n_x, ctrl.n_u), solvers, data)
+    flash, flash_source = solvers.const_bytes + data.const_bytes, "the arrays only (no compiler)"
+    ram, ram_source = solvers.workspace_bytes, "the workspace's solver arrays (no compiler)"
+    if build and _compiled(out):
+        flash, flash_source = _flash(out, name), "size: text (code and rodata) of the objects"
+        ram, ram_source = _ram(out), "sizeof workspace (example --sizes)"
+    return ExportReport(out, name, files, build_id, flash, flash_source, ram, ram_source)
+
+
+# ---------------------------------------------------------------------- C text
+def c_double(value: float) -> str:
+    """A C literal that reads back as exactly ``value`` (repr round-trips; ±HUGE_VAL for ±∞)."""
+    v = float(value)
+    if math.isnan(v):
+        raise ValueError("a NaN in the build's data cannot be exported")
+    if math.isinf(v):
+        return "HUGE_VAL" if v > 0 else "-HUGE_VAL"
+    return repr(v)
+
+
+class _Arrays:
+    """The ``static const`` arrays of one C file, and the bytes they take."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.const_bytes = 0
+
+    def add(self, name: str, values: Iterable[float] | np.ndarray, integer: bool = False) -> str:
+        flat = np.asarray(values, dtype=np.int64 if integer else float).ravel()
+        if flat.size == 0:
+            flat = np.zeros(1, dtype=flat.dtype)
+        items = [str(int(v)) for v in flat] if integer else [c_double(v) for v in flat]
+        ctype = "int" if integer else "double"
+        self.lines.append(f"static const {ctype} {name}[{flat.size}] = {{")
+        self.lines += _wrapped(items, "    ")
+        self.lines.append("};")
+        self.const_bytes += flat.size * (4 if integer else 8)
+        return name
+
+    def raw(self, text: str) -> None:
+        self.lines.append(text)
+
+    def text(self) -> str:
+        return "\n".join(self.lines) + "\n"
+
+
+def _wrapped(items: Sequence[str], indent: str) -> list[str]:
+    lines, current = [], indent
+    for item in items:
+        piece = item + ","
+        if len(current) + len(piece) + 1 > LINE and current.strip():
+            lines.append(current.rstrip())
+            current = indent
+        current += piece + " "
+    if current.strip():
+        lines.append(current.rstrip())
+    return lines
+
+
+def _struct(fields: Sequence[tuple[str, str]]) -> str:
+    """A designated initializer ``{.a = 1, .b = x}``, wrapped."""
+    items = [f".{name} = {value}" for name, value in fields]
+    return "{\n" + "\n".join(_wrapped(items, "        ")) + "\n    }"
+
+
+# ---------------------------------------------------------------------- the solvers
+class _SolverData:
+    """The problems in the forms of ipm.c and polish.c, read from the ctypes descriptions
+    the Python runtime builds (so a field added there is exported too), and the largest
+    workspace each needs."""
+
+    def __init__(self, ctrl: Controller) -> None:
+        lib, why = ipm.compiled_library()
+        plib, pwhy = polish.compiled_library()
+        if lib is None or plib is None:
+            raise ValueError(
+                f"export needs the compiled extensions: {why if lib is None else pwhy}"
+            )
+        self.ipm = _Arrays()
+        self.polish = _Arrays()
+        ipm_structs, polish_structs = [], []
+        self.ipm_dwork = self.polish_dwork = self.polish_iwork = 1
+        self.max_rows = self.max_vars = 1
+        self.residual_maps: dict[int, np.ndarray | None] = {}
+        for pos, (idx, problem) in enumerate(ctrl.problems.items()):
+            dense = ipm.DenseIPM(problem)
+            ipm_structs.append(_described(self.ipm, f"ccgx_ipm{pos}", dense._problem, dense._keep))
+            self.ipm_dwork = max(self.ipm_dwork, int(lib.ccg_ipm_dwork(_address(dense._problem))))
+            self.residual_maps[idx] = dense._residual_map
+            engine = ctrl._polishers[idx]._compiled
+            if engine is None:
+                raise ValueError("export needs the compiled polish (the C engine)")
+            polish_structs.append(
+                _described(self.polish, f"ccgx_pol{pos}", engine._problem, engine._keep)
+            )
+            self.polish_dwork = max(self.polish_dwork, engine._sizes[0])
+            self.polish_iwork = max(self.polish_iwork, engine._sizes[1])
+            self.max_rows = max(self.max_rows, problem.n_rows)
+            self.max_vars = max(self.max_vars, problem.n_variables)
+        for arrays, kind, structs in (
+            (self.ipm, "ipm", ipm_structs),
+            (self.polish, "polish", polish_structs),
+        ):
+            arrays.raw(f"static const ccg_{kind}_problem ccgx_{kind}_problems[{len(structs)}] = {{")
+            arrays.raw(",\n".join("    " + s for s in structs))
+            arrays.raw("};")
+
+    @property
+    def const_bytes(self) -> int:
+        return self.ipm.const_bytes + self.polish.const_bytes
+
+    @property
+    def workspace_bytes(self) -> int:
+        return 8 * (self.ipm_dwork + self.polish_dwork) + 4 * self.polish_iwork
+
+
+def _address(struct: object) -> int:
+    import ctypes
+
+    return ctypes.addressof(struct)  # type: ignore[arg-type]
+
+
+def _described(arrays: _Arrays, stem: str, struct: object, keep: dict[str, np.ndarray]) -> str:
+    """The C initializer of one ctypes problem description: its int and double fields as
+    literals, its pointer fields as exported arrays of the data it points to."""
+    import ctypes
+
+    fields = []
+    for name, ctype in type(struct)._fields_:  # type: ignore[attr-defined]
+        value = getattr(struct, name)
+        if ctype is ctypes.c_void_p:
+            if name not in keep:
+                raise ValueError(f"the solver field {name} has no exported data")
+            a = np.asarray(keep[name])
+            fields.append((name, arrays.add(f"{stem}_{name}", a, integer=a.dtype.kind == "i")))
+        elif ctype is ctypes.c_int:
+            fields.append((name, str(int(value))))
+        else:
+            fields.append((name, c_double(value)))
+    return _struct(fields)
+
+
+# ---------------------------------------------------------------------- the runtime data
+def _segments(blocks: Iterable[tuple[str, slice]]) -> tuple[list[int], list[int]]:
+    """(start offsets, order) of the gauge's segments: an ℓ∞ block is one segment per
+    entry, a non-empty ℓ2 block one segment (:class:`~ccgmpc.runtime.checks.BlockGauge`)."""
+    start, order = [0], []
+    for kind, sl in blocks:
+        if sl.stop <= sl.start:
+            continue
+        if kind == "linf":
+            for i in range(sl.start, sl.stop):
+                order.append(i)
+                start.append(len(order))
+        else:
+            order.extend(range(sl.start, sl.stop))
+            start.append(len(order))
+    return start, order
+
+
+def _gauge(arrays: _Arrays, stem: str, blocks: Iterable[tuple[str, slice]]) -> str:
+    start, order = _segments(blocks)
+    s = arrays.add(f"{stem}_start", start, integer=True)
+    o = arrays.add(f"{stem}_order", order or [0], integer=True)
+    return f"{{{len(start) - 1}, {s}, {o}}}"
+
+
+def _define(arrays: _Arrays, name: str, value: float | int) -> None:
+    text = str(int(value)) if isinstance(value, int | bool | np.integer) else c_double(value)
+    arrays.raw(f"#define {name} {text}")
+
+
+def _certificate(arrays: _Arrays, stem: str, cert: SuccessorCertificate, Z: CCG) -> str:
+    """The initializer of one ``cert_t``: the constants the certificate computed at load."""
+    p = cert._p
+    null = cert._null if p else np.zeros(1)
+    shift = cert._shift if p else np.zeros(1)
+    fields = [
+        ("n", str(cert._n)), ("n_xi", str(cert._n_xi)), ("p", str(p)),
+        ("empty", str(int(cert._empty))), ("gauge", _gauge(arrays, f"{stem}_g", Z.blocks())),
+        ("null_map", arrays.add(f"{stem}_null", null)),
+        ("shift", arrays.add(f"{stem}_shift", shift)),
+        ("stack", arrays.add(f"{stem}_stack", cert._stack)),
+        ("offset", arrays.add(f"{stem}_offset", cert._offset)),
+        ("xi_c", arrays.add(f"{stem}_xi_c", cert._xi_c)),
+    ]  # fmt: skip
+    scalars = {
+        "beta": cert._beta if p else 0.0, "rho": cert._rho if p else 0.0,
+        "g_norm": cert._g_norm, "r_scale": cert._r_scale, "rounding": cert._round,
+        "target": cert._target, "mu_safe": cert._mu_safe, "size": cert._size,
+        "mu_c": cert._mu_c, "gamma": cert.GAMMA,
+    }  # fmt: skip
+    fields += [(k, c_double(v)) for k, v in scalars.items()]
+    return _struct(fields)
+
+
+def _first_input(problem: ConicProblem) -> tuple[np.ndarray, np.ndarray]:
+    """(U0, offset) with u(0) = U0 z + offset (:meth:`ConicProblem.first_input`)."""
+    start, n_u = problem.u_slice[0], problem.n_u
+    if problem.lift is None:
+        U0 = np.zeros((n_u, problem.n_variables))
+        U0[:, start : start + n_u] = np.eye(n_u)
+        return U0, np.zeros(n_u)
+    lift = problem.lift.toarray()
+    return lift[start : start + n_u], np.asarray(problem.lift_0)[start : start + n_u]
+
+
+class _RuntimeData(_Arrays):
+    """The arrays and constants of ``PREFIX_data.h``, and the largest certificate buffers."""
+
+    max_xi = 1
+    max_w = 1
+
+
+def _runtime_data(
+    ctrl: Controller, build_id: str, residual_maps: dict[int, np.ndarray | None]
+) -> _RuntimeData:
+    d = _RuntimeData()
+    d.raw(f'static const char BUILD_ID[] = "{build_id}";')
+    for name, value in (
+        ("J_SEQUENCE", ctrl.sequence_length), ("FIRST_INDEX", ctrl.indices[0]),
+        ("IPM_TOL", ipm.IPM_TOL), ("REFINE_TOL", ipm.REFINE_TOL),
+        ("EQUALITY_TOL", ipm.EQUALITY_TOL), ("SUCCESSOR_TOL", ctrl.successor_tol),
+    ):  # fmt: skip
+        _define(d, name, value)
+    d.add("A_MODEL", ctrl.A)
+    d.add("B_MODEL", ctrl.B)
+    d.add("K_GAIN", ctrl.K)
+    _input_set(d, ctrl.U)
+    _handover(d, ctrl)
+    certs, problems = [], []
+    for pos, (idx, problem) in enumerate(ctrl.problems.items()):
+        Z = ctrl.design.tightened[idx - 1]
+        cert = SuccessorCertificate(Z)
+        certs.append(_certificate(d, f"c{pos}", cert, Z))
+        d.max_xi = max(d.max_xi, cert._n_xi)
+        d.max_w = max(d.max_w, cert._p + cert._n)
+        problems.append(_problem(d, pos, idx, problem, ctrl, residual_maps))
+    d.raw(f"static const cert_t CERTS[{len(certs)}] = {{")
+    d.raw(",\n".join("    " + c for c in certs))
+    d.raw("};")
+    d.raw(f"static const problem_t PROBLEMS[{len(problems)}] = {{")
+    d.raw(",\n".join("    " + p for p in problems))
+    d.raw("};")
+    return d
+
+
+def _problem(
+    d: _RuntimeData,
+    pos: int,
+    idx: int,
+    problem: ConicProblem,
+    ctrl: Controller,
+    residual_maps: dict[int, np.ndarray | None],
+) -> str:
+    lo, hi = ctrl._hulls[idx]
+    U0, offset = _first_input(problem)
+    hint = ctrl._xi.get(idx)
+    residual = residual_maps[idx]
+    eq = ConeRows.of(problem.cones).zero
+    fields = [
+        ("index", str(idx)), ("m", str(problem.n_rows)), ("n", str(problem.n_variables)),
+        ("b0", d.add(f"p{pos}_b0", problem.b0)), ("Bx", d.add(f"p{pos}_Bx", problem.Bx)),
+        ("lo", d.add(f"p{pos}_lo", lo)), ("hi", d.add(f"p{pos}_hi", hi)),
+        ("U0", d.add(f"p{pos}_U0", U0)), ("u_off", d.add(f"p{pos}_uoff", offset)),
+        ("hint", str(-1 if hint is None else hint.start)), ("cert", f"&CERTS[{pos}]"),
+        ("n_eq", str(len(eq) if residual is not None else 0)),
+        ("eq", d.add(f"p{pos}_eq", eq if residual is not None else [0], integer=True)),
+        ("eq_map", "NULL" if residual is None else d.add(f"p{pos}_eqmap", residual)),
+    ]  # fmt: skip
+    return _struct(fields)
+
+
+def _input_set(d: _RuntimeData, U: CCG) -> None:
+    """Π_U's data: U = {c + G ξ : g(ξ) ≤ 1} with G square and invertible."""
+    G = np.asarray(U.G, dtype=float)
+    exact = U.is_unconstrained and G.shape[0] == G.shape[1] and np.linalg.matrix_rank(G) == U.dim
+    if not exact:
+        raise ValueError("export needs U to be a box, a ball, an ellipsoid or a product of them")
+    c = np.asarray(U.c, dtype=float)
+    d.add("U_C", c)
+    d.add("U_GINV", np.linalg.inv(G))
+    _define(d, "U_CENTRED", int(not c.any()))
+    d.raw(f"static const gauge_t U_GAUGE = {_gauge(d, 'U_GAUGE', U.blocks())};")
+
+
+def _handover(d: _RuntimeData, ctrl: Controller) -> None:
+    """The handover's stages without the exact conic test: the box, the inner map and the
+    box-ellipsoid test (:mod:`ccgmpc.runtime.handover`)."""
+    h, F = ctrl.handover, ctrl.terminal
+    _define(d, "HO_ALLOWED", int(h.lqr_allowed))
+    _define(d, "HO_TOL", float(h.tol))
+    d.add("HO_LO", h.box_lo)
+    d.add("HO_HI", h.box_hi)
+    d.add("HO_C", F.c)
+    inner = h.inner_map
+    _define(d, "HO_INNER", int(inner is not None))
+    _define(d, "HO_NG", F.n_generators if inner is not None else 1)
+    d.add("HO_INNER_MAP", inner if inner is not None else np.zeros(1))
+    d.raw(f"static const gauge_t HO_GAUGE = {_gauge(d, 'HO_GAUGE', F.blocks())};")
+    test = BoxEllipsoidTest(F) if BoxEllipsoidTest.applies(F) else None
+    _define(d, "BE_PRESENT", int(test is not None))
+    n_l = test._H.shape[1] if test is not None else 1
+    _define(d, "BE_NL", n_l)
+    _define(d, "BE_STEPS", handover_test.GRADIENT_STEPS)
+    _define(d, "BE_MARGIN", handover_test.EXCLUSION_MARGIN)
+    _define(d, "BE_STEP", test._step if test is not None else 0.0)
+    d.add("BE_C", test._c if test is not None else np.zeros(1))
+    d.add("BE_GE_INV", test._Ge_inv if test is not None else np.zeros(1))
+    d.add("BE_H", test._H if test is not None else np.zeros(1))
+    d.add("BE_H_PINV", test._H_pinv if test is not None else np.zeros(1))
+
+
+# ---------------------------------------------------------------------- files and sizes
+def _write(
+    out: Path,
+    prefix: str,
+    source: Path,
+    build_id: str,
+    dims: tuple[int, int],
+    solvers: _SolverData,
+    data: _RuntimeData,
+) -> tuple[str, ...]:
+    package = resources.files("ccgmpc.runtime")
+    for name in RUNTIME_SOURCES:
+        (out / name).write_text(package.joinpath(name).read_text())
+    sizes = {
+        "@SOURCE@": source.name, "@BUILD_ID@": build_id,
+        "@NX@": str(dims[0]), "@NU@": str(dims[1]),
+        "@N_PROBLEMS@": str(len(solvers.residual_maps)),
+        "@IPM_DWORK@": str(solvers.ipm_dwork), "@POLISH_DWORK@": str(solvers.polish_dwork),
+        "@POLISH_IWORK@": str(solvers.polish_iwork), "@MAX_ROWS@": str(solvers.max_rows),
+        "@MAX_VARS@": str(solvers.max_vars), "@MAX_XI@": str(data.max_xi),
+        "@MAX_W@": str(data.max_w),
+    }  # fmt: skip
+    templates = resources.files("ccgmpc.export").joinpath("templates")
+    written = [*RUNTIME_SOURCES]
+    for template, target in TEMPLATES.items():
+        text = templates.joinpath(template).read_text()
+        if template in ("ipm_unit.c", "polish_unit.c"):
+            unit = solvers.ipm if template == "ipm_unit.c" else solvers.polish
+            solver = package.joinpath(template.replace("_unit", "")).read_text()
+            text = text.replace("@DATA@", unit.text()).replace("@RENAMES@", _renames(solver))
+        for key, value in sizes.items():
+            text = text.replace(key, value)
+        name = target.format(p=prefix)
+        (out / name).write_text(_prefixed(text, prefix))
+        written.append(name)
+    data_name = f"{prefix}_data.h"
+    header = f"/* {prefix}: the build's data ({source.name}), generated by `ccgmpc export`. */\n"
+    (out / data_name).write_text(header + data.text())
+    written.append(data_name)
+    return tuple(sorted(written))
+
+
+EXTERNAL = re.compile(r"^(?!static\b)(?:[A-Za-z_]\w*[\s*]+)+(ccg_\w+)\s*\(", re.MULTILINE)
+"""A definition or declaration, at the start of a line, of a function of external linkage."""
+
+
+def _renames(source: str) -> str:
+    """``#define name ccgx_name`` for every external function of a solver source, so that
+    two exported libraries link into one program."""
+    names = sorted(set(EXTERNAL.findall(source)))
+    return "\n".join(f"#define {name} ccgx_{name}" for name in names)
+
+
+def _prefixed(text: str, prefix: str) -> str:
+    """The template's placeholder names ccgx / CCGX replaced by the prefix."""
+    return text.replace("CCGX", prefix.upper()).replace("ccgx", prefix)
+
+
+def compiler() -> str | None:
+    """The C compiler ``make`` will use (``cc``, else ``gcc``, else ``clang``), or None."""
+    return next((c for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+
+
+def _compiled(out: Path) -> bool:
+    """``make`` in ``out`` with the first compiler found; False without compiler or make.
+    A failing build raises ValueError with the compiler's first error line."""
+    cc = compiler()
+    if cc is None or shutil.which("make") is None:
+        return False
+    run = subprocess.run(["make", "-s", "-C", str(out), f"CC={cc}"], capture_output=True, text=True)
+    if run.returncode:
+        first = next((line for line in run.stderr.splitlines() if "error" in line), run.stderr)
+        raise ValueError(f"the exported library does not compile: {first.strip()}")
+    return True
+
+
+def _flash(out: Path, prefix: str) -> int:
+    """The text column of ``size`` (code and read-only data) summed over the objects."""
+    objects = [str(out / f"{prefix}{part}.o") for part in ("", "_ipm", "_polish")]
+    run = subprocess.run(["size", *objects], capture_output=True, text=True, check=True)
+    return sum(int(line.split()[0]) for line in run.stdout.splitlines()[1:])
+
+
+def _ram(out: Path) -> int:
+    """sizeof the workspace, as the compiled example reports it."""
+    run = subprocess.run([str(out / "example"), "--sizes"], capture_output=True, text=True)
+    return int(run.stdout.split()[1])

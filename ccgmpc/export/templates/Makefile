@@ -1,0 +1,31 @@
+# ccgx: the exported controller (`ccgmpc export`).  `make` builds libccgx.a and example;
+# `make bench` the timing tool; CC and CFLAGS may be overridden, e.g.
+#   make CC=clang CFLAGS="-std=c99 -O2 -fsanitize=address,undefined"
+CC ?= cc
+CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+OBJECTS = ccgx.o ccgx_ipm.o ccgx_polish.o
+
+all: libccgx.a example
+
+libccgx.a: $(OBJECTS)
+	ar rcs $@ $(OBJECTS)
+
+ccgx.o: ccgx.c ccgx.h ccgx_data.h ccgx_solvers.h
+	$(CC) $(CFLAGS) -c ccgx.c -o $@
+
+ccgx_ipm.o: ccgx_ipm.c ipm.c ccg_common.h ccgx_solvers.h
+	$(CC) $(CFLAGS) -c ccgx_ipm.c -o $@
+
+ccgx_polish.o: ccgx_polish.c polish.c ccg_common.h ccgx_solvers.h
+	$(CC) $(CFLAGS) -c ccgx_polish.c -o $@
+
+example: example.c ccgx.h libccgx.a
+	$(CC) $(CFLAGS) example.c libccgx.a -lm -o $@
+
+bench: bench.c ccgx.h libccgx.a
+	$(CC) $(CFLAGS) bench.c libccgx.a -lm -o $@
+
+clean:
+	rm -f $(OBJECTS) libccgx.a example bench
+
+.PHONY: all clean

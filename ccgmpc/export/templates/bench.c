@@ -1,0 +1,45 @@
+/*
+ * ccgx bench: reads states as example does, steps each one `repeat` times (argv[1],
+ * default 5) and prints per state the fastest tick in nanoseconds (POSIX clock_gettime,
+ * CLOCK_MONOTONIC).  A tool beside the library, not part of it.  Generated.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "ccgx.h"
+
+static ccgx_workspace ws;
+
+static double now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e9 + (double)t.tv_nsec;
+}
+
+int main(int argc, char **argv) {
+    int repeat = argc > 1 ? atoi(argv[1]) : 5;
+    if (ccgx_init(&ws) != 0) return 2;
+    char line[4096];
+    while (fgets(line, sizeof line, stdin)) {
+        char *at = line, *end;
+        long k = strtol(at, &end, 10);
+        if (end == at) continue;
+        double x[CCGX_NX];
+        for (int i = 0; i < CCGX_NX; ++i) {
+            at = end;
+            x[i] = strtod(at, &end);
+        }
+        double best = -1.0;
+        ccgx_result r;
+        for (int j = 0; j < (repeat > 0 ? repeat : 1); ++j) {
+            double t0 = now();
+            ccgx_step(&ws, x, (int)k, &r);
+            double t = now() - t0;
+            if (best < 0.0 || t < best) best = t;
+        }
+        printf("%.0f %d %d\n", best, r.mode, r.index);
+    }
+    return 0;
+}
