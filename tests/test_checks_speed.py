@@ -2,13 +2,13 @@
 
 * :class:`BlockGauge` against a block-by-block ``math.hypot`` / ``max |·|`` evaluation
   (``hypot`` scales internally, so it is exact-ish where squares overflow or underflow);
+* :meth:`DepthCertificate.bound` against the depth of a separate cvxpy solve: never below
+  it, whatever the candidate, and within 1e-7 of it for the representation cvxpy returns;
 * :meth:`SuccessorCertificate.miss` with given candidates against dist∞(y, Z) from the
   separate cvxpy formulation of tests/test_boundary.py: never below it, whatever the
-  candidate (good, poor, huge, NaN), and tight for a good one;
-* :class:`InputProjector` against the defining inequality of U (‖u − c‖₂ ≤ r for a ball,
-  |u_i − c_i| ≤ r_i for a box, and the ellipsoid's quadratic form), to a few ulps: the
-  projector's test is its gauge evaluated in floating point (docs/runtime.md, "Exact input
-  admissibility"), which may pass an input an ulp outside the real set.
+  candidate (good, poor, huge, NaN), and tight for a good one.
+
+:class:`InputProjector` is checked in exact rational arithmetic in tests/test_checks_exact.py.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from test_boundary import distance
 
 from ccgmpc.runtime.checks import (
     BlockGauge,
-    InputProjector,
+    DepthCertificate,
     SuccessorCertificate,
     _right_inverse_bound,
 )
@@ -176,35 +176,39 @@ def _representation(Z: CCG, point: np.ndarray) -> np.ndarray:
     return np.asarray(xi.value, dtype=float)
 
 
-@pytest.mark.parametrize(
-    ("U", "inside"),
-    [
-        (
-            CCG.ball(2.0, 3).translate([1.0, -2.0, 0.5]),
-            lambda u: np.linalg.norm(u - [1.0, -2.0, 0.5]) <= 2.0 * (1 + 4 * EPS),
-        ),
-        (CCG.box([1.0, 3.0]), lambda u: bool(np.all(np.abs(u) <= np.r_[1.0, 3.0] * (1 + 4 * EPS)))),
-        (
-            CCG(np.diag([0.5, 2.0]), np.zeros(2), cones=[("l2", 2)]),
-            lambda u: (u[0] / 0.5) ** 2 + (u[1] / 2.0) ** 2 <= 1 + 8 * EPS,
-        ),
-    ],
-)
-def test_projection_lands_in_U(U: CCG, inside) -> None:  # type: ignore[no-untyped-def]
-    project = InputProjector(U)
-    rng = np.random.default_rng(11)
-    for _ in range(300):
-        u = U.c + rng.standard_normal(U.dim) * 10.0 ** rng.uniform(-3, 3)
-        v = project(u)
-        assert inside(v)
-        if inside(u):
-            assert np.array_equal(v, u)
-        else:  # radial from the centre, on the boundary
-            cos = np.dot(v - U.c, u - U.c) / (np.linalg.norm(v - U.c) * np.linalg.norm(u - U.c))
-            assert cos == pytest.approx(1.0, abs=1e-12)
-            assert not inside((v - U.c) * (1 + 1e-9) + U.c)
-    for u in (np.full(U.dim, 1e300), np.full(U.dim, -1e307), np.r_[np.inf, np.zeros(U.dim - 1)]):
-        assert inside(project(u)) and np.isfinite(project(u)).all()
-    assert np.array_equal(project(np.full(U.dim, np.nan)), U.c)
-    assert not project.contains(np.r_[np.inf, np.zeros(U.dim - 1)])
-    assert not project.contains(np.full(U.dim, np.nan))
+def _depth(Z: CCG, x: np.ndarray) -> tuple[float, np.ndarray]:
+    """(depth, ξ) of x in Z from a separate cvxpy solve (Clarabel, ~1e-9 accurate)."""
+    import cvxpy as cp
+
+    xi = cp.Variable(Z.n_generators)
+    cons = [Z.G @ xi + Z.c == x]
+    if Z.n_constraints:
+        cons.append(Z.A @ xi == Z.b)
+    norms = [cp.norm(xi[sl], "inf" if k == "linf" else 2) for k, sl in Z.blocks()]
+    value = cp.Problem(cp.Minimize(cp.maximum(*norms)), cons).solve(solver=cp.CLARABEL)
+    return float(value), np.asarray(xi.value, dtype=float)
+
+
+@OVERFLOW
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+def test_depth_bound_is_never_below_the_depth() -> None:
+    rng = np.random.default_rng(9)
+    for Z in small_sets():
+        cert = DepthCertificate(Z)
+        assert cert.available
+        for scale in (0.1, 1.0, 4.0):
+            x = Z.c + scale * rng.standard_normal(Z.dim)
+            depth, xi = _depth(Z, x)
+            assert depth - 1e-8 <= cert.bound(x, xi) <= depth + 1e-7
+            for candidate in (
+                rng.standard_normal(Z.n_generators),
+                1e200 * rng.standard_normal(Z.n_generators),
+                xi + 1e-3 * rng.standard_normal(Z.n_generators),
+            ):
+                assert cert.bound(x, candidate) >= depth - 1e-8
+        assert cert.bound(np.full(Z.dim, np.nan), xi) == math.inf
+        assert cert.bound(x, np.full(Z.n_generators, np.nan)) == math.inf
+        assert cert.bound(x, np.zeros(Z.n_generators + 1)) == math.inf
+    flat = CCG(np.ones((2, 1)), np.zeros(2), cones=[("linf", 1)])  # [G; A] not of full row rank
+    assert not DepthCertificate(flat).available
+    assert DepthCertificate(flat).bound(np.zeros(2), np.zeros(1)) == math.inf

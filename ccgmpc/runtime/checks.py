@@ -118,14 +118,24 @@ class InputProjector:
 
     * If U = {c + G ξ : ξ ∈ C} is unconstrained with G square and invertible
       (a box, a ball, an ellipsoid, a product of them — the jerk ball of eq. 4.9
-      is G = r_U I), the gauge ρ(u) = max_b ‖(G⁻¹(u − c))_b‖ decides membership
-      exactly (u ∈ U ⇔ ρ ≤ 1) and the result is c + (u − c)/max(ρ, 1), shrunk
-      by a few ulps until the recomputed gauge is ≤ 1, so the returned input
-      passes the exact test in floating point.  For the ball this is the
-      Euclidean projection.
+      is G = r_U I), membership is decided by a certified bound on the exact gauge
+      ρ(u) = g(G⁻¹(u − c)) (u ∈ U ⇔ ρ(u) ≤ 1, g the largest block norm): with M the
+      stored floating-point G⁻¹, e ≥ ‖I − M G‖_F (:func:`_defect_bound`), W the block
+      weight and ρ̂ the computed g(M(u − c)),
+
+          ρ(u) ≤ (ρ̂ (1 + 2κ) + a (‖u‖∞ + ‖c‖∞) + 2⁻¹⁰⁰⁰) (1 + √W e/(1 − e)),
+          a = (n + 1)·eps·√n·‖M‖_F,
+
+      (proof in docs/runtime.md, "Exact input admissibility").  An input whose bound is
+      ≤ 1 is returned unchanged; any other is pulled to c + (u − c)/ρ̂ and then towards c
+      by the excess of its bound until the bound is ≤ 1, so every returned input lies in
+      U in exact arithmetic.  For the ball this is the Euclidean projection, pulled inward
+      by a few ulps.
     * Otherwise, bisection on t ∈ [0, 1] for the largest t with
       c₀ + t (u − c₀) ∈ U (a conic membership test per step, c₀ a central
-      point of U); slow, and exact only up to that test's tolerance.
+      point of U); slow, and U is met only up to that test's tolerance (Clarabel's
+      feasibility tolerance, about 10⁻⁸ relative): the returned input is within that
+      distance of U, not certified in it.
 
     Huge or non-finite arguments are handled without overflow: the direction
     is computed from u / max|u|, so any u with a finite direction gives a
@@ -142,36 +152,54 @@ class InputProjector:
         if self._exact:
             self._center = np.array(U.c, dtype=float)
             self._Ginv = np.linalg.inv(U.G)
-            self._gauge = BlockGauge(U.blocks()).evaluate
+            blocks = BlockGauge(U.blocks())
+            self._gauge = blocks.evaluate
             self._centred = not self._center.any()
+            n = U.dim
+            e = _defect_bound(self._Ginv, np.asarray(U.G, dtype=float))
+            if not e < 0.5:
+                raise ValueError("the inverse of U's generator matrix is too inaccurate")
+            self._rho_scale = 1.0 + (blocks.dim_max + 3) * _EPS
+            self._abs = _up((n + 1) * _EPS * math.sqrt(n) * float(np.linalg.norm(self._Ginv)), 4)
+            self._c_norm = float(np.abs(self._center).max(initial=0.0))
+            self._inverse = _up(1.0 + math.sqrt(blocks.weight) * e / (1.0 - e), 6)
+            if not self._bound(self._center) <= 0.5:
+                raise ValueError("U is too small next to its centre for a certified gauge")
         else:
             self._center = U.center_point()
 
     def gauge(self, u: np.ndarray) -> float:
-        """ρ(u) with u ∈ U ⇔ ρ ≤ 1 (exact form of U only; see the class docstring)."""
+        """ρ̂(u), the computed gauge g(M(u − c)) (exact form of U only; class docstring)."""
         return self._gauge(self._Ginv @ (u if self._centred else u - self._center))
 
+    def _bound(self, u: np.ndarray, rho: float | None = None) -> float:
+        """The certified upper bound on the exact gauge ρ(u) of the class docstring (``rho``
+        the computed gauge, when known); ``inf`` or NaN for a non-finite u."""
+        rho = self.gauge(u) if rho is None else rho
+        spread = self._abs * (float(np.abs(u).max()) + self._c_norm) + 2.0**-1000
+        return _up((rho * self._rho_scale + spread) * self._inverse, 3)
+
     def contains(self, u: np.ndarray) -> bool:
-        """u ∈ U, by the exact gauge where available, else the conic test with tol 0."""
-        if self._exact and math.isfinite(sum(u.tolist())):
-            return self.gauge(u) <= 1.0
+        """u ∈ U: certified (exact arithmetic) by the gauge bound where available, else the
+        conic test with tol 0."""
         if not np.isfinite(u).all():
             return False
         if self._exact:
-            return self.gauge(u) <= 1.0
+            return bool(self._bound(u) <= 1.0)
         return bool(self.U.contains(u, tol=0.0))
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
-        """The input u if it lies in U, else its radial pull-back onto U.
+        """The input u if it is certified in U, else its radial pull-back into U.
 
         Fast path (exact form, a finite sum of the entries, so every entry is finite):
-        one gauge, and c + (u − c)/ρ when ρ > 1."""
+        one gauge and its certified bound, and c + (u − c)/ρ̂ pulled inside when the
+        bound exceeds 1."""
         u = np.asarray(u, dtype=float)
         if self._exact and math.isfinite(sum(u.tolist())):
             rho = self.gauge(u)
-            if rho <= 1.0:
+            if self._bound(u, rho) <= 1.0:
                 return u.copy()
-            if rho < math.inf:
+            if 0.0 < rho < math.inf:
                 return self._inside(self._center + (u - self._center) / rho)
         elif self.contains(u):
             return u.copy()
@@ -207,10 +235,15 @@ class InputProjector:
         return self._center + lo * w
 
     def _inside(self, v: np.ndarray) -> np.ndarray:
-        """v shrunk towards the centre by factors 1 − 4 eps until its gauge is ≤ 1."""
-        while self.gauge(v) > 1.0:
-            v = self._center + (v - self._center) * (1.0 - 4 * _EPS)
-        return v
+        """v pulled towards the centre until its certified gauge bound is ≤ 1: each step
+        scales v − c by (1 − 4 eps)/bound (the bound is about linear along the ray, and
+        at most 1/2 at c), at most 64 steps, then the centre itself."""
+        for _ in range(64):
+            bound = self._bound(v)
+            if bound <= 1.0:
+                return v
+            v = self._center + (v - self._center) * ((1.0 - 4 * _EPS) / bound)
+        return self._center.copy()
 
     def _reach(self, w: np.ndarray) -> float:
         """A t with c₀ + t w ∉ U (the bisection's upper end)."""
@@ -293,6 +326,15 @@ def _up(value: float, operations: int) -> float:
     return value * (1.0 + (operations + 2) * _EPS)
 
 
+def _defect_bound(A: np.ndarray, X: np.ndarray) -> float:
+    """e ≥ ‖I − A X‖_F (exact) for A (p × n) and X (n × p): the computed ‖I − A X‖_F plus
+    the bound 2(n + 1)·eps·(√p + ‖|A||X|‖_F) on its rounding (γ_{n+1} per entry)."""
+    p, n = A.shape
+    E = np.eye(p) - A @ X
+    spread = np.linalg.norm(np.abs(A) @ np.abs(X), "fro") + math.sqrt(p)
+    return _up(float(np.linalg.norm(E, "fro")), p * p) + 2 * (n + 1) * _EPS * _up(spread, p * p + n)
+
+
 def _right_inverse_bound(A: np.ndarray, X: np.ndarray) -> float:
     """β ≥ ‖Y‖₂ for a Y with A Y = I exactly, from an approximate right inverse X (e.g. the
     computed pseudo-inverse); ∞ when X is too inaccurate.
@@ -302,15 +344,66 @@ def _right_inverse_bound(A: np.ndarray, X: np.ndarray) -> float:
     γ_{n+1}(I + |A||X|) entrywise (n the inner dimension); ‖X‖₂ ≤ min(‖X‖_F, √(‖X‖₁‖X‖∞)).
     """
     p, n = A.shape
-    E = np.eye(p) - A @ X
-    spread = np.linalg.norm(np.abs(A) @ np.abs(X), "fro") + math.sqrt(p)
-    e = _up(float(np.linalg.norm(E, "fro")), p * p) + 2 * (n + 1) * _EPS * _up(spread, p * p + n)
+    e = _defect_bound(A, X)
     absX = np.abs(X)
     x_norm = min(
         _up(float(np.linalg.norm(X, "fro")), n * p),
         _up(math.sqrt(float(absX.sum(axis=0).max()) * float(absX.sum(axis=1).max())), n + p),
     )
     return _up(x_norm / (1.0 - e), 4) if e < 0.5 else math.inf
+
+
+class DepthCertificate:
+    """A certified upper bound on the membership depth of x in Z = {G ξ + c : A ξ = b, ξ ∈ C}
+    from any candidate ξ̃ (proof in docs/runtime.md, "The handover certificate").
+
+    With M = [G; A] ((n + p) × n_g, of full row rank), β ≥ ‖Y‖₂ for an exact right inverse Y
+    of M (:func:`_right_inverse_bound`) and r = [x − c; b] − M ξ̃ the exact residual,
+    ξ** = ξ̃ + Y r satisfies G ξ** + c = x and A ξ** = b, so with g the largest block norm
+
+        depth(x) ≤ g(ξ**) ≤ g(ξ̃) + β ‖r‖₂
+                 ≤ ĝ(1 + 2κ) + β (‖r̃‖₂ (1 + (q + 3)·eps) + 2⁻⁵⁰⁰ + √q·e_r),
+
+    ĝ the computed g(ξ̃) (relative error κ = (d + 3)u, d the largest ℓ2 block), r̃ the computed
+    residual, q = n + p, and e_r = (n_g + 2)·eps·(‖x‖∞ + max(‖c‖∞, ‖b‖∞) + ‖M‖∞ ĝ(1 + 2κ))
+    + 2⁻¹⁰⁰⁰ ≥ the rounding γ_{n_g+2}(|x| + |c| + |b| + |M||ξ̃|) of every entry of r̃
+    (|ξ̃_j| ≤ g(ξ̃)).  :meth:`bound` returns this sum, rounded up; ``inf`` when M has no
+    certified right inverse (``available`` is then False) or an entry is not finite.
+    """
+
+    def __init__(self, Z: CCG) -> None:
+        blocks = BlockGauge(Z.blocks())
+        if not blocks.covers(Z.n_generators):
+            raise ValueError("the cones of Z must cover its generators")
+        self._gauge = blocks.evaluate
+        self._n = Z.dim
+        M = np.ascontiguousarray(np.vstack([Z.G, Z.A]), dtype=float)
+        q, n_g = M.shape
+        self._M = M
+        self._offset = np.concatenate([np.asarray(Z.c, dtype=float), -np.asarray(Z.b, float)])
+        self._beta = (
+            _up(_right_inverse_bound(M, np.linalg.pinv(M)), 2) if 0 < q <= n_g else math.inf
+        )
+        self.available = self._beta < math.inf
+        self._g_scale = 1.0 + (blocks.dim_max + 3) * _EPS
+        self._r_scale = 1.0 + (q + 3) * _EPS
+        self._e_scale = _up((n_g + 2) * _EPS * math.sqrt(q), 2)
+        self._m_norm = _up(float(np.abs(M).sum(axis=1).max(initial=0.0)), n_g)
+        self._cb_norm = float(np.abs(self._offset).max(initial=0.0))
+
+    def bound(self, x: np.ndarray, xi: np.ndarray) -> float:
+        """The certified upper bound of the class docstring on depth(x), or ``inf``."""
+        if not self.available or xi.shape != (self._M.shape[1],):
+            return math.inf
+        g = self._gauge(xi) * self._g_scale
+        r = self._M @ xi
+        r += self._offset
+        r[: self._n] -= x
+        x_norm = float(np.abs(x).max(initial=0.0))
+        e_r = self._e_scale * _up(x_norm + self._cb_norm + self._m_norm * g, 4) + 2.0**-1000
+        r_norm = math.sqrt(float(r @ r)) * self._r_scale + 2.0**-500
+        total = _up(g + self._beta * _up(r_norm + e_r, 1), 3)
+        return total if total < math.inf else math.inf
 
 
 class DistanceSolver:
@@ -396,7 +489,19 @@ class SuccessorCertificate:
 
     GAMMA = 1e-9
 
-    def __init__(self, Z: CCG) -> None:
+    def __init__(self, Z: CCG, dynamics: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """``dynamics`` = (A, B) of the model x⁺ = A x + B u, for :meth:`successor_miss`."""
+        self._dynamics: tuple[np.ndarray, np.ndarray] | None = None
+        if dynamics is not None:
+            A_dyn, B_dyn = (np.ascontiguousarray(m, dtype=float) for m in dynamics)
+            if A_dyn.shape != (Z.dim, Z.dim) or B_dyn.shape[0] != Z.dim:
+                raise ValueError(f"A, B must have {Z.dim} rows and A must be square")
+            self._dynamics = (A_dyn, B_dyn)
+            self._y_round = (
+                _up((A_dyn.shape[1] + B_dyn.shape[1]) * _EPS, 1),
+                _up(float(np.abs(A_dyn).sum(axis=1).max()), A_dyn.shape[1]),
+                _up(float(np.abs(B_dyn).sum(axis=1).max(initial=0.0)), B_dyn.shape[1]),
+            )
         G = np.ascontiguousarray(Z.G, dtype=float)
         self._G, self._c = G, np.ascontiguousarray(Z.c, dtype=float)
         self._n, self._n_xi = G.shape
@@ -504,6 +609,27 @@ class SuccessorCertificate:
             return math.inf
         rounded, allowance = self._bound(xi, y)
         total = rounded + allowance
+        return total if total < math.inf else math.inf
+
+    def successor_miss(
+        self, x: np.ndarray, u: np.ndarray, candidate: np.ndarray | None = None
+    ) -> float:
+        """Certified bound on dist∞(A x + B u, Z) for the exact successor of (x, u), with
+        (A, B) the ``dynamics`` given at construction.
+
+        y = A x + B u is formed in floating point; each entry of the computed ỹ is within
+        γ_{n+m}(|A||x| + |B||u|)_i ≤ (n + m)·eps·(‖A‖∞‖x‖∞ + ‖B‖∞‖u‖∞) + 2⁻¹⁰⁰⁰ of the exact
+        one, so dist∞(y, Z) ≤ :meth:`miss` (ỹ, candidate) + that bound (rounded up).
+        """
+        if self._dynamics is None:
+            raise ValueError("the certificate was built without the dynamics (A, B)")
+        A_dyn, B_dyn = self._dynamics
+        gamma, a_norm, b_norm = self._y_round
+        y = A_dyn @ x + B_dyn @ u
+        x_norm = float(np.abs(x).max(initial=0.0))
+        u_norm = float(np.abs(u).max(initial=0.0))
+        rounding = gamma * _up(a_norm * x_norm + b_norm * u_norm, 3) + 2.0**-1000
+        total = _up(self.miss(y, candidate) + rounding, 1)
         return total if total < math.inf else math.inf
 
     def central_point(self) -> np.ndarray:
