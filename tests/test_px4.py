@@ -78,6 +78,14 @@ def test_yawed_vehicle_rotates_body_velocity() -> None:
     assert np.allclose(state_from_odometry(frd, VEHICLE, thrust=M * G)[3:6], [0.5, 0, 0])
 
 
+def test_float32_message_values_are_accepted() -> None:
+    """px4_msgs carry float32: a hover throttle and a setpoint of float32 values."""
+    curve = ThrustCurve.hover(np.float32(0.5), np.float32(M * G))
+    sp = RatesSetpoint(np.float32(0.1), np.float32(0.0), np.float32(0.0), np.float32([0, 0, -0.5]))
+    assert thrust_and_rates(sp, curve)[0] == pytest.approx(M * G, rel=1e-6)
+    assert isinstance(sp.fields()["roll"], float)
+
+
 def test_local_position_is_the_state() -> None:
     x = state_from_local_position(local_position())
     assert x.tolist() == [1.0, -2.0, -10.0, 0.1, 0.2, -0.3, 0.4, -0.5, 0.6]
@@ -184,6 +192,7 @@ LEVEL = [1.0, 0.0, 0.0, 0.0]
         (lambda: ThrustCurve(1.0, -0.5), "must increase"),
         (lambda: ThrustCurve(-3.0, 4.0), "must increase"),
         (lambda: ThrustCurve(float("nan"), 4.0), "finite"),
+        (lambda: ThrustCurve("8", None), "finite"),  # type: ignore[arg-type]
         (lambda: ThrustCurve.hover(0.0, 10.0), "hover throttle"),
         (lambda: ThrustCurve.hover(1.2, 10.0), "hover throttle"),
         (lambda: ThrustCurve.hover(0.5, -1.0), "hover thrust"),
@@ -194,6 +203,7 @@ LEVEL = [1.0, 0.0, 0.0, 0.0]
         (lambda: RatesSetpoint(0.0, 0.0, 0.0, [0.0, 0.0, 0.5]), "thrust_body"),
         (lambda: RatesSetpoint(0.0, 0.0, 0.0, [0.0, -0.5]), "thrust_body"),
         (lambda: RatesSetpoint(float("nan"), 0.0, 0.0, [0.0, 0.0, -0.5]), "finite"),
+        (lambda: RatesSetpoint(0.0, 0.0, 0.0, "thrust"), "thrust_body"),
         (lambda: state_from_odometry(odometry(LEVEL), VEHICLE), "exactly one"),
         (
             lambda: state_from_odometry(

@@ -98,8 +98,11 @@ class ThrustCurve:
     b: float
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.a) and np.isfinite(self.b)):
+        a, b = _real(self.a), _real(self.b)
+        if not (np.isfinite(a) and np.isfinite(b)):
             raise ValueError(f"thrust curve: a and b must be finite, got {self.a!r}, {self.b!r}")
+        object.__setattr__(self, "a", a)
+        object.__setattr__(self, "b", b)
         if self.b < 0 or 2 * self.a + self.b <= 0:
             raise ValueError(
                 f"thrust curve T = a t² + b t must increase on [0, 1] (b ≥ 0, 2a + b > 0), "
@@ -113,11 +116,12 @@ class ThrustCurve:
         ``hover_throttle`` t_hover ∈ (0, 1] (PX4's ``MPC_THR_HOVER``, or the hover
         thrust estimate); ``hover_thrust`` m g (N), e.g. ``Vehicle.hover_thrust``.
         """
-        if not (np.isfinite(hover_throttle) and 0 < hover_throttle <= 1):
+        t_hover, thrust = _real(hover_throttle), _real(hover_thrust)
+        if not 0 < t_hover <= 1:
             raise ValueError(f"hover throttle must be in (0, 1], got {hover_throttle!r}")
-        if not (np.isfinite(hover_thrust) and hover_thrust > 0):
+        if not (np.isfinite(thrust) and thrust > 0):
             raise ValueError(f"hover thrust must be a positive number of N, got {hover_thrust!r}")
-        return cls(0.0, float(hover_thrust) / float(hover_throttle))
+        return cls(0.0, thrust / t_hover)
 
     @property
     def max_thrust(self) -> float:
@@ -126,22 +130,24 @@ class ThrustCurve:
 
     def thrust(self, throttle: float) -> float:
         """T(t) = a t² + b t (N); ValueError unless t ∈ [0, 1]."""
-        if not (np.isfinite(throttle) and 0 <= throttle <= 1):
+        t = _real(throttle)
+        if not 0 <= t <= 1:
             raise ValueError(f"throttle must be in [0, 1], got {throttle!r}")
-        return self.a * throttle**2 + self.b * throttle
+        return self.a * t**2 + self.b * t
 
     def throttle(self, thrust: float) -> float:
         """The throttle t ∈ [0, 1] with T(t) = ``thrust``, saturated at 1 above T(1).
 
         ValueError for a negative or non-finite thrust.
         """
-        if not (np.isfinite(thrust) and thrust >= 0):
+        value = _real(thrust)
+        if not (np.isfinite(value) and value >= 0):
             raise ValueError(f"thrust must be a non-negative finite number of N, got {thrust!r}")
-        if thrust >= self.max_thrust:
+        if value >= self.max_thrust:
             return 1.0
-        if thrust == 0:
+        if value == 0:
             return 0.0
-        return float(2 * thrust / (self.b + np.sqrt(self.b**2 + 4 * self.a * thrust)))
+        return float(2 * value / (self.b + np.sqrt(self.b**2 + 4 * self.a * value)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,13 +165,17 @@ class RatesSetpoint:
     thrust_body: np.ndarray
 
     def __post_init__(self) -> None:
-        if not np.isfinite([self.roll, self.pitch, self.yaw]).all():
+        rates = [_real(w) for w in (self.roll, self.pitch, self.yaw)]
+        if not np.isfinite(rates).all():
             raise ValueError(f"rates must be finite: {self.roll}, {self.pitch}, {self.yaw}")
-        thrust = np.array(self.thrust_body, dtype=float, copy=True)
-        if thrust.shape != (3,) or not np.isfinite(thrust).all():
+        for name, value in zip(("roll", "pitch", "yaw"), rates, strict=True):
+            object.__setattr__(self, name, value)
+        thrust = _array(self.thrust_body)
+        if thrust is None or thrust.shape != (3,) or not np.isfinite(thrust).all():
             raise ValueError(f"thrust_body must be 3 finite numbers, got {self.thrust_body!r}")
         if thrust[0] != 0 or thrust[1] != 0 or not 0 <= -thrust[2] <= 1:
             raise ValueError(f"thrust_body must be [0, 0, -t] with t in [0, 1], got {thrust}")
+        thrust = thrust.copy()
         thrust.setflags(write=False)
         object.__setattr__(self, "thrust_body", thrust)
 
@@ -178,9 +188,9 @@ class RatesSetpoint:
         """The message fields by their PX4 names, e.g. ``for k, v in sp.fields().items():
         setattr(msg, k, v)``."""
         return {
-            "roll": float(self.roll),
-            "pitch": float(self.pitch),
-            "yaw": float(self.yaw),
+            "roll": self.roll,
+            "pitch": self.pitch,
+            "yaw": self.yaw,
             "thrust_body": [float(t) for t in self.thrust_body],
         }
 
@@ -267,6 +277,14 @@ def _finite3(value: npt.ArrayLike, name: str) -> np.ndarray:
     if arr is None or arr.shape != (3,) or not np.isfinite(arr).all():
         raise ValueError(f"odometry: {name} must be 3 finite numbers (NaN: invalid), got {value!r}")
     return arr
+
+
+def _real(value: object) -> float:
+    """``value`` as a float (numpy scalars included), NaN when it is not a number."""
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return float("nan")
 
 
 def _finite_scalar(value: np.ndarray) -> bool:
