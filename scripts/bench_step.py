@@ -4,12 +4,19 @@ Usage::
 
     python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
         [--backend clarabel|ipm|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
-        [--no-cvxpy]
+        [--no-cvxpy] [--index J]
 
 States: for every problem index, boundary points (support points pulled in by
 1e-6, as in :func:`ccgmpc.sim.linear.start_state`) and interior samples of the
 set on which that problem is feasible, each stepped at the tick whose first
 choice is that problem; plus samples of the terminal set (the LQR path).
+With ``--index m`` instead: the edge of S_m only, where the reference governor
+keeps the state in cruise (m = J, stepped at k = 0): support points x* in
+random directions scaled towards the set's central point c₀ to
+c₀ + (1 − δ)(x* − c₀), half with δ = 1e-7 and half with δ = 1e-9; the default
+states are stepped too, in the same passes, as the baseline of the ratios
+``step_over_baseline`` (edge p50/p99/max over baseline p50/p99/max), which the
+machine's load cancels from; every other figure is over the edge states.
 On every MPC state the script times, all in this process:
 
 * ``step``: the controller as loaded (compact form, ``--backend``, the polish on
@@ -79,6 +86,31 @@ def sample_states(
     return out
 
 
+BASELINE = "baseline"
+"""Kind prefix of the ``--index`` run's baseline: the default states, stepped in the same
+process and passes, so that the ratio of the two cancels the machine's load."""
+EDGE_PULLS = (1e-7, 1e-9)
+"""δ of the ``--index`` states: c₀ + (1 − δ)(x* − c₀) (module docstring)."""
+
+
+def edge_states(
+    c: Controller, index: int, samples: int, rng: np.random.Generator
+) -> list[tuple[str, int, np.ndarray]]:
+    """(kind, tick, state) triples on the edge of S_index, stepped at the tick whose first
+    choice is problem ``index`` (k = 0 for index J), ``samples`` split over ``EDGE_PULLS``."""
+    if c.mode != "robust" or index not in c.indices:
+        raise ValueError(f"--index needs a robust build and one of its indices {list(c.indices)}")
+    S = c.sequence[index]
+    centre = S.center_point()
+    k = c.sequence_length - index
+    out: list[tuple[str, int, np.ndarray]] = []
+    for pull in EDGE_PULLS:
+        for d in rng.standard_normal((max(1, samples // len(EDGE_PULLS)), S.dim)):
+            x = centre + (1 - pull) * (S.support_point(d / np.linalg.norm(d)) - centre)
+            out.append((f"edge, pulled in by {pull:g}", k, x))
+    return out
+
+
 def original_problems(c: Controller) -> tuple[dict[int, ConicProblem], dict[int, Any]]:
     """The problems as compiled (before the compact form) and their cvxpy DPP problems."""
     from ccgmpc.offline import compile as cc
@@ -116,15 +148,23 @@ DU0_TARGET = 1e-6
 CVXPY_SPEEDUP_TARGET = 5.0
 
 
-def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[str, Any]:
-    """Every timing and accuracy figure of the benchmark, as a JSON-ready dict."""
+def run(
+    path: Path, samples: int, seed: int, backend: str, cvxpy: bool, index: int | None = None
+) -> dict[str, Any]:
+    """Every timing and accuracy figure of the benchmark, as a JSON-ready dict; with
+    ``index`` on the edge of S_index only (:func:`edge_states`)."""
     c = Controller.load(path, solver=backend)  # type: ignore[arg-type]
     plain = Controller.load(path, solver=backend, polish=False)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     states = sample_states(c, samples, rng)
+    if index is not None:
+        states = edge_states(c, index, samples, rng) + [
+            (f"{BASELINE}, {kind}", k, x) for kind, k, x in states
+        ]
     originals, dpp = original_problems(c)
     results = {i: c.step(x, k) for i, (_, k, x) in enumerate(states)}
-    mpc = [i for i, r in results.items() if r.mode == "mpc" and r.index is not None]
+    every_mpc = [i for i, r in results.items() if r.mode == "mpc" and r.index is not None]
+    mpc = [i for i in every_mpc if not states[i][0].startswith(BASELINE)]
     fallbacks = sum(r.mode == "fallback" for r in results.values())
 
     methods = timed_methods(c, plain, originals, dpp if cvxpy else {}, states, results)
@@ -155,8 +195,10 @@ def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[
     for i, r in results.items():
         by_mode.setdefault(r.mode, []).append(step_t[i])
     by_kind: dict[str, list[float]] = {}
-    for i in mpc:
+    for i in every_mpc:
         by_kind.setdefault(states[i][0], []).append(step_t[i])
+    step_ms = stats([step_t[i] for i in mpc])
+    baseline = stats([step_t[i] for i in sorted(set(every_mpc) - set(mpc))])
 
     def ratio(name: str) -> float | None:
         return _median([times[name][i] / step_t[i] for i in mpc if i in times[name]])
@@ -169,8 +211,13 @@ def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[
         "polish": c.polish_note,
         "load_average": os.getloadavg()[0],
         "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "states": "sampled per index" if index is None else f"edge of S_{index}",
         "samples": len(states),
         "mpc_states": len(mpc),
+        "problem_used": {
+            str(m): sum(results[i].index == m for i in mpc)
+            for m in sorted({results[i].index for i in mpc})
+        },
         "fallbacks": fallbacks,
         "timing": f"each method over all states in its own pass, {REPEATS} passes, min per state",
         "sizes": {
@@ -180,7 +227,11 @@ def run(path: Path, samples: int, seed: int, backend: str, cvxpy: bool) -> dict[
             }
             for i, p in c.problems.items()
         },
-        "step_ms": stats([step_t[i] for i in mpc]),
+        "step_ms": step_ms,
+        "baseline_step_ms": baseline,
+        "step_over_baseline": (
+            {q: step_ms[q] / baseline[q] for q in ("p50", "p99", "max")} if baseline else None
+        ),
         "step_ms_by_mode": {m: stats(v) for m, v in sorted(by_mode.items())},
         "step_ms_by_start": {m: stats(v) for m, v in sorted(by_kind.items())},
         "step_solve_ms": stats([results[i].solve_time for i in mpc]),
@@ -341,6 +392,9 @@ def render(report: dict[str, Any], console: Console) -> None:
         f"speed-up over the original form (median ratio): {ratio('speedup_vs_original_median')}"
     )
     console.print(f"speed-up over cvxpy DPP (median ratio): {ratio('speedup_vs_cvxpy_median')}")
+    if report["step_over_baseline"]:
+        over = ", ".join(f"{q} {v:.2f}×" for q, v in report["step_over_baseline"].items())
+        console.print(f"step over the baseline states' step, same process: {over}")
     console.print(
         "step without polish / step (median ratio): " + ratio("unpolished_over_step_median")
     )
@@ -374,14 +428,25 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--backend",
-        default="clarabel",
+        default="auto",
         choices=("clarabel", "ipm", "generated", "qoco", "osqp", "auto"),
-        help="solver the controller loads (default clarabel, the portable backend)",
+        help="solver the controller loads (default auto, as shipped)",
     )
     parser.add_argument("--json", type=Path, default=None, help="also write the report here")
     parser.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy DPP comparison")
+    parser.add_argument(
+        "--index",
+        type=int,
+        default=None,
+        help="states on the edge of S_INDEX only, at the tick that picks problem INDEX",
+    )
     args = parser.parse_args()
-    report = run(args.file, args.samples, args.seed, args.backend, cvxpy=not args.no_cvxpy)
+    try:
+        report = run(
+            args.file, args.samples, args.seed, args.backend, not args.no_cvxpy, args.index
+        )
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
     render(report, Console())
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
