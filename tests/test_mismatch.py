@@ -83,3 +83,83 @@ def test_robust_design_handles_a_per_component_box(configs, tmp_path):
         report = mismatch.measure(d, controller.D, controller.groups)
         assert report.outside_fraction == 0.0
         assert report.max_norm["velocity"] == pytest.approx(0.02, abs=1e-12)
+
+
+def _external_effect(Ts: float) -> np.ndarray:
+    """∫₀^Ts e^{A_c s} ds G for ṗ = v, v̇ = a + w, ȧ = u (w the external acceleration),
+    by the block-matrix exponential."""
+    import scipy.linalg
+
+    Z, I3 = np.zeros((3, 3)), np.eye(3)
+    Ac = np.block([[Z, I3, Z], [Z, Z, I3], [Z, Z, Z]])
+    G = np.vstack([Z, I3, Z])
+    M = scipy.linalg.expm(np.block([[Ac, G], [np.zeros((3, 12))]]) * Ts)
+    return M[:9, 9:]
+
+
+def _flight_with_wind(controller, estimates, w, rng):
+    """x⁺ = A x + B u + E_w w + d with d drawn in D and u the controller's input for
+    e = x − [0; 0; −â_k]; returns (states, inputs, drawn d)."""
+    E_w = _external_effect(controller.Ts)
+    x = np.zeros(9)
+    x[6:9] = -w
+    states, inputs, drawn = [x], [], []
+    hw = controller.D.support(np.eye(9))
+    for a_hat in estimates[:-1]:
+        u = controller.step(x - np.r_[np.zeros(6), -a_hat]).u
+        d = rng.uniform(-hw, hw)
+        x = controller.A @ x + controller.B @ u + E_w @ w + d
+        states.append(x)
+        inputs.append(u)
+        drawn.append(d)
+    return np.array(states), np.array(inputs), np.array(drawn)
+
+
+def test_residual_is_the_error_disturbance_of_the_shifted_setpoint(controller):
+    rng = np.random.default_rng(4)
+    w = np.array([0.9, -0.3, 0.2])
+    T = 30
+    steps = np.clip(rng.normal(scale=0.04, size=(T, 3)), -0.05, 0.05)
+    estimates = np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+    x, u, _ = _flight_with_wind(controller, estimates, w, rng)
+    d = mismatch.realised(x, u, controller.A, controller.B)
+    res = mismatch.residual(d, estimates, controller.A, controller.groups["acceleration"])
+
+    def bar(a_hat):
+        return np.r_[np.zeros(6), -a_hat]
+
+    by_error = [
+        (x[k + 1] - bar(estimates[k + 1])) - controller.A @ (x[k] - bar(estimates[k]))
+        - controller.B @ u[k]
+        for k in range(T)
+    ]  # fmt: skip
+    assert np.abs(res - np.array(by_error)).max() < 1e-12
+
+
+def test_certificate_holds_with_the_exact_estimate_and_a_certified_budget(controller):
+    rng = np.random.default_rng(5)
+    w = np.array([0.9, -0.3, 0.2])
+    estimates = np.tile(w, (41, 1))
+    x, u, drawn = _flight_with_wind(controller, estimates, w, rng)
+    d = mismatch.realised(x, u, controller.A, controller.B)
+    args = (d, estimates, controller.A, controller.D, controller.groups)
+    acc = controller.groups["acceleration"]
+    assert np.abs(mismatch.residual(d, estimates, controller.A, acc) - drawn).max() < 1e-12
+    held = mismatch.certificate(*args, budget=(1.0, 0.05), certified=(1.5, 0.05))
+    assert held["outside_D_fraction"] == 0.0 and held["guarantee_held"]
+    assert held["residual_max_abs"]["velocity"] < 1e-12
+    assert held["max_abs"]["velocity"] == pytest.approx(controller.Ts * 0.9, rel=1e-9)
+    assert not mismatch.certificate(*args, budget=(1.0, 0.05), certified=None)["guarantee_held"]
+    assert not mismatch.certificate(*args, budget=(2.0, 0.05), certified=(1.5, 0.05))[
+        "guarantee_held"
+    ]
+    none = mismatch.certificate(d, None, controller.A, controller.D, controller.groups)
+    assert none["outside_D_fraction"] == 1.0 and not none["guarantee_held"]  # w ∉ D on p, v
+    jumpy = estimates.copy()
+    jumpy[20:] += 0.3
+    report = mismatch.certificate(
+        d, jumpy, controller.A, controller.D, controller.groups, (1.5, 0.05), (1.5, 0.05)
+    )
+    assert report["estimate"]["outside_rate_fraction"] == pytest.approx(1 / 40)
+    assert report["estimate"]["max_step"] == pytest.approx(0.3)
+    assert not report["guarantee_held"]

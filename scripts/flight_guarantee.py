@@ -1,0 +1,178 @@
+"""The guarantee in flight on rotorpy: the mismatch and the per-flight certificate report,
+before (CTBR held over the tick, no estimate) and after (inner loop, estimate, shifted setpoint).
+
+For each spec, bundled mission, wind and seed it flies the mission twice through the governor
+and records, from ``RotorpyPlant.flight_report``: the largest |d| per quantity (the realised
+mismatch) and of the residual d − Eâ + SΔâ, ``outside_D_fraction`` (residual ∉ D, exact box
+test), the estimate's |â| > W and |Δâ| > δ fractions, X/U violations of the true state and
+fallback ticks, whether the goal was reached and held (‖p − goal‖ ≤ 0.1 m and ‖v‖ ≤ 0.1 m/s to
+the end of the run), the final distance to the goal, and whether the guarantee held.
+
+"after" runs the estimate with the build's ``disturbance.estimate`` budget, or with
+W = 1.5 m/s², δ = 0.05 m/s² per tick (reported as not certified) when the build declares none.
+
+    python scripts/flight_guarantee.py [--specs configs/phantom4pro.yaml ...] [--seeds 0 1 2]
+        [--max-ticks 500] [--hold 100] [--jobs 2] [--out docs/bench/flight_guarantee.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+WINDS = ("none", "const:3,0,0", "sine:2,0.5")
+VARIANTS = ("before", "after")
+UNCERTIFIED_BUDGET = (1.5, 0.05)
+
+
+def default_specs() -> list[Path]:
+    """configs/phantom4pro.yaml, and configs/phantom4pro-flight.yaml when it exists."""
+    specs = [ROOT / "configs" / "phantom4pro.yaml"]
+    flight = ROOT / "configs" / "phantom4pro-flight.yaml"
+    return specs + ([flight] if flight.exists() else [])
+
+
+def fly_one(job: tuple[str, str, str, int, str, int, int, int]) -> dict:
+    """One flight: (cache file, mission, wind, seed, variant, max ticks, hold, preflight)."""
+    from ccgmpc.cli.fly import certified_estimate
+    from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.flight.estimator import EstimatorConfig
+    from ccgmpc.flight.loop import fly, make_plant, preflight_estimate
+    from ccgmpc.flight.mission import load_mission
+    from ccgmpc.plant.interface import PlantContext
+    from ccgmpc.plant.vehicle import Vehicle
+    from ccgmpc.runtime import Controller
+
+    cache, mission_file, wind, seed, variant, max_ticks, hold, preflight = job
+    artifacts = read_artifacts(cache)
+    controller = Controller.from_artifacts(artifacts, time_budget=float("inf"))
+    vehicle = Vehicle.from_artifacts(artifacts)
+    mission = load_mission(mission_file)
+    after = variant == "after"
+    certified = certified_estimate(artifacts)
+    estimator = EstimatorConfig(*(certified or UNCERTIFIED_BUDGET)) if after else None
+    options = {"wind": wind, "inner": "on" if after else "off"}
+    context = PlantContext(controller, vehicle, "none", np.random.default_rng(seed), options)
+    plant = make_plant("rotorpy", context)
+    start = time.perf_counter()
+    initial = (
+        preflight_estimate(controller, vehicle, mission, plant, estimator, preflight)
+        if estimator is not None
+        else None
+    )
+    log = fly(
+        controller, vehicle, mission, plant, plant_name="rotorpy", max_ticks=max_ticks,
+        hold_ticks=hold, estimator=estimator, initial_estimate=initial,
+    )  # fmt: skip
+    report, flight = plant.flight_report(controller, log, certified)  # type: ignore[attr-defined]
+    goal = flight.setpoints[-1]
+    mm = report["mismatch"]
+    return {
+        "spec": artifacts.name,
+        "mission": mission.name,
+        "wind": wind,
+        "seed": seed,
+        "variant": variant,
+        "ticks": report["ticks"],
+        "max_abs_d": mm["max_abs"],
+        "max_abs_residual": mm["residual_max_abs"],
+        "outside_D_fraction": mm["outside_D_fraction"],
+        "outside_D_acceleration_fraction": mm["outside_D_acceleration_fraction"],
+        "estimate": mm["estimate"],
+        "guarantee_held": mm["guarantee_held"],
+        "violations_X": report["violations_X"],
+        "violations_U": report["violations_U"],
+        "fallback": log.violations["fallback"],
+        "goal_reached": log.goal_reached,
+        "goal_held_from": report["time_to_goal"],
+        "final_distance": float(np.linalg.norm(flight.states[-1, :3] - goal)),
+        "max_rate": report["limits"]["max_rate"],
+        "max_thrust": report["limits"]["max_thrust"],
+        "wall_seconds": time.perf_counter() - start,
+    }
+
+
+def row_text(r: dict) -> str:
+    """One printed line of a flight."""
+    d, res = r["max_abs_d"], r["max_abs_residual"]
+    held = "-" if r["goal_held_from"] is None else f"{r['goal_held_from']:.1f}"
+    est = r["estimate"]
+    est_text = (
+        "-"
+        if est is None
+        else f"{est['max_abs']:.2f}/{100 * est['outside_bound_fraction']:.0f}"
+        f"/{100 * est['outside_rate_fraction']:.0f}"
+    )
+    return (
+        f"{r['spec']:<18} {r['mission']:<15} {r['wind']:<12} {r['seed']:>2} {r['variant']:<6} "
+        f"{d['position']:.4f} {d['velocity']:.3f} {d['acceleration']:.3f}  "
+        f"{res['position']:.4f} {res['velocity']:.3f} {res['acceleration']:.3f}  "
+        f"{100 * r['outside_D_fraction']:5.1f} {est_text:>12} "
+        f"{r['violations_X']}/{r['violations_U']}/{r['fallback']} {held:>5} "
+        f"{r['final_distance']:.3f} {'yes' if r['guarantee_held'] else 'no'}"
+    )
+
+
+HEADER = (
+    f"{'spec':<18} {'mission':<15} {'wind':<12} {'sd':>2} {'run':<6} "
+    "max|d| p      v     a    residual p  v     a      ∉D %  â/W%/δ%     X/U/fb held  "
+    "dist  guar."
+)
+
+
+def _plain(value: object) -> object:
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return str(value) if isinstance(value, Path) else value
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--specs", nargs="+", type=Path, default=None)
+    parser.add_argument("--missions", nargs="+", type=Path, default=None)
+    parser.add_argument("--winds", nargs="+", default=list(WINDS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--max-ticks", type=int, default=500)
+    parser.add_argument("--hold", type=int, default=100)
+    parser.add_argument("--preflight", type=int, default=50)
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument(
+        "--out", type=Path, default=ROOT / "docs" / "bench" / "flight_guarantee.json"
+    )
+    args = parser.parse_args()
+
+    from ccgmpc.offline.pipeline import build
+
+    specs = args.specs or default_specs()
+    missions = args.missions or sorted((ROOT / "configs" / "missions").glob("*.yaml"))
+    caches = {spec: str(build(spec, "robust", ROOT / "cache").path) for spec in specs}
+    jobs = [
+        (caches[spec], str(m), wind, seed, variant, args.max_ticks, args.hold, args.preflight)
+        for spec in specs for m in missions for wind in args.winds for seed in args.seeds
+        for variant in VARIANTS
+    ]  # fmt: skip
+    print(HEADER, flush=True)
+    rows = []
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for row in pool.map(fly_one, jobs):
+            print(row_text(row), flush=True)
+            rows.append(row)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    document = {
+        "arguments": {k: _plain(v) for k, v in vars(args).items()},
+        "specs": [str(s.relative_to(ROOT)) if s.is_relative_to(ROOT) else str(s) for s in specs],
+        "uncertified_budget": UNCERTIFIED_BUDGET,
+        "flights": rows,
+    }
+    args.out.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
