@@ -126,11 +126,11 @@ class InputProjector:
           ρ(u) ≤ (ρ̂ (1 + 2κ) + a (‖u‖∞ + ‖c‖∞) + 2⁻¹⁰⁰⁰) (1 + √W e/(1 − e)),
           a = (n + 1)·eps·√n·‖M‖_F,
 
-      (proof in docs/runtime.md, "Exact input admissibility").  An input whose bound is
-      ≤ 1 is returned unchanged; any other is pulled to c + (u − c)/ρ̂ and then towards c
-      by the excess of its bound until the bound is ≤ 1, so every returned input lies in
-      U in exact arithmetic.  For the ball this is the Euclidean projection, pulled inward
-      by a few ulps.
+      (proof in docs/runtime.md, "Exact input admissibility").  An input whose bound b is
+      ≤ 1 is returned unchanged; any other is pulled to c + (u − c)(1 − 4 eps)/b and, if
+      need be, further towards c by the excess of its bound until the bound is ≤ 1, so
+      every returned input lies in U in exact arithmetic.  For the ball this is the
+      Euclidean projection, pulled inward by a few ulps.
     * Otherwise, bisection on t ∈ [0, 1] for the largest t with
       c₀ + t (u − c₀) ∈ U (a conic membership test per step, c₀ a central
       point of U); slow, and U is met only up to that test's tolerance (Clarabel's
@@ -162,7 +162,7 @@ class InputProjector:
             self._rho_scale = 1.0 + (blocks.dim_max + 3) * _EPS
             self._abs = _up((n + 1) * _EPS * math.sqrt(n) * float(np.linalg.norm(self._Ginv)), 4)
             self._c_norm = float(np.abs(self._center).max(initial=0.0))
-            self._inverse = _up(1.0 + math.sqrt(blocks.weight) * e / (1.0 - e), 6)
+            self._inverse = _up(1.0 + math.sqrt(blocks.weight) * e / (1.0 - e), 6 + 4)
             if not self._bound(self._center) <= 0.5:
                 raise ValueError("U is too small next to its centre for a certified gauge")
         else:
@@ -172,12 +172,15 @@ class InputProjector:
         """ρ̂(u), the computed gauge g(M(u − c)) (exact form of U only; class docstring)."""
         return self._gauge(self._Ginv @ (u if self._centred else u - self._center))
 
-    def _bound(self, u: np.ndarray, rho: float | None = None) -> float:
+    def _bound(self, u: np.ndarray, rho: float | None = None, size: float | None = None) -> float:
         """The certified upper bound on the exact gauge ρ(u) of the class docstring (``rho``
-        the computed gauge, when known); ``inf`` or NaN for a non-finite u."""
+        the computed gauge and ``size`` = ‖u‖∞, when known); ``inf`` or NaN for a non-finite
+        u.  The rounding of its four operations is in the constant factor (``_inverse``)."""
         rho = self.gauge(u) if rho is None else rho
-        spread = self._abs * (float(np.abs(u).max()) + self._c_norm) + 2.0**-1000
-        return _up((rho * self._rho_scale + spread) * self._inverse, 3)
+        size = max(map(abs, u.tolist())) if size is None else size
+        return (rho * self._rho_scale + self._abs * (size + self._c_norm) + 2.0**-1000) * (
+            self._inverse
+        )
 
     def contains(self, u: np.ndarray) -> bool:
         """u ∈ U: certified (exact arithmetic) by the gauge bound where available, else the
@@ -192,15 +195,17 @@ class InputProjector:
         """The input u if it is certified in U, else its radial pull-back into U.
 
         Fast path (exact form, a finite sum of the entries, so every entry is finite):
-        one gauge and its certified bound, and c + (u − c)/ρ̂ pulled inside when the
-        bound exceeds 1."""
+        one gauge and its certified bound b, and when b > 1 the point c + (u − c)(1 − 4 eps)/b,
+        checked (and if need be pulled further) by :meth:`_inside`."""
         u = np.asarray(u, dtype=float)
-        if self._exact and math.isfinite(sum(u.tolist())):
+        values = u.tolist()
+        if self._exact and math.isfinite(sum(values)):
             rho = self.gauge(u)
-            if self._bound(u, rho) <= 1.0:
+            bound = self._bound(u, rho, max(map(abs, values)))
+            if bound <= 1.0:
                 return u.copy()
             if 0.0 < rho < math.inf:
-                return self._inside(self._center + (u - self._center) / rho)
+                return self._inside(self._center + (u - self._center) * ((1.0 - 4 * _EPS) / bound))
         elif self.contains(u):
             return u.copy()
         if np.isnan(u).any():
