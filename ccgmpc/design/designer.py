@@ -233,7 +233,7 @@ def _require_robust(claims: list[Claim]) -> None:
             f"no robust design: {first.statement} fails "
             f"(margin {first.margin:+.3g}, {first.method})"
         )
-    fix = ESTIMATE_FIXES.get(first.name, "reduce disturbance.Dmax")
+    fix = ESTIMATE_FIXES.get(first.name, "reduce the disturbance (disturbance.Dmax or box)")
     raise NoRobustDesign(f"{reason}; {fix} or build with --mode thesis")
 
 

@@ -1,0 +1,43 @@
+# DJI Phantom 4 Pro for flight on rotorpy: linear drag in the model, an onboard
+# estimate of the external acceleration (wind) inside the guarantee, and a
+# per-component residual D measured on rotorpy (docs/design.md, "Drag and the
+# external-acceleration estimate").
+#
+# model.drag: K_d fitted by least squares of the mismatch d_v on −Ts·v_air
+# (x, y, z in NED; rotor drag, induced inflow and parasitic drag).  With it the
+# largest mismatch fell from 0.011 to 0.002 m and from 0.216 to 0.045 m/s.
+#
+# disturbance.estimate: |â|∞ ≤ 1.5 m/s² (saturated) and |Δâ|∞ ≤ 0.05 m/s² per
+# tick (rate-limited).  The thrust ball is tightened to the ball of radius
+# 8.91 m/s² centred at (0, 0, 7.67), which keeps e_a − â inside the true thrust
+# ball for every such â (1.21 m/s² upward and 4.49 m/s² horizontal acceleration
+# left at hover).  D is the residual of the error dynamics: the model's
+# residual, the observer's error on p and v, and the step of â (0.05 ≤ 0.2 on a).
+#
+# Q weights position and velocity alike and N·n_horizons = 3·2: with the
+# Phantom's Q and N = 4, n_horizons = 3 the robust sets are empty beyond j = 8
+# (region of attraction X_12 empty); with these the build passes every claim.
+#
+# Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
+system:
+  kind: triple_integrator
+  axes: 3
+vehicle:
+  mass: 1.375            # kg
+  max_thrust: 18.0       # N, Tmax (eq. 4.5)
+  rate_thrust: 3.0       # N, T̃ (eq. 4.9)
+  max_rate: 2*pi         # rad/s, Ω
+  position_max: [20, 20, 20]   # m
+  velocity_max: [10, 10, 6]    # m/s
+  g: 9.8
+model:
+  drag: [0.478, 0.470, 0.975]  # 1/s, v̇ = a − K_d v
+controller:
+  Ts: 0.1
+  N: 3
+  n_horizons: 2
+  Q: [100, 100, 100, 100, 100, 100, 10, 10, 10]
+  R: [0.1, 0.1, 0.1]
+disturbance:
+  box: {position: 0.002, velocity: 0.04, acceleration: 0.2}   # per tick
+  estimate: {bound: 1.5, rate: 0.05}                          # m/s², per axis
