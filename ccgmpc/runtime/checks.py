@@ -396,11 +396,14 @@ class DepthCertificate:
         self._m_norm = _up(float(np.abs(M).sum(axis=1).max(initial=0.0)), n_g)
         self._cb_norm = float(np.abs(self._offset).max(initial=0.0))
 
-    def bound(self, x: np.ndarray, xi: np.ndarray) -> float:
-        """The certified upper bound of the class docstring on depth(x), or ``inf``."""
+    def bound(self, x: np.ndarray, xi: np.ndarray, stop: float = math.inf) -> float:
+        """The certified upper bound of the class docstring on depth(x), or ``inf``; also
+        ``inf`` as soon as ĝ(1 + 2κ) alone exceeds ``stop`` (the bound would too)."""
         if not self.available or xi.shape != (self._M.shape[1],):
             return math.inf
         g = self._gauge(xi) * self._g_scale
+        if not g <= stop:
+            return math.inf
         r = self._M @ xi
         r += self._offset
         r[: self._n] -= x

@@ -117,7 +117,7 @@ class HandoverCertificate:
 
     def accepts(self, x: np.ndarray, xi: np.ndarray) -> bool:
         """True only if the candidate ξ̃ certifies depth(x) ≤ 1 + τ_c."""
-        return self.depth.bound(x, xi) <= self.limit
+        return self.depth.bound(x, xi, self.limit) <= self.limit
 
 
 class BoxEllipsoidTest:
@@ -172,14 +172,16 @@ class BoxEllipsoidTest:
 
     def _gradient(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """(ξ_l, r, ‖r‖²): projected gradient from clip(H⁺y), stopping once ‖r‖ ≤ 1."""
-        xi = np.clip(self._H_pinv @ y, -1.0, 1.0)
+        H, lo, hi = self._H, np.maximum, np.minimum
+        xi = lo(hi(self._H_pinv @ y, 1.0), -1.0)
         for _ in range(GRADIENT_STEPS):
-            r = y - self._H @ xi
+            r = y - H @ xi
             rr = float(r @ r)
             if rr <= 1.0:
                 return xi, r, rr
-            xi = np.clip(xi + self._step * (self._H.T @ r), -1.0, 1.0)
-        r = y - self._H @ xi
+            xi += self._step * (r @ H)
+            lo(hi(xi, 1.0, out=xi), -1.0, out=xi)
+        r = y - H @ xi
         return xi, r, float(r @ r)
 
     def _newton(self, y: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -230,7 +232,7 @@ class BoxEllipsoidTest:
         xl = target * xi
         full[self._lin] = xl
         full[self._e] = self._Ge_inv @ (w - self._Gl @ xl)
-        return self._depth.bound(x, full) <= scale
+        return self._depth.bound(x, full, scale) <= scale
 
     def _excludes(self, y: np.ndarray, r: np.ndarray, rr: float) -> bool:
         """λᵀy > (1 + ‖Hᵀλ‖₁)(1 + ``EXCLUSION_MARGIN``) for λ = r/‖r‖."""
