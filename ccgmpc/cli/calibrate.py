@@ -3,7 +3,8 @@
 It flies ``--runs`` flights of ``--steps`` ticks, each from a state drawn in
 the region of attraction S_J around a hover setpoint 2 m up, on the chosen
 plant (or, with ``--mission``, ``--runs`` flights of each mission through the
-reference governor on rotorpy), and collects the realised
+reference governor on rotorpy; on rotorpy with the inner attitude and thrust loop of
+:mod:`ccgmpc.flight.inner`, as ``fly``, and no estimate), and collects the realised
 d_k = x_{k+1} − A x_k − B u_k of every tick (:mod:`ccgmpc.sim.mismatch`).  It then reports
 
 * per quantity, the largest |d_k| and the fraction of ticks with d_k ∉ D (the spec's D);
@@ -70,9 +71,11 @@ def fly_calibration(
     vehicle: str = "phantom",
     wind: str = "none",
     missions: list[Path] | None = None,
+    inner: bool = True,
 ) -> np.ndarray:
     """The realised d_k of ``runs`` flights (rows), from starts drawn in S_J (module docstring),
-    or of ``runs`` flights of each mission file through the reference governor (rotorpy)."""
+    or of ``runs`` flights of each mission file through the reference governor (rotorpy);
+    ``inner``: rotorpy runs the inner loop (else it holds each tick's CTBR command)."""
     from ccgmpc.sim import mismatch
     from ccgmpc.sim.linear import simulate, start_state
 
@@ -84,6 +87,7 @@ def fly_calibration(
             traj = simulate(controller, x0, steps, "random", rng)
             rows.append(mismatch.realised(traj.states, traj.inputs, controller.A, controller.B))
         return np.vstack(rows)
+    from ccgmpc.flight.inner import InnerGains
     from ccgmpc.offline.pipeline import spec_facts
     from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold
@@ -92,14 +96,17 @@ def fly_calibration(
 
     model_vehicle = Vehicle.from_facts(spec_facts(spec_text, "spec"))
     if missions:
-        return _fly_missions(controller, model_vehicle, missions, runs, steps, rng, vehicle, wind)
+        return _fly_missions(
+            controller, model_vehicle, missions, runs, steps, rng, vehicle, wind, inner
+        )
     sim_vehicle = load_vehicle(vehicle)
     r = np.array([0.0, 0.0, -HOVER_ALTITUDE])
     ref = np.concatenate([r, np.zeros(6)])
     for run in range(runs):
         plant = RotorpyPlant(
-            sim_vehicle, model_vehicle, controller.Ts, parse_wind(wind), seed=seed + run
-        )
+            sim_vehicle, model_vehicle, controller.Ts, parse_wind(wind), seed=seed + run,
+            inner=InnerGains() if inner else None,
+        )  # fmt: skip
         x0 = ref + start_state(controller, "interior", rng)
         flight = hold(controller, plant, x0, r, steps)
         rows.append(mismatch.realised(flight.states, flight.inputs, controller.A, controller.B))
@@ -108,7 +115,7 @@ def fly_calibration(
 
 def _fly_missions(
     controller: Any, model_vehicle: Any, missions: list[Path], runs: int, steps: int | None,
-    rng: np.random.Generator, vehicle: str, wind: str,
+    rng: np.random.Generator, vehicle: str, wind: str, inner: bool,
 ) -> np.ndarray:  # fmt: skip
     from ccgmpc.flight.loop import fly, make_plant
     from ccgmpc.flight.mission import load_mission
@@ -119,7 +126,7 @@ def _fly_missions(
     for path in missions:
         plan = load_mission(path)
         for _ in range(runs):
-            options = {"vehicle": vehicle, "wind": wind}
+            options = {"vehicle": vehicle, "wind": wind, "inner": "on" if inner else "off"}
             plant = make_plant(
                 "rotorpy", PlantContext(controller, model_vehicle, "none", rng, options)
             )
@@ -236,6 +243,13 @@ def calibrate(
     out: Annotated[Path | None, typer.Option("--out", help="Write the result as JSON here.")] = (
         None
     ),
+    inner: Annotated[
+        bool,
+        typer.Option(
+            "--inner/--no-inner",
+            help="rotorpy: run the inner attitude and thrust loop (else hold each tick's CTBR).",
+        ),
+    ] = True,
 ) -> None:
     """Fly missions, measure the realised mismatch d_k and recommend D (nothing is changed).
 
@@ -284,12 +298,15 @@ def calibrate(
     try:
         ticks = steps if steps is not None or mission else HOVER_STEPS
         d = fly_calibration(
-            controller, spec_text, sim, runs, ticks, seed, vehicle, wind, mission or None
+            controller, spec_text, sim, runs, ticks, seed, vehicle, wind, mission or None, inner
         )
     except (ValueError, RuntimeError) as err:
         fail(err)
     result = recommend(d, controller, spec_text, quantile)
-    result.update({"sim": sim, "vehicle": vehicle if sim == "rotorpy" else None, "wind": wind})
+    result.update(
+        {"sim": sim, "vehicle": vehicle if sim == "rotorpy" else None, "wind": wind,
+         "inner": inner if sim == "rotorpy" else None}
+    )  # fmt: skip
     _print(result)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
