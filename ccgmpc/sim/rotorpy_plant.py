@@ -6,10 +6,13 @@ One tick of length Ts, from the estimate x_k handed to the controller:
    turns it into a CTBR command (collective thrust T_cmd at the end of the tick,
    its rate Ṫ = m z_Bᵀu, body rates ω_cmd);
 2. rotorpy integrates its rigid-body, rotor and drag dynamics over the tick in
-   n ≥ Ts·``sim_rate`` sub-steps with its ``cmd_ctbr`` abstraction: the body
-   rates are held (zero-order hold) and the thrust command is ramped,
-   T(t) = T_cmd − Ṫ (Ts − t), sampled at each sub-step's midpoint; the wind is
-   updated every sub-step;
+   n ≥ Ts·``sim_rate`` sub-steps with its ``cmd_ctbr`` abstraction, the wind
+   updated every sub-step.  With an inner loop (``inner`` gains,
+   :mod:`ccgmpc.flight.inner`) each sub-step's command comes from it, given the
+   plan a(t) = a_k + t u_k of the estimate x_k and the true attitude, body rates
+   and rotor thrust at the sub-step's start; without one the body rates are held
+   (zero-order hold) and the thrust command is ramped, T(t) = T_cmd − Ṫ (Ts − t),
+   sampled at each sub-step's midpoint;
 3. the true state is mapped to model coordinates by
    :func:`~ccgmpc.flight.vehicle.state_from_estimate` (position and velocity in
    NED, attitude body FRD → NED, the rotors' collective thrust k_η Σ ω_i²).
@@ -87,7 +90,7 @@ class Telemetry:
     ``thrust`` the largest collective rotor thrust over each tick's sub-steps (N),
     ``thrust_cmd`` the largest commanded thrust over the tick, ``rates`` the
     largest roll/pitch rate ‖(ω_x, ω_y)‖ over the tick's sub-steps (rad/s),
-    ``rates_cmd`` the commanded ‖(ω_x, ω_y)‖.
+    ``rates_cmd`` the largest commanded ‖(ω_x, ω_y)‖ over the sub-steps.
     ``min_thrust`` the smallest rotor thrust over the tick's sub-steps (N).
     """
 
