@@ -184,15 +184,15 @@ def load(path: Path) -> Controller:
 
 
 def record(c: Controller, states: int, seed: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """(index, x, solution vector) of every answer ``_accept`` sees while stepping the states."""
+    """(index, x, solution vector) of every answer the judge sees while stepping the states."""
     seen: list[tuple[int, np.ndarray, np.ndarray]] = []
-    accept = c._accept
+    accept = c._judge.accept
 
-    def spy(idx: int, x: np.ndarray, b: np.ndarray, z: Any, ws: Any) -> Any:
+    def spy(idx: int, x: np.ndarray, b: np.ndarray, z: Any, successors: Any) -> Any:
         seen.append((idx, x.copy(), np.array(z, dtype=float)))
-        return accept(idx, x, b, z, ws)
+        return accept(idx, x, b, z, successors)
 
-    c._accept = spy  # type: ignore[method-assign]
+    c._judge.accept = spy  # type: ignore[method-assign]
     rng = np.random.default_rng(seed)
     try:
         for m in c.indices:
@@ -200,7 +200,7 @@ def record(c: Controller, states: int, seed: int) -> list[tuple[int, np.ndarray,
                 for _ in range(states):
                     c.step(start_state(c, kind, rng, index=m), c.sequence_length - m)
     finally:
-        del c._accept
+        del c._judge.accept
     return seen
 
 

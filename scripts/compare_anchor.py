@@ -65,8 +65,9 @@ def fly_both(
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
-    artifacts = read_artifacts(build(spec, "robust", ROOT / "cache").path)
-    controller = Controller.from_artifacts(artifacts, time_budget=math.inf)
+    cache = build(spec, "robust", ROOT / "cache").path
+    artifacts = read_artifacts(cache)
+    controller = Controller.from_artifacts(artifacts, time_budget=math.inf, cache_file=cache)
     model_vehicle = Vehicle.from_artifacts(artifacts)
     mission = load_mission(mission_file)
     options = {"vehicle": vehicle, "wind": wind}

@@ -21,6 +21,7 @@ from ccgmpc.data.artifacts import CacheError
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.backends import backend_factory
 from ccgmpc.runtime.checks import SuccessorCertificate
+from ccgmpc.runtime.status import SolveStatus
 from ccgmpc.sets import CCG
 from ccgmpc.sim.linear import simulate
 
@@ -32,8 +33,9 @@ COUNTEREXAMPLE = np.array(
     ]
 )  # fmt: skip
 """A state of S_12 (phantom4pro, robust) at which an earlier runtime fell back."""
-# The controllers here run without a time budget: the machine's load must not decide a
-# test (the budget is tested with a sleeping backend).
+# The controllers here run the shipped default backend without a time budget: the
+# machine's load must not decide a test (the budget is tested in tests/test_tick.py and
+# with a sleeping backend below).
 pytestmark = pytest.mark.filterwarnings("ignore:Solution may be inaccurate")
 TIGHT = {
     "verbose": False,
@@ -46,7 +48,7 @@ TIGHT = {
 
 @pytest.fixture(scope="module")
 def phantom(cache_file: Path) -> Controller:
-    return Controller.load(cache_file, solver="clarabel", time_budget=np.inf)
+    return Controller.load(cache_file, time_budget=np.inf)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +61,7 @@ def planar(configs: Path, tmp_path_factory: pytest.TempPathFactory) -> Controlle
     assert "Dmax: 0.2" in text
     spec = tmp / "planar_d02.yaml"
     spec.write_text(text)
-    return Controller.load(build(spec, "robust", tmp).path, solver="clarabel", time_budget=np.inf)
+    return Controller.load(build(spec, "robust", tmp).path, time_budget=np.inf)
 
 
 def distance(Z: CCG, y: np.ndarray) -> float:
@@ -197,9 +199,9 @@ class _Perturbed:
         self._pinv = np.linalg.pinv(L)
         self._offset = offset
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
-        ok, words, z, its = self._inner.solve(b)
-        return ok, words, np.array(z) + self._pinv @ self._offset["u"], its
+    def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, np.ndarray, int]:
+        status, words, z, its = self._inner.solve(b)
+        return status, words, np.array(z) + self._pinv @ self._offset["u"], its
 
 
 def test_perturbed_solutions_on_both_sides_of_the_tolerance(cache_file: Path) -> None:
@@ -265,10 +267,10 @@ class _Sleeper:
     def __init__(self, problem: object) -> None:
         pass
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, None, int]:
+    def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, None, int]:
         type(self).calls += 1
         time.sleep(0.2)
-        return False, "infeasible", None, 0
+        return SolveStatus.INFEASIBLE_CERTIFIED, "infeasible", None, 0
 
 
 def test_time_budget_stops_the_ladder_with_a_sleeping_backend(cache_file: Path) -> None:
@@ -287,7 +289,7 @@ def test_the_clarabel_behind_the_fast_solvers_gets_the_budget(
 ) -> None:
     """The first Clarabel built is the one behind the dense (or generated) solver."""
     import ccgmpc.runtime.backends as backends
-    import ccgmpc.runtime.controller as controller
+    import ccgmpc.runtime.policy as policy
 
     seen: list[dict] = []
     real = backends.backend_factory
@@ -296,7 +298,7 @@ def test_the_clarabel_behind_the_fast_solvers_gets_the_budget(
         seen.append({"solver": solver, **(settings or {})})
         return real(solver, settings)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(controller, "backend_factory", recording)
+    monkeypatch.setattr(policy, "backend_factory", recording)
     monkeypatch.setattr(backends, "backend_factory", recording)
     c = Controller.load(cache_file, solver="auto", time_budget=budget)
     assert c.Ts == 0.1
@@ -313,7 +315,7 @@ class _Panics:
         if at == "setup":
             raise PanicException("index out of bounds")
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, None, int]:
+    def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, None, int]:
         raise PanicException("attempt to subtract with overflow")
 
 
@@ -340,7 +342,7 @@ def test_tick_counter_and_override(phantom: Controller) -> None:
 
 
 def test_threads_match_a_sequential_run_bitwise(cache_file: Path) -> None:
-    c = Controller.load(cache_file, solver="clarabel", time_budget=np.inf)  # no budget races
+    c = Controller.load(cache_file, time_budget=np.inf)  # no budget races
     S = c.sequence[c.sequence_length]
     centre = S.center_point()
     rng = np.random.default_rng(0)

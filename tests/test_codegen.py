@@ -35,13 +35,11 @@ UNAVAILABLE = codegen_available()
 def no_dense_solver(monkeypatch: pytest.MonkeyPatch) -> None:
     """``solver="auto"`` as on a machine without the compiled dense solver, which it would
     otherwise prefer: these tests are about choosing between generated and Clarabel."""
-    import ccgmpc.runtime.controller as controller
     import ccgmpc.runtime.ipm as ipm
 
     def missing() -> tuple[None, str]:
         return None, "disabled in this test"
 
-    monkeypatch.setattr(controller, "ipm_library", missing)
     monkeypatch.setattr(ipm, "compiled_library", missing)
 
 

@@ -20,14 +20,15 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-import ccgmpc.runtime.controller as controller_module
 import ccgmpc.runtime.ipm as ipm
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.backends import auto_backend, backend_factory
+from ccgmpc.runtime.backends import backend_factory
 from ccgmpc.runtime.ipm import IPM_NOTE, DenseIPM, compiled_library, dense_ipm_factory
 from ccgmpc.runtime.ladder import LadderBackend
+from ccgmpc.runtime.policy import choose_backend
 from ccgmpc.runtime.polish import Polisher
+from ccgmpc.runtime.status import SolveStatus
 from ccgmpc.sim.linear import start_state
 
 _LIB, _WHY = compiled_library()
@@ -400,7 +401,6 @@ def test_missing_extension_is_refused_with_its_reason(
     why = "the extension ccgmpc.runtime._ipm was not built (test)"
     monkeypatch.setattr(ipm, "load_extension", lambda *args: (None, why))
     assert ipm.compiled_library() == (None, why)
-    assert controller_module.ipm_library() == (None, why)
     problem = _contradiction("nonneg rows")[0]
     with pytest.raises(ValueError, match=r"not available: .*\(test\)"):
         DenseIPM(problem)
@@ -408,7 +408,8 @@ def test_missing_extension_is_refused_with_its_reason(
         backend_factory("ipm")
     c = Controller.load(cache_file, time_budget=np.inf)
     assert f"no dense interior-point solver: {why}" in c.backend_note
-    assert f"no dense interior-point solver: {why}" in auto_backend(cache_file, [problem])
+    note = choose_backend("auto", [problem], cache_file=cache_file).note
+    assert f"no dense interior-point solver: {why}" in note
     assert "ipm" not in c.backend_note.split(";")[0]
     m = c.indices[-1]
     x = start_state(c, "interior", np.random.default_rng(1), index=m)
@@ -510,7 +511,7 @@ def test_an_infeasible_solve_stops_at_a_farkas_direction(cache_file: Path) -> No
     b = problem.b(x)
     solver = DenseIPM(problem)
     ok, words, _, its = solver.solve(b)
-    assert not ok and words.startswith("infeasible by a Farkas direction"), words
+    assert ok is SolveStatus.FARKAS_HINT and words.startswith("stopped at a Farkas"), words
     assert its <= ipm.MAX_ITER // 2
     A = problem.A.toarray()
     y = np.array(solver.dual)

@@ -123,15 +123,39 @@ def test_runtime_import_does_not_load_cvxpy() -> None:
 def test_bad_inputs_are_refused(ctrl: Controller) -> None:
     x = np.full(ctrl.n_x, 0.1)
     assert ctrl.step(list(x), 0).mode == "mpc"  # lists are accepted
+    complex_x = np.zeros(ctrl.n_x, dtype=complex)
+    complex_x[0] = 0.1 + 50j  # regression: the imaginary part was silently dropped
     for bad, words in [
-        (np.r_[x[:-1], np.nan], "non-finite"),
+        (np.r_[x[:-1], np.nan], r"non-finite entries at indices \[5\]"),
         (np.r_[x[:-1], np.inf], "non-finite"),
         (x[:-1], "shape"),
         (x.reshape(2, -1), "shape"),
-        ("abc", "numeric"),
+        ("abc", "floating-point array, got dtype <U3"),
+        (complex_x, "floating-point array, got dtype complex128"),
+        (np.zeros(ctrl.n_x, dtype=bool), "got dtype bool"),
+        (np.zeros(ctrl.n_x, dtype=np.int64), "got dtype int64"),
+        (np.array([0.1] * ctrl.n_x, dtype=object), "got dtype object"),
+        ([0.1] * (ctrl.n_x - 1) + [1j], r"entry 5 is 1j"),
+        ([True] + [0.0] * (ctrl.n_x - 1), "entry 0 is True"),
+        ([[0.1] * ctrl.n_x], r"entry 0 is \[0\.1"),
+        ([0] * (ctrl.n_x - 1) + [10**400], "too large for a float"),
+        ([0.0] * (ctrl.n_x + 1), "shape"),
+        (0.1, "got dtype float64|shape"),
     ]:
-        with pytest.raises(ValueError, match=words):
+        with pytest.raises(ValueError, match=words) as err:
             ctrl.step(bad, 0)
+        assert "\n" not in str(err.value)
+        with pytest.raises(ValueError, match=words):
+            ctrl.region_depth(bad, 1)
+    # a list of Python ints (or numpy integer scalars) is a state, the same as its floats
+    ints = [0, 1, 0, 0, -1, 0][: ctrl.n_x] + [0] * max(ctrl.n_x - 6, 0)
+    floats = np.array(ints, dtype=float) * 0.01
+    assert np.array_equal(
+        ctrl.step([np.int64(v) for v in ints], 0).u, ctrl.step(np.array(ints, float), 0).u
+    )
+    assert np.array_equal(ctrl.step(list(floats), 0).u, ctrl.step(floats, 0).u)
+    assert np.array_equal(ctrl.step(floats.astype(np.float32), 0).u, ctrl.step(
+        floats.astype(np.float32).astype(float), 0).u)  # fmt: skip
     for k in (-1, 1.5, True, "0"):
         with pytest.raises(ValueError, match="tick"):
             ctrl.step(x, k)  # type: ignore[arg-type]
@@ -248,7 +272,7 @@ def test_load_round_trip_and_refusal(
         spec_facts=spec_facts(CONFIG.read_text(), model.name),
     )  # fmt: skip
     path = write_artifacts(tmp_path / "toy.h5", art)
-    loaded = Controller.load(path, solver="clarabel")
+    loaded = Controller.load(path)  # the default backend, as the in-memory controller
     x = small_states(model, 1, seed=2)[0]
     np.testing.assert_array_equal(loaded.step(x, 0).u, controller(model, *robust).step(x, 0).u)
     # the default backend (the dense solver, when built) applies the same polished KKT point

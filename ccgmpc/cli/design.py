@@ -144,7 +144,7 @@ def info(
 
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.data.reader import read_artifacts, summary
-    from ccgmpc.runtime.backends import auto_backend
+    from ccgmpc.runtime.policy import choose_backend
     from ccgmpc.runtime.polish import compiled_library
 
     try:
@@ -155,7 +155,7 @@ def info(
     polish = "compiled (C)" if library is not None else f"numpy ({why})"
     facts = {
         **summary(artifacts),
-        "backend": auto_backend(file, artifacts.problems),
+        "backend": choose_backend("auto", artifacts.problems, cache_file=file).note,
         "polish": f"on by default, {polish}",
     }
     if as_json:

@@ -142,7 +142,7 @@ def fly(
 
     console = Console()
     console.print(f"{controller!r}\n{controller.certificate.summary()}", markup=False)
-    console.print(f"backend: {controller.backend_note}", markup=False)
+    console.print(f"backend: {controller.backend_note}", markup=False, soft_wrap=True)
     for claim in controller.certificate.claims:
         if claim.name.startswith("thrust."):
             mark = "PASS" if claim.passed else "FAIL"

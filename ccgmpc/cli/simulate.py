@@ -88,6 +88,7 @@ def run(
 
     console = Console()
     console.print(f"{controller!r}\n{controller.certificate.summary()}")
+    console.print(f"backend: {controller.backend_note}", markup=False, soft_wrap=True)
     if not controller.handover.lqr_allowed:
         console.print(f"MPC only, no LQR handover: {controller.handover.reason}")
     try:

@@ -1,16 +1,17 @@
 """Solver backends: one solver per compiled problem, built once; per tick only b changes.
 
 Each backend takes a :class:`~ccgmpc.data.conic.ConicProblem` and answers
-``solve(b) -> (usable, words, z, iterations)`` (the :class:`Backend` protocol).
-"Usable" is only the solver's opinion: the controller decides with its own
-certificate whether an answer is applied.  A backend object is not shared
-between threads; the controller builds one set per thread.
+``solve(b) -> (status, words, z, iterations)`` (the :class:`Backend` protocol) with
+``status`` a :class:`~ccgmpc.runtime.status.SolveStatus`.  A usable status is only
+the solver's opinion: the controller decides with its own certificate whether an
+answer is applied.  A backend object is not shared between threads; the controller
+builds one set per thread.  Which backend runs is decided in one place,
+:func:`ccgmpc.runtime.policy.choose_backend`.
 """
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from typing import Any, Literal, Protocol
 
 import clarabel
@@ -20,6 +21,7 @@ import scipy.sparse as sp
 from ccgmpc.data.codegen_layout import qoco_rows
 from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.runtime.generated import QOCO_STATUS
+from ccgmpc.runtime.status import SolveStatus
 
 SolverName = Literal["clarabel", "ipm", "qoco", "osqp", "generated"]
 SOLVERS: tuple[SolverName, ...] = ("clarabel", "ipm", "qoco", "osqp", "generated")
@@ -28,32 +30,37 @@ SOLVERS: tuple[SolverName, ...] = ("clarabel", "ipm", "qoco", "osqp", "generated
 behind them (:mod:`ccgmpc.runtime.generated`), which only :meth:`Controller.load` can
 attach."""
 
-# Clarabel statuses: (usable solution, plain words).
-_CLARABEL_STATUS: dict[str, tuple[bool, str]] = {
-    "Solved": (True, "solved"),
-    "AlmostSolved": (True, "solved to reduced accuracy"),
-    "PrimalInfeasible": (False, "infeasible"),
-    "AlmostPrimalInfeasible": (False, "infeasible (reduced accuracy)"),
-    "DualInfeasible": (False, "unbounded"),
-    "AlmostDualInfeasible": (False, "unbounded (reduced accuracy)"),
-    "MaxIterations": (False, "iteration limit reached"),
-    "MaxTime": (False, "time limit reached"),
-    "NumericalError": (False, "numerical error"),
-    "InsufficientProgress": (False, "insufficient progress"),
-    "CallbackTerminated": (False, "stopped by callback"),
-    "Unsolved": (False, "not solved"),
+Solve = tuple[SolveStatus, str, Any, int]
+"""(status, the solver's status in plain words, z, iterations) of one solve."""
+
+_CLARABEL_STATUS: dict[str, tuple[SolveStatus, str]] = {
+    "Solved": (SolveStatus.SOLVED, "solved"),
+    "AlmostSolved": (SolveStatus.REDUCED_ACCURACY, "solved to reduced accuracy"),
+    "PrimalInfeasible": (SolveStatus.INFEASIBLE_CERTIFIED, "infeasible"),
+    "AlmostPrimalInfeasible": (SolveStatus.INFEASIBLE_CERTIFIED, "infeasible (reduced accuracy)"),
+    "DualInfeasible": (SolveStatus.UNBOUNDED_CERTIFIED, "unbounded"),
+    "AlmostDualInfeasible": (SolveStatus.UNBOUNDED_CERTIFIED, "unbounded (reduced accuracy)"),
+    "MaxIterations": (SolveStatus.ITERATION_LIMIT, "iteration limit reached"),
+    "MaxTime": (SolveStatus.TIME_LIMIT, "time limit reached"),
+    "NumericalError": (SolveStatus.NUMERICAL_ERROR, "numerical error"),
+    "InsufficientProgress": (SolveStatus.NO_PROGRESS, "insufficient progress"),
+    "CallbackTerminated": (SolveStatus.NOT_SOLVED, "stopped by callback"),
+    "Unsolved": (SolveStatus.NOT_SOLVED, "not solved"),
 }
+"""Clarabel's statuses by name: (status, plain words)."""
 
 
 class Backend(Protocol):
     """A solver for one compiled problem: ``solve(b)`` for b = b₀ + B_x x.
 
-    Returns (usable, words, z, iterations): whether the solver claims a
-    solution, its status in plain words, the solution vector z (any length-n_z
-    sequence of floats) and the iteration count.
+    Returns (status, words, z, iterations) (:data:`Solve`): the
+    :class:`SolveStatus`, the solver's status in plain words, the solution vector z
+    (any length-n_z sequence of floats) and the iteration count.  A backend may also
+    have ``set_time_limit(seconds)``, which bounds its next solve (the tick calls it
+    with the remaining budget), ``dual`` (read by the polish) and ``refine()``.
     """
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, Any, int]: ...
+    def solve(self, b: np.ndarray) -> Solve: ...
 
 
 BackendFactory = Callable[[ConicProblem], Backend]
@@ -87,26 +94,31 @@ settings both end in a numerical error while Clarabel without equilibration solv
 
 def clarabel_solved(status: object) -> bool:
     """True for the Clarabel statuses whose solution is usable (:data:`_CLARABEL_STATUS`)."""
-    return _CLARABEL_STATUS.get(str(status), (False, ""))[0]
+    return _CLARABEL_STATUS.get(str(status), (SolveStatus.NOT_SOLVED, ""))[0].usable
+
+
+def guarded_solve(backend: Backend, b: np.ndarray, time_limit: float | None = None) -> Solve:
+    """backend.solve(b), its next solve bounded by ``time_limit`` seconds when the backend
+    takes a limit, with every solver error, Rust panics included, as a failed solve and
+    a status that is not a :class:`SolveStatus` as a numerical error."""
+    try:
+        if time_limit is not None and hasattr(backend, "set_time_limit"):
+            backend.set_time_limit(time_limit)
+        status, words, z, its = backend.solve(b)
+    except Exception as exc:
+        return SolveStatus.NUMERICAL_ERROR, f"solver error ({type(exc).__name__}: {exc})", None, 0
+    except BaseException as exc:
+        if not is_panic(exc):
+            raise
+        return SolveStatus.NUMERICAL_ERROR, f"solver panicked ({exc})", None, 0
+    if not isinstance(status, SolveStatus):
+        return SolveStatus.NUMERICAL_ERROR, f"backend status {status!r} is no SolveStatus", z, its
+    return status, words, z, its
 
 
 def is_panic(exc: BaseException) -> bool:
     """True for a Rust panic surfaced by pyo3 (``PanicException``, a BaseException)."""
     return type(exc).__name__ == "PanicException"
-
-
-def auto_backend(cache_file: str | os.PathLike[str], problems: Sequence[ConicProblem]) -> str:
-    """Which backend ``Controller.load(solver="auto")`` uses for ``cache_file``, in one
-    line (checks the files only; loads no problem): the compiled dense interior-point
-    solver when its extension loads (fastest: docs/performance.md), else the generated
-    solvers when they verify, else Clarabel."""
-    from ccgmpc.runtime.generated import backend_status
-    from ccgmpc.runtime.ipm import IPM_NOTE, compiled_library
-
-    lib, why = compiled_library()
-    if lib is not None:
-        return IPM_NOTE
-    return f"{backend_status(cache_file, problems)}; no dense interior-point solver: {why}"
 
 
 def backend_factory(
@@ -130,13 +142,16 @@ def backend_factory(
 
 
 class _ClarabelBackend:
-    """One Clarabel DefaultSolver for one problem, created once; per tick only b changes."""
+    """One Clarabel DefaultSolver for one problem, created once; per tick only b changes
+    (and, through :meth:`set_time_limit`, its time limit)."""
 
-    __slots__ = ("_solver", "dual")
+    __slots__ = ("_limit", "_settings", "_solver", "dual")
 
     def __init__(self, problem: ConicProblem, settings: clarabel.DefaultSettings) -> None:
         self.dual: list[float] | None = None
         """The dual vector y of the last solve (read by the active-set polish)."""
+        self._settings = settings
+        self._limit = float(settings.time_limit)
         cones = clarabel_cones(problem.cones)
         P = sp.triu(problem.P, format="csc")
         self._solver = clarabel.DefaultSolver(
@@ -145,12 +160,24 @@ class _ClarabelBackend:
         if not self._solver.is_data_update_allowed():
             raise ValueError("Clarabel refuses data updates (presolve must stay off)")
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, list[float], int]:
+    def set_time_limit(self, seconds: float) -> None:
+        """Bound the next solves by ``seconds`` of Clarabel's own clock (never above the
+        limit of the settings it was built with)."""
+        limit = min(float(seconds), float(self._settings.time_limit))
+        if limit != self._limit:
+            self._limit = limit
+            settings = self._solver.get_settings()
+            settings.time_limit = max(limit, 0.0)
+            self._solver.update(settings=settings)
+
+    def solve(self, b: np.ndarray) -> Solve:
         self._solver.update(b=b)
         sol = self._solver.solve()
         self.dual = sol.z
-        ok, words = _CLARABEL_STATUS.get(str(sol.status), (False, str(sol.status)))
-        return ok, words, sol.x, sol.iterations
+        status, words = _CLARABEL_STATUS.get(
+            str(sol.status), (SolveStatus.NOT_SOLVED, str(sol.status))
+        )
+        return status, words, sol.x, sol.iterations
 
 
 class _QocoBackend:
@@ -193,23 +220,27 @@ class _QocoBackend:
             **{"verbose": False, "abstol": 1e-8, "reltol": 1e-8, **settings},
         )
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+    def solve(self, b: np.ndarray) -> Solve:
         self._solver.update_vector_data(b=b[self._eq_rows], h=b[self._cone_rows])
         res = self._solver.solve()
         self.dual[self._eq_rows] = res.y
         self.dual[self._cone_rows] = res.z
-        ok, words = QOCO_STATUS.get(res.status, (False, res.status))
-        return ok, words, np.array(res.x), res.iters
+        status, words = QOCO_STATUS.get(res.status, (SolveStatus.NOT_SOLVED, res.status))
+        return status, words, np.array(res.x), res.iters
 
 
-_OSQP_STATUS: dict[str, tuple[bool, str]] = {
-    "solved": (True, "solved"),
-    "solved inaccurate": (False, "solved only inaccurately"),
-    "primal infeasible": (False, "infeasible"),
-    "primal infeasible inaccurate": (False, "infeasible (reduced accuracy)"),
-    "dual infeasible": (False, "unbounded"),
-    "maximum iterations reached": (False, "iteration limit reached"),
+_OSQP_STATUS: dict[str, tuple[SolveStatus, str]] = {
+    "solved": (SolveStatus.SOLVED, "solved"),
+    "solved inaccurate": (SolveStatus.INACCURATE, "solved only inaccurately"),
+    "primal infeasible": (SolveStatus.INFEASIBLE_CERTIFIED, "infeasible"),
+    "primal infeasible inaccurate": (
+        SolveStatus.INFEASIBLE_CERTIFIED,
+        "infeasible (reduced accuracy)",
+    ),
+    "dual infeasible": (SolveStatus.UNBOUNDED_CERTIFIED, "unbounded"),
+    "maximum iterations reached": (SolveStatus.ITERATION_LIMIT, "iteration limit reached"),
 }
+"""OSQP's statuses by name: (status, plain words)."""
 
 
 class _OsqpBackend:
@@ -247,13 +278,13 @@ class _OsqpBackend:
             **options,
         )
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+    def solve(self, b: np.ndarray) -> Solve:
         self._u[:] = b
         self._l[self._zero] = b[self._zero]
         self._solver.update(l=self._l, u=self._u)
         res = self._solver.solve(raise_error=False)
-        ok, words = _OSQP_STATUS.get(res.info.status, (False, res.info.status))
-        return ok, words, np.asarray(res.x), int(res.info.iter)
+        status, words = _OSQP_STATUS.get(res.info.status, (SolveStatus.NOT_SOLVED, res.info.status))
+        return status, words, np.asarray(res.x), int(res.info.iter)
 
 
 def _int32(M: sp.csc_matrix) -> sp.csc_matrix:

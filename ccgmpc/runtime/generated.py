@@ -36,19 +36,26 @@ import numpy as np
 from ccgmpc.data.codegen_layout import GLUE_ABI, qoco_rows, verify_generated
 from ccgmpc.data.conic import ConicProblem
 from ccgmpc.runtime.ladder import LadderBackend
+from ccgmpc.runtime.status import SolveStatus
 
-QOCO_STATUS: dict[str, tuple[bool, str]] = {
-    "QOCO_UNSOLVED": (False, "not solved"),
-    "QOCO_SOLVED": (True, "solved"),
+QOCO_STATUS: dict[str, tuple[SolveStatus, str]] = {
+    "QOCO_UNSOLVED": (SolveStatus.NOT_SOLVED, "not solved"),
+    "QOCO_SOLVED": (SolveStatus.SOLVED, "solved"),
     # QOCO has no infeasibility certificate: it reports "inaccurate" on infeasible
-    # problems too, so that status is never used.
-    "QOCO_SOLVED_INACCURATE": (False, "solved only inaccurately (possibly infeasible)"),
-    "QOCO_NUMERICAL_ERROR": (False, "numerical error (infeasible or ill-posed)"),
-    "QOCO_MAX_ITER": (False, "iteration limit reached (likely infeasible)"),
+    # problems too, so that status is no claim of a solution.
+    "QOCO_SOLVED_INACCURATE": (
+        SolveStatus.INACCURATE,
+        "solved only inaccurately (possibly infeasible)",
+    ),
+    "QOCO_NUMERICAL_ERROR": (
+        SolveStatus.NUMERICAL_ERROR,
+        "numerical error (infeasible or ill-posed)",
+    ),
+    "QOCO_MAX_ITER": (SolveStatus.ITERATION_LIMIT, "iteration limit reached (likely infeasible)"),
 }
-"""QOCO's statuses by name (the QOCO backend): (usable solution, plain words), in the
-order of their codes 0..4 (qoco_custom_solve_status in the generated utils.h)."""
-_STATUS: dict[int, tuple[bool, str]] = dict(enumerate(QOCO_STATUS.values()))
+"""QOCO's statuses by name (the QOCO backend): (status, plain words), in the order of
+their codes 0..4 (qoco_custom_solve_status in the generated utils.h)."""
+_STATUS: dict[int, tuple[SolveStatus, str]] = dict(enumerate(QOCO_STATUS.values()))
 DEFAULT_SETTINGS: dict[str, float] = {
     "max_iters": 50,
     "abstol": 1e-8,
@@ -146,14 +153,14 @@ class _GeneratedBackend:
         """The dual y of the last solve in Clarabel's row order (read by the polish):
         QOCO's equality duals on the zero rows, its cone duals on the others."""
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
-        status, x, y, z, its = self._solver.solve(b[self._eq_rows], b[self._cone_rows])
+    def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, np.ndarray, int]:
+        code, x, y, z, its = self._solver.solve(b[self._eq_rows], b[self._cone_rows])
         self.dual[self._eq_rows] = y
         self.dual[self._cone_rows] = z
-        ok, words = _STATUS.get(status, (False, f"unknown status {status}"))
-        if ok and not np.isfinite(x).all():
-            ok, words = False, "non-finite solution"
-        return ok, words, x, its
+        status, words = _STATUS.get(code, (SolveStatus.NOT_SOLVED, f"unknown status {code}"))
+        if status.usable and not np.isfinite(x).all():
+            status, words = SolveStatus.NUMERICAL_ERROR, "non-finite solution"
+        return status, words, x, its
 
 
 def generated_factory(
@@ -192,12 +199,3 @@ def generated_factory(
         return LadderBackend(_GeneratedBackend(problem, solver), fallback(problem))
 
     return make, f"generated (QOCOGEN, Clarabel behind it): {reason}"
-
-
-def backend_status(cache_file: str | Path, problems: Sequence[ConicProblem]) -> str:
-    """Which backend :meth:`Controller.load` would use for ``cache_file``, in one line
-    (checks the files only; loads nothing)."""
-    libraries, reason = verify_generated(cache_file, problems)
-    if libraries is None:
-        return f"portable (Clarabel): {reason}"
-    return f"generated (QOCOGEN, Clarabel behind it): {reason}"

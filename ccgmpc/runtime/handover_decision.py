@@ -1,12 +1,15 @@
 """The LQR handover decision x ∈ X_0, in the stages of :class:`~ccgmpc.data.design.Handover`.
 
+Every "yes" is a :class:`~ccgmpc.runtime.handover.HandoverCertificate`: a candidate ξ whose
+certified depth bound (rounding included) is ≤ 1 + ``tol``, τ_c of
+:func:`~ccgmpc.runtime.handover.lqr_tolerance`.  A "no" only keeps MPC in control.
+
 1. x outside the interval hull [box_lo, box_hi] of X_0: not inside.
-2. A stored inner map G⁺ (X_0 unconstrained, G G⁺ = I): ξ = G⁺(x − c) solves
-   G ξ + c = x, so every block norm of ξ ≤ 1 proves x ∈ X_0 (sufficient).
+2. A stored inner map G⁺ (X_0 unconstrained, G G⁺ ≈ I): the candidate ξ = G⁺(x − c).
 3. X_0 a zonotope plus one ellipsoid: the box least-squares test of
-   :mod:`ccgmpc.runtime.handover`, which proves inclusion or exclusion.
-4. Otherwise the exact conic membership test: depth ≤ 1 + ``tol`` (a solver
-   failure reads as depth ∞, "not inside", so MPC keeps control).
+   :mod:`ccgmpc.runtime.handover`, which certifies inclusion or proves exclusion.
+4. Otherwise the minimiser of the exact conic membership test as the candidate (a
+   solver failure gives none, "not inside", so MPC keeps control).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 
 from ccgmpc.data.design import Handover
 from ccgmpc.runtime.checks import MembershipSolver
-from ccgmpc.runtime.handover import BoxEllipsoidTest
+from ccgmpc.runtime.handover import BoxEllipsoidTest, HandoverCertificate
 from ccgmpc.sets import CCG
 
 
@@ -26,9 +29,16 @@ class HandoverDecision:
     :class:`MembershipSolver` of X_0.
     """
 
-    def __init__(self, terminal: CCG, handover: Handover) -> None:
+    def __init__(
+        self,
+        terminal: CCG,
+        handover: Handover,
+        closed_loop: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ) -> None:
+        """``closed_loop`` = (A, B, K) of the model; ``tol`` becomes the certified τ_c."""
         self.terminal = terminal
-        self.tol = float(handover.tol)
+        self._certificate = HandoverCertificate(terminal, float(handover.tol), *closed_loop)
+        self.tol = self._certificate.tol
         self._box_lo = np.ascontiguousarray(handover.box_lo, dtype=float)
         self._box_hi = np.ascontiguousarray(handover.box_hi, dtype=float)
         self._inner_map = _checked_inner_map(terminal, handover.inner_map)
@@ -38,27 +48,19 @@ class HandoverDecision:
                 self._box_ellipsoid = BoxEllipsoidTest(terminal)
             except ValueError:
                 self._box_ellipsoid = None
-        blocks = terminal.blocks()
-        self._linf = np.concatenate(
-            [np.arange(sl.start, sl.stop) for kind, sl in blocks if kind == "linf"] or [[]]
-        ).astype(int)
-        self._l2 = tuple(sl for kind, sl in blocks if kind == "l2")
 
     def contains(self, x: np.ndarray, exact: MembershipSolver) -> bool:
         """x ∈ X_0, decided in the stages of the module docstring."""
         if (x < self._box_lo).any() or (x > self._box_hi).any():
             return False
-        if self._inner_map is not None:
-            xi = self._inner_map @ (x - self.terminal.c)
-            if (self._linf.size == 0 or np.abs(xi[self._linf]).max() <= 1.0) and all(
-                float(np.linalg.norm(xi[sl])) <= 1.0 for sl in self._l2
-            ):
-                return True
+        inner = self._inner_map
+        if inner is not None and self._certificate.accepts(x, inner @ (x - self.terminal.c)):
+            return True
         if self._box_ellipsoid is not None:
             verdict = self._box_ellipsoid.decide(x, 1.0 + self.tol)
             if verdict is not None:
                 return verdict
-        return exact.depth(x) <= 1.0 + self.tol
+        return self._certificate.accepts(x, exact.solve(x)[1])
 
 
 def _checked_inner_map(F: CCG, inner_map: np.ndarray | None) -> np.ndarray | None:

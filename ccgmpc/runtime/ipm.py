@@ -53,6 +53,7 @@ from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.runtime.elimination import eliminate
 from ccgmpc.runtime.ladder import LadderBackend
 from ccgmpc.runtime.native import load_extension
+from ccgmpc.runtime.status import SolveStatus
 
 IPM_ABI = 2
 """Version of ipm.c's entry points that this module calls."""
@@ -94,12 +95,12 @@ the unit ball and the generator variables have norm ≤ 1.  On an infeasible pro
 grows along such a direction within about ten iterations, so the iteration stops
 there instead of at ``MAX_ITER``; the verdict is still Clarabel's."""
 
-_STATUS: dict[int, tuple[bool, str]] = {
-    1: (True, "solved"),
-    0: (False, "iteration limit reached"),
-    -1: (False, "numerical error"),
-    -2: (False, "iterates diverge (likely infeasible)"),
-    -3: (False, "infeasible by a Farkas direction (to precision)"),
+_STATUS: dict[int, tuple[SolveStatus, str]] = {
+    1: (SolveStatus.SOLVED, "solved"),
+    0: (SolveStatus.ITERATION_LIMIT, "iteration limit reached"),
+    -1: (SolveStatus.NUMERICAL_ERROR, "numerical error"),
+    -2: (SolveStatus.DIVERGED, "iterates diverge (a hint of infeasibility, no verdict)"),
+    -3: (SolveStatus.FARKAS_HINT, "stopped at a Farkas direction (a hint, no verdict)"),
 }
 
 
@@ -197,7 +198,7 @@ class DenseIPM:
         """(scaled primal residual, scaled dual residual, gap) at the last iterate."""
         return float(self._info[1]), float(self._info[2]), float(self._info[3])
 
-    def solve(self, b: np.ndarray) -> tuple[bool, str, np.ndarray, int]:
+    def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, np.ndarray, int]:
         """Solve for b from the start to ``tol``."""
         if b.shape != self._b.shape:
             raise ValueError(f"b must have shape {self._b.shape}, got {b.shape}")
@@ -206,7 +207,8 @@ class DenseIPM:
             bE = b[self._eq]
             gap = float(np.abs(self._residual_map @ bE).max(initial=0.0))
             if not gap <= EQUALITY_TOL * max(1.0, float(np.abs(bE).max(initial=0.0))):
-                return False, "inconsistent equality rows", np.zeros(self._z.size), 0
+                words = "inconsistent equality rows"
+                return SolveStatus.NOT_SOLVED, words, np.zeros(self._z.size), 0
         return self._run(self._tol, resume=False)
 
     def refine(self) -> tuple[np.ndarray, int]:
@@ -216,12 +218,12 @@ class DenseIPM:
         _, _, z, its = self._run(REFINE_TOL, resume=True)
         return z, its
 
-    def _run(self, tol: float, resume: bool) -> tuple[bool, str, np.ndarray, int]:
+    def _run(self, tol: float, resume: bool) -> tuple[SolveStatus, str, np.ndarray, int]:
         code = int(self._call(*self._args, tol, int(resume)))
-        ok, words = _STATUS.get(code, (False, f"unknown status {code}"))
-        if ok and not np.isfinite(self._z).all():
-            ok, words = False, "non-finite solution"
-        return ok, words, self._z.copy(), int(self._info[0])
+        status, words = _STATUS.get(code, (SolveStatus.NOT_SOLVED, f"unknown status {code}"))
+        if status.usable and not np.isfinite(self._z).all():
+            status, words = SolveStatus.NUMERICAL_ERROR, "non-finite solution"
+        return status, words, self._z.copy(), int(self._info[0])
 
 
 def _required_library() -> ctypes.CDLL:
