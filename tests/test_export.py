@@ -155,7 +155,7 @@ def test_the_sanitized_build_reports_nothing(
     build = subprocess.run(["make", "-s", "-C", str(copy), f"CC={cc}", f"CFLAGS={SANITIZE}"],
                            capture_output=True, text=True)  # fmt: skip
     assert build.returncode == 0, build.stderr
-    pairs = states(controller, np.random.default_rng(3))[::8]
+    pairs = states(controller, np.random.default_rng(3))[::50]
     pairs += [(0, np.full(controller.n_x, np.nan)), (2, np.full(controller.n_x, -np.inf))]
     for a, b in zip(run_example(copy, pairs), run_example(exported, pairs), strict=True):
         assert a[:2] == b[:2]

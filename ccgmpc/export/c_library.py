@@ -38,7 +38,7 @@ from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.runtime import handover as handover_test
 from ccgmpc.runtime import ipm, polish
-from ccgmpc.runtime.checks import SuccessorCertificate
+from ccgmpc.runtime.checks import InputProjector, SuccessorCertificate
 from ccgmpc.runtime.controller import Controller
 from ccgmpc.runtime.handover import BoxEllipsoidTest
 from ccgmpc.sets import CCG
@@ -304,6 +304,47 @@ def _certificate(arrays: _Arrays, stem: str, cert: SuccessorCertificate, Z: CCG)
     return _struct(fields)
 
 
+HINT_SAMPLES = 6
+"""Sample states of S_m on which the generator hint of problem m is verified."""
+
+
+def generator_hints(ctrl: Controller, seed: int = 0) -> dict[int, int]:
+    """Per problem m, where its solution z holds a generator vector ξ of the successor in
+    Ŝ_{m−1}: the start s of the first slice z[s : s + n_ξ] (the runtime's own hint tried
+    first) from which the successor certificate certifies A x + B u(0) on every one of
+    ``HINT_SAMPLES`` sample states x of S_m; −1 when none does.
+
+    The C library has no distance solver behind its certificate, so an answer whose hint
+    does not certify is refused there; a hint located at one state only (the runtime's,
+    from the central point) may be a coincidence, hence the samples.  Which slice is used
+    never matters for soundness: the certificate certifies whatever it is given."""
+    rng = np.random.default_rng(seed)
+    project = InputProjector(ctrl.U)
+    hints = {}
+    for m, problem in ctrl.problems.items():
+        cert = SuccessorCertificate(ctrl.design.tightened[m - 1])
+        solver, polisher = ipm.DenseIPM(problem), polish.Polisher(problem)
+        answers = []
+        for x in ctrl.sequence[m].sample(HINT_SAMPLES, rng):
+            b = problem.b(x)
+            ok, _, z, _ = solver.solve(b)
+            if not ok:
+                continue
+            exact = polisher.polish(z, b, solver.dual)
+            z = exact.z if exact.certified else z
+            answers.append((ctrl.A @ x + ctrl.B @ project(problem.first_input(z)), z))
+        n = cert._n_xi
+        own = ctrl._xi.get(m)
+        starts = ([own.start] if own is not None else []) + list(range(problem.n_variables - n + 1))
+        hints[m] = next(
+            (s for s in starts if answers and all(
+                cert.miss(y, z[s : s + n]) <= ctrl.successor_tol for y, z in answers
+            )),
+            -1,
+        )  # fmt: skip
+    return hints
+
+
 def _first_input(problem: ConicProblem) -> tuple[np.ndarray, np.ndarray]:
     """(U0, offset) with u(0) = U0 z + offset (:meth:`ConicProblem.first_input`)."""
     start, n_u = problem.u_slice[0], problem.n_u
@@ -339,13 +380,14 @@ def _runtime_data(
     _input_set(d, ctrl.U)
     _handover(d, ctrl)
     certs, problems = [], []
+    hints = generator_hints(ctrl)
     for pos, (idx, problem) in enumerate(ctrl.problems.items()):
         Z = ctrl.design.tightened[idx - 1]
         cert = SuccessorCertificate(Z)
         certs.append(_certificate(d, f"c{pos}", cert, Z))
         d.max_xi = max(d.max_xi, cert._n_xi)
         d.max_w = max(d.max_w, cert._p + cert._n)
-        problems.append(_problem(d, pos, idx, problem, ctrl, residual_maps))
+        problems.append(_problem(d, pos, idx, problem, ctrl, residual_maps, hints))
     d.raw(f"static const cert_t CERTS[{len(certs)}] = {{")
     d.raw(",\n".join("    " + c for c in certs))
     d.raw("};")
@@ -362,10 +404,11 @@ def _problem(
     problem: ConicProblem,
     ctrl: Controller,
     residual_maps: dict[int, np.ndarray | None],
+    hints: dict[int, int],
 ) -> str:
     lo, hi = ctrl._hulls[idx]
     U0, offset = _first_input(problem)
-    hint = ctrl._xi.get(idx)
+    hint = hints[idx]
     residual = residual_maps[idx]
     eq = ConeRows.of(problem.cones).zero
     fields = [
@@ -373,7 +416,7 @@ def _problem(
         ("b0", d.add(f"p{pos}_b0", problem.b0)), ("Bx", d.add(f"p{pos}_Bx", problem.Bx)),
         ("lo", d.add(f"p{pos}_lo", lo)), ("hi", d.add(f"p{pos}_hi", hi)),
         ("U0", d.add(f"p{pos}_U0", U0)), ("u_off", d.add(f"p{pos}_uoff", offset)),
-        ("hint", str(-1 if hint is None else hint.start)), ("cert", f"&CERTS[{pos}]"),
+        ("hint", str(hint)), ("cert", f"&CERTS[{pos}]"),
         ("n_eq", str(len(eq) if residual is not None else 0)),
         ("eq", d.add(f"p{pos}_eq", eq if residual is not None else [0], integer=True)),
         ("eq_map", "NULL" if residual is None else d.add(f"p{pos}_eqmap", residual)),
