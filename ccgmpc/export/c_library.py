@@ -406,7 +406,7 @@ def _problem(
     residual_maps: dict[int, np.ndarray | None],
     hints: dict[int, int],
 ) -> str:
-    lo, hi = ctrl._hulls[idx]
+    lo, hi = ctrl._rule.hull(idx)
     U0, offset = _first_input(problem)
     hint = hints[idx]
     residual = residual_maps[idx]

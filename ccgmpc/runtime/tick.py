@@ -98,6 +98,10 @@ class IndexRule:
         """The sequence index of the set on which problem ``idx`` is feasible."""
         return min(idx + self.N, self.sequence_length) if self.mode == "thesis" else idx
 
+    def hull(self, idx: int) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the widened interval hull of problem ``idx``'s region (:func:`_hull`)."""
+        return self._hulls[idx]
+
     def excludes(self, idx: int, x: np.ndarray) -> bool:
         """True when x lies outside the interval hull of problem ``idx``'s region."""
         lo, hi = self._hulls[idx]
