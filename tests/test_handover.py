@@ -247,3 +247,24 @@ def test_no_certified_tolerance_means_no_handover() -> None:
     cert = HandoverCertificate(F, 1e-20, A, B, K)
     assert not cert.accepts(np.zeros(2), np.zeros(2))
     assert HandoverCertificate(F, 1e-6, A, B, K).accepts(np.zeros(2), np.zeros(2))
+
+
+def test_the_box_stage_decides_the_states_next_to_the_terminal_set(ctrl: Controller) -> None:
+    """Regression: near the terminal set (problem 1's region, where every tick first asks
+    whether x ∈ X_0) about a third of the states once went to the exact conic test, ~0.15 ms
+    each.  The box stage decides at least 90 % of them, and every verdict agrees with the
+    reference (a yes is inside the certified margin, a no beyond it)."""
+    from ccgmpc.sim.linear import start_state
+
+    F, ref = ctrl.terminal, Reference(ctrl.terminal)
+    limit = 1.0 + ctrl._handover_decision.tol
+    box = BoxEllipsoidTest(F)
+    rng = np.random.default_rng(0)
+    states = [start_state(ctrl, kind, rng, index=1) for kind in ("boundary", "interior") * 20]
+    states += [F.c + 0.999 * (x - F.c) for x in F.sample(20, rng=1)]
+    verdicts = [box.decide(x, limit) for x in states]
+    for x, verdict in zip(states, verdicts, strict=True):
+        assert verdict is not True or not ref.outside(x, limit)
+        assert verdict is not False or not ref.inside(x, limit)
+    assert sum(v is None for v in verdicts) <= len(states) // 10
+    assert sum(v is True for v in verdicts) >= 20
