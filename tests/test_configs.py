@@ -56,13 +56,18 @@ def test_every_config_claims_a_mode() -> None:
     assert CONFIGS and all(claimed_modes(p) for p in CONFIGS)
 
 
+def ccg_constraints(Z: CCG, xi: cp.Variable, radius: cp.Expression | float) -> list:
+    """A ξ = b and ‖ξ_block‖ ≤ radius for every block of Z (ℓ∞ or ℓ2), written out in cvxpy."""
+    cons = [cp.norm(xi[sl], "inf" if kind == "linf" else 2) <= radius for kind, sl in Z.blocks()]
+    if Z.n_constraints:
+        cons.append(Z.A @ xi == Z.b)
+    return cons
+
+
 def cvxpy_depth(Z: CCG, y: np.ndarray) -> float:
     """min t s.t. y = G ξ + c, A ξ = b, ‖ξ_block‖ ≤ t for every block: y ∈ Z iff t ≤ 1."""
     xi, t = cp.Variable(Z.n_generators), cp.Variable()
-    cons = [Z.G @ xi + Z.c == y]
-    if Z.n_constraints:
-        cons.append(Z.A @ xi == Z.b)
-    cons += [cp.norm(xi[sl], "inf" if kind == "linf" else 2) <= t for kind, sl in Z.blocks()]
+    cons = [Z.G @ xi + Z.c == y, *ccg_constraints(Z, xi, t)]
     cp.Problem(cp.Minimize(t), cons).solve(solver=cp.CLARABEL)
     return float(t.value)
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from test_configs import ccg_constraints
 from typer.testing import CliRunner
 
 from ccgmpc.cli import app
@@ -113,11 +114,8 @@ def cvxpy_support(Z: CCG, dims: tuple[int, int]) -> Callable[[np.ndarray], float
     """l ↦ max lᵀ(G_P ξ + c_P) s.t. A ξ = b, ‖ξ_block‖ ≤ 1: the support function of the
     projection of Z on ``dims``, by cvxpy (one parametric problem for all directions)."""
     xi, direction = cp.Variable(Z.n_generators), cp.Parameter(2)
-    cons = [cp.norm(xi[sl], "inf" if kind == "linf" else 2) <= 1 for kind, sl in Z.blocks()]
-    if Z.n_constraints:
-        cons.append(Z.A @ xi == Z.b)
     G, c = Z.G[list(dims)], Z.c[list(dims)]
-    problem = cp.Problem(cp.Maximize(direction @ (G @ xi + c)), cons)
+    problem = cp.Problem(cp.Maximize(direction @ (G @ xi + c)), ccg_constraints(Z, xi, 1.0))
 
     def h(value: np.ndarray) -> float:
         direction.value = value
