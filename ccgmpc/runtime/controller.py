@@ -185,7 +185,7 @@ class Controller:
         self.polish_note = f"{engines} active-set polish" if polish else "off"
         self._project = InputProjector(U)
         self._xi: dict[int, slice | None] = {}
-        self._judge = Judge(self.A, self.B, design, self.problems, self._project, self._xi)
+        self._judge = Judge(self.A, design, self.problems, self._project, self._xi)
         self.solution_tol, self.successor_tol = self._judge.solution_tol, self._judge.successor_tol
         choice = choose_backend(
             solver, list(self.problems.values()), cache_file=cache_file, polish=polish,

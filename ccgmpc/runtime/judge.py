@@ -9,7 +9,8 @@ tolerance (the dense solver's ``refine``), the refined answer is polished instea
 into U (:class:`~ccgmpc.runtime.checks.InputProjector`).
 
 * Robust mode, problem m: accepted iff :class:`~ccgmpc.runtime.checks.SuccessorCertificate`
-  certifies that y = A x + B u lies within ε = ``successor_tol`` (∞-distance) of Ŝ_{m−1}.
+  certifies that the exact y = A x + B u (its rounding included) lies within
+  ε = ``successor_tol`` (∞-distance) of Ŝ_{m−1}.
   Ŝ_{m−1} ⊕ ε·B∞ ⊕ D ⊆ S_{m−1} then gives x⁺ ∈ S_{m−1} for every d ∈ D, whatever
   accuracy the solver reported.  ε is the margin of the certificate's ``sequence.robust``
   claim, capped by the design's solver margin.
@@ -94,13 +95,11 @@ class Judge:
     def __init__(
         self,
         A: np.ndarray,
-        B: np.ndarray,
         design: Design,
         problems: Mapping[int, ConicProblem],
         project: InputProjector,
         hints: Mapping[int, slice | None],
     ) -> None:
-        self._A, self._B = A, B
         self._problems = problems
         self._project = project
         self._hints = hints
