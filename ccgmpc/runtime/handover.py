@@ -65,7 +65,8 @@ def lqr_tolerance(F: CCG, tol: float, A: np.ndarray, B: np.ndarray, K: np.ndarra
     (A_cl = A − B K) with δ = τ ‖A_cl‖∞ ‖G‖∞ (docs/design.md, "Handover tolerance").
 
     With N_G = ‖G‖∞, N_A = ‖A − B K‖∞ bracketed as N⁻ ≤ N ≤ N⁺ for any floating-point
-    evaluation (the build's included), δ⁻ = τ N_G⁻ N_A⁻ (1 − 4 eps) ≤ δ, the rounding of
+    evaluation (the build's included; N_A⁻ allows for two roundings of A − B K, the build's
+    and this one), δ⁻ = τ N_G⁻ N_A⁻ (1 − 4 eps) ≤ δ, the rounding of
     u and of the build's A_cl bounded by ε_u = (‖B‖∞ n·eps ‖K‖∞ + e_cl) x_max
     (x_max = ‖c‖∞ + 2 N_G ≥ ‖x‖∞ when the depth is at most 2, e_cl = (m + 1)·eps·‖|A| +
     |B||K|‖∞ ≥ ‖fl(A − B K) − (A − B K)‖∞) and k = 1 (2 when F has equality rows, whose
@@ -82,7 +83,7 @@ def lqr_tolerance(F: CCG, tol: float, A: np.ndarray, B: np.ndarray, K: np.ndarra
     err = (n_u + 1) * _EPS * _row_norm(spread) * (1 + (n_x + n_u + 4) * _EPS)
     n_a = _row_norm(A_cl)
     a_hi = (n_a * (1 + (n_x + 2) * _EPS) + err) * (1 + 2 * _EPS)
-    a_lo = (n_a * (1 - (n_x + 2) * _EPS) - err) * (1 - 2 * _EPS)
+    a_lo = (n_a * (1 - (n_x + 2) * _EPS) - 2 * err) * (1 - 2 * _EPS)
     n_g = _row_norm(F.G)
     g_hi = n_g * (1 + (F.n_generators + 2) * _EPS)
     g_lo = n_g * (1 - (F.n_generators + 2) * _EPS)
