@@ -20,8 +20,9 @@ terminal set Ω_k (default: the smallest admissible k).  ``model.drag`` adds a
 linear drag v̇ = a − K_d v per axis (K_d = diag(drag) in 1/s, default 0: the
 triple integrator), and ``disturbance.estimate: {bound: W, rate: δ}`` declares
 an onboard estimate â of the external acceleration with |â|∞ ≤ W and
-|â⁺ − â|∞ ≤ δ per tick, whose budget the build tightens X and checks D by
-(docs/design.md, "Drag and the external-acceleration estimate").
+|â⁺ − â|∞ ≤ δ per tick: the build tightens the thrust ball by W and checks
+that D holds the δ-box (docs/design.md, "Drag and the external-acceleration
+estimate").
 
 Every numeric field is bounded (docs/spec.md lists the bounds and their
 reasons); ``N·n_horizons`` is at most :data:`MAX_SEQUENCE` so that a build
