@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import clarabel
@@ -65,27 +65,19 @@ class ConicProblem:
     lift_0: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        n_z = self.q.size
-        m = self.b0.size
-        lifts = (self.lift, self.lift_x, self.lift_0)
-        if any(v is not None for v in lifts):
-            if any(v is None for v in lifts):
-                raise ValueError("lift, lift_x and lift_0 must be given together")
-            n_full = self.lift_0.size  # type: ignore[union-attr]
-            if self.lift.shape != (n_full, n_z) or self.lift_x.shape != (n_full, self.n_x):  # type: ignore[union-attr]
-                raise ValueError(f"lift must be {n_full}×{n_z} and lift_x {n_full}×{self.n_x}")
-        if self.P.shape != (n_z, n_z):
-            raise ValueError(f"P must be {n_z}×{n_z}, got {self.P.shape}")
-        if self.A.shape != (m, n_z):
-            raise ValueError(f"A must be {m}×{n_z}, got {self.A.shape}")
-        if self.Bx.shape != (m, self.n_x):
-            raise ValueError(f"Bx must be {m}×{self.n_x}, got {self.Bx.shape}")
-        if sum(d for _, d in self.cones) != m:
-            raise ValueError("cone dimensions do not cover the rows of A")
-        if self.role not in ROLES:
-            raise ValueError(f"role must be one of {ROLES}, got {self.role!r}")
-        if any(k not in CONE_NAMES for k, _ in self.cones):
-            raise ValueError(f"cone kinds must be in {CONE_NAMES}")
+        """Check every invariant the runtime's solvers rely on (:func:`_check`): this
+        constructor is the one place a problem enters the runtime."""
+        object.__setattr__(self, "cones", _check_cones(self.cones))
+        _check(self)
+
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]:
+        """Pickles and copies are rebuilt through the constructor, so they pass its checks."""
+        return _rebuild, ({f.name: getattr(self, f.name) for f in fields(self)},)
+
+    def symmetric_P(self) -> np.ndarray:
+        """The dense symmetric P the stored one stands for, triu(P) + triu(P, 1)ᵀ (the
+        constructor admits its upper triangle alone, or the whole symmetric matrix)."""
+        return _symmetric(self.P)
 
     @property
     def n_variables(self) -> int:
@@ -153,6 +145,109 @@ class ConicProblem:
         return out
 
 
+C_INT_MAX = 2**31 - 1
+"""The compiled solvers index rows, variables and non-zeros with C ints."""
+PSD_RTOL = 1e-10
+"""Smallest eigenvalue of the symmetric P admitted, relative to max(1, its largest)."""
+
+
+def _is_int(value: Any, low: int) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= low
+
+
+def _check_cones(cones: Any) -> tuple[tuple[ConeName, int], ...]:
+    """The cone list as ``(kind, dim)`` tuples of a known kind and an int dim ≥ 1 (a block of
+    size 0 has no head row: the compiled solvers would read past the data)."""
+    try:
+        pairs = [(kind, dim) for kind, dim in cones]
+    except (TypeError, ValueError):
+        raise ValueError("cones must be a sequence of (kind, dim) pairs") from None
+    for kind, dim in pairs:
+        if kind not in CONE_NAMES:
+            raise ValueError(f"cone kinds must be in {CONE_NAMES}, got {kind!r}")
+        if not _is_int(dim, 1):
+            raise ValueError(f"every cone has dimension >= 1, got ({kind!r}, {dim!r})")
+    return tuple((kind, int(dim)) for kind, dim in pairs)
+
+
+def _finite(name: str, values: Any) -> None:
+    data = values.data if sp.issparse(values) else values
+    if not np.isfinite(np.asarray(data, dtype=float)).all():
+        raise ValueError(f"{name} has non-finite entries")
+
+
+def _check(p: ConicProblem) -> None:
+    """Shapes, sizes within C ints, finite data, P symmetric positive semidefinite (stored
+    as its upper triangle, or whole), cone rows = rows of A, role, n_u, n_x and the slices
+    inside z; ValueError (one line) on the first failure."""
+    for name in ("P", "A"):
+        if not sp.issparse(getattr(p, name)):
+            raise ValueError(f"{name} must be a scipy sparse matrix")
+    for name, ndim in (("q", 1), ("b0", 1), ("Bx", 2)):
+        value = getattr(p, name)
+        if not isinstance(value, np.ndarray) or value.ndim != ndim:
+            raise ValueError(f"{name} must be a {ndim}-dimensional numpy array")
+    if not (_is_int(p.index, 0) and _is_int(p.n_u, 1) and _is_int(p.n_x, 1)):
+        raise ValueError(f"index, n_u, n_x must be integers (>= 0, 1, 1): {p.index, p.n_u, p.n_x}")
+    if p.role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {p.role!r}")
+    n_z, m = p.q.size, p.b0.size
+    if max(n_z, m, p.P.nnz, p.A.nnz) > C_INT_MAX or n_z < 1:
+        raise ValueError(f"{n_z} variables, {m} rows: not a size the solvers index")
+    if p.P.shape != (n_z, n_z):
+        raise ValueError(f"P must be {n_z}×{n_z}, got {p.P.shape}")
+    if p.A.shape != (m, n_z):
+        raise ValueError(f"A must be {m}×{n_z}, got {p.A.shape}")
+    if p.Bx.shape != (m, p.n_x):
+        raise ValueError(f"Bx must be {m}×{p.n_x}, got {p.Bx.shape}")
+    if sum(d for _, d in p.cones) != m:
+        raise ValueError(f"the cone dimensions sum to {sum(d for _, d in p.cones)}, not {m} rows")
+    for name in ("P", "q", "A", "b0", "Bx"):
+        _finite(name, getattr(p, name))
+    _check_psd(p.P)
+    n_full = _check_lift(p)
+    for name, width in (("u_slice", p.n_u), ("x_slice", p.n_x)):
+        lo, hi = getattr(p, name)
+        if not (_is_int(lo, 0) and _is_int(hi, lo) and hi <= n_full and (hi - lo) % width == 0):
+            raise ValueError(f"{name} ({lo}, {hi}) is not a range of whole vectors inside z")
+
+
+def _check_psd(P: sp.spmatrix) -> None:
+    """P's lower triangle is zero or mirrors the upper one (the solvers read
+    triu(P) + triu(P, 1)ᵀ), and that matrix is positive semidefinite to ``PSD_RTOL``."""
+    lower = sp.tril(P, -1)
+    if lower.nnz and abs(lower - sp.triu(P, 1).T).max() > 0.0:
+        raise ValueError("P must be stored as its upper triangle or be symmetric")
+    S = _symmetric(P)
+    eig = np.linalg.eigvalsh(S) if S.size else np.zeros(1)
+    if eig.min() < -PSD_RTOL * max(1.0, float(np.abs(eig).max())):
+        raise ValueError(f"P is not positive semidefinite (eigenvalue {eig.min():.3e})")
+
+
+def _rebuild(kwargs: dict[str, Any]) -> ConicProblem:
+    return ConicProblem(**kwargs)
+
+
+def _symmetric(P: sp.spmatrix) -> np.ndarray:
+    U = sp.triu(P).toarray()
+    return U + np.triu(U, 1).T
+
+
+def _check_lift(p: ConicProblem) -> int:
+    """The length of z in the compiled layout, after checking the lift's shapes."""
+    lifts = (p.lift, p.lift_x, p.lift_0)
+    if all(v is None for v in lifts):
+        return p.q.size
+    if any(v is None for v in lifts):
+        raise ValueError("lift, lift_x and lift_0 must be given together")
+    n_full = np.asarray(p.lift_0).size
+    if p.lift.shape != (n_full, p.q.size) or np.shape(p.lift_x) != (n_full, p.n_x):  # type: ignore[union-attr]
+        raise ValueError(f"lift must be {n_full}×{p.q.size} and lift_x {n_full}×{p.n_x}")
+    for name, value in zip(("lift", "lift_x", "lift_0"), lifts, strict=True):
+        _finite(name, value)
+    return n_full
+
+
 @dataclass(frozen=True, eq=False)
 class _Readout:
     """u(0..N−1) = inputs·y + inputs_0 and x(0..N) = states·y + states_x·x + states_0 for a
@@ -188,8 +283,8 @@ class ConeRows:
 
     ``kinds`` is the kind of every row; ``zero`` and ``nonneg`` are the rows of those
     cones; ``soc_heads`` the first row of every second-order block, ``soc_dims`` its
-    size, ``soc_tails`` the other rows of all blocks concatenated and ``soc_segments``
-    where each block's tail starts within ``soc_tails`` (for ``np.add.reduceat``).
+    size, ``soc_tails`` the other rows of all blocks concatenated and ``soc_blocks`` the
+    block of each of them (a block of size 1 has no tail: :meth:`tail_sums`).
     """
 
     kinds: np.ndarray
@@ -198,7 +293,7 @@ class ConeRows:
     soc_heads: np.ndarray
     soc_dims: np.ndarray
     soc_tails: np.ndarray
-    soc_segments: np.ndarray
+    soc_blocks: np.ndarray
 
     @classmethod
     def of(cls, cones: Sequence[tuple[ConeName, int]]) -> ConeRows:
@@ -213,15 +308,17 @@ class ConeRows:
             soc_heads=np.array([st for st, _ in soc], dtype=int),
             soc_dims=np.array([d for _, d in soc], dtype=int),
             soc_tails=np.concatenate(tails).astype(int) if tails else np.zeros(0, dtype=int),
-            soc_segments=np.cumsum([0] + [d - 1 for _, d in soc])[:-1].astype(int),
+            soc_blocks=np.repeat(np.arange(len(soc)), [d - 1 for _, d in soc]).astype(int),
         )
+
+    def tail_sums(self, values: np.ndarray) -> np.ndarray:
+        """Per second-order block, the sum of ``values`` (one per row of ``soc_tails``) over
+        its tail; 0 for a block of size 1."""
+        return np.bincount(self.soc_blocks, weights=values, minlength=self.soc_heads.size)
 
     def gaps(self, v: np.ndarray) -> np.ndarray:
         """v₀ − ‖v₁:‖ for every second-order block (≥ 0 inside the cone)."""
-        if not self.soc_heads.size:
-            return np.zeros(0)
-        tails = np.add.reduceat(v[self.soc_tails] ** 2, self.soc_segments)
-        return v[self.soc_heads] - np.sqrt(tails)
+        return v[self.soc_heads] - np.sqrt(self.tail_sums(v[self.soc_tails] ** 2))
 
     def violation(self, s: np.ndarray) -> float:
         """How far s is outside K: max(|s_zero|, −s_nonneg, −gap of each SOC block), ≥ 0."""

@@ -239,7 +239,6 @@ def _problems(a: Artifacts, n: int, m: int) -> None:
         n_full = p.lift_0.size if p.lift_0 is not None else p.n_variables
         _fail_unless(p.role == role, f"{where} has role {p.role!r}, expected {role!r}")
         _fail_unless((p.n_x, p.n_u) == (n, m), f"{where} has n_x={p.n_x}, n_u={p.n_u}")
-        _fail_unless(all(_is_int(d, 1) for _, d in p.cones), f"{where} has a cone of dimension < 1")
         for name, length in (("u_slice", a.N * m), ("x_slice", (a.N + 1) * n)):
             lo, hi = getattr(p, name)
             _fail_unless(

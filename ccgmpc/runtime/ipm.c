@@ -13,6 +13,14 @@
  * Cholesky factorisation per iteration.  No allocation (the caller passes the
  * workspace), no global state: one problem may be used from several threads with
  * one workspace each.
+ *
+ * C API (stable; ccg_ipm_problem's fields, their order and types unchanged): ccg_ipm_abi,
+ * ccg_ipm_dwork, ccg_ipm_solve as before; added ccg_ipm_layout (the struct's layout
+ * report, checked against the ctypes mirror at load), ccg_ipm_padded (the padding of
+ * G's dimensions) and ccg_ipm_padding_is_zero (the zero-padding invariant).
+ *
+ * Plain C99: the GCC/Clang vector extension and target_clones are used when present,
+ * else the same kernels run on a portable four-double struct.
  */
 #ifdef CCG_PYTHON_MODULE
 #define PY_SSIZE_T_CLEAN
@@ -26,30 +34,44 @@
 
 #define CCG_IPM_ABI 2
 
+/* The problem's fields, in the order of the struct (and of its ctypes mirror in ipm.py). */
+#define CCG_IPM_FIELDS(X)                                                                    \
+    X(int, n) X(int, m) X(int, n_eq) X(int, n_w) X(int, n_k) X(int, n_nn) X(int, n_soc)       \
+    X(const int *, eq)     /* n_eq zero-cone rows of b */                                     \
+    X(const int *, krow)   /* n_k rows of b in K order: non-negative rows, then each block */ \
+    X(const int *, dim)    /* n_soc sizes (>= 1) of the second-order blocks, in K order */    \
+    X(const double *, Gt)  /* pad4(n_w) x pad4(n_k): G' = (A_K N)', zero-padded */            \
+    X(const double *, H)   /* n_w x n_w: N'PN */                                              \
+    X(const double *, L0)  /* n_w x n_w: lower Cholesky factor of H + G'G + reg I */          \
+    X(const double *, c0)  /* n_w: N'q */                                                     \
+    X(const double *, Tc)  /* n_w x n_eq: N'P A_E^+ */                                        \
+    X(const double *, Th)  /* n_k x n_eq: A_K A_E^+ */                                        \
+    X(const double *, N)   /* n x n_w */                                                      \
+    X(const double *, AEp) /* n x n_eq: A_E^+ */                                              \
+    X(double, step_fraction) X(double, reg) X(double, diverged) X(double, farkas)            \
+    X(int, max_iter)
+
 typedef struct {
-    int n, m, n_eq, n_w, n_k, n_nn, n_soc;
-    const int *eq;     /* n_eq zero-cone rows of b */
-    const int *krow;   /* n_k rows of b in K order: non-negative rows, then each block */
-    const int *dim;    /* n_soc sizes of the second-order blocks, in K order */
-    const double *Gt;  /* pad4(n_w) x pad4(n_k): G' = (A_K N)', zero-padded */
-    const double *H;   /* n_w x n_w: N'PN */
-    const double *L0;  /* n_w x n_w: lower Cholesky factor of H + G'G + reg I */
-    const double *c0;  /* n_w: N'q */
-    const double *Tc;  /* n_w x n_eq: N'P A_E^+ */
-    const double *Th;  /* n_k x n_eq: A_K A_E^+ */
-    const double *N;   /* n x n_w */
-    const double *AEp; /* n x n_eq: A_E^+ */
-    double step_fraction, reg, diverged, farkas;
-    int max_iter;
+    CCG_IPM_FIELDS(CCG_DECLARE)
 } ccg_ipm_problem;
 
 enum { IPM_SOLVED = 1, IPM_MAX_ITER = 0, IPM_NUMERICAL = -1, IPM_DIVERGED = -2, IPM_FARKAS = -3 };
 
 int ccg_ipm_abi(void) { return CCG_IPM_ABI; }
 
+/* sizeof(ccg_ipm_problem), then the offset and size of each field (ccg_layout). */
+size_t ccg_ipm_layout(size_t *out, size_t cap) {
+#define CCG_STRUCT ccg_ipm_problem
+    const size_t report[] = {sizeof(CCG_STRUCT), CCG_IPM_FIELDS(CCG_OFFSET_SIZE)};
+#undef CCG_STRUCT
+    return ccg_layout(report, sizeof report / sizeof *report, out, cap);
+}
+
 /* Rows of G' and of W^{-1}G' are padded to a multiple of 4 doubles (and their number to a
  * multiple of 4 rows) with zeros, so that the vector kernels need no tail. */
 static int pad4(int n) { return (n + 3) & ~3; }
+
+int ccg_ipm_padded(int n) { return pad4(n); }
 
 typedef struct {
     double *M, *Ght, *w, *c, *rd, *Hw, *dw;
@@ -81,37 +103,85 @@ static size_t carve(const ccg_ipm_problem *p, double *x, work_t *W) {
 
 size_t ccg_ipm_dwork(const ccg_ipm_problem *p) { return carve(p, NULL, NULL); }
 
-#define INLINE static inline __attribute__((always_inline))
-#pragma GCC diagnostic ignored "-Wpsabi" /* v4d never crosses a call: all users inline */
+/* 1 when the padding that the kernels read whole is zero, else 0: G' and W^{-1}G' (in
+ * the workspace) outside their n_w x n_k block, and h, z and tmp_k past n_k (dot4 reads
+ * padded rows, normal_matrix all pad4(n_w) rows; nothing ever writes there).  The
+ * workspace is only read. */
+int ccg_ipm_padding_is_zero(const ccg_ipm_problem *p, double *work) {
+    work_t W;
+    carve(p, work, &W);
+    int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k);
+    for (int a = 0; a < pad4(nw); ++a)
+        for (int i = 0; i < kp; ++i)
+            if ((a >= nw || i >= nk) && (p->Gt[(size_t)a * kp + i] != 0.0 ||
+                                         W.Ght[(size_t)a * kp + i] != 0.0))
+                return 0;
+    for (int i = nk; i < kp; ++i)
+        if (W.h[i] != 0.0 || W.z[i] != 0.0 || W.tmp_k[i] != 0.0) return 0;
+    return 1;
+}
 
-/* Four doubles; loads through memcpy, so no alignment is assumed. */
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wpsabi" /* v4d never crosses a call: all users inline */
+#elif defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(CCG_NO_VECTOR)
+/* Four doubles in one vector (the GCC/Clang extension); the operations are macros, so
+ * that no vector is passed by value. */
 typedef double v4d __attribute__((vector_size(32)));
+#define splat(x) ((v4d){(x), (x), (x), (x)})
+#define madd(acc, a, b) ((acc) + (a) * (b))
+#define add4(a, b) ((a) + (b))
+#define hsum(v) (((v)[0] + (v)[1]) + ((v)[2] + (v)[3]))
+#else
+/* Four doubles in a struct, for a compiler without the vector extension (or with
+ * CCG_NO_VECTOR defined): the same kernels, lane by lane. */
+typedef struct {
+    double x[4];
+} v4d;
 
+INLINE v4d splat(double x) {
+    v4d v = {{x, x, x, x}};
+    return v;
+}
+INLINE v4d madd(v4d acc, v4d a, v4d b) {
+    for (int i = 0; i < 4; ++i) acc.x[i] += a.x[i] * b.x[i];
+    return acc;
+}
+INLINE v4d add4(v4d a, v4d b) {
+    for (int i = 0; i < 4; ++i) a.x[i] += b.x[i];
+    return a;
+}
+INLINE double hsum(v4d v) { return (v.x[0] + v.x[1]) + (v.x[2] + v.x[3]); }
+#endif
+
+/* Loads through memcpy, so no alignment is assumed. */
 INLINE v4d load4(const double *x) {
     v4d v;
     memcpy(&v, x, sizeof v);
     return v;
 }
 
-INLINE double hsum(v4d v) { return (v[0] + v[1]) + (v[2] + v[3]); }
-
 /* a'b for n a multiple of 4 (padded rows). */
 INLINE double dot4(const double *a, const double *b, int n) {
-    v4d s0 = {0.0, 0.0, 0.0, 0.0}, s1 = s0;
+    v4d s0 = splat(0.0), s1 = s0;
     int i = 0;
     for (; i + 8 <= n; i += 8) {
-        s0 += load4(a + i) * load4(b + i);
-        s1 += load4(a + i + 4) * load4(b + i + 4);
+        s0 = madd(s0, load4(a + i), load4(b + i));
+        s1 = madd(s1, load4(a + i + 4), load4(b + i + 4));
     }
-    if (i < n) s0 += load4(a + i) * load4(b + i);
-    return hsum(s0 + s1);
+    if (i < n) s0 = madd(s0, load4(a + i), load4(b + i));
+    v4d sum = add4(s0, s1);
+    return hsum(sum);
 }
 
 /* a'b for any n. */
 INLINE double dot(const double *a, const double *b, int n) {
-    v4d s0 = {0.0, 0.0, 0.0, 0.0};
+    v4d s0 = splat(0.0);
     int i = 0;
-    for (; i + 4 <= n; i += 4) s0 += load4(a + i) * load4(b + i);
+    for (; i + 4 <= n; i += 4) s0 = madd(s0, load4(a + i), load4(b + i));
     double t = hsum(s0);
     for (; i < n; ++i) t += a[i] * b[i];
     return t;
@@ -129,17 +199,85 @@ INLINE void rows_t_v(const double *R, int nw, int kp, const double *v, double *o
     memset(out, 0, sizeof(double) * kp);
     for (int a = 0; a < nw; ++a) {
         const double *g = R + (size_t)a * kp;
-        v4d va = {v[a], v[a], v[a], v[a]};
+        v4d va = splat(v[a]);
         for (int i = 0; i < kp; i += 4) {
-            v4d o = load4(out + i) + va * load4(g + i);
+            v4d o = madd(load4(out + i), va, load4(g + i));
             memcpy(out + i, &o, sizeof o);
         }
     }
 }
 
+/* The blocks of K: the n_nn non-negative rows first, then second-order block k of
+ * p->dim[k] rows from row o on.  Every operation on K below is its non-negative part and
+ * one call per block of the per-cone helper soc_<operation>. */
+#define FOR_EACH_SOC(p, k, o) for (int k = 0, o = (p)->n_nn; k < (p)->n_soc; o += (p)->dim[k], ++k)
+
+/* u'Jv = u0 v0 - u1'v1 for one block of d rows. */
+INLINE double soc_jdot(const double *u, const double *v, int d) {
+    return u[0] * v[0] - dot(u + 1, v + 1, d - 1);
+}
+
+/* The Nesterov-Todd scaling of one block at (s, z): v (v'Jv = 1) and eta with
+ * W = eta (2vv' - J), and lam = W z; -1 when s or z is not inside Q^d. */
+INLINE int soc_scaling(const double *s, const double *z, int d, double *v, double *eta,
+                       double *lam) {
+    double ss = soc_jdot(s, s, d), zz = soc_jdot(z, z, d);
+    if (!(s[0] > 0.0 && z[0] > 0.0 && ss > 0.0 && zz > 0.0)) return -1;
+    double sn = sqrt(ss), zn = sqrt(zz);
+    double sz = (s[0] * z[0] + dot(s + 1, z + 1, d - 1)) / (sn * zn);
+    double gamma = sqrt(0.5 * (1.0 + sz));
+    v[0] = (s[0] / sn + z[0] / zn) / (2.0 * gamma);
+    for (int i = 1; i < d; ++i) v[i] = (s[i] / sn - z[i] / zn) / (2.0 * gamma);
+    double nv = sqrt(2.0 * (v[0] + 1.0));
+    v[0] = (v[0] + 1.0) / nv;
+    for (int i = 1; i < d; ++i) v[i] /= nv;
+    *eta = sqrt(sn / zn);
+    double t = dot(v, z, d);
+    lam[0] = *eta * (2.0 * v[0] * t - z[0]);
+    for (int i = 1; i < d; ++i) lam[i] = *eta * (2.0 * v[i] * t + z[i]);
+    return 0;
+}
+
+/* out = W x (inverse = 0) or W^{-1} x = (2 Jvv'J - J) x / eta for one block. */
+INLINE void soc_scale(const double *v, double eta, const double *x, int d, double *out,
+                      int inverse) {
+    double t = inverse ? soc_jdot(v, x, d) : dot(v, x, d), e = inverse ? 1.0 / eta : eta;
+    double sign = inverse ? -1.0 : 1.0;
+    out[0] = e * (2.0 * v[0] * t - x[0]);
+    for (int i = 1; i < d; ++i) out[i] = e * (sign * 2.0 * v[i] * t + x[i]);
+}
+
+/* out = u o v = (u'v, u0 v1 + v0 u1) for one block. */
+INLINE void soc_arrow(const double *u, const double *v, int d, double *out) {
+    double head = dot(u, v, d);
+    for (int i = 1; i < d; ++i) out[i] = u[0] * v[i] + v[0] * u[i];
+    out[0] = head;
+}
+
+/* out = l \ r, the x with l o x = r, for one block. */
+INLINE void soc_arrow_solve(const double *l, const double *r, int d, double *out) {
+    double x0 = soc_jdot(l, r, d) / soc_jdot(l, l, d);
+    out[0] = x0;
+    for (int i = 1; i < d; ++i) out[i] = (r[i] - x0 * l[i]) / l[0];
+}
+
+/* The largest a <= bound with u + a d in Q^d for u inside: the smallest positive root of
+ * (u + a d)'J(u + a d) = a^2 qa + 2 a qb + qc, qc / (-qb + sqrt(qb^2 - qa qc)), which
+ * exists when qa < 0 or qb < 0.  The discriminant is clamped at 0: a ray through the apex
+ * (every ray of a block of size 1) has qb^2 = qa qc exactly, and rounding must not turn
+ * that into "no root" (a clamped one only shortens the step). */
+INLINE double soc_max_step(const double *u, const double *dd, int d, double bound) {
+    double qa = soc_jdot(dd, dd, d), qb = soc_jdot(u, dd, d), qc = soc_jdot(u, u, d);
+    if (qa < 0.0 || qb < 0.0) {
+        double r = qc / (-qb + sqrt(fmax(qb * qb - qa * qc, 0.0)));
+        if (r < bound) return r;
+    }
+    return bound;
+}
+
 /* The Nesterov-Todd scaling at (s, z) (module docstring): d = sqrt(s/z) on the
- * non-negative rows; per block v (v'Jv = 1) and eta with W = eta (2vv' - J);
- * lam = W z.  Returns 0, or -1 when s or z has left the interior. */
+ * non-negative rows, soc_scaling per block; lam = W z.  Returns 0, or -1 when s or z has
+ * left the interior. */
 INLINE int scaling(const ccg_ipm_problem *p, work_t *W) {
     const double *s = W->s, *z = W->z;
     for (int i = 0; i < p->n_nn; ++i) {
@@ -147,102 +285,54 @@ INLINE int scaling(const ccg_ipm_problem *p, work_t *W) {
         W->d[i] = sqrt(s[i] / z[i]);
         W->lam[i] = sqrt(s[i] * z[i]);
     }
-    int o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k) {
-        int d = p->dim[k];
-        const double *sk = s + o, *zk = z + o;
-        double ss = sk[0] * sk[0] - dot(sk + 1, sk + 1, d - 1);
-        double zz = zk[0] * zk[0] - dot(zk + 1, zk + 1, d - 1);
-        if (!(sk[0] > 0.0 && zk[0] > 0.0 && ss > 0.0 && zz > 0.0)) return -1;
-        double sn = sqrt(ss), zn = sqrt(zz);
-        double sz = (sk[0] * zk[0] + dot(sk + 1, zk + 1, d - 1)) / (sn * zn);
-        double gamma = sqrt(0.5 * (1.0 + sz));
-        double *v = W->v + o;
-        v[0] = (sk[0] / sn + zk[0] / zn) / (2.0 * gamma);
-        for (int i = 1; i < d; ++i) v[i] = (sk[i] / sn - zk[i] / zn) / (2.0 * gamma);
-        double nv = sqrt(2.0 * (v[0] + 1.0));
-        v[0] = (v[0] + 1.0) / nv;
-        for (int i = 1; i < d; ++i) v[i] /= nv;
-        W->eta[k] = sqrt(sn / zn);
-        double t = dot(v, zk, d);
-        double *l = W->lam + o;
-        l[0] = W->eta[k] * (2.0 * v[0] * t - zk[0]);
-        for (int i = 1; i < d; ++i) l[i] = W->eta[k] * (2.0 * v[i] * t + zk[i]);
+    FOR_EACH_SOC(p, k, o) {
+        if (soc_scaling(s + o, z + o, p->dim[k], W->v + o, W->eta + k, W->lam + o) < 0)
+            return -1;
     }
     return 0;
 }
 
-/* out = W^{-1} x (inverse = 0: out = W x); W^{-1} = (2 Jvv'J - J) / eta per block. */
+/* out = W^{-1} x (inverse = 0: out = W x). */
 INLINE void scale(const ccg_ipm_problem *p, const work_t *W, const double *x, double *out,
                   int inverse) {
     for (int i = 0; i < p->n_nn; ++i) out[i] = inverse ? x[i] / W->d[i] : x[i] * W->d[i];
-    int o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k) {
-        int d = p->dim[k];
-        const double *v = W->v + o, *xk = x + o;
-        double *ok = out + o;
-        if (inverse) {
-            double t = v[0] * xk[0] - dot(v + 1, xk + 1, d - 1), e = 1.0 / W->eta[k];
-            ok[0] = e * (2.0 * v[0] * t - xk[0]);
-            for (int i = 1; i < d; ++i) ok[i] = e * (-2.0 * v[i] * t + xk[i]);
-        } else {
-            double t = dot(v, xk, d), e = W->eta[k];
-            ok[0] = e * (2.0 * v[0] * t - xk[0]);
-            for (int i = 1; i < d; ++i) ok[i] = e * (2.0 * v[i] * t + xk[i]);
-        }
-    }
+    FOR_EACH_SOC(p, k, o) soc_scale(W->v + o, W->eta[k], x + o, p->dim[k], out + o, inverse);
 }
 
-/* out = u o v (the Jordan product: u_i v_i, and per block (u'v, u0 v1 + v0 u1)). */
+/* out = u o v (the Jordan product: u_i v_i, and soc_arrow per block). */
 INLINE void arrow(const ccg_ipm_problem *p, const double *u, const double *v, double *out) {
     for (int i = 0; i < p->n_nn; ++i) out[i] = u[i] * v[i];
-    int o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k) {
-        int d = p->dim[k];
-        const double *uk = u + o, *vk = v + o;
-        double *ok = out + o;
-        double head = dot(uk, vk, d);
-        for (int i = 1; i < d; ++i) ok[i] = uk[0] * vk[i] + vk[0] * uk[i];
-        ok[0] = head;
-    }
+    FOR_EACH_SOC(p, k, o) soc_arrow(u + o, v + o, p->dim[k], out + o);
 }
 
 /* out = lam \ r, the x with lam o x = r. */
 INLINE void arrow_solve(const ccg_ipm_problem *p, const double *lam, const double *r,
                         double *out) {
     for (int i = 0; i < p->n_nn; ++i) out[i] = r[i] / lam[i];
-    int o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k) {
-        int d = p->dim[k];
-        const double *l = lam + o, *rk = r + o;
-        double *ok = out + o;
-        double x0 = (l[0] * rk[0] - dot(l + 1, rk + 1, d - 1)) /
-                    (l[0] * l[0] - dot(l + 1, l + 1, d - 1));
-        ok[0] = x0;
-        for (int i = 1; i < d; ++i) ok[i] = (rk[i] - x0 * l[i]) / l[0];
-    }
+    FOR_EACH_SOC(p, k, o) soc_arrow_solve(lam + o, r + o, p->dim[k], out + o);
 }
 
-/* The largest a with u + a d in K, for u in int K (HUGE_VAL when unbounded): per block
- * the smallest positive root of (u0 + a d0)^2 - |u1 + a d1|^2, c / (-b + sqrt(b^2 - ac)). */
+/* The largest a with u + a d in K, for u in int K (HUGE_VAL when unbounded). */
 INLINE double max_step(const ccg_ipm_problem *p, const double *u, const double *dd) {
     double a = HUGE_VAL;
     for (int i = 0; i < p->n_nn; ++i)
         if (dd[i] < 0.0 && -u[i] / dd[i] < a) a = -u[i] / dd[i];
-    int o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k) {
-        int d = p->dim[k];
-        const double *uk = u + o, *dk = dd + o;
-        double qa = dk[0] * dk[0] - dot(dk + 1, dk + 1, d - 1);
-        double qb = uk[0] * dk[0] - dot(uk + 1, dk + 1, d - 1);
-        double qc = uk[0] * uk[0] - dot(uk + 1, uk + 1, d - 1);
-        double disc = qb * qb - qa * qc;
-        if (disc >= 0.0 && (qa < 0.0 || qb < 0.0)) {
-            double r = qc / (-qb + sqrt(disc));
-            if (r < a) a = r;
-        }
-    }
+    FOR_EACH_SOC(p, k, o) a = soc_max_step(u + o, dd + o, p->dim[k], a);
     return a;
+}
+
+/* v += t e for the identity e of K (1 on the non-negative rows and on every block's head). */
+INLINE void add_identity(const ccg_ipm_problem *p, double *v, double t) {
+    for (int i = 0; i < p->n_nn; ++i) v[i] += t;
+    FOR_EACH_SOC(p, k, o) v[o] += t;
+}
+
+/* v += (1 + t) e unless v is inside K by a margin, t = its largest violation. */
+INLINE void shift_into_cone(const ccg_ipm_problem *p, double *v) {
+    double t = -HUGE_VAL;
+    for (int i = 0; i < p->n_nn; ++i) t = fmax(t, -v[i]);
+    FOR_EACH_SOC(p, k, o) t = fmax(t, -soc_gap(v + o, p->dim[k]));
+    if (t >= -1e-8) add_identity(p, v, 1.0 + t);
 }
 
 /* In-place lower Cholesky factor of the n x n row-major M; -1 unless positive definite. */
@@ -280,21 +370,21 @@ INLINE void normal_matrix(const ccg_ipm_problem *p, work_t *W) {
         const double *A0 = R + (size_t)a * kp, *A1 = A0 + kp, *A2 = A1 + kp, *A3 = A2 + kp;
         for (int b = 0; b <= a + 2; b += 2) {
             const double *B0 = R + (size_t)b * kp, *B1 = B0 + kp;
-            v4d z = {0.0, 0.0, 0.0, 0.0};
+            v4d z = splat(0.0);
             v4d s00 = z, s01 = z, s10 = z, s11 = z, s20 = z, s21 = z, s30 = z, s31 = z;
             for (int k = 0; k < kp; k += 4) {
                 v4d b0 = load4(B0 + k), b1 = load4(B1 + k), x = load4(A0 + k);
-                s00 += x * b0;
-                s01 += x * b1;
+                s00 = madd(s00, x, b0);
+                s01 = madd(s01, x, b1);
                 x = load4(A1 + k);
-                s10 += x * b0;
-                s11 += x * b1;
+                s10 = madd(s10, x, b0);
+                s11 = madd(s11, x, b1);
                 x = load4(A2 + k);
-                s20 += x * b0;
-                s21 += x * b1;
+                s20 = madd(s20, x, b0);
+                s21 = madd(s21, x, b1);
                 x = load4(A3 + k);
-                s30 += x * b0;
-                s31 += x * b1;
+                s30 = madd(s30, x, b0);
+                s31 = madd(s31, x, b1);
             }
             v4d sums[4][2] = {{s00, s01}, {s10, s11}, {s20, s21}, {s30, s31}};
             for (int i = 0; i < 4; ++i)
@@ -324,19 +414,6 @@ INLINE void newton(const ccg_ipm_problem *p, work_t *W, const double *rc, double
         dz[i] += W->tmp_k[i];
         ds[i] = W->lrc[i] - dz[i];
     }
-}
-
-/* v += (1 + t) e unless v is inside K by a margin, t = its largest violation. */
-INLINE void shift_into_cone(const ccg_ipm_problem *p, double *v) {
-    double t = -HUGE_VAL;
-    for (int i = 0; i < p->n_nn; ++i) t = fmax(t, -v[i]);
-    int o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k)
-        t = fmax(t, sqrt(dot(v + o + 1, v + o + 1, p->dim[k] - 1)) - v[o]);
-    if (t < -1e-8) return;
-    for (int i = 0; i < p->n_nn; ++i) v[i] += 1.0 + t;
-    o = p->n_nn;
-    for (int k = 0; k < p->n_soc; o += p->dim[k], ++k) v[o] += 1.0 + t;
 }
 
 /* CVXOPT's start: (H + G'G) w = -c + G'h, s = h - G w, z = -s, each shifted into K. */
@@ -407,8 +484,7 @@ HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double t, int resume
         arrow(p, W->dsa, W->dza, W->rc);
         arrow(p, W->lam, W->lam, W->tmp_k);
         for (int i = 0; i < nk; ++i) W->rc[i] = -W->rc[i] - W->tmp_k[i];
-        for (int i = 0; i < p->n_nn; ++i) W->rc[i] += sigma * mu;
-        for (int k = 0, o = p->n_nn; k < p->n_soc; o += p->dim[k], ++k) W->rc[o] += sigma * mu;
+        add_identity(p, W->rc, sigma * mu);
         newton(p, W, W->rc, W->ds, W->dz);
         a = fmin(1.0, p->step_fraction * fmin(max_step(p, W->lam, W->ds), max_step(p, W->lam, W->dz)));
         for (int j = 0; j < nw; ++j) W->w[j] += a * W->dw[j];

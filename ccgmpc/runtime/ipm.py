@@ -50,9 +50,9 @@ from collections.abc import Callable
 import numpy as np
 
 from ccgmpc.data.conic import ConeRows, ConicProblem
-from ccgmpc.runtime.elimination import eliminate
+from ccgmpc.runtime.elimination import reduction
 from ccgmpc.runtime.ladder import LadderBackend
-from ccgmpc.runtime.native import load_extension
+from ccgmpc.runtime.native import Pinned, ReadOnlyBuffer, load_extension
 from ccgmpc.runtime.status import SolveStatus
 
 IPM_ABI = 2
@@ -105,7 +105,7 @@ _STATUS: dict[int, tuple[SolveStatus, str]] = {
 
 
 class _ProblemC(ctypes.Structure):
-    """``ccg_ipm_problem`` of ipm.c (field order and types must match)."""
+    """``ccg_ipm_problem`` of ipm.c (checked against its layout report at load)."""
 
     _fields_ = [
         *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_w", "n_k", "n_nn", "n_soc")),
@@ -120,10 +120,16 @@ class _ProblemC(ctypes.Structure):
 def compiled_library() -> tuple[ctypes.CDLL | None, str]:
     """The loaded extension ``ccgmpc.runtime._ipm`` and a one-line note, or None and why
     not (:func:`~ccgmpc.runtime.native.load_extension`)."""
-    lib, note = load_extension("ccgmpc.runtime._ipm", "ccg_ipm_abi", IPM_ABI)
+    lib, note = load_extension(
+        "ccgmpc.runtime._ipm", "ccg_ipm_abi", IPM_ABI, "ccg_ipm_layout", _ProblemC
+    )
     if lib is not None:
         lib.ccg_ipm_dwork.restype = ctypes.c_size_t
         lib.ccg_ipm_dwork.argtypes = [ctypes.c_void_p]
+        lib.ccg_ipm_padded.restype = ctypes.c_int
+        lib.ccg_ipm_padded.argtypes = [ctypes.c_int]
+        lib.ccg_ipm_padding_is_zero.restype = ctypes.c_int
+        lib.ccg_ipm_padding_is_zero.argtypes = [ctypes.c_void_p] * 2
         lib.ccg_ipm_solve.restype = ctypes.c_int
         lib.ccg_ipm_solve.argtypes = [*[ctypes.c_void_p] * 6, ctypes.c_double, ctypes.c_int]
     return lib, note
@@ -135,40 +141,41 @@ class DenseIPM:
 
     Raises ValueError when the compiled extension is missing.  ``dual`` holds the
     cone duals of the last solve in Clarabel's row order (zero on the equality rows,
-    which the polish recomputes).  One object per thread, like every backend.
+    which the polish recomputes), as a read-only view of the buffer the C code writes
+    (rebinding it raises AttributeError).  One object per thread, like every backend.
     """
+
+    dual = ReadOnlyBuffer()
+    """The dual y of the last solve in Clarabel's row order (read by the polish)."""
 
     def __init__(self, problem: ConicProblem, tol: float = IPM_TOL, max_iter: int = MAX_ITER):
         lib = _required_library()
         rows = ConeRows.of(problem.cones)
-        P = problem.P.toarray()
-        P = np.triu(P) + np.triu(P, 1).T
-        A = problem.A.toarray()
+        P, A = problem.symmetric_P(), problem.A.toarray()
         q = np.asarray(problem.q, dtype=float)
-        eq = rows.zero
+        red = reduction(problem)
+        eq, N, AEp = red.eq, red.N, red.AE_pinv
         soc = [np.arange(h, h + d) for h, d in zip(rows.soc_heads, rows.soc_dims, strict=True)]
         krow = np.concatenate([rows.nonneg, *soc]).astype(np.int32)
-        N, AEp = eliminate(A, eq)
         G = A[krow] @ N
         H = N.T @ P @ N
         L0 = np.linalg.cholesky(H + G.T @ G + REG * np.eye(H.shape[0]))
-        Gt = np.zeros((_pad4(G.shape[1]), _pad4(G.shape[0])))
-        Gt[: G.shape[1], : G.shape[0]] = G.T
-        self._keep = arrays = {
-            "eq": eq.astype(np.int32), "krow": krow, "dim": rows.soc_dims.astype(np.int32),
-            "Gt": Gt, "H": H, "L0": L0, "c0": N.T @ q, "Tc": N.T @ P @ AEp,
-            "Th": A[krow] @ AEp, "N": N, "AEp": AEp,
+        arrays = {
+            "eq": eq, "krow": krow, "dim": rows.soc_dims, "Gt": _padded_transpose(lib, G),
+            "H": H, "L0": L0, "c0": N.T @ q, "Tc": N.T @ P @ AEp, "Th": A[krow] @ AEp, "N": N,
+            "AEp": AEp,
         }  # fmt: skip
-        for name, a in arrays.items():
-            dtype = np.int32 if a.dtype == np.int32 else np.float64
-            arrays[name] = np.ascontiguousarray(a, dtype=dtype) if a.size else np.zeros(1, dtype)
+        ints = {"eq", "krow", "dim"}
+        data = Pinned.of(
+            (_c_array(a, np.int32 if k in ints else np.float64) for k, a in arrays.items()),
+            read_only=True,
+        )
         n, m = q.size, problem.n_rows
         self._problem = _ProblemC(
-            n, m, eq.size, N.shape[1], krow.size, rows.nonneg.size, len(soc),
-            *(arrays[k].ctypes.data for k in ("eq", "krow", "dim")),
-            *(arrays[k].ctypes.data for k in ("Gt", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
+            n, m, eq.size, N.shape[1], krow.size, rows.nonneg.size, len(soc), *data.addresses,
             STEP_FRACTION, REG, DIVERGED, FARKAS, max_iter,
         )  # fmt: skip
+        self._data = data
         self._tol = float(tol)
         self._eq = eq
         self._residual_map: np.ndarray | None = None
@@ -179,14 +186,21 @@ class DenseIPM:
         self._work = np.zeros(int(lib.ccg_ipm_dwork(ctypes.addressof(self._problem))))
         self._b = np.zeros(m)
         self._z = np.zeros(n)
-        self.dual = np.zeros(m)
-        """The dual y of the last solve in Clarabel's row order (read by the polish)."""
+        self._dual = np.zeros(m)
         self._info = np.zeros(4)
-        self._call = lib.ccg_ipm_solve
-        self._args = (
-            ctypes.addressof(self._problem),
-            *(a.ctypes.data for a in (self._work, self._b, self._z, self.dual, self._info)),
-        )
+        self._lib = lib
+        self._buffers = Pinned.of((self._work, self._b, self._z, self._dual, self._info))
+        if not self.padding_is_zero():
+            raise RuntimeError("ipm.c's zero padding of G' or of the workspace is not zero")
+
+    def padding_is_zero(self) -> bool:
+        """Whether the padding ipm.c's kernels read whole (G', W⁻¹G', h, z past their
+        sizes) is zero, the invariant its vector loops without tails rely on."""
+        return bool(self._lib.ccg_ipm_padding_is_zero(self._address, self._buffers.addresses[0]))
+
+    @property
+    def _address(self) -> int:
+        return ctypes.addressof(self._problem)
 
     @property
     def unknowns(self) -> int:
@@ -219,7 +233,8 @@ class DenseIPM:
         return z, its
 
     def _run(self, tol: float, resume: bool) -> tuple[SolveStatus, str, np.ndarray, int]:
-        code = int(self._call(*self._args, tol, int(resume)))
+        addresses = self._buffers.addresses
+        code = int(self._lib.ccg_ipm_solve(self._address, *addresses, tol, int(resume)))
         status, words = _STATUS.get(code, (SolveStatus.NOT_SOLVED, f"unknown status {code}"))
         if status.usable and not np.isfinite(self._z).all():
             status, words = SolveStatus.NUMERICAL_ERROR, "non-finite solution"
@@ -234,9 +249,18 @@ def _required_library() -> ctypes.CDLL:
     return lib
 
 
-def _pad4(n: int) -> int:
-    """ipm.c's padding of G's dimensions (its vector kernels need no tail)."""
-    return (n + 3) // 4 * 4
+def _padded_transpose(lib: ctypes.CDLL, G: np.ndarray) -> np.ndarray:
+    """Gᵀ in the layout of ipm.c: its dimensions padded (``ccg_ipm_padded``) with zeros."""
+    rows, cols = (int(lib.ccg_ipm_padded(k)) for k in (G.shape[1], G.shape[0]))
+    Gt = np.zeros((rows, cols))
+    Gt[: G.shape[1], : G.shape[0]] = G.T
+    return Gt
+
+
+def _c_array(a: np.ndarray, dtype: type) -> np.ndarray:
+    """a as a fresh C-contiguous array of dtype (a one-element zero array when empty: C
+    gets a valid address it never reads)."""
+    return np.array(a, dtype=dtype, order="C") if a.size else np.zeros(1, dtype)
 
 
 def dense_ipm_factory(

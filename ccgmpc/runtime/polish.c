@@ -9,6 +9,11 @@
  *
  * Problem in Clarabel form:  min 1/2 z'Pz + q'z  s.t.  A z + s = b,  s in K,
  * K = {0}^{n_eq} x R+^{n_nn} x SOC x ... (rows in any order, given by index lists).
+ *
+ * C API (stable; ccg_polish_problem's fields, their order and types unchanged):
+ * ccg_polish_abi, ccg_polish_dwork, ccg_polish_iwork, ccg_kkt, ccg_polish as before; added
+ * ccg_polish_layout (the struct's layout report, checked against the ctypes mirror at
+ * load).  Plain C99 (HOT is empty where target_clones is missing).
  */
 #ifdef CCG_PYTHON_MODULE
 #define PY_SSIZE_T_CLEAN
@@ -22,25 +27,29 @@
 
 #define CCG_POLISH_ABI 1
 
+/* The problem's fields, in the order of the struct (and of its ctypes mirror in polish.py). */
+#define CCG_POLISH_FIELDS(X)                                                                 \
+    X(int, n) X(int, m) X(int, n_eq) X(int, n_nn) X(int, n_soc) X(int, n_w)                  \
+    X(const int *, P_ptr) X(const int *, P_idx) /* P (symmetric, both triangles) in CSR */   \
+    X(const double *, P_val)                                                                 \
+    X(const double *, q)                        /* n */                                      \
+    X(const int *, A_ptr) X(const int *, A_idx) /* A (m x n) in CSR */                       \
+    X(const double *, A_val)                                                                 \
+    X(const double *, N)                        /* n x n_w, orthonormal basis of null(A_E) */\
+    X(const double *, AEp)                      /* n x n_eq, A_E^+ */                        \
+    X(const double *, AEtp)                     /* n_eq x n, (A_E')^+ */                     \
+    X(const double *, AN)                       /* m x n_w, A N */                           \
+    X(const double *, NPN)                      /* n_w x n_w, N'PN */                        \
+    X(const int *, eq)                          /* n_eq zero-cone rows */                    \
+    X(const int *, nn)                          /* n_nn non-negative rows */                 \
+    X(const int *, head)                        /* n_soc first row of every SOC block */     \
+    X(const int *, dim)                         /* n_soc its size (>= 1) */                  \
+    X(double, active_tol) /* see ACTIVE_TOL */ X(double, step_tol) X(double, residual_tol)   \
+    X(double, reg) X(int, newton_steps) X(int, rounds)                                       \
+    X(double, tol_primal) X(double, tol_dual) X(double, tol_comp) X(double, tol_stat)
+
 typedef struct {
-    int n, m, n_eq, n_nn, n_soc, n_w;
-    const int *P_ptr, *P_idx; /* P (symmetric, both triangles) in CSR */
-    const double *P_val;
-    const double *q;          /* n */
-    const int *A_ptr, *A_idx; /* A (m x n) in CSR */
-    const double *A_val;
-    const double *N;    /* n x n_w, orthonormal basis of null(A_E) */
-    const double *AEp;  /* n x n_eq, A_E^+ */
-    const double *AEtp; /* n_eq x n, (A_E')^+ */
-    const double *AN;   /* m x n_w, A N */
-    const double *NPN;  /* n_w x n_w, N'PN */
-    const int *eq;      /* n_eq zero-cone rows */
-    const int *nn;      /* n_nn non-negative rows */
-    const int *head;    /* n_soc first row of every second-order block */
-    const int *dim;     /* n_soc its size */
-    double active_tol, step_tol, residual_tol, reg; /* active_tol: see ACTIVE_TOL */
-    int newton_steps, rounds;
-    double tol_primal, tol_dual, tol_comp, tol_stat;
+    CCG_POLISH_FIELDS(CCG_DECLARE)
 } ccg_polish_problem;
 
 enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
@@ -54,6 +63,14 @@ enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
 #define MAX_FACTORS 8
 
 int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
+
+/* sizeof(ccg_polish_problem), then the offset and size of each field (ccg_layout). */
+size_t ccg_polish_layout(size_t *out, size_t cap) {
+#define CCG_STRUCT ccg_polish_problem
+    const size_t report[] = {sizeof(CCG_STRUCT), CCG_POLISH_FIELDS(CCG_OFFSET_SIZE)};
+#undef CCG_STRUCT
+    return ccg_layout(report, sizeof report / sizeof *report, out, cap);
+}
 
 static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_soc; }
 
@@ -130,12 +147,9 @@ static void slack(const ccg_polish_problem *p, const double *b, const double *z,
     csr_mv(p->A_ptr, p->A_idx, p->A_val, p->m, z, b, -1.0, out);
 }
 
-/* v0 - ||v1:|| of block k. */
+/* v0 - ||v1:|| of block k (soc_gap). */
 static double gap(const ccg_polish_problem *p, const double *v, int k) {
-    int h = p->head[k];
-    double t = 0.0;
-    for (int i = h + 1; i < h + p->dim[k]; ++i) t += v[i] * v[i];
-    return v[h] - sqrt(t);
+    return soc_gap(v + p->head[k], p->dim[k]);
 }
 
 static void lift(const ccg_polish_problem *p, const double *zp, const double *w, double *z) {

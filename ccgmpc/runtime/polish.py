@@ -52,8 +52,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConeRows, ConicProblem
-from ccgmpc.runtime.elimination import eliminate
-from ccgmpc.runtime.native import load_extension
+from ccgmpc.runtime.elimination import reduction
+from ccgmpc.runtime.native import Pinned, load_extension
 
 ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active when no duals are given, and the
@@ -128,18 +128,18 @@ class Polisher:
         tolerances: KKTTolerances | None = None,
         engine: Engine = "auto",
     ) -> None:
-        self.tol = tolerances or KKTTolerances()
-        P = problem.P.toarray()
-        self._P = np.triu(P) + np.triu(P, 1).T
+        self._tol = tolerances or KKTTolerances()
+        self._P = problem.symmetric_P()
         self._q = np.asarray(problem.q, dtype=float)
         self._A = problem.A.toarray()
         self._rows = rows = ConeRows.of(problem.cones)
         self._eq, self._nn = rows.zero, rows.nonneg
         self._soc_start, self._soc_dim = rows.soc_heads, rows.soc_dims
-        self._tails, self._seg = rows.soc_tails, rows.soc_segments
+        self._tails = rows.soc_tails
         pairs = zip(self._soc_start, self._soc_dim, strict=True)
         self._cone_rows = [np.arange(st, st + d) for st, d in pairs]
-        self._N, self._AE_pinv = eliminate(self._A, self._eq)
+        self._reduction = red = reduction(problem)
+        self._N, self._AE_pinv = red.N, red.AE_pinv
         self._AEt_pinv = self._AE_pinv.T.copy()
         self._AN = self._A @ self._N
         self._NPN = self._N.T @ self._P @ self._N
@@ -151,7 +151,16 @@ class Polisher:
                 self._compiled = _CompiledPolish(lib, self)
             elif engine == "c":
                 raise ValueError(f"the compiled polish is not available: {why}")
-        self.engine: Literal["c", "numpy"] = "numpy" if self._compiled is None else "c"
+
+    @property
+    def tol(self) -> KKTTolerances:
+        """The tolerances of the KKT check (fixed at construction: the C engine holds them)."""
+        return self._tol
+
+    @property
+    def engine(self) -> Literal["c", "numpy"]:
+        """The engine that runs: ``"c"`` or ``"numpy"``."""
+        return "numpy" if self._compiled is None else "c"
 
     # ------------------------------------------------------------------ check
     def kkt(self, z: np.ndarray, y: np.ndarray, b: np.ndarray) -> KKTReport:
@@ -162,7 +171,7 @@ class Polisher:
         comp = float(np.abs(s[self._nn] * y[self._nn]).max(initial=0.0))
         if self._soc_start.size:
             dual = max(dual, float(-self._rows.gaps(y).min()))
-            sy = np.add.reduceat(s[self._tails] * y[self._tails], self._seg)
+            sy = self._rows.tail_sums(s[self._tails] * y[self._tails])
             comp = max(comp, float(np.abs(s[self._soc_start] * y[self._soc_start] + sy).max()))
         stat = float(np.abs(self._P @ z + self._q + self._A.T @ y).max(initial=0.0))
         t = self.tol
@@ -187,9 +196,10 @@ class Polisher:
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {exc}")
 
     def _polish(self, z: np.ndarray, b: np.ndarray, y0: np.ndarray | None) -> PolishResult:
-        zp = self._AE_pinv @ b[self._eq]
-        w0 = self._Nt @ (z - zp)
-        s = b - self._A @ (zp + self._N @ w0)
+        red = self._reduction
+        zp = red.particular(b)
+        w0 = red.apply(z, b)
+        s = b - self._A @ red.invert(w0, b)
         apex: list[int] = []
         bound: list[int] = []
         if y0 is None:
@@ -202,7 +212,7 @@ class Polisher:
                 at_apex = s[self._soc_start] < self._rows.gaps(y0)
                 on_bound = ~at_apex & (y0[self._soc_start] > gap_s)
             else:
-                tail = np.add.reduceat(s[self._tails] ** 2, self._seg)
+                tail = self._rows.tail_sums(s[self._tails] ** 2)
                 at_apex = np.sqrt(tail + s[self._soc_start] ** 2) <= ACTIVE_TOL
                 on_bound = ~at_apex & (gap_s <= ACTIVE_TOL)
             apex = [int(k) for k in np.flatnonzero(at_apex)]
@@ -210,7 +220,7 @@ class Polisher:
         add_tol = min(ACTIVE_TOL, 0.5 * self.tol.primal * max(1.0, float(np.abs(b).max())))
         for _ in range(ACTIVE_SET_ROUNDS):
             z, y = self._newton(w0, zp, b, lin, apex, bound, y0)
-            w0 = self._Nt @ (z - zp)
+            w0 = red.apply(z, b)
             s = b - self._A @ z
             drop_nn = lin[y[lin] < 0.0]
             drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
@@ -308,7 +318,7 @@ _POINTERS = (
 
 
 class _ProblemC(ctypes.Structure):
-    """``ccg_polish_problem`` of polish.c (field order and types must match)."""
+    """``ccg_polish_problem`` of polish.c (checked against its layout report at load)."""
 
     _fields_ = [
         *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_nn", "n_soc", "n_w")),
@@ -327,7 +337,9 @@ POLISH_ABI = 1
 def compiled_library() -> tuple[ctypes.CDLL | None, str]:
     """The loaded extension ``ccgmpc.runtime._polish`` and a one-line note, or None and
     why not (:func:`~ccgmpc.runtime.native.load_extension`)."""
-    lib, note = load_extension("ccgmpc.runtime._polish", "ccg_polish_abi", POLISH_ABI)
+    lib, note = load_extension(
+        "ccgmpc.runtime._polish", "ccg_polish_abi", POLISH_ABI, "ccg_polish_layout", _ProblemC
+    )
     if lib is not None:
         lib.ccg_polish_dwork.restype = ctypes.c_size_t
         lib.ccg_polish_iwork.restype = ctypes.c_size_t
@@ -343,14 +355,14 @@ class _CompiledPolish:
 
     def __init__(self, lib: ctypes.CDLL, pol: Polisher) -> None:
         def f64(a: np.ndarray) -> np.ndarray:
-            return np.ascontiguousarray(a, dtype=np.float64).reshape(-1) if a.size else np.zeros(1)
+            return np.array(a, dtype=np.float64, order="C").reshape(-1) if a.size else np.zeros(1)
 
         def i32(a: np.ndarray) -> np.ndarray:
-            return np.ascontiguousarray(a, dtype=np.int32) if a.size else np.zeros(1, np.int32)
+            return np.array(a, dtype=np.int32, order="C") if a.size else np.zeros(1, np.int32)
 
         n, m = pol._q.size, pol._A.shape[0]
         P, A = sp.csr_matrix(pol._P), sp.csr_matrix(pol._A)
-        self._keep = arrays = {
+        arrays = {
             "P_ptr": i32(P.indptr), "P_idx": i32(P.indices), "P_val": f64(P.data),
             "q": f64(pol._q),
             "A_ptr": i32(A.indptr), "A_idx": i32(A.indices), "A_val": f64(A.data),
@@ -358,42 +370,41 @@ class _CompiledPolish:
             "AN": f64(pol._AN), "NPN": f64(pol._NPN), "eq": i32(pol._eq), "nn": i32(pol._nn),
             "head": i32(pol._soc_start), "dim": i32(pol._soc_dim),
         }  # fmt: skip
+        self._data = data = Pinned.of((arrays[k] for k in _POINTERS), read_only=True)
         t = pol.tol
         self._problem = _ProblemC(
             n, m, pol._eq.size, pol._nn.size, pol._soc_start.size, pol._N.shape[1],
-            *(arrays[k].ctypes.data for k in _POINTERS),
+            *data.addresses,
             ACTIVE_TOL, STEP_TOL, RESIDUAL_TOL, REG, NEWTON_STEPS, ACTIVE_SET_ROUNDS,
             t.primal, t.dual, t.complementarity, t.stationarity,
         )  # fmt: skip
         self._lib = lib
-        self._address = ctypes.addressof(self._problem)
-        self._sizes = (
-            int(lib.ccg_polish_dwork(self._address)),
-            int(lib.ccg_polish_iwork(self._address)),
-        )
+        address = ctypes.addressof(self._problem)
+        self._sizes = int(lib.ccg_polish_dwork(address)), int(lib.ccg_polish_iwork(address))
         self._n, self._m = n, m
         self._local = threading.local()
 
-    def _buffers(self) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+    def _buffers(self) -> Pinned:
+        """This thread's workspace and in/out arrays: (dwork, iwork, z0, y0, b, z, y, report)."""
         found = getattr(self._local, "buffers", None)
         if found is None:
             nd, ni = self._sizes
-            arrays = (
+            found = Pinned.of((
                 np.zeros(nd), np.zeros(ni, dtype=np.int32), np.zeros(self._n), np.zeros(self._m),
                 np.zeros(self._m), np.zeros(self._n), np.zeros(self._m), np.zeros(4),
-            )  # fmt: skip
-            found = (self._address, *(a.ctypes.data for a in arrays)), arrays
+            ))  # fmt: skip
             self._local.buffers = found
         return found
 
     def polish(self, z: np.ndarray, b: np.ndarray, y: np.ndarray) -> PolishResult:
         if z.shape != (self._n,) or b.shape != (self._m,) or y.shape != (self._m,):
             raise ValueError("z, b and y do not match the problem's size")
-        addresses, (_, _, z0, y0, bb, z_out, y_out, report) = self._buffers()
+        buffers = self._buffers()
+        _, _, z0, y0, bb, z_out, y_out, report = buffers.arrays
         z0[:] = z
         y0[:] = y
         bb[:] = b
-        code = self._lib.ccg_polish(*addresses)
+        code = self._lib.ccg_polish(ctypes.addressof(self._problem), *buffers.addresses)
         if code < 0:
             why = "a singular system or a diverging Newton iteration"
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {why}")
