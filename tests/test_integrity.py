@@ -9,6 +9,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -269,7 +270,11 @@ TARGETED: dict[str, tuple[Callable[[h5py.File], None], str]] = {
         "indptr must have",
     ),
     "u_slice shifted": (_shift_u_slice, "u_slice"),
-    "n_u": (_set_attr("problems/000", "n_u", 2), "n_u"),
+    # n_u = 2 makes the stored u_slice (3 wide) no whole number of inputs: either check may say so
+    "n_u": (
+        _set_attr("problems/000", "n_u", 2),
+        r"n_u|u_slice \(\d+, \d+\) is not a range of whole",
+    ),
     "Ts": (_set_attr("model", "Ts", 0.2), "Ts"),
     "claim failed": (_fail_claim("sequence"), "robust build with failed certificate claims"),
     "claim passed, negative": (_fail_claim("roa", margin=-0.5), "passed with a negative margin"),
@@ -292,7 +297,7 @@ def test_targeted_damage_is_refused_with_and_without_checksum(robust: Path, tmp_
     for (label, (_, _)), out in zip(TARGETED.items(), results[: len(sealed)], strict=True):
         assert "checksum mismatch in" in str(out.get("refused")), (label, out)
     for (label, (_, words)), out in zip(TARGETED.items(), results[len(sealed) :], strict=True):
-        assert words in str(out.get("refused")), (label, out)
+        assert re.search(words, str(out.get("refused"))), (label, out)
         assert "\n" not in str(out["refused"])
 
 
