@@ -1,10 +1,14 @@
-"""The verdict "a robust design exists" along a ray of disturbance boxes t·D₀.
+"""The verdict "a robust design exists" along rays of disturbance boxes t·D₀.
 
 If a design exists for t·D₀ it must exist for every smaller t: the bisection of
-the largest admissible disturbance relies on it.  The ray below is the
-regression case of the Γ program's feasibility error (docs/design.md, "Robust
-backward step"): before the margin μ, t = 1.0 was refused ("a generator would
-shrink by 1.000 > 1") while t = 1.1 was accepted.
+the largest admissible disturbance relies on it.  Two regression rays
+(docs/design.md, "Robust backward step"):
+
+* ``shrink``: before the margin μ of the Γ program its feasibility error refused
+  t = 1.0 ("a generator would shrink by 1.000 > 1") while t = 1.1 was accepted;
+* ``terminal k``: the smallest admissible k of Ω_k (7 at t = 0.5, 8 at 0.55) gave no
+  sequence at t = 0.5 while k = 8 did, so t = 0.5 was refused between two accepted
+  boxes until the designer tried the next admissible k.
 """
 
 from __future__ import annotations
@@ -19,37 +23,49 @@ from ccgmpc.design.designer import NoRobustDesign, make_design
 from ccgmpc.design.model import build_model
 from ccgmpc.design.spec import spec_from_dict
 
-RAY = {"position": 0.01, "velocity": 0.02, "acceleration": 0.2}
-GRID = (0.9, 1.0, 1.1, 1.2, 1.4)
+RAYS = {
+    "shrink": (
+        {"position": 0.01, "velocity": 0.02, "acceleration": 0.2},
+        (0.9, 1.0, 1.1, 1.2, 1.4),
+    ),
+    "terminal k": ({"position": 0.03, "velocity": 0.04, "acceleration": 0.3}, (0.45, 0.5, 0.55)),
+}
 
 
-def _spec(configs: Path, t: float) -> dict[str, Any]:
+def _spec(configs: Path, ray: dict[str, float], t: float) -> dict[str, Any]:
     data = yaml.safe_load((configs / "phantom4pro.yaml").read_text())
     data["name"] = f"ray-{t:g}"
-    data["disturbance"] = {"box": {q: [t * h] for q, h in RAY.items()}}
+    data["disturbance"] = {"box": {q: [t * h] for q, h in ray.items()}}
     return data
 
 
-def _design_exists(configs: Path, t: float) -> bool:
+def _design_exists(configs: Path, ray: dict[str, float], t: float) -> bool:
     try:
-        make_design(build_model(spec_from_dict(_spec(configs, t))), "robust")
+        make_design(build_model(spec_from_dict(_spec(configs, ray, t))), "robust")
     except NoRobustDesign:
         return False
     return True
 
 
-@pytest.fixture(scope="module")
-def verdicts(configs: Path) -> list[bool]:
-    return [_design_exists(configs, t) for t in GRID]
+@pytest.fixture(scope="module", params=sorted(RAYS))
+def verdicts(request: pytest.FixtureRequest, configs: Path) -> tuple[str, dict[float, bool]]:
+    ray, grid = RAYS[request.param]
+    return request.param, {t: _design_exists(configs, ray, t) for t in grid}
 
 
-def test_verdict_is_monotone_along_the_ray(verdicts: list[bool]) -> None:
+def test_verdict_is_monotone_along_the_ray(verdicts: tuple[str, dict[float, bool]]) -> None:
     """Once refused, refused for every larger box on the grid."""
-    first_refusal = verdicts.index(False) if False in verdicts else len(verdicts)
-    assert verdicts == [True] * first_refusal + [False] * (len(verdicts) - first_refusal)
+    values = list(verdicts[1].values())
+    first_refusal = values.index(False) if False in values else len(values)
+    assert values == [True] * first_refusal + [False] * (len(values) - first_refusal)
 
 
-def test_the_ray_crosses_the_boundary(verdicts: list[bool]) -> None:
-    """The grid is not vacuous: accepted at the regression point t = 1.0, refused at 1.4."""
-    assert verdicts[GRID.index(1.0)]
-    assert not verdicts[GRID.index(1.4)]
+def test_the_regression_boxes_are_accepted_and_the_grid_is_not_vacuous(
+    verdicts: tuple[str, dict[float, bool]],
+) -> None:
+    """Accepted at the regression point; on the shrink ray refused at 1.4 as well."""
+    name, by_t = verdicts
+    if name == "shrink":
+        assert by_t[1.0] and not by_t[1.4]
+    else:
+        assert by_t[0.5]

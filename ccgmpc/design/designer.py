@@ -6,7 +6,8 @@ the design stage (apart from bookkeeping of a few microseconds):
 ``checks``        the drift check of :mod:`ccgmpc.design.drift` and the claims of an
                   external-acceleration estimate (:mod:`ccgmpc.design.estimate`);
 ``terminal set``  the terminal set and its claims (RPI, F ⊆ X, −K F ⊆ U);
-``sequence``      the robust (or thesis) backward sequence and its claim;
+``sequence``      the robust (or thesis) backward sequence and its claim (with the
+                  larger terminal sets tried when the first gives no sequence);
 ``certificate``   the region of attraction is non-empty, and the thrust claim (on the
                   true states e + [r; 0; −â] when there is an estimate);
 ``handover``      the precomputed tests of the LQR handover;
@@ -69,16 +70,21 @@ def make_design(
         claims = ([drift] if drift is not None else []) + estimate_claims(model)
     if mode == "robust":
         _require_robust(claims)
+    chosen = model.terminal_terms if terms is None else terms
     with _timed(timings, "terminal set"):
-        term, terminal_claims = _terminal_with_claims(
-            model, method, model.terminal_terms if terms is None else terms
-        )
-    claims += terminal_claims
+        term, terminal_claims = _terminal_with_claims(model, method, chosen)
     if mode == "robust":
-        _require_robust(claims)
+        _require_robust(claims + terminal_claims)
     with _timed(timings, "sequence"):
-        build = _robust_sequence if mode == "robust" else _nominal_sequence
-        sequence, tightened, sequence_claim, disturbance = build(model, term)
+        if mode == "robust":
+            retry = method == "certified" and chosen is None
+            term, terminal_claims, result = _robust_from_smallest_k(
+                model, term, terminal_claims, retry
+            )
+        else:
+            result = _nominal_sequence(model, term)
+        sequence, tightened, sequence_claim, disturbance = result
+    claims += terminal_claims
     with _timed(timings, "certificate"):
         claims += [sequence_claim, _roa_claim(sequence[-1], len(sequence) - 1)]
         thrust_claims, thrust_notes = thrust_certificate(model, _true_states(model, sequence))
@@ -141,6 +147,48 @@ def _terminal(model: Model, method: Method, terms: int | None) -> TerminalSet:
     return invariance.terminal_set(
         method, model.A_cl, model.P, model.D, model.N * model.n_horizons - 1, terms
     )
+
+
+RETRY_TERMS = 3
+"""How many larger admissible k the robust design tries when the sequence from Ω_k fails."""
+
+
+def _robust_from_smallest_k(
+    model: Model, term: TerminalSet, claims: list[Claim], retry: bool
+) -> tuple[TerminalSet, list[Claim], SequenceResult]:
+    """(terminal set, its claims, robust sequence) from the first Ω_k that gives a sequence.
+
+    ``term`` is tried first.  With ``retry`` (k picked automatically) and a failed
+    sequence, the Ω_k' with k < k' ≤ k + ``RETRY_TERMS`` that are admissible as
+    :func:`~ccgmpc.design.invariance.admissible_certified_rpi` requires are tried: the
+    smallest admissible k gives the largest terminal set, but a larger k can leave
+    the Pontryagin steps the room they need, and the smallest k grows with D, so
+    without the retry the verdict was not monotone in D (docs/design.md, "Robust
+    backward step").  The first failure is raised when none succeeds.
+    """
+    from ccgmpc.design import invariance
+
+    try:
+        return term, claims, _robust_sequence(model, term)
+    except NoRobustDesign as err:
+        if not retry:
+            raise
+        failure = err
+    for k in range(term.terms + 1, term.terms + 1 + RETRY_TERMS):
+        candidate = invariance.certified_rpi(model.A_cl, model.P, model.D, k)
+        checked = invariance.check_terminal(
+            candidate, model.A_cl, model.K, model.X, model.U, model.D
+        )
+        _, in_x, in_u = checked
+        if not all(c.passed for c in checked) or (
+            min(in_x.margin, in_u.margin) < invariance.ADMISSIBILITY_MARGIN
+        ):
+            continue
+        try:
+            return candidate, list(checked), _robust_sequence(model, candidate)
+        except NoRobustDesign:
+            continue
+    raise failure
 
 
 def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
