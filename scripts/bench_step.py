@@ -243,6 +243,10 @@ def run(
         "speedup_vs_cvxpy_median": ratio("cvxpy") if cvxpy else None,
         "unpolished_over_step_median": ratio("unpolished"),
         "polish_certified": sum(bool(results[i].polished) for i in mpc),
+        "polish_certified_by_start": {
+            kind: sum(bool(results[i].polished) for i in mpc if states[i][0] == kind)
+            for kind in sorted({states[i][0] for i in mpc})
+        },
         "reference_certified": len(reference),
         "max_du0_vs_reference": {k: max(v) if v else None for k, v in du.items()},
         "states_du0_over_1e-6": {k: int(sum(e > DU0_TARGET for e in v)) for k, v in du.items()},
