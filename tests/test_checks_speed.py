@@ -18,6 +18,7 @@ import math
 import numpy as np
 import pytest
 from test_boundary import distance
+from test_configs import ccg_constraints
 
 from ccgmpc.runtime.checks import (
     BlockGauge,
@@ -154,7 +155,7 @@ def test_miss_of_a_representation_is_tight() -> None:
         for _ in range(3):
             direction = rng.standard_normal(Z.dim)
             p = Z.support_point(direction)
-            xi_p = _representation(Z, p)
+            xi_p = _depth(Z, p)[1]
             assert 0.0 <= cert.miss(p, xi_p) <= 1e-7
             for d in (1e-6, 1e-3):
                 y = p + d * np.sign(direction)
@@ -163,30 +164,15 @@ def test_miss_of_a_representation_is_tight() -> None:
                 assert truth - 1e-8 <= cert.miss(y, xi_p) <= truth + 1e-7
 
 
-def _representation(Z: CCG, point: np.ndarray) -> np.ndarray:
-    """ξ with G ξ + c = point, A ξ = b and block norms ≤ 1, from a separate cvxpy solve."""
-    import cvxpy as cp
-
-    xi = cp.Variable(Z.n_generators)
-    cons = [Z.G @ xi + Z.c == point]
-    if Z.n_constraints:
-        cons.append(Z.A @ xi == Z.b)
-    norms = [cp.norm(xi[sl], "inf" if k == "linf" else 2) for k, sl in Z.blocks()]
-    cp.Problem(cp.Minimize(cp.maximum(*norms)), cons).solve(solver=cp.CLARABEL)
-    return np.asarray(xi.value, dtype=float)
-
-
 def _depth(Z: CCG, x: np.ndarray) -> tuple[float, np.ndarray]:
-    """(depth, ξ) of x in Z from a separate cvxpy solve (Clarabel, ~1e-9 accurate)."""
+    """(depth, ξ) of x in Z, ξ a representation G ξ + c = x, A ξ = b with block norms ≤ the
+    depth, from a separate cvxpy solve (Clarabel, ~1e-9 accurate)."""
     import cvxpy as cp
 
-    xi = cp.Variable(Z.n_generators)
-    cons = [Z.G @ xi + Z.c == x]
-    if Z.n_constraints:
-        cons.append(Z.A @ xi == Z.b)
-    norms = [cp.norm(xi[sl], "inf" if k == "linf" else 2) for k, sl in Z.blocks()]
-    value = cp.Problem(cp.Minimize(cp.maximum(*norms)), cons).solve(solver=cp.CLARABEL)
-    return float(value), np.asarray(xi.value, dtype=float)
+    xi, t = cp.Variable(Z.n_generators), cp.Variable()
+    cons = [Z.G @ xi + Z.c == x, *ccg_constraints(Z, xi, t)]
+    cp.Problem(cp.Minimize(t), cons).solve(solver=cp.CLARABEL)
+    return float(t.value), np.asarray(xi.value, dtype=float)
 
 
 @OVERFLOW
