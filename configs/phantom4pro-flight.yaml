@@ -9,7 +9,7 @@
 #
 # disturbance.estimate: |â|∞ ≤ 1.5 m/s² (saturated) and |Δâ|∞ ≤ 0.05 m/s² per
 # tick (rate-limited).  The thrust ball is tightened to the ball of radius
-# 8.91 m/s² centred at (0, 0, 7.67), which keeps e_a − â inside the true thrust
+# 8.89 m/s² centred at (0, 0, 7.67), which keeps e_a − â inside the true thrust
 # ball for every such â (1.21 m/s² upward and 4.49 m/s² horizontal acceleration
 # left at hover).  D is the residual of the error dynamics: the model's
 # residual, the observer's error on p and v, and the step of â (0.05 ≤ 0.2 on a).
