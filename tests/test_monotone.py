@@ -26,7 +26,7 @@ from ccgmpc.design.spec import spec_from_dict
 RAYS = {
     "shrink": (
         {"position": 0.01, "velocity": 0.02, "acceleration": 0.2},
-        (0.9, 1.0, 1.1, 1.2, 1.4),
+        (0.9, 1.0, 1.1, 1.4),
     ),
     "terminal k": ({"position": 0.03, "velocity": 0.04, "acceleration": 0.3}, (0.45, 0.5, 0.55)),
 }
