@@ -323,6 +323,21 @@ def test_the_file_check_recomputes_the_drag_model(planar_build: Path) -> None:
             validate(dataclasses.replace(a, spec_facts=bad))
 
 
+def test_a_robust_design_with_an_empty_region_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The build refuses a robust design whose region of attraction is empty (it used to be
+    written and then refused on reading, as configs/phantom4pro-flight.yaml with N = 4,
+    n_horizons = 3 was)."""
+    from ccgmpc.data.certificate import Claim
+    from ccgmpc.design import designer
+
+    def empty(region: CCG, index: int) -> Claim:
+        return Claim.from_margin("roa.nonempty", f"X_{index} is non-empty", "conic", -0.29)
+
+    monkeypatch.setattr(designer, "_roa_claim", empty)
+    with pytest.raises(NoRobustDesign, match=r"^no robust design: X_4 is non-empty fails"):
+        make_design(build_model(parse_spec(PLANAR, "p")))
+
+
 def vertices(D: CCG) -> np.ndarray:
     lo, hi = D.interval_hull()
     return np.array([np.where(s, hi, lo) for s in product((False, True), repeat=D.dim)])
