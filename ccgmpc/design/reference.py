@@ -1,0 +1,243 @@
+"""What a moving reference consumes: the tightened X and U of the error dynamics, and claims.
+
+The vehicle flies x = x̄ + e with x̄ an exact model trajectory, x̄⁺ = A x̄ + B j̄, and
+u = j̄ + u_e (docs/flight.md, "A reference with velocity").  The reference's budget
+(:class:`ReferenceBudget`) bounds what x̄ and j̄ use,
+
+    ‖(v̄_x, v̄_y)‖ ≤ V_h,  |v̄_z| ≤ V_v,
+    ā ∈ Ā = {‖(ā_x, ā_y)‖ ≤ a_h, |ā_z| ≤ a_v},   a_h = A_h + max(K_x, K_y) V_h,
+                                                 a_v = A_v + K_z V_v,
+    ‖j̄‖₂ ≤ r_j,
+
+ā being the model's acceleration state, which holds the drag-compensating part
+K_d v̄ on top of the path acceleration (A_h, A_v bound the latter).  The error
+then has to live in
+
+    U_e = U ⊖ B(r_j) = B(r_U − r_j)                      (a ball minus a ball),
+    V_e = V ⊖ box(V_h, V_h, V_v)                          (box minus box, exact),
+    𝔸_e ⊆ 𝔸 ⊖ (Ā ⊕ 𝕎)                                     (𝕎 = box(W), the estimate's),
+
+so that u ∈ U, v ∈ V and the true acceleration e_a + ā − â ∈ 𝔸 for every reference
+and estimate within their budgets: the tightenings of the estimate and of the
+reference add.  The disc {‖ā_xy‖ ≤ a_h} lies in the regular polygon Π of
+:data:`POLYGON` vertices circumscribing it, one vertex at 45° (:func:`polygon`),
+so Ā ⊆ Π × [−a_v, a_v] =: Ā_Π, a polytope.  𝔸_e is the ball B(o, r), o = (0, 0, s):
+with 𝔸 = B((0, 0, g), ρ),
+
+    B(o, r) ⊕ Ā_Π ⊕ (−𝕎) ⊆ 𝔸  ⟺  r ≤ ρ − max_{ā ∈ Ā_Π, w ∈ 𝕎} ‖o + ā − w − (0, 0, g)‖
+                                = ρ − √(h² + (G − s)²),
+    h = a_h / cos(π/POLYGON) + √2 W,  G = g + a_v + W
+
+(the horizontal maximum is the 45° vertex of Π with the opposite corner of 𝕎,
+collinear; the vertical one is a_v + W + g − s for s ≤ g; both are reached at
+once).  The build takes the s that maximises the horizontal room at hover
+r(s)² − s²: with u = G − s the stationarity condition G D = ρ u, D = √(h² + u²),
+gives
+
+    s = G − G h / √(ρ² − G²),   clipped to [0, g],
+
+the estimate-only centre of :func:`~ccgmpc.design.model.acceleration_set` when
+a_h = a_v = 0 (there h = √2 W).  It needs ρ > G and r(s) > s (hover e = 0 inside
+𝔸_e); otherwise no budget of this size fits the vehicle's thrust.  Every radius
+keeps :data:`ROUNDING_ROOM` relative room for the sound containment checks below.
+
+Claims (:func:`reference_claims`), each decided against the untightened sets:
+
+``reference.input``     U_e ⊕ B(r_j) ⊆ U  (the norm bound of a sum of balls is the sum
+                        of the radii: exact)
+``reference.velocity``  V_e ⊕ box(V_h, V_h, V_v) ⊆ V  (exact support functions)
+``reference.thrust``    X_a ⊕ Ā_Π ⊕ (−𝕎) ⊆ 𝔸: the max of the convex ‖· − c‖ over the
+                        polytope Ā_Π ⊕ (−𝕎) is attained at a vertex, a sum of vertices of
+                        Π, of [−a_v, a_v] and of 𝕎, so the claim is X_a + t ⊆ 𝔸 for
+                        those POLYGON·2·2³ translates t; X_a and 𝔸 are balls, so each containment is
+                        the exact distance ‖o + t − c‖ + r ≤ ρ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ccgmpc.data.certificate import Claim
+from ccgmpc.sets import CCG
+from ccgmpc.sets.norms import containment_margin, norm_blocks
+
+if TYPE_CHECKING:
+    from ccgmpc.design.model import Model
+    from ccgmpc.design.spec import Vehicle
+
+ROUNDING_ROOM = 1e-9
+"""Relative room every tightened radius and half-width leaves for the sound checks."""
+POLYGON = 16
+"""Vertices of the regular polygon circumscribing the disc of ā_xy (one at 45°)."""
+
+FIXES = {
+    "reference.input": "lower reference.jerk below the input radius T̃Ω/m",
+    "reference.velocity": "lower reference.speed below vehicle.velocity_max",
+    "reference.thrust": "lower reference.speed or reference.acceleration (or the estimate bound)",
+}
+"""How to repair a spec whose reference claim fails, by claim name."""
+
+
+@dataclass(frozen=True)
+class ReferenceBudget:
+    """What the reference may use: ``speed`` (V_h, V_v) m/s, ``acceleration`` (A_h, A_v)
+    m/s² of the path (drag compensation comes on top), ``jerk`` r_j m/s³."""
+
+    speed: tuple[float, float]
+    acceleration: tuple[float, float]
+    jerk: float
+
+    def __post_init__(self) -> None:
+        values = (*self.speed, *self.acceleration, self.jerk)
+        if len(self.speed) != 2 or len(self.acceleration) != 2:
+            raise ValueError("reference speed and acceleration are (horizontal, vertical) pairs")
+        if not all(np.isfinite(v) and v >= 0 for v in values):
+            raise ValueError(f"the reference budget must be non-negative numbers, got {values}")
+
+    def velocity_box(self) -> np.ndarray:
+        """(V_h, V_h, V_v): the box that holds every reference velocity."""
+        return np.array([self.speed[0], self.speed[0], self.speed[1]])
+
+    def acceleration_radii(self, drag: np.ndarray) -> tuple[float, float]:
+        """(a_h, a_v) of Ā: the path acceleration plus the drag compensation K_d v̄."""
+        k = np.zeros(3) if len(drag) == 0 else np.asarray(drag, dtype=float)
+        return (
+            self.acceleration[0] + float(max(k[0], k[1])) * self.speed[0],
+            self.acceleration[1] + float(k[2]) * self.speed[1],
+        )
+
+
+@dataclass(frozen=True)
+class ReferenceSets:
+    """The error's velocity box half-widths, acceleration ball (centre, radius) and input
+    radius of the module docstring."""
+
+    velocity: np.ndarray
+    acceleration_center: np.ndarray
+    acceleration_radius: float
+    input_radius: float
+
+    def acceleration_set(self) -> CCG:
+        """𝔸_e = B(o, r)."""
+        return CCG.ball(self.acceleration_radius, 3, self.acceleration_center)
+
+
+def tightened_sets(
+    vehicle: Vehicle, budget: ReferenceBudget, drag: np.ndarray, estimate_bound: float = 0.0
+) -> ReferenceSets:
+    """U_e, V_e and 𝔸_e of the module docstring; ValueError when one would be empty or
+    would not hold hover (the message names the budget to lower)."""
+    if vehicle.acceleration_box is not None:
+        raise ValueError("reference: the tightening needs the thrust ball (no acceleration_box)")
+    velocity = (np.asarray(vehicle.velocity_max, dtype=float) - budget.velocity_box()) * (
+        1 - ROUNDING_ROOM
+    )
+    if np.any(velocity <= 0):
+        raise ValueError(
+            f"reference.speed {budget.speed} leaves no velocity for the error under "
+            f"vehicle.velocity_max {list(vehicle.velocity_max)}"
+        )
+    input_radius = (vehicle.jerk_radius() - budget.jerk) * (1 - ROUNDING_ROOM)
+    if input_radius <= 0:
+        raise ValueError(
+            f"reference.jerk {budget.jerk:g} leaves no input: it must be below "
+            f"T̃Ω/m = {vehicle.jerk_radius():.4g} m/s³"
+        )
+    s, radius = _acceleration_ball(vehicle, budget.acceleration_radii(drag), estimate_bound)
+    return ReferenceSets(velocity, np.array([0.0, 0.0, s]), radius, input_radius)
+
+
+def _acceleration_ball(
+    vehicle: Vehicle, radii: tuple[float, float], W: float
+) -> tuple[float, float]:
+    """(s, r) of 𝔸_e = B((0, 0, s), r) (module docstring)."""
+    rho, g = vehicle.acceleration_radius(), vehicle.g
+    h, G = radii[0] / np.cos(np.pi / POLYGON) + np.sqrt(2) * W, g + radii[1] + W
+    s = 0.0
+    if rho > G:
+        s = float(np.clip(G - G * h / np.sqrt(rho**2 - G**2), 0.0, g))
+    radius = (rho - float(np.hypot(h, G - s))) * (1 - ROUNDING_ROOM)
+    if not radius > s:
+        raise ValueError(
+            f"reference: the thrust ball (Tmax/m = {rho:.4g} m/s²) cannot hold hover under the "
+            f"reference's acceleration (a_h, a_v) = ({radii[0]:.3g}, {radii[1]:.3g}) m/s² and "
+            f"the estimate bound W = {W:g}; lower reference.speed or reference.acceleration"
+        )
+    return s, radius
+
+
+def _translates_margin(X_a: CCG, shifts: np.ndarray, Z: CCG) -> float:
+    """min over t of the margin of X_a + t ⊆ Z for balls X_a = B(o, r), Z = B(c, ρ):
+    1 − (‖o + t − c‖ + r)/ρ, exact (both balls read by :func:`norm_blocks`)."""
+    (o, r), (c, rho) = _ball(X_a), _ball(Z)
+    distances = np.linalg.norm(o + shifts - c, axis=1) + r
+    return float(1.0 - distances.max() / rho)
+
+
+def _ball(Z: CCG) -> tuple[np.ndarray, float]:
+    """(centre, radius) of a Euclidean ball; ValueError for any other set."""
+    blocks = norm_blocks(Z)
+    M = blocks[0].M
+    if len(blocks) != 1 or blocks[0].kind != "l2" or not np.allclose(M, M[0, 0] * np.eye(Z.dim)):
+        raise ValueError(f"reference: the acceleration set must be a Euclidean ball, got {Z!r}")
+    return blocks[0].c, float(1.0 / M[0, 0])
+
+
+def polygon(radius: float) -> np.ndarray:
+    """The vertices (POLYGON, 2) of the regular polygon circumscribing the disc of ``radius``,
+    one at 45° (the direction of a corner of box(W)): circumradius radius / cos(π/POLYGON)."""
+    angles = np.pi / 4 + 2 * np.pi * np.arange(POLYGON) / POLYGON
+    return radius / np.cos(np.pi / POLYGON) * np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+def reference_claims(model: Model, budget: ReferenceBudget) -> list[Claim]:
+    """``reference.input``, ``reference.velocity`` and ``reference.thrust`` (module
+    docstring) for the model's tightened X and U."""
+    from ccgmpc.design.model import acceleration_set
+
+    vehicle = model.vehicle
+    if vehicle is None or model.n_x != 9:
+        raise ValueError("reference: needs the 3-axis triple integrator with a vehicle")
+    vel, acc = list(model.groups["velocity"]), list(model.groups["acceleration"])
+    full_input = CCG.ball(vehicle.jerk_radius(), 3)
+    input_margin, input_how = containment_margin(model.U + CCG.ball(budget.jerk, 3), full_input)
+    velocity_margin, velocity_how = containment_margin(
+        model.X.project(vel) + CCG.box(budget.velocity_box()), CCG.box(vehicle.velocity_max)
+    )
+    a_h, a_v = budget.acceleration_radii(model.drag)
+    W = 0.0 if model.estimate is None else model.estimate.bound
+    shifts = np.array(
+        [
+            np.array([*p, z]) - w
+            for p in polygon(a_h)
+            for z in (-a_v, a_v)
+            for w in W * np.array(list(product((-1.0, 1.0), repeat=3)))
+        ]
+    )
+    X_a = model.X.project(acc).reduce()
+    thrust_margin = _translates_margin(X_a, shifts, acceleration_set(vehicle, 3))
+    return [
+        Claim.from_margin(
+            "reference.input",
+            f"U_e ⊕ B(r_j) ⊆ U: u = j̄ + u_e ∈ U for ‖j̄‖ ≤ r_j = {budget.jerk:g}",
+            input_how,
+            input_margin,
+        ),
+        Claim.from_margin(
+            "reference.velocity",
+            f"V_e ⊕ box(V_h, V_h, V_v) ⊆ V for the reference speed {budget.speed}",
+            velocity_how,
+            velocity_margin,
+        ),
+        Claim.from_margin(
+            "reference.thrust",
+            f"e_a + ā − â ∈ 𝔸 for e ∈ X, ā ∈ Ā (a_h = {a_h:.4g}, a_v = {a_v:.4g}) and "
+            f"|â|∞ ≤ W = {W:g}",
+            f"vertex enumeration of {len(shifts)} translates, exact ball-in-ball distances",
+            thrust_margin,
+        ),
+    ]

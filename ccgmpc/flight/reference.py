@@ -1,0 +1,301 @@
+"""A jerk-limited reference through the waypoints: an exact trajectory of the design model.
+
+The reference is x̄_{k+1} = A x̄_k + B j̄_k with the build's own (A, B) (the
+zero-order hold of ṗ = v, v̇ = a − K_d v, ȧ = u, so drag is in it), x̄_0 = [w₀; 0; 0]
+at rest at the first waypoint.  The controller regulates e = x − x̄_k with u_e and the
+vehicle gets u = j̄_k + u_e, so e⁺ = A e + B u_e + d exactly (docs/flight.md).
+
+**Limits** (:class:`ReferenceLimits`, the budget the build tightened X and U by):
+
+    ‖(v̄_x, v̄_y)‖ ≤ V_h,  |v̄_z| ≤ V_v,  ‖(ā_x, ā_y)‖ ≤ a_h,  |ā_z| ≤ a_v,  ‖j̄‖₂ ≤ r_j,
+
+and, with a mission speed, ‖v̄‖₂ ≤ V_mission.  ā is the model's
+acceleration state, so the bound holds what the reference uses including the
+drag-compensating part K_d v̄.
+
+**One leg** w_i → w_{i+1}, w = (w_{i+1} − w_i)/L: for a horizon of N ticks the
+feasibility problem over j̄_0 … j̄_{N−1} (SOCP, Clarabel)
+
+    x̄_{k+1} = A x̄_k + B j̄_k,  x̄_0 = [w_i; 0; 0],  x̄_N = [w_{i+1}; 0; 0],
+    P⊥(p̄_k − w_i) = 0   (P⊥ a basis of w's orthogonal complement: p̄_k on the leg),
+    the limits above at every k,
+
+is feasible for N + 1 whenever it is for N (rest one more tick first: A [p; 0; 0] =
+[p; 0; 0]), so the least N is found by doubling then bisection.  Only the positions
+are held on the line: with an anisotropic drag a sampled trajectory whose velocity
+also stays on the line would over-determine the off-line jerk.  The solve uses the
+limits shrunk by :data:`LIMIT_ROOM`; the jerks are clipped to the ball and the whole
+plan is re-simulated from them, so every x̄_k is the model's successor of x̄_{k−1}
+(up to floating-point rounding), and the simulated states are checked against the
+unshrunk limits.  The reference rests at each waypoint (no corner blending).
+
+**Yaw.**  On leg i the heading reference is the yaw of waypoint i + 1, as the
+governor's path; the loop flies it as a yaw rate.
+
+Build-free: numpy, scipy and Clarabel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from ccgmpc.sets._conic import SOLVED
+from ccgmpc.sets.solver import clarabel_settings
+
+LIMIT_ROOM = 1e-6
+"""Relative room the leg solve leaves below every limit (solver error, the jerk clip)."""
+CHECK_TOL = 1e-9
+"""Relative slack of the check of the simulated plan against the limits."""
+MAX_TICKS = 100_000
+"""Longest leg (ticks) the planner searches before giving up."""
+
+
+@dataclass(frozen=True)
+class ReferenceLimits:
+    """The reference's budget: ``speed`` (V_h, V_v) m/s and ``acceleration`` (a_h, a_v)
+    m/s² of the model state ā, each a bound on the horizontal norm and on the vertical
+    magnitude, and ``jerk`` r_j = max ‖j̄‖₂ (m/s³); ``max_speed`` bounds ‖v̄‖₂ (None: no
+    bound beyond V_h, V_v)."""
+
+    speed: tuple[float, float]
+    acceleration: tuple[float, float]
+    jerk: float
+    max_speed: float | None = None
+
+    def __post_init__(self) -> None:
+        values = (*self.speed, *self.acceleration, self.jerk)
+        if self.max_speed is not None:
+            values += (self.max_speed,)
+        if len(self.speed) != 2 or len(self.acceleration) != 2:
+            raise ValueError("reference speed and acceleration are (horizontal, vertical) pairs")
+        if not all(np.isfinite(v) and v > 0 for v in values):
+            raise ValueError(f"reference limits must be positive finite numbers, got {values}")
+
+    def scaled(self, factor: float) -> ReferenceLimits:
+        """Every limit times ``factor``."""
+        top = None if self.max_speed is None else self.max_speed * factor
+        return ReferenceLimits(
+            (self.speed[0] * factor, self.speed[1] * factor),
+            (self.acceleration[0] * factor, self.acceleration[1] * factor),
+            self.jerk * factor,
+            top,
+        )
+
+    def violation(self, states: np.ndarray, jerks: np.ndarray) -> float:
+        """The largest relative excess of the limits over the rows of ``states`` (·, 9) and
+        ``jerks`` (·, 3); ≤ 0 when every limit holds."""
+        v, a = states[:, 3:6], states[:, 6:9]
+        ratios = [
+            np.linalg.norm(v[:, :2], axis=1) / self.speed[0],
+            np.abs(v[:, 2]) / self.speed[1],
+            np.linalg.norm(a[:, :2], axis=1) / self.acceleration[0],
+            np.abs(a[:, 2]) / self.acceleration[1],
+            np.linalg.norm(jerks, axis=1) / self.jerk,
+        ]
+        if self.max_speed is not None:
+            ratios.append(np.linalg.norm(v, axis=1) / self.max_speed)
+        return float(max(np.max(r, initial=0.0) for r in ratios)) - 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class ReferencePlan:
+    """x̄_0 … x̄_T (``states``, (T+1, 9)), j̄_0 … j̄_{T−1} (``jerks``), the heading of each
+    tick (``yaws``, (T+1,)) and the tick at which each leg ends (``leg_ends``).
+
+    Past T the reference rests: x̄_k = A^{k−T} x̄_T with j̄_k = 0 (x̄_T = [w_n; 0; 0]
+    up to rounding, a fixed point of A)."""
+
+    states: np.ndarray
+    jerks: np.ndarray
+    yaws: np.ndarray
+    leg_ends: tuple[int, ...]
+    A: np.ndarray
+    B: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("states", "jerks", "yaws", "A", "B"):
+            arr = np.array(getattr(self, name), dtype=float, copy=True)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def ticks(self) -> int:
+        """T, the tick at which the reference reaches the final waypoint."""
+        return len(self.jerks)
+
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """(x̄_k, j̄_k, ψ̄_k); past the end x̄ rests at the goal with j̄ = 0."""
+        if k < 0:
+            raise ValueError(f"the tick must be non-negative, got {k}")
+        if k < self.ticks:
+            return self.states[k].copy(), self.jerks[k].copy(), float(self.yaws[k])
+        x = np.linalg.matrix_power(self.A, k - self.ticks) @ self.states[-1]
+        return x, np.zeros(self.jerks.shape[1]), float(self.yaws[-1])
+
+
+def plan_reference(
+    A: npt.ArrayLike,
+    B: npt.ArrayLike,
+    points: npt.ArrayLike,
+    yaws: npt.ArrayLike,
+    limits: ReferenceLimits,
+) -> ReferencePlan:
+    """The minimum-time-per-leg reference of the module docstring through ``points`` (rows,
+    NED, m) with ``yaws[i]`` the heading at point i; ValueError if a leg has no plan."""
+    Am, Bm = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    if Am.shape != (9, 9) or Bm.shape != (9, 3):
+        raise ValueError(f"the reference needs the 3-axis model (9×9, 9×3), got {Am.shape}")
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1 or not np.isfinite(pts).all():
+        raise ValueError(f"points must be finite (n, 3) rows, got shape {pts.shape}")
+    headings = np.asarray(yaws, dtype=float)
+    if headings.shape != (len(pts),):
+        raise ValueError(f"yaws must be {len(pts)} numbers, got shape {headings.shape}")
+    jerks: list[np.ndarray] = []
+    tick_yaws: list[float] = [float(headings[0])]
+    ends: list[int] = []
+    for i in range(len(pts) - 1):
+        if np.linalg.norm(pts[i + 1] - pts[i]) > 1e-9:
+            leg = LegProblem(Am, Bm, pts[i], pts[i + 1], limits)
+            leg_jerks = leg.fastest()
+            jerks.extend(leg_jerks)
+            tick_yaws.extend([float(headings[i + 1])] * len(leg_jerks))
+        ends.append(len(jerks))
+    j = np.array(jerks).reshape(-1, 3)
+    states = simulate(Am, Bm, np.r_[pts[0], np.zeros(6)], j)
+    excess = limits.violation(states, j)
+    if excess > CHECK_TOL:
+        raise ValueError(f"the simulated reference exceeds its limits by {excess:.3g} (relative)")
+    return ReferencePlan(states, j, np.array(tick_yaws), tuple(ends), Am, Bm)
+
+
+def simulate(A: np.ndarray, B: np.ndarray, x0: np.ndarray, jerks: np.ndarray) -> np.ndarray:
+    """x̄_0 = x0, x̄_{k+1} = A x̄_k + B j̄_k for the rows of ``jerks``: (T+1, n) states."""
+    out = np.empty((len(jerks) + 1, len(x0)))
+    out[0] = x0
+    for k, jk in enumerate(jerks):
+        out[k + 1] = A @ out[k] + B @ jk
+    return out
+
+
+class LegProblem:
+    """The leg feasibility SOCP of the module docstring for one leg, any horizon N."""
+
+    def __init__(
+        self, A: np.ndarray, B: np.ndarray, start: np.ndarray, end: np.ndarray,
+        limits: ReferenceLimits,
+    ) -> None:  # fmt: skip
+        self.A, self.B = A, B
+        self.start, self.end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        self.direction = (self.end - self.start) / np.linalg.norm(self.end - self.start)
+        self.limits = limits
+        self._shrunk = limits.scaled(1.0 - LIMIT_ROOM)
+        self._orth = _orthogonal_basis(self.direction)
+
+    def lower_bound(self) -> int:
+        """No plan is shorter than L / (V Ts) ticks, V the largest speed along the leg, nor
+        than 3 (A, B reach a rest state from another in no fewer; the leg's ends differ)."""
+        w, lim = self.direction, self.limits
+        speeds = [lim.speed[0] / max(np.linalg.norm(w[:2]), 1e-12), lim.speed[1] / max(
+            abs(w[2]), 1e-12)]  # fmt: skip
+        if lim.max_speed is not None:
+            speeds.append(lim.max_speed)
+        length = float(np.linalg.norm(self.end - self.start))
+        return max(3, int(np.floor(length / (min(speeds) * float(self.B[6, 0])))))
+
+    def fastest(self) -> list[np.ndarray]:
+        """The jerks of the least feasible N (doubling, then bisection)."""
+        lo = self.lower_bound() - 1
+        hi = lo + 1
+        best = self.solve(hi)
+        while best is None:
+            lo, hi = hi, 2 * hi
+            if hi > MAX_TICKS:
+                raise ValueError(
+                    f"the leg {self.start} → {self.end} has no reference within {MAX_TICKS} "
+                    "ticks under the reference limits"
+                )
+            best = self.solve(hi)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            found = self.solve(mid)
+            if found is None:
+                lo = mid
+            else:
+                hi, best = mid, found
+        return best
+
+    def solve(self, N: int) -> list[np.ndarray] | None:
+        """The jerks of a feasible N-tick plan whose simulation meets the limits, or None."""
+        matrix, rhs, cones = self._program(N)
+        n = matrix.shape[1]
+        P = sp.csc_matrix((n, n))
+        solver = clarabel.DefaultSolver(P, np.zeros(n), matrix, rhs, cones, clarabel_settings())
+        solution = solver.solve()
+        if solution.status not in SOLVED:
+            return None
+        jerks = np.asarray(solution.x)[: 3 * N].reshape(N, 3)
+        norms = np.linalg.norm(jerks, axis=1)
+        jerks = jerks * np.minimum(1.0, self.limits.jerk / np.maximum(norms, 1e-300))[:, None]
+        states = simulate(self.A, self.B, np.r_[self.start, np.zeros(6)], jerks)
+        if self.limits.violation(states, jerks) > CHECK_TOL:
+            return None
+        return list(jerks)
+
+    def _program(self, N: int) -> tuple[sp.csc_matrix, np.ndarray, list]:
+        """Variables z = (j̄_0 … j̄_{N−1}, x̄_1 … x̄_N); rows and cones in Clarabel's form
+        A z + s = b: the equalities (dynamics, end, line), |v̄_z|, |ā_z|, then the SOCs
+        (jerk, horizontal velocity and acceleration, speed)."""
+        A, B, lim = self.A, self.B, self._shrunk
+        x0 = np.r_[self.start, np.zeros(6)]
+        eye9 = np.eye(9)
+        inner = sp.eye(N - 1, N, format="csc")
+
+        def states(block: np.ndarray) -> sp.csc_matrix:
+            """``block`` (rows × 9) applied to x̄_1 … x̄_{N−1}: (rows·(N−1)) × n."""
+            rows = sp.kron(inner, block)
+            return sp.hstack([sp.csc_matrix((rows.shape[0], 3 * N)), rows])
+
+        shift = sp.eye(N, N, k=-1, format="csc")
+        dynamics = sp.hstack([-sp.kron(sp.eye(N), B), sp.eye(9 * N) - sp.kron(shift, A)])
+        last = sp.hstack([sp.csc_matrix((9, 3 * N)), sp.kron(sp.eye(1, N, N - 1), eye9)])
+        eq = sp.vstack([dynamics, last, states(self._orth @ eye9[:3])])
+        eq_rhs = np.concatenate(
+            [A @ x0, np.zeros(9 * (N - 1)), np.r_[self.end, np.zeros(6)],
+             np.tile(self._orth @ self.start, N - 1)]
+        )  # fmt: skip
+        vertical = np.vstack([eye9[5], -eye9[5], eye9[8], -eye9[8]])
+        vertical_rhs = np.tile([lim.speed[1]] * 2 + [lim.acceleration[1]] * 2, N - 1)
+        jerk_block = sp.csc_matrix(np.vstack([np.zeros((1, 3)), -np.eye(3)]))
+        jerk = sp.hstack([sp.kron(sp.eye(N), jerk_block), sp.csc_matrix((4 * N, 9 * N))])
+        blocks = [
+            (states(np.vstack([np.zeros(9), -eye9[3:5]])), [lim.speed[0], 0.0, 0.0], 3),
+            (states(np.vstack([np.zeros(9), -eye9[6:8]])), [lim.acceleration[0], 0.0, 0.0], 3),
+        ]
+        if lim.max_speed is not None:
+            speed = np.vstack([np.zeros(9), -eye9[3:6]])
+            blocks.append((states(speed), [lim.max_speed, 0.0, 0.0, 0.0], 4))
+        matrix = sp.vstack([eq, states(vertical), jerk, *(b[0] for b in blocks)]).tocsc()
+        rhs = np.concatenate(
+            [eq_rhs, vertical_rhs, np.tile([lim.jerk, 0.0, 0.0, 0.0], N),
+             *(np.tile(b[1], N - 1) for b in blocks)]
+        )  # fmt: skip
+        cones = [
+            clarabel.ZeroConeT(eq.shape[0]),
+            clarabel.NonnegativeConeT(4 * (N - 1)),
+            *[clarabel.SecondOrderConeT(4)] * N,
+        ]
+        for _, _, size in blocks:
+            cones += [clarabel.SecondOrderConeT(size)] * (N - 1)
+        return matrix, rhs, cones
+
+
+def _orthogonal_basis(w: np.ndarray) -> np.ndarray:
+    """A 2×3 orthonormal basis of the complement of the unit vector w (rows)."""
+    _, _, vt = np.linalg.svd(w.reshape(1, 3))
+    return vt[1:]

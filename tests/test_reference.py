@@ -1,0 +1,257 @@
+"""The jerk-limited reference (flight/reference.py) and the build's reference tightening
+(design/reference.py), against independent computations: scipy.linalg.expm for the model,
+a cvxpy formulation of the leg problem, the closed-form rest-to-rest time, cvxpy support
+functions and closed-form distances for the claims."""
+
+from __future__ import annotations
+
+import dataclasses
+from itertools import product
+
+import cvxpy as cp
+import numpy as np
+import pytest
+import scipy.linalg
+
+from ccgmpc.design.model import build_model
+from ccgmpc.design.reference import (
+    ReferenceBudget,
+    reference_claims,
+    tightened_sets,
+)
+from ccgmpc.design.spec import spec_from_dict
+from ccgmpc.flight.reference import ReferenceLimits, plan_reference
+from ccgmpc.sets import CCG
+
+TS = 0.1
+DRAG = np.array([0.478, 0.470, 0.975])
+
+
+def expm_model(drag: np.ndarray, ts: float = TS) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of ṗ = v, v̇ = a − K_d v, ȧ = u by the matrix exponential of [[F, G], [0, 0]]."""
+    F = np.zeros((9, 9))
+    F[0:3, 3:6] = np.eye(3)
+    F[3:6, 3:6] = -np.diag(drag)
+    F[3:6, 6:9] = np.eye(3)
+    G = np.zeros((9, 3))
+    G[6:9] = np.eye(3)
+    big = np.zeros((12, 12))
+    big[:9, :9], big[:9, 9:] = F, G
+    E = scipy.linalg.expm(big * ts)
+    return E[:9, :9], E[:9, 9:]
+
+
+LIMITS = ReferenceLimits((5.0, 1.0), (3.0, 1.5), 4.0, max_speed=4.5)
+POINTS = np.array([[0.0, 0.0, -2.0], [12.0, 0.0, -2.0], [12.0, 9.0, -4.0]])
+
+
+@pytest.fixture(scope="module")
+def plan():
+    A, B = expm_model(DRAG)
+    return plan_reference(A, B, POINTS, [0.0, 0.0, 1.5], LIMITS)
+
+
+def test_plan_is_an_exact_model_trajectory_at_rest_at_every_waypoint(plan) -> None:
+    A, B = expm_model(DRAG)
+    x, j = plan.states, plan.jerks
+    assert np.abs(x[1:] - (x[:-1] @ A.T + j @ B.T)).max() < 1e-12
+    assert np.allclose(x[0], np.r_[POINTS[0], np.zeros(6)], atol=0)
+    for end, point in zip(plan.leg_ends, POINTS[1:], strict=True):
+        assert np.abs(x[end] - np.r_[point, np.zeros(6)]).max() < 1e-6
+    assert plan.at(plan.ticks + 50)[0] == pytest.approx(x[-1], abs=1e-6)
+    assert np.all(plan.at(plan.ticks + 5)[1] == 0)
+
+
+def test_plan_meets_every_limit_and_stays_on_its_legs(plan) -> None:
+    x, j = plan.states, plan.jerks
+    assert np.linalg.norm(j, axis=1).max() <= LIMITS.jerk * (1 + 1e-9)
+    assert np.linalg.norm(x[:, 6:8], axis=1).max() <= 3.0 * (1 + 1e-9)
+    assert np.abs(x[:, 8]).max() <= 1.5 * (1 + 1e-9)
+    assert np.linalg.norm(x[:, 3:5], axis=1).max() <= 5.0 * (1 + 1e-9)
+    assert np.abs(x[:, 5]).max() <= 1.0 * (1 + 1e-9)
+    assert np.linalg.norm(x[:, 3:6], axis=1).max() <= 4.5 * (1 + 1e-9)
+    starts = (0, *plan.leg_ends[:-1])
+    for i, (k0, k1) in enumerate(zip(starts, plan.leg_ends, strict=True)):
+        w = (POINTS[i + 1] - POINTS[i]) / np.linalg.norm(POINTS[i + 1] - POINTS[i])
+        off = x[k0 : k1 + 1, :3] - POINTS[i]
+        assert np.abs(off - np.outer(off @ w, w)).max() < 1e-6
+        assert (off @ w).min() > -1e-6
+        assert np.all(plan.yaws[k0 + 1 : k1 + 1] == [0.0, 1.5][i])
+
+
+def cvxpy_leg_scale(A, B, p0, p1, N: int) -> float:
+    """min λ such that an N-tick leg exists under every limit times λ, the leg problem
+    written out in cvxpy (an independent formulation, limits of LIMITS): N is feasible iff
+    λ ≤ 1."""
+    w = (p1 - p0) / np.linalg.norm(p1 - p0)
+    basis = scipy.linalg.null_space(w.reshape(1, 3)).T
+    x, j, lam = cp.Variable((N + 1, 9)), cp.Variable((N, 3)), cp.Variable()
+    cons = [x[0] == np.r_[p0, np.zeros(6)], x[N] == np.r_[p1, np.zeros(6)]]
+    for k in range(N):
+        cons += [x[k + 1] == A @ x[k] + B @ j[k], cp.norm(j[k]) <= lam * 4.0]
+    for k in range(N + 1):
+        cons += [
+            basis @ (x[k, :3] - p0) == 0,
+            cp.norm(x[k, 3:5]) <= lam * 5.0,
+            cp.abs(x[k, 5]) <= lam * 1.0,
+            cp.norm(x[k, 3:6]) <= lam * 4.5,
+            cp.norm(x[k, 6:8]) <= lam * 3.0,
+            cp.abs(x[k, 8]) <= lam * 1.5,
+        ]
+    problem = cp.Problem(cp.Minimize(lam), cons)
+    problem.solve(solver=cp.CLARABEL)
+    return float(lam.value)
+
+
+def test_each_leg_takes_the_least_feasible_number_of_ticks(plan) -> None:
+    A, B = expm_model(DRAG)
+    starts = (0, *plan.leg_ends[:-1])
+    for i, (k0, k1) in enumerate(zip(starts, plan.leg_ends, strict=True)):
+        N = k1 - k0
+        assert cvxpy_leg_scale(A, B, POINTS[i], POINTS[i + 1], N - 1) > 1.0
+        assert cvxpy_leg_scale(A, B, POINTS[i], POINTS[i + 1], N) <= 1.0
+
+
+def test_long_leg_without_drag_takes_the_closed_form_time() -> None:
+    """Rest to rest over L under speed V, acceleration a, jerk j (V ≥ a²/j, long leg):
+    T* = L/V + V/a + a/j; the sampled plan is within three ticks of it."""
+    A, B = expm_model(np.zeros(3))
+    limits = ReferenceLimits((4.0, 4.0), (2.0, 2.0), 3.0)
+    L = 40.0
+    plan = plan_reference(A, B, [[0.0, 0.0, 0.0], [L, 0.0, 0.0]], [0.0, 0.0], limits)
+    closed_form = L / 4.0 + 4.0 / 2.0 + 2.0 / 3.0
+    assert abs(plan.ticks * TS - closed_form) <= 3 * TS
+
+
+@pytest.mark.parametrize(
+    ("points", "limits", "match"),
+    [
+        ([[0, 0, 0]], ReferenceLimits((1, 1), (1, 1), 1), None),
+        ([[0, 0]], ReferenceLimits((1, 1), (1, 1), 1), "points must be"),
+        ([[0, 0, 0], [np.nan, 0, 0]], ReferenceLimits((1, 1), (1, 1), 1), "points must be"),
+    ],
+)
+def test_plan_input_checks(points, limits, match) -> None:
+    A, B = expm_model(DRAG)
+    if match is None:
+        single = plan_reference(A, B, points, [0.0], limits)
+        assert single.ticks == 0 and single.at(3)[0] == pytest.approx(np.zeros(9))
+    else:
+        with pytest.raises(ValueError, match=match):
+            plan_reference(A, B, points, np.zeros(len(points)), limits)
+
+
+def test_limits_refuse_non_positive_values() -> None:
+    with pytest.raises(ValueError, match="positive finite"):
+        ReferenceLimits((1.0, 0.0), (1.0, 1.0), 1.0)
+
+
+# ------------------------------------------------------------------ the build's tightening
+SPEC = {
+    "name": "reference-test",
+    "system": {"kind": "triple_integrator", "axes": 3},
+    "vehicle": {
+        "mass": 1.375, "max_thrust": 18.0, "rate_thrust": 3.0, "max_rate": 6.283185307179586,
+        "position_max": [20, 20, 20], "velocity_max": [10, 10, 6], "g": 9.8,
+    },
+    "model": {"drag": DRAG.tolist()},
+    "controller": {"Ts": TS, "N": 3, "n_horizons": 2, "Q": [100] * 6 + [10] * 3, "R": [0.1] * 3},
+    "disturbance": {"box": {"position": 0.002, "velocity": 0.04, "acceleration": 0.2}},
+}  # fmt: skip
+
+
+def tightened_model(budget: ReferenceBudget, estimate: float = 0.0):
+    """The test spec's model with X and U replaced by the reference tightening of ``budget``."""
+    spec_dict = dict(SPEC)
+    if estimate:
+        spec_dict["disturbance"] = {
+            **SPEC["disturbance"],
+            "estimate": {"bound": estimate, "rate": 0.05},
+        }
+    model = build_model(spec_from_dict(spec_dict))
+    sets = tightened_sets(model.vehicle, budget, model.drag, estimate)
+    X = CCG.box(model.vehicle.position_max) * CCG.box(sets.velocity) * sets.acceleration_set()
+    return dataclasses.replace(model, X=X, U=CCG.ball(sets.input_radius, 3)), sets
+
+
+def cvxpy_support(Z: CCG, direction: np.ndarray) -> float:
+    xi = cp.Variable(Z.n_generators)
+    cons = [cp.norm(xi[sl], "inf" if k == "linf" else 2) <= 1 for k, sl in Z.blocks()]
+    problem = cp.Problem(cp.Maximize(direction @ (Z.G @ xi + Z.c)), cons)
+    problem.solve(solver=cp.CLARABEL)
+    return float(problem.value)
+
+
+BUDGET = ReferenceBudget((5.0, 1.0), (0.5, 0.3), 4.0)
+
+
+def test_tightened_sets_leave_room_for_the_reference_by_support_functions() -> None:
+    model, sets = tightened_model(BUDGET)
+    r_U = 3.0 * 2 * np.pi / 1.375
+    for i in range(3):
+        e = np.eye(3)[i]
+        assert cvxpy_support(model.U, e) + BUDGET.jerk <= r_U + 1e-7
+        for sign in (1.0, -1.0):
+            h = cvxpy_support(model.X.project([3, 4, 5]).reduce(), sign * e)
+            assert h + BUDGET.velocity_box()[i] <= [10, 10, 6][i] + 1e-7
+    a_h, a_v = 0.5 + 0.478 * 5.0, 0.3 + 0.975 * 1.0
+    assert BUDGET.acceleration_radii(DRAG) == pytest.approx((a_h, a_v))
+    rho, g = 18.0 / 1.375, 9.8
+    # the true thrust ball holds e_a + ā for every ā on the boundary of Ā (dense sweep) and
+    # every e_a in 𝔸_e (the farthest point of a ball is its radius away along the offset)
+    angles = np.linspace(0, 2 * np.pi, 721)
+    for z in (-a_v, a_v):
+        abar = np.column_stack([a_h * np.cos(angles), a_h * np.sin(angles), np.full(721, z)])
+        offset = sets.acceleration_center + abar - [0.0, 0.0, g]
+        assert np.linalg.norm(offset, axis=1).max() + sets.acceleration_radius <= rho
+    assert sets.acceleration_radius > np.linalg.norm(sets.acceleration_center)  # hover inside
+
+
+def test_reference_claims_hold_for_their_budget_and_fail_for_a_larger_one() -> None:
+    model, _ = tightened_model(BUDGET)
+    claims = {c.name: c for c in reference_claims(model, BUDGET)}
+    assert all(c.passed for c in claims.values()), claims
+    larger = ReferenceBudget((5.5, 1.2), (0.8, 0.4), 4.5)
+    failed = {c.name: c for c in reference_claims(model, larger)}
+    assert all(not c.passed for c in failed.values()), failed
+    r_U = 3.0 * 2 * np.pi / 1.375
+    assert failed["reference.input"].margin == pytest.approx(
+        1 - ((r_U - 4.0) * (1 - 1e-9) + 4.5) / r_U, abs=1e-9
+    )
+    assert failed["reference.velocity"].margin == pytest.approx(
+        1 - (5.0 * (1 - 1e-9) + 5.5) / 10.0, abs=1e-9
+    )
+
+
+def test_thrust_claim_margin_matches_the_closed_form_distance_with_an_estimate() -> None:
+    """With an estimate W the worst translate is a 45° polygon vertex against a corner of
+    box(W); the margin is 1 − (‖o + t − c‖ + r)/ρ at that translate, computed here apart."""
+    W = 0.5
+    model, sets = tightened_model(BUDGET, estimate=W)
+    claim = {c.name: c for c in reference_claims(model, BUDGET)}["reference.thrust"]
+    a_h, a_v = BUDGET.acceleration_radii(DRAG)
+    rho, g = 18.0 / 1.375, 9.8
+    vertex = a_h / np.cos(np.pi / 16) / np.sqrt(2)
+    worst = max(
+        np.linalg.norm(
+            sets.acceleration_center + np.array([sx * vertex - wx, sy * vertex - wy, -a_v - wz - g])
+        )
+        for sx, sy in product((-1, 1), repeat=2)
+        for wx, wy, wz in W * np.array(list(product((-1, 1), repeat=3)))
+    )
+    assert claim.passed
+    assert claim.margin == pytest.approx(1 - (worst + sets.acceleration_radius) / rho, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("budget", "match"),
+    [
+        (ReferenceBudget((10.0, 1.0), (0.5, 0.3), 4.0), "leaves no velocity"),
+        (ReferenceBudget((5.0, 1.0), (0.5, 0.3), 14.0), "leaves no input"),
+        (ReferenceBudget((5.0, 3.0), (0.5, 0.3), 4.0), "cannot hold hover"),
+    ],
+)
+def test_tightening_refuses_a_budget_the_vehicle_cannot_carry(budget, match) -> None:
+    model = build_model(spec_from_dict(SPEC))
+    with pytest.raises(ValueError, match=match):
+        tightened_sets(model.vehicle, budget, model.drag)
