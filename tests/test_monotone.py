@@ -4,8 +4,10 @@ If a design exists for t·D₀ it must exist for every smaller t: the bisection 
 the largest admissible disturbance relies on it.  Two regression rays
 (docs/design.md, "Robust backward step"):
 
-* ``shrink``: before the margin μ of the Γ program its feasibility error refused
-  t = 1.0 ("a generator would shrink by 1.000 > 1") while t = 1.1 was accepted;
+* ``shrink``: before the margin μ of the Γ program (and the retry of k) its
+  feasibility error refused t = 1.0 ("a generator would shrink by 1.000 > 1") while
+  t = 1.1 was accepted; the retry alone now hides this, so the last test checks μ on
+  the sequence itself;
 * ``terminal k``: the smallest admissible k of Ω_k (7 at t = 0.5, 8 at 0.55) gave no
   sequence at t = 0.5 while k = 8 did, so t = 0.5 was refused between two accepted
   boxes until the designer tried the next admissible k.
@@ -19,9 +21,12 @@ from typing import Any
 import pytest
 import yaml
 
-from ccgmpc.design.designer import NoRobustDesign, make_design
+from ccgmpc.design import invariance
+from ccgmpc.design.designer import SOLVER_MARGIN, NoRobustDesign, make_design
 from ccgmpc.design.model import build_model
+from ccgmpc.design.reachability import robust_sequence
 from ccgmpc.design.spec import spec_from_dict
+from ccgmpc.design.thrust import thrust_floor
 
 RAYS = {
     "shrink": (
@@ -69,3 +74,19 @@ def test_the_regression_boxes_are_accepted_and_the_grid_is_not_vacuous(
         assert by_t[1.0] and not by_t[1.4]
     else:
         assert by_t[0.5]
+
+
+def test_a_shrink_filled_to_the_limit_is_not_refused(configs: Path) -> None:
+    """The sequence itself, without the designer's retry of k: on the terminal-k ray at
+    t = 0.3 the Γ program fills a shrink to the limit (max shrink within 1e-6 of 1), which
+    its ~1e-9 feasibility error pushed past 1 ("1.000 > 1") before the margin μ."""
+    model = build_model(spec_from_dict(_spec(configs, RAYS["terminal k"][0], 0.3)))
+    term = invariance.admissible_certified_rpi(
+        model.A_cl, model.P, model.K, model.X, model.U, model.D
+    )
+    steps = model.N * model.n_horizons
+    floors = thrust_floor(model)
+    rs = robust_sequence(
+        model.A, model.B, model.X, model.U, model.D, term.set, steps, SOLVER_MARGIN, floors
+    )
+    assert 1 - 1e-6 <= max(rs.max_shrink) <= 1
