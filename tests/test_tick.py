@@ -168,8 +168,8 @@ def test_clarabel_runs_on_the_remaining_budget(
 
 
 @pytest.mark.parametrize("dense", [True, False], ids=["dense solver", "no dense solver"])
-def test_every_entry_point_runs_the_same_backend(
-    cache_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, dense: bool
+def test_load_and_from_artifacts_choose_the_same_backend(
+    cache_file: Path, monkeypatch: pytest.MonkeyPatch, dense: bool
 ) -> None:
     """Regression: ``from_artifacts`` (and so ``ccgmpc fly``) defaulted to Clarabel while
     ``load`` (``ccgmpc run``) took the dense solver."""
@@ -182,6 +182,13 @@ def test_every_entry_point_runs_the_same_backend(
     in_memory = Controller.from_artifacts(artifacts, cache_file=cache_file)
     assert (in_memory.solver, in_memory.backend_note) == (loaded.solver, loaded.backend_note)
     assert Controller.from_artifacts(artifacts).solver == ("ipm" if dense else "clarabel")
+    assert loaded.solver == ("ipm" if dense else "clarabel")  # the build has no codegen
+
+
+def test_info_run_and_fly_report_the_same_backend(cache_file: Path, tmp_path: Path) -> None:
+    """``ccgmpc info``, ``ccgmpc run`` and ``ccgmpc fly --sim linear`` print the backend of
+    ``Controller.load``, and ``fly --out`` records it in summary.json."""
+    note = Controller.load(cache_file).backend_note
     mission = tmp_path / "m.yaml"
     mission.write_text(
         "geofence: {min: [-5, -5, -5], max: [25, 25, 6]}\nwaypoints: [{position: [0, 0, 0]}]\n"
@@ -197,8 +204,7 @@ def test_every_entry_point_runs_the_same_backend(
              "--max-ticks", "2", "--out", str(out)],
         ),
     ]  # fmt: skip
-    line = f"backend: {loaded.backend_note}"
     for result in results:
         assert result.exit_code == 0, result.output
-        assert line in result.output.splitlines(), result.output
-    assert json.loads((out / "summary.json").read_text())["backend"] == loaded.backend_note
+        assert f"backend: {note}" in result.output.splitlines(), result.output
+    assert json.loads((out / "summary.json").read_text())["backend"] == note
