@@ -13,12 +13,12 @@ backend, then the Clarabel retries, until an answer is accepted
 was accepted while a retry is left (of the loose first solve, or of a retry solved only
 to reduced accuracy) is kept in reserve while the next retry tries for an exact one.
 
-**Time budget** (:class:`Deadline`).  Before every solve, polish continuation and
-judgement the time since the step began is compared with the budget; once it is spent
-no further solve starts, every solve that takes a limit (Clarabel's ``time_limit``) gets
-the remaining time, and an answer judged after the deadline is not applied: the ladder
-stops, and the step returns the reserve answer, if one was accepted in time, else the
-fallback.
+**Time budget** (:class:`Deadline`).  The time since the step began is compared with
+the budget before every solve and every refine and after every judgement: once it is
+spent no further solve or refine starts, and an answer judged after the deadline is not
+applied (the ladder stops; the step returns the reserve answer if one was accepted in
+time, else the fallback).  Every solve that takes a limit (Clarabel's ``time_limit``)
+gets the remaining time.
 """
 
 from __future__ import annotations
