@@ -60,54 +60,53 @@ def _independent_outside(log, tel, controller) -> tuple[float, float, float]:
 
 
 @pytest.fixture(scope="module")
-def setup(cache_file):
-    artifacts = read_artifacts(cache_file)
+def flight_build(built):
+    """configs/phantom4pro-flight.yaml: drag in the model, the estimate's budget certified."""
+    path = built("phantom4pro-flight", "robust")
+    artifacts = read_artifacts(path)
     controller = Controller.from_artifacts(artifacts, time_budget=float("inf"))
-    return controller, Vehicle.from_artifacts(artifacts)
+    return path, controller, Vehicle.from_artifacts(artifacts)
 
 
-def test_still_air_holds_the_goal_and_reports_the_certificate_exactly(setup):
-    controller, vehicle = setup
+def test_constant_wind_flight_holds_the_goal_and_the_guarantee(flight_build):
+    _, controller, vehicle = flight_build
     mission = parse_mission(HOP, "hop")
-    context = PlantContext(controller, vehicle, "none", np.random.default_rng(0), {})
+    options = {"wind": "const:3,0,0"}
+    context = PlantContext(controller, vehicle, "none", np.random.default_rng(0), options)
     plant = make_plant("rotorpy", context)
-    initial = preflight_estimate(controller, vehicle, mission, plant, BUDGET, 20)
+    initial = preflight_estimate(controller, vehicle, mission, plant, BUDGET, 30)
     log = fly(controller, vehicle, mission, plant, plant_name="rotorpy", hold_ticks=30,
               estimator=BUDGET, initial_estimate=initial)  # fmt: skip
-    report, _ = plant.flight_report(controller, log)
+    report, flight = plant.flight_report(controller, log, (BUDGET.bound, BUDGET.rate))
     mm = report["mismatch"]
-    assert report["goal_reached"] and report["violations_X"] == report["violations_U"] == 0
-    assert log.violations["fallback"] == 0
+    assert report["goal_reached"] and report["time_to_goal"] is not None
+    assert np.linalg.norm(flight.states[-1, :3] - flight.setpoints[-1]) <= 0.1
+    assert report["violations_X"] == report["violations_U"] == log.violations["fallback"] == 0
     outside, size, step = _independent_outside(log, plant.telemetry(), controller)
-    assert mm["outside_D_fraction"] == outside
+    assert mm["outside_D_fraction"] == outside == 0.0
     assert mm["estimate"]["outside_bound_fraction"] == size == 0.0
     assert mm["estimate"]["outside_rate_fraction"] == step == 0.0
-    # the default D has no position or velocity part, so a nonlinear plant leaves it every tick
-    assert outside == 1.0 and not mm["guarantee_held"]
-    assert not mm["estimate"]["certified"]  # phantom4pro.yaml declares no estimate
-    assert mm["max_abs"]["acceleration"] < 0.2  # the inner loop removes most of the lag
+    assert mm["estimate"]["certified"] and mm["guarantee_held"]
+    assert 1.0 < mm["estimate"]["max_abs"] <= 1.5  # the wind's drag on the rotors, estimated
 
 
-def test_constant_wind_leaves_no_offset(cache_file, tmp_path):
+def test_still_air_flight_prints_that_the_guarantee_held(flight_build, tmp_path):
+    path, _, _ = flight_build
     mission = tmp_path / "hop.yaml"
     mission.write_text(HOP)
     out = tmp_path / "out"
-    args = ["fly", str(cache_file), "--mission", str(mission), "--sim", "rotorpy", "--every", "0"]
+    args = ["fly", str(path), "--mission", str(mission), "--sim", "rotorpy", "--every", "0"]
     res = CliRunner().invoke(
-        app,
-        [*args, "--wind", "const:3,0,0", "--estimate", "1.5,0.05", "--preflight", "30",
-         "--hold", "40", "--out", str(out)],
-    )  # fmt: skip
+        app, [*args, "--preflight", "10", "--hold", "30", "--time-budget", "inf", "--out", str(out)]
+    )
     assert res.exit_code == 0, res.output
     text = " ".join(res.output.split())
-    assert "guarantee NOT covered for this flight" in text
-    assert "the build does not certify the estimate (W 1.5, δ 0.05)" in text
+    assert "guarantee HELD for this flight: every residual in D, |â| ≤ W and |Δâ| ≤ δ" in text
+    assert "certified by the build" in text and "fallback ticks" not in text
     summary = json.loads((out / "summary.json").read_text())
     sim = summary["simulator"]
     assert sim["goal_reached"] and sim["time_to_goal"] is not None
-    est = sim["mismatch"]["estimate"]
-    assert est["outside_bound_fraction"] == est["outside_rate_fraction"] == 0.0
-    assert 1.0 < est["max_abs"] <= 1.5  # the wind's drag, about 0.45/s × 3 m/s, is estimated
+    assert sim["mismatch"]["outside_D_fraction"] == 0.0 and sim["mismatch"]["guarantee_held"]
     assert summary["estimator"] == {"bound": 1.5, "rate": 0.05, "gain": BUDGET.gain}
 
 

@@ -419,6 +419,7 @@ def summarize(
     rms = float(np.sqrt(np.mean(np.sum(err[:, 0:3] ** 2, axis=1))))
     return {
         "ticks": len(flight.inputs),
+        "fallback_ticks": flight.modes.count("fallback"),
         "goal_reached": ttg is not None,
         "time_to_goal": ttg,
         "rms_tracking_error": rms,
@@ -520,7 +521,7 @@ def report_lines(summary: dict) -> list[str]:
     widths = mm["D_half_widths"] or {}
     acc_out = mm["outside_D_acceleration_fraction"]
     return [
-        guarantee_line(mm),
+        guarantee_line(mm, summary["fallback_ticks"]),
         f"true state: X violations {summary['violations_X']}, U violations "
         f"{summary['violations_U']}; goal (‖p − goal‖, ‖v‖ ≤ {GOAL_RADIUS:g}) "
         + (f"held from {ttg:.1f} s" if ttg is not None else "NOT reached")
@@ -541,8 +542,9 @@ def report_lines(summary: dict) -> list[str]:
     ]
 
 
-def guarantee_line(mismatch: dict) -> str:
-    """One line: whether the certificate covered this flight, and if not, why."""
+def guarantee_line(mismatch: dict, fallback: int = 0) -> str:
+    """One line: whether the certificate covered this flight, and if not, why; ``fallback``
+    ticks (no certified answer in the time budget, or a solver failure) are named too."""
     est = mismatch["estimate"]
     reasons = []
     if mismatch["outside_D_fraction"]:
@@ -558,11 +560,13 @@ def guarantee_line(mismatch: dict) -> str:
         ):
             if est[key]:
                 reasons.append(f"{what} on {100 * est[key]:.1f} % of ticks")
+    lost = f"; but {fallback} fallback ticks (no certified answer in time)" if fallback else ""
     if mismatch["guarantee_held"]:
-        return "guarantee HELD for this flight: every residual in D" + (
+        held = "guarantee HELD for this flight: every residual in D" + (
             "" if est is None else ", |â| ≤ W and |Δâ| ≤ δ at every tick"
         )
-    return "guarantee NOT covered for this flight: " + "; ".join(reasons)
+        return held + lost
+    return "guarantee NOT covered for this flight: " + "; ".join(reasons) + lost
 
 
 def plot_traces(flight: Flight, vehicle: Any, path: str | Path) -> Path:
