@@ -3,11 +3,12 @@
 The default build is exported and compiled once per module; the compiled ``example``
 steps every state over stdin and the Python controller steps the same states.  Where
 Python's answer is polished, both must pick the same mode and index and agree on u to
-1e-8; independently of either, every C answer in MPC mode must pass the Python
-:class:`~ccgmpc.runtime.checks.SuccessorCertificate` (a Clarabel distance solve, not the
-hint the C library uses), every C LQR state must lie in X_0 by the exact conic depth, and
-every C input must be finite and in U.  Skipped, with the reason, when no C compiler or
-no make is installed.
+1e-8; every C answer in MPC mode must pass the Python
+:class:`~ccgmpc.runtime.checks.SuccessorCertificate` on the exact successor of (x, u) from
+the generator vector the C library certified it with (the Python arithmetic re-proves the
+C library's claim), every C LQR state must lie in X_0 by the exact conic depth, and every
+C input must be finite and certified in U by the Python projector.  Skipped, with the
+reason, when no C compiler or no make is installed.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +54,12 @@ def controller(cache_file: Path) -> Controller:
     return Controller.load(cache_file, time_budget=np.inf)
 
 
+@pytest.fixture(scope="module")
+def pairs(controller: Controller) -> list[tuple[int, np.ndarray]]:
+    """The states of :func:`states` for the default build, made once per module."""
+    return states(controller, np.random.default_rng(7))
+
+
 def states(c: Controller, rng: np.random.Generator) -> list[tuple[int, np.ndarray]]:
     """(k, x) pairs: per index m at the tick whose first choice is m, boundary and interior
     samples of S_m, support points pulled in by 1e-7 and pushed out by 1e-3 and 1e-1, and
@@ -80,12 +88,14 @@ def states(c: Controller, rng: np.random.Generator) -> list[tuple[int, np.ndarra
     return out
 
 
-def run_example(directory: Path, pairs: list[tuple[int, np.ndarray]]) -> list[list[str]]:
+def run_example(
+    directory: Path, pairs: list[tuple[int, np.ndarray]], *options: str
+) -> list[list[str]]:
     """One line of example --verbose output per (k, x), split into words."""
     text = "".join(f"{k} " + " ".join(repr(float(v)) for v in x) + "\n" for k, x in pairs)
     run = subprocess.run(
-        [str(directory / "example"), "--verbose"], input=text, capture_output=True, text=True,
-        check=True, env={**os.environ, "ASAN_OPTIONS": "detect_leaks=0"},
+        [str(directory / "example"), "--verbose", *options], input=text, capture_output=True,
+        text=True, check=True, env={**os.environ, "ASAN_OPTIONS": "detect_leaks=0"},
     )  # fmt: skip
     assert not run.stderr, run.stderr
     lines = [line.split() for line in run.stdout.splitlines()]
@@ -93,18 +103,20 @@ def run_example(directory: Path, pairs: list[tuple[int, np.ndarray]]) -> list[li
     return lines
 
 
-def test_the_c_tick_matches_the_python_tick(exported: Path, controller: Controller) -> None:
-    c = controller
-    pairs = states(c, np.random.default_rng(7))
-    assert len(pairs) >= 2000
+def assert_equivalent(directory: Path, c: Controller, pairs: list[tuple[int, np.ndarray]]) -> None:
+    """The checks of the module docstring on every (k, x) of ``pairs``."""
     project = InputProjector(c.U)
-    certificates = {m: SuccessorCertificate(c.design.tightened[m - 1]) for m in c.indices}
+    certificates = {
+        m: SuccessorCertificate(c.design.tightened[m - 1], (c.A, c.B)) for m in c.indices
+    }
     compared = lqr = 0
-    for (k, x), line in zip(pairs, run_example(exported, pairs), strict=True):
+    for (k, x), line in zip(pairs, run_example(directory, pairs), strict=True):
         mode, index, u = line[0], int(line[1]), np.array([float(v) for v in line[2:5]])
         assert np.isfinite(u).all() and project.contains(u), (k, x, line)
         if mode == "mpc":
-            miss = certificates[index].miss(c.A @ x + c.B @ u)
+            cert = certificates[index]
+            xi = np.array([float(v) for v in line[9 : 9 + cert._n_xi]])
+            miss = cert.successor_miss(x, u, xi)
             assert miss <= c.successor_tol, (k, x, line, miss)
         if mode == "lqr":
             lqr += 1
@@ -114,7 +126,24 @@ def test_the_c_tick_matches_the_python_tick(exported: Path, controller: Controll
             compared += 1
             assert (mode, index) == ("mpc", r.index), (k, x, line, r.status)
             assert np.abs(u - r.u).max() <= DU_TOL, (k, x, line, r.u)
-    assert compared >= 1500 and lqr >= 100, (compared, lqr)
+    assert compared >= 0.6 * len(pairs) and lqr >= 0.04 * len(pairs), (compared, lqr)
+
+
+def test_the_c_tick_matches_the_python_tick(
+    exported: Path, controller: Controller, pairs: list[tuple[int, np.ndarray]]
+) -> None:
+    assert len(pairs) >= 2000
+    assert_equivalent(exported, controller, pairs)
+
+
+@pytest.mark.slow
+def test_the_hummingbird_export_matches_too(
+    built: Callable[[str, str], Path], tmp_path: Path
+) -> None:
+    path = built("hummingbird", "robust")
+    export_c(path, tmp_path, prefix="hummingbird")
+    c = Controller.load(path, time_budget=np.inf)
+    assert_equivalent(tmp_path, c, states(c, np.random.default_rng(11))[::2])
 
 
 def test_non_finite_states_get_the_centre_of_u(exported: Path, controller: Controller) -> None:
@@ -131,6 +160,18 @@ def test_non_finite_states_get_the_centre_of_u(exported: Path, controller: Contr
         assert [float(v) for v in line[2:5]] == list(controller.U.c)
 
 
+def test_an_iteration_budget_of_one_leaves_only_lqr_and_fallback(
+    exported: Path, pairs: list[tuple[int, np.ndarray]]
+) -> None:
+    """Every solve takes more than one iteration, so with a budget of one every answer is
+    judged after the budget and not applied (status CCGX_BUDGET), as Python does with a
+    time budget."""
+    lines = run_example(exported, pairs[::40], "--budget", "1")
+    assert {line[0] for line in lines} == {"lqr", "fallback"}
+    budget = [line for line in lines if line[5] == "3"]
+    assert len(budget) >= len(lines) // 2 and all(line[0] == "fallback" for line in budget)
+
+
 def test_every_external_symbol_carries_the_prefix(exported: Path) -> None:
     objects = [str(exported / f"{PREFIX}{part}.o") for part in ("", "_ipm", "_polish")]
     nm = subprocess.run(["nm", "-g", "--defined-only", *objects], capture_output=True, text=True)
@@ -139,10 +180,10 @@ def test_every_external_symbol_carries_the_prefix(exported: Path) -> None:
 
 
 def test_the_sanitized_build_reports_nothing(
-    exported: Path, controller: Controller, tmp_path: Path
+    exported: Path, controller: Controller, pairs: list[tuple[int, np.ndarray]], tmp_path: Path
 ) -> None:
-    """A smaller run under -fsanitize=address,undefined: no report, and the same modes,
-    indices and inputs (to 1e-8) as the optimised build."""
+    """A smaller run under -fsanitize=address,undefined (and -O0): no report, and the same
+    modes and indices and, to the polish's accuracy, inputs as the optimised build."""
     cc = compiler()
     probe = subprocess.run(
         [cc, "-fsanitize=address,undefined", "-x", "c", "-", "-o", os.devnull],
@@ -155,11 +196,11 @@ def test_the_sanitized_build_reports_nothing(
     build = subprocess.run(["make", "-s", "-C", str(copy), f"CC={cc}", f"CFLAGS={SANITIZE}"],
                            capture_output=True, text=True)  # fmt: skip
     assert build.returncode == 0, build.stderr
-    pairs = states(controller, np.random.default_rng(3))[::50]
-    pairs += [(0, np.full(controller.n_x, np.nan)), (2, np.full(controller.n_x, -np.inf))]
-    for a, b in zip(run_example(copy, pairs), run_example(exported, pairs), strict=True):
+    bad = [(0, np.full(controller.n_x, np.nan)), (2, np.full(controller.n_x, -np.inf))]
+    few = [*pairs[3::50], *bad]
+    for a, b in zip(run_example(copy, few), run_example(exported, few), strict=True):
         assert a[:2] == b[:2]
-        assert np.abs(np.array(a[2:5], float) - np.array(b[2:5], float)).max() <= DU_TOL
+        assert np.abs(np.array(a[2:5], float) - np.array(b[2:5], float)).max() <= 1e-6
 
 
 @pytest.mark.parametrize(

@@ -38,9 +38,9 @@ from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.runtime import handover as handover_test
 from ccgmpc.runtime import ipm, polish
-from ccgmpc.runtime.checks import InputProjector, SuccessorCertificate
+from ccgmpc.runtime.checks import DepthCertificate, InputProjector, SuccessorCertificate
 from ccgmpc.runtime.controller import Controller
-from ccgmpc.runtime.handover import BoxEllipsoidTest
+from ccgmpc.runtime.native import Pinned
 from ccgmpc.sets import CCG
 
 PREFIX_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,31}")
@@ -194,14 +194,14 @@ class _SolverData:
         self.residual_maps: dict[int, np.ndarray | None] = {}
         for pos, (idx, problem) in enumerate(ctrl.problems.items()):
             dense = ipm.DenseIPM(problem)
-            ipm_structs.append(_described(self.ipm, f"ccgx_ipm{pos}", dense._problem, dense._keep))
+            ipm_structs.append(_described(self.ipm, f"ccgx_ipm{pos}", dense._problem, dense._data))
             self.ipm_dwork = max(self.ipm_dwork, int(lib.ccg_ipm_dwork(_address(dense._problem))))
             self.residual_maps[idx] = dense._residual_map
             engine = ctrl._polishers[idx]._compiled
             if engine is None:
                 raise ValueError("export needs the compiled polish (the C engine)")
             polish_structs.append(
-                _described(self.polish, f"ccgx_pol{pos}", engine._problem, engine._keep)
+                _described(self.polish, f"ccgx_pol{pos}", engine._problem, engine._data)
             )
             self.polish_dwork = max(self.polish_dwork, engine._sizes[0])
             self.polish_iwork = max(self.polish_iwork, engine._sizes[1])
@@ -230,18 +230,20 @@ def _address(struct: object) -> int:
     return ctypes.addressof(struct)  # type: ignore[arg-type]
 
 
-def _described(arrays: _Arrays, stem: str, struct: object, keep: dict[str, np.ndarray]) -> str:
+def _described(arrays: _Arrays, stem: str, struct: object, data: Pinned) -> str:
     """The C initializer of one ctypes problem description: its int and double fields as
-    literals, its pointer fields as exported arrays of the data it points to."""
+    literals, its pointer fields as exported arrays of the data they point to (found by
+    address among the arrays the runtime pinned for it)."""
     import ctypes
 
+    by_address = {a.ctypes.data: a for a in data.arrays}
     fields = []
     for name, ctype in type(struct)._fields_:  # type: ignore[attr-defined]
         value = getattr(struct, name)
         if ctype is ctypes.c_void_p:
-            if name not in keep:
-                raise ValueError(f"the solver field {name} has no exported data")
-            a = np.asarray(keep[name])
+            if value not in by_address:
+                raise ValueError(f"the solver field {name} points to no pinned array")
+            a = by_address[value]
             fields.append((name, arrays.add(f"{stem}_{name}", a, integer=a.dtype.kind == "i")))
         elif ctype is ctypes.c_int:
             fields.append((name, str(int(value))))
@@ -298,7 +300,8 @@ def _certificate(arrays: _Arrays, stem: str, cert: SuccessorCertificate, Z: CCG)
         "beta": cert._beta if p else 0.0, "rho": cert._rho if p else 0.0,
         "g_norm": cert._g_norm, "r_scale": cert._r_scale, "rounding": cert._round,
         "target": cert._target, "mu_safe": cert._mu_safe, "size": cert._size,
-        "mu_c": cert._mu_c, "gamma": cert.GAMMA,
+        "mu_c": cert._mu_c, "gamma": cert.GAMMA, "y_gamma": cert._y_round[0],
+        "y_a_norm": cert._y_round[1], "y_b_norm": cert._y_round[2],
     }  # fmt: skip
     fields += [(k, c_double(v)) for k, v in scalars.items()]
     return _struct(fields)
@@ -322,7 +325,7 @@ def generator_hints(ctrl: Controller, seed: int = 0) -> dict[int, int]:
     project = InputProjector(ctrl.U)
     hints = {}
     for m, problem in ctrl.problems.items():
-        cert = SuccessorCertificate(ctrl.design.tightened[m - 1])
+        cert = SuccessorCertificate(ctrl.design.tightened[m - 1], (ctrl.A, ctrl.B))
         solver, polisher = ipm.DenseIPM(problem), polish.Polisher(problem)
         answers = []
         for x in ctrl.sequence[m].sample(HINT_SAMPLES, rng):
@@ -332,13 +335,14 @@ def generator_hints(ctrl: Controller, seed: int = 0) -> dict[int, int]:
                 continue
             exact = polisher.polish(z, b, solver.dual)
             z = exact.z if exact.certified else z
-            answers.append((ctrl.A @ x + ctrl.B @ project(problem.first_input(z)), z))
+            answers.append((x, project(problem.first_input(z)), z))
         n = cert._n_xi
         own = ctrl._xi.get(m)
         starts = ([own.start] if own is not None else []) + list(range(problem.n_variables - n + 1))
         hints[m] = next(
             (s for s in starts if answers and all(
-                cert.miss(y, z[s : s + n]) <= ctrl.successor_tol for y, z in answers
+                cert.successor_miss(x, u, z[s : s + n]) <= ctrl.successor_tol
+                for x, u, z in answers
             )),
             -1,
         )  # fmt: skip
@@ -383,7 +387,7 @@ def _runtime_data(
     hints = generator_hints(ctrl)
     for pos, (idx, problem) in enumerate(ctrl.problems.items()):
         Z = ctrl.design.tightened[idx - 1]
-        cert = SuccessorCertificate(Z)
+        cert = SuccessorCertificate(Z, (ctrl.A, ctrl.B))
         certs.append(_certificate(d, f"c{pos}", cert, Z))
         d.max_xi = max(d.max_xi, cert._n_xi)
         d.max_w = max(d.max_w, cert._p + cert._n)
@@ -425,43 +429,64 @@ def _problem(
 
 
 def _input_set(d: _RuntimeData, U: CCG) -> None:
-    """Π_U's data: U = {c + G ξ : g(ξ) ≤ 1} with G square and invertible."""
-    G = np.asarray(U.G, dtype=float)
-    exact = U.is_unconstrained and G.shape[0] == G.shape[1] and np.linalg.matrix_rank(G) == U.dim
-    if not exact:
+    """Π_U's data: U = {c + G ξ : g(ξ) ≤ 1} with G square and invertible, and the constants
+    of the runtime's certified gauge bound (:class:`~ccgmpc.runtime.checks.InputProjector`)."""
+    project = InputProjector(U)
+    if not project._exact:
         raise ValueError("export needs U to be a box, a ball, an ellipsoid or a product of them")
-    c = np.asarray(U.c, dtype=float)
-    d.add("U_C", c)
-    d.add("U_GINV", np.linalg.inv(G))
-    _define(d, "U_CENTRED", int(not c.any()))
+    d.add("U_C", project._center)
+    d.add("U_GINV", project._Ginv)
+    _define(d, "U_CENTRED", int(project._centred))
+    for name in ("rho_scale", "abs", "c_norm", "inverse"):
+        _define(d, f"U_{name.upper()}", getattr(project, f"_{name}"))
     d.raw(f"static const gauge_t U_GAUGE = {_gauge(d, 'U_GAUGE', U.blocks())};")
+
+
+def _depth(d: _RuntimeData, stem: str, depth: DepthCertificate, F: CCG) -> str:
+    """The initializer of one ``depth_t``: the constants of the runtime's depth certificate."""
+    q, n_g = depth._M.shape
+    fields = [
+        ("n", str(depth._n)), ("q", str(q)), ("n_g", str(n_g)),
+        ("available", str(int(depth.available))), ("gauge", _gauge(d, f"{stem}_g", F.blocks())),
+        ("M", d.add(f"{stem}_M", depth._M)), ("offset", d.add(f"{stem}_offset", depth._offset)),
+    ]  # fmt: skip
+    scalars = {
+        "beta": depth._beta, "g_scale": depth._g_scale, "r_scale": depth._r_scale,
+        "e_scale": depth._e_scale, "m_norm": depth._m_norm, "cb_norm": depth._cb_norm,
+    }  # fmt: skip
+    return _struct(fields + [(k, c_double(v)) for k, v in scalars.items()])
 
 
 def _handover(d: _RuntimeData, ctrl: Controller) -> None:
     """The handover's stages without the exact conic test: the box, the inner map and the
-    box-ellipsoid test (:mod:`ccgmpc.runtime.handover`)."""
+    box-ellipsoid test, each certified by the depth bound at 1 + τ_c
+    (:mod:`ccgmpc.runtime.handover_decision`)."""
     h, F = ctrl.handover, ctrl.terminal
+    decision = ctrl._handover_decision
+    certificate = decision._certificate
     _define(d, "HO_ALLOWED", int(h.lqr_allowed))
-    _define(d, "HO_TOL", float(h.tol))
+    _define(d, "HO_LIMIT", certificate.limit)
+    _define(d, "HO_Q", certificate.depth._M.shape[0])
     d.add("HO_LO", h.box_lo)
     d.add("HO_HI", h.box_hi)
     d.add("HO_C", F.c)
-    inner = h.inner_map
+    inner = decision._inner_map
     _define(d, "HO_INNER", int(inner is not None))
-    _define(d, "HO_NG", F.n_generators if inner is not None else 1)
+    _define(d, "HO_NG", F.n_generators)
     d.add("HO_INNER_MAP", inner if inner is not None else np.zeros(1))
-    d.raw(f"static const gauge_t HO_GAUGE = {_gauge(d, 'HO_GAUGE', F.blocks())};")
-    test = BoxEllipsoidTest(F) if BoxEllipsoidTest.applies(F) else None
+    d.raw(f"static const depth_t HO_DEPTH = {_depth(d, 'HO_DEPTH', certificate.depth, F)};")
+    test = decision._box_ellipsoid
     _define(d, "BE_PRESENT", int(test is not None))
-    n_l = test._H.shape[1] if test is not None else 1
-    _define(d, "BE_NL", n_l)
+    _define(d, "BE_NL", test._H.shape[1] if test is not None else 1)
+    _define(d, "BE_E", test._e.start if test is not None else 0)
     _define(d, "BE_STEPS", handover_test.GRADIENT_STEPS)
     _define(d, "BE_MARGIN", handover_test.EXCLUSION_MARGIN)
+    _define(d, "BE_SHAVE", handover_test.SHAVE)
     _define(d, "BE_STEP", test._step if test is not None else 0.0)
-    d.add("BE_C", test._c if test is not None else np.zeros(1))
-    d.add("BE_GE_INV", test._Ge_inv if test is not None else np.zeros(1))
-    d.add("BE_H", test._H if test is not None else np.zeros(1))
-    d.add("BE_H_PINV", test._H_pinv if test is not None else np.zeros(1))
+    for name, attr in (("BE_C", "_c"), ("BE_GE_INV", "_Ge_inv"), ("BE_H", "_H"),
+                       ("BE_H_PINV", "_H_pinv"), ("BE_GL", "_Gl")):  # fmt: skip
+        d.add(name, getattr(test, attr) if test is not None else np.zeros(1))
+    d.add("BE_LIN", test._lin if test is not None else [0], integer=True)
 
 
 # ---------------------------------------------------------------------- files and sizes

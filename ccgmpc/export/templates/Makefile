@@ -1,8 +1,11 @@
 # ccgx: the exported controller (`ccgmpc export`).  `make` builds libccgx.a and example;
 # `make bench` the timing tool; CC and CFLAGS may be overridden, e.g.
 #   make CC=clang CFLAGS="-std=c99 -O2 -fsanitize=address,undefined"
+# The default flags are the Python extension's optimisation (-O3, and the contraction of
+# a * b + c into fused multiply-adds that GCC does outside ISO mode), so that the solver's
+# iterates are those of the Python runtime.
 CC ?= cc
-CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+CFLAGS ?= -std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic
 OBJECTS = ccgx.o ccgx_ipm.o ccgx_polish.o
 
 all: libccgx.a example

@@ -52,7 +52,8 @@ typedef struct {
     int polish_iwork[CCGX_POLISH_IWORK];
     double b[CCGX_MAX_ROWS], y[CCGX_MAX_ROWS], y_polished[CCGX_MAX_ROWS];
     double z[CCGX_MAX_VARS], z_loose[CCGX_MAX_VARS], z_polished[CCGX_MAX_VARS];
-    double xi[CCGX_MAX_XI], w[CCGX_MAX_W];
+    double xi[CCGX_MAX_XI]; /* after an mpc answer: the generator vector that certified it */
+    double w[CCGX_MAX_W];
     double info[4], report[4];
     int (*expired)(void *context); /* optional deadline: nonzero once the tick's time is spent */
     void *context;
