@@ -284,6 +284,12 @@ class MembershipSolver:
     depth(x) = min {max block norm of ξ : G ξ = x − c, A ξ = b}, the value of
     :meth:`CCG.membership_depth`, so x ∈ Z iff depth ≤ 1.  Only the right-hand
     side changes between calls, so the solver is built once and updated.
+
+    A solve that ends at reduced accuracy (Clarabel's ``AlmostSolved``, which a
+    re-used solver reaches on some points where a fresh one would not) is not
+    discarded: its iterate ξ̃ goes through :class:`DepthCertificate`, whose value
+    is a certified upper bound on depth(x).  So such a point reads as inside only
+    when it provably is, and as outside (a safe "no") otherwise.
     """
 
     def __init__(self, Z: CCG) -> None:
@@ -291,6 +297,8 @@ class MembershipSolver:
         self._rhs = np.concatenate([np.zeros(Z.dim), Z.b])
         self._c = Z.c
         self._n = Z.dim
+        self._Z = Z
+        self._certificate: DepthCertificate | None = None
 
     def depth(self, x: np.ndarray) -> float:
         """min max-block-norm of ξ representing x; ``inf`` when infeasible or unsolved."""
@@ -301,13 +309,23 @@ class MembershipSolver:
         error or panic reads as ``inf`` (not inside)."""
         np.subtract(x, self._c, out=self._rhs[: self._n])
         try:
-            return self._problem.minimise(self._rhs, strict=False)
+            status, depth, xi = self._problem.solve(self._rhs)
         except Exception:
             return np.inf, np.zeros(0)
         except BaseException as exc:
             if not is_panic(exc):
                 raise
             return np.inf, np.zeros(0)
+        if status == clarabel.SolverStatus.Solved:
+            return depth, xi
+        if status == clarabel.SolverStatus.AlmostSolved:
+            return self._certified(x, xi), xi
+        return np.inf, np.zeros(0)
+
+    def _certified(self, x: np.ndarray, xi: np.ndarray) -> float:
+        if self._certificate is None:
+            self._certificate = DepthCertificate(self._Z)
+        return self._certificate.bound(np.asarray(x, dtype=float), xi)
 
 
 def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

@@ -175,6 +175,16 @@ class BlockNormProblem:
         solution counts and anything else reads as ``inf`` (the caller treats
         the point as outside, which is the safe answer for a handover test).
         """
+        status, t, xi = self.solve(b)
+        if status == clarabel.SolverStatus.Solved or (strict and status in SOLVED):
+            return t, xi
+        if status in INFEASIBLE or not strict:
+            return np.inf, np.zeros(self._n)
+        raise RuntimeError(f"Clarabel could not decide membership/emptiness: {status}")
+
+    def solve(self, b: np.ndarray) -> tuple[clarabel.SolverStatus, float, np.ndarray]:
+        """(Clarabel's status, t, ξ) of one solve with right-hand side ``b``; t and ξ are the
+        solver's last iterate whatever the status (the caller decides what to trust)."""
         self._rhs[: self._m] = b
         if self._solver is None:
             q = np.zeros(self._n + 1)
@@ -186,12 +196,8 @@ class BlockNormProblem:
         else:
             self._solver.update(b=self._rhs)
         sol = self._solver.solve()
-        if sol.status == clarabel.SolverStatus.Solved or (strict and sol.status in SOLVED):
-            x = np.asarray(sol.x)
-            return float(x[-1]), x[:-1]
-        if sol.status in INFEASIBLE or not strict:
-            return np.inf, np.zeros(self._n)
-        raise RuntimeError(f"Clarabel could not decide membership/emptiness: {sol.status}")
+        x = np.asarray(sol.x)
+        return sol.status, float(x[-1]), x[:-1]
 
 
 def min_block_norm(
