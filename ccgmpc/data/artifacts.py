@@ -37,7 +37,7 @@ import numpy as np
 
 from ccgmpc import __version__
 from ccgmpc.data.conic import ConicProblem
-from ccgmpc.data.design import Design, Estimate, Mode
+from ccgmpc.data.design import Design, Estimate, Mode, ReferenceLimits
 from ccgmpc.sets import CCG
 
 SCHEMA_VERSION = 3
@@ -89,7 +89,9 @@ class Artifacts:
     ``kind``, ``Ts`` and ``axes`` (triple integrator) or ``A``, ``B`` (linear); for a
     triple integrator also ``drag`` (K_d per axis, 1/s) and, with an estimate,
     ``estimate_bound`` (W) and ``estimate_rate`` (δ), read by :attr:`drag` and
-    :attr:`estimate`."""
+    :attr:`estimate`, and, with a reference, ``reference_speed``,
+    ``reference_acceleration`` (the limits of the model state ā, drag compensation
+    included) and ``reference_jerk``, read by :attr:`reference`."""
 
     @property
     def drag(self) -> np.ndarray:
@@ -110,6 +112,22 @@ class Artifacts:
         if bound is None or rate is None:
             raise ValueError("the stored spec facts give only one of estimate_bound and _rate")
         return Estimate(float(bound), float(rate))
+
+    @property
+    def reference(self) -> ReferenceLimits | None:
+        """The limits of the moving reference the design is tightened for, or None (hover)."""
+        names = ("reference_speed", "reference_acceleration", "reference_jerk")
+        values = [self.spec_facts.get(k) for k in names]
+        if all(v is None for v in values):
+            return None
+        if any(v is None for v in values):
+            raise ValueError("the stored spec facts give only part of the reference limits")
+        speed, acceleration, jerk = values
+        return ReferenceLimits(
+            (float(speed[0]), float(speed[1])),
+            (float(acceleration[0]), float(acceleration[1])),
+            float(jerk),
+        )
 
 
 def spec_digest(spec_text: str, mode: Mode) -> str:

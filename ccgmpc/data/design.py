@@ -1,5 +1,5 @@
-"""Stored value types of a controller design: the estimate budget, the handover rule and the
-design itself.
+"""Stored value types of a controller design: the estimate budget, the reference limits, the
+handover rule and the design itself.
 
 A :class:`Design` is everything the offline stage proves about one spec before
 problems are compiled.  It is a plain value: the cache stores it and the
@@ -32,6 +32,57 @@ class Estimate:
 
     bound: float
     rate: float
+
+
+@dataclass(frozen=True)
+class ReferenceLimits:
+    """The limits a moving reference x̄, j̄ keeps: ``speed`` (V_h, V_v) m/s and
+    ``acceleration`` (a_h, a_v) m/s² of the model state ā (drag compensation included),
+    each a bound on the horizontal norm and on the vertical magnitude, and ``jerk``
+    r_j = max ‖j̄‖₂ (m/s³); ``max_speed`` bounds ‖v̄‖₂ (None: no bound beyond V_h, V_v).
+
+    A build with a ``reference`` stores them; its X and U are those of the error
+    e = x − x̄ and u_e = u − j̄, tightened by these limits (docs/design.md, "A
+    reference with velocity")."""
+
+    speed: tuple[float, float]
+    acceleration: tuple[float, float]
+    jerk: float
+    max_speed: float | None = None
+
+    def __post_init__(self) -> None:
+        values = (*self.speed, *self.acceleration, self.jerk)
+        if self.max_speed is not None:
+            values += (self.max_speed,)
+        if len(self.speed) != 2 or len(self.acceleration) != 2:
+            raise ValueError("reference speed and acceleration are (horizontal, vertical) pairs")
+        if not all(np.isfinite(v) and v > 0 for v in values):
+            raise ValueError(f"reference limits must be positive finite numbers, got {values}")
+
+    def scaled(self, factor: float) -> ReferenceLimits:
+        """Every limit times ``factor``."""
+        top = None if self.max_speed is None else self.max_speed * factor
+        return ReferenceLimits(
+            (self.speed[0] * factor, self.speed[1] * factor),
+            (self.acceleration[0] * factor, self.acceleration[1] * factor),
+            self.jerk * factor,
+            top,
+        )
+
+    def violation(self, states: np.ndarray, jerks: np.ndarray) -> float:
+        """The largest relative excess of the limits over the rows of ``states`` (·, 9) and
+        ``jerks`` (·, 3); ≤ 0 when every limit holds."""
+        v, a = states[:, 3:6], states[:, 6:9]
+        ratios = [
+            np.linalg.norm(v[:, :2], axis=1) / self.speed[0],
+            np.abs(v[:, 2]) / self.speed[1],
+            np.linalg.norm(a[:, :2], axis=1) / self.acceleration[0],
+            np.abs(a[:, 2]) / self.acceleration[1],
+            np.linalg.norm(jerks, axis=1) / self.jerk,
+        ]
+        if self.max_speed is not None:
+            ratios.append(np.linalg.norm(v, axis=1) / self.max_speed)
+        return float(max(np.max(r, initial=0.0) for r in ratios)) - 1.0
 
 
 @dataclass(frozen=True, eq=False)

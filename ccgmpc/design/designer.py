@@ -30,6 +30,8 @@ from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.design.drift import DRIFT_CLAIM, drift_claim
 from ccgmpc.design.estimate import FIXES as ESTIMATE_FIXES
 from ccgmpc.design.estimate import estimate_claims
+from ccgmpc.design.reference import FIXES as REFERENCE_FIXES
+from ccgmpc.design.reference import reference_claims, true_state_offsets
 from ccgmpc.design.thrust import thrust_certificate, thrust_floor
 from ccgmpc.sets import CCG
 
@@ -68,6 +70,8 @@ def make_design(
     with _timed(timings, "checks"):
         drift = drift_claim(model)
         claims = ([drift] if drift is not None else []) + estimate_claims(model)
+        if model.reference is not None:
+            claims += reference_claims(model, model.reference)
     if mode == "robust":
         _require_robust(claims)
     chosen = model.terminal_terms if terms is None else terms
@@ -113,15 +117,11 @@ def make_design(
 
 
 def _true_states(model: Model, sets: tuple[CCG, ...]) -> tuple[CCG, ...]:
-    """The sets of true states x = e + [r; 0; −â] whose thrust the vehicle produces: each set
-    ⊕ {[0; 0; −â] : |â|∞ ≤ W} with an estimate (p does not enter the thrust), else the sets."""
-    if model.estimate is None:
-        return sets
-    acc = list(model.groups["acceleration"])
-    half = np.zeros(model.n_x)
-    half[acc] = model.estimate.bound
-    shift = CCG.box(half)
-    return tuple(S + shift for S in sets)
+    """The sets of true states x = e + x̄ whose thrust the vehicle produces: each set ⊕ the
+    offsets ā − â of the reference and the estimate (:func:`true_state_offsets`; p and v
+    do not enter the thrust), else the sets."""
+    offsets = true_state_offsets(model)
+    return sets if offsets is None else tuple(S + offsets for S in sets)
 
 
 def _terminal_with_claims(
@@ -281,7 +281,8 @@ def _require_robust(claims: list[Claim]) -> None:
             f"no robust design: {first.statement} fails "
             f"(margin {first.margin:+.3g}, {first.method})"
         )
-    fix = ESTIMATE_FIXES.get(first.name, "reduce the disturbance (disturbance.Dmax or box)")
+    fixes = {**ESTIMATE_FIXES, **REFERENCE_FIXES}
+    fix = fixes.get(first.name, "reduce the disturbance (disturbance.Dmax or box)")
     raise NoRobustDesign(f"{reason}; {fix} or build with --mode thesis")
 
 

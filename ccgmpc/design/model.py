@@ -58,6 +58,7 @@ import scipy.linalg
 
 from ccgmpc.data.design import Estimate
 from ccgmpc.data.validate import zero_order_hold
+from ccgmpc.design.reference import ReferenceBudget, tightened_sets
 from ccgmpc.design.spec import LinearSystem, Spec, SpecError, Vehicle
 from ccgmpc.sets import CCG
 
@@ -77,7 +78,9 @@ class Model:
     physical quantity to its state indices; ``vehicle`` is the spec's vehicle section
     (mass, thrust and rate limits; None for a linear system); ``drag`` is K_d's
     diagonal (empty for a linear system) and ``estimate`` the budget (W, δ) of the
-    external-acceleration estimate (None: no estimate; X is then not tightened).
+    external-acceleration estimate (None: no estimate; X is then not tightened);
+    ``reference`` the budget of a moving reference (None: hover at a setpoint), by which
+    X and U are tightened.
     """
 
     name: str
@@ -102,6 +105,7 @@ class Model:
     vehicle: Vehicle | None = None
     drag: np.ndarray = field(default_factory=lambda: np.zeros(0))
     estimate: Estimate | None = None
+    reference: ReferenceBudget | None = None
 
     @property
     def n_x(self) -> int:
@@ -164,7 +168,7 @@ def build_model(spec: Spec) -> Model:
         groups = {"state": tuple(range(n))}
         state_labels = tuple(f"x{i + 1}" for i in range(n))
         input_labels = tuple(f"u{i + 1}" for i in range(B.shape[1]))
-        drag, estimate = np.zeros(0), None
+        drag, estimate, reference = np.zeros(0), None, None
     else:
         axes = spec.system.axes
         drag = spec.drag_rates()
@@ -172,6 +176,7 @@ def build_model(spec: Spec) -> Model:
         X, U, D = _vehicle_sets(spec, axes)
         est = spec.disturbance.estimate if spec.disturbance is not None else None
         estimate = None if est is None else Estimate(est.bound, est.rate)
+        reference = None if spec.reference is None else spec.reference.budget()
         terminal = None
         names = AXIS_NAMES[:axes]
         groups = {
@@ -190,6 +195,7 @@ def build_model(spec: Spec) -> Model:
         X=X, U=U, D=D, terminal=terminal, groups=groups,
         state_labels=state_labels, input_labels=input_labels,
         terminal_terms=c.terminal_terms, vehicle=spec.vehicle, drag=drag, estimate=estimate,
+        reference=reference,
     )  # fmt: skip
 
 
@@ -213,13 +219,19 @@ def _stabilising_lqr(
 
 def _vehicle_sets(spec: Spec, axes: int) -> tuple[CCG, CCG, CCG]:
     """X = P × V × 𝔸_W, U and D of eq. 4.4–4.11 (or the spec's box D) for the triple
-    integrator, 𝔸_W the acceleration set tightened by the estimate's bound W (0 without)."""
+    integrator, 𝔸_W the acceleration set tightened by the estimate's bound W (0 without);
+    with a ``reference`` V, 𝔸 and U are those of the error, tightened by what the
+    reference uses as well (:func:`~ccgmpc.design.reference.tightened_sets`)."""
     v, d = spec.vehicle, spec.disturbance
     assert v is not None and d is not None
     W = 0.0 if d.estimate is None else d.estimate.bound
+    D = CCG.box(d.half_widths(axes))
+    if spec.reference is not None:
+        sets = tightened_sets(v, spec.reference.budget(), spec.drag_rates(), W)
+        X = CCG.box(v.position_max) * CCG.box(sets.velocity) * sets.acceleration_set()
+        return X, CCG.ball(sets.input_radius, axes), D
     X = CCG.box(v.position_max) * CCG.box(v.velocity_max) * acceleration_set(v, axes, W)
-    U = CCG.ball(v.jerk_radius(), axes)
-    return X, U, CCG.box(d.half_widths(axes))
+    return X, CCG.ball(v.jerk_radius(), axes), D
 
 
 def acceleration_set(vehicle: Vehicle, axes: int, bound: float = 0.0) -> CCG:

@@ -62,6 +62,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ccgmpc.data.certificate import Claim
+from ccgmpc.data.design import ReferenceLimits
 from ccgmpc.sets import CCG
 from ccgmpc.sets.norms import containment_margin, norm_blocks
 
@@ -101,6 +102,10 @@ class ReferenceBudget:
     def velocity_box(self) -> np.ndarray:
         """(V_h, V_h, V_v): the box that holds every reference velocity."""
         return np.array([self.speed[0], self.speed[0], self.speed[1]])
+
+    def limits(self, drag: np.ndarray) -> ReferenceLimits:
+        """The limits the planner keeps: the speeds, Ā's radii and the jerk."""
+        return ReferenceLimits(self.speed, self.acceleration_radii(drag), self.jerk)
 
     def acceleration_radii(self, drag: np.ndarray) -> tuple[float, float]:
         """(a_h, a_v) of Ā: the path acceleration plus the drag compensation K_d v̄."""
@@ -241,3 +246,37 @@ def reference_claims(model: Model, budget: ReferenceBudget) -> list[Claim]:
             thrust_margin,
         ),
     ]
+
+
+def true_state_offsets(model: Model) -> CCG | None:
+    """{x − e} on the acceleration rows that reach the thrust: ā − â for ā ∈ Ā (the disc of
+    radius a_h times [−a_v, a_v]) and |â|∞ ≤ W, as a set on the whole state (p and v do
+    not enter the thrust); None with neither a reference nor an estimate."""
+    W = 0.0 if model.estimate is None else model.estimate.bound
+    if model.reference is None and not W:
+        return None
+    acc = list(model.groups["acceleration"])
+    E = np.zeros((model.n_x, len(acc)))
+    E[acc, range(len(acc))] = 1.0
+    offsets = CCG.box(np.full(len(acc), W)) if W else CCG.point(np.zeros(len(acc)))
+    if model.reference is not None:
+        a_h, a_v = model.reference.acceleration_radii(model.drag)
+        eye = np.eye(3)
+        offsets = offsets + CCG.ball(a_h, 2).affine_map(eye[:, :2])
+        offsets = offsets + CCG.box([a_v]).affine_map(eye[:, 2:])
+    return offsets.affine_map(E)
+
+
+def upward_reach(model: Model) -> float:
+    """The most the true a_z = e_a,z + ā_z − â_z exceeds e_a,z: a_v + W (W = 0 without an
+    estimate, a_v = 0 without a reference)."""
+    W = 0.0 if model.estimate is None else model.estimate.bound
+    if model.reference is None:
+        return W
+    return model.reference.acceleration_radii(model.drag)[1] + W
+
+
+def vehicle_input_radius(model: Model) -> float:
+    """The radius the vehicle's jerk u = j̄ + u_e stays in: r_U + r_j (r_U alone without a
+    reference), ≤ T̃Ω/m by ``reference.input``."""
+    return model.r_U + (0.0 if model.reference is None else model.reference.jerk)

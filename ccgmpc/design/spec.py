@@ -22,7 +22,10 @@ triple integrator), and ``disturbance.estimate: {bound: W, rate: δ}`` declares
 an onboard estimate â of the external acceleration with |â|∞ ≤ W and
 |â⁺ − â|∞ ≤ δ per tick: the build tightens the thrust ball by W and checks
 that D holds the δ-box (docs/design.md, "Drag and the external-acceleration
-estimate").
+estimate").  ``reference: {speed: [V_h, V_v], acceleration: [A_h, A_v], jerk: r_j}``
+declares a moving reference (an exact model trajectory with its jerk as
+feed-forward) and the build tightens X and U by what it uses (docs/design.md, "A
+reference with velocity"); absent, the reference hovers at a setpoint.
 
 Every numeric field is bounded (docs/spec.md lists the bounds and their
 reasons); ``N·n_horizons`` is at most :data:`MAX_SEQUENCE` so that a build
@@ -51,6 +54,7 @@ from ccgmpc.data.documents import (
     validate,
     validate_document,
 )
+from ccgmpc.design.reference import ReferenceBudget, tightened_sets
 from ccgmpc.sets import CCG
 
 SYSTEM_KINDS = ("triple_integrator", "linear")
@@ -178,6 +182,8 @@ DragVector = _physical_vector(
 EstimateBound = _physical(
     0.0, 100.0, "m/s²", "an external acceleration of at most 100 m/s²", low_open=True
 )
+ReferenceSpeed = _physical(0.0, 1e3, "m/s", "a reference speed of at most 1 km/s")
+ReferenceAcceleration = _physical(0.0, 1e3, "m/s²", "a reference acceleration of at most 1000 m/s²")
 EstimateRate = _physical(0.0, 100.0, "m/s²", "a per-tick step of the estimate of at most 100")
 SamplingTime = _physical(1e-4, 10.0, "s", "sampling from 10 kHz down to one sample per 10 s")
 Horizon = Annotated[int, Field(ge=1, le=50)]
@@ -503,6 +509,22 @@ class Disturbance(_Section):
         )
 
 
+class ReferenceSpec(_Section):
+    """The budget of a moving reference: ``speed`` (V_h, V_v) m/s bounds ‖v̄_xy‖ and |v̄_z|,
+    ``acceleration`` (A_h, A_v) m/s² the path acceleration on top of the drag
+    compensation K_d v̄, ``jerk`` r_j m/s³ bounds ‖j̄‖₂."""
+
+    speed: Annotated[list[ReferenceSpeed], Field(min_length=2, max_length=2)]
+    acceleration: Annotated[list[ReferenceAcceleration], Field(min_length=2, max_length=2)]
+    jerk: Jerk
+
+    def budget(self) -> ReferenceBudget:
+        """The :class:`~ccgmpc.design.reference.ReferenceBudget` of this section."""
+        return ReferenceBudget(
+            (self.speed[0], self.speed[1]), (self.acceleration[0], self.acceleration[1]), self.jerk
+        )
+
+
 class ModelSpec(_Section):
     """Terms of the continuous model beyond the triple integrator: ``drag`` K_d (1/s per
     axis) in v̇ = a − K_d v (default 0)."""
@@ -523,6 +545,7 @@ class Spec(_Section):
     model: ModelSpec | None = None
     controller: ControllerSpec
     disturbance: Disturbance | None = None
+    reference: ReferenceSpec | None = None
 
     def drag_rates(self) -> np.ndarray:
         """K_d's diagonal of a triple integrator (zeros without a ``model`` section)."""
@@ -545,7 +568,7 @@ class Spec(_Section):
         if isinstance(self.system, TripleIntegratorSystem):
             self._check_vehicle(self.system.axes)
         else:
-            for section in ("vehicle", "model", "disturbance"):
+            for section in ("vehicle", "model", "disturbance", "reference"):
                 if getattr(self, section) is not None:
                     raise SpecError(
                         section,
@@ -588,6 +611,7 @@ class Spec(_Section):
                     f"give one number or {axes}",
                 )
         self._check_estimate(v, d, axes)
+        self._check_reference(v, d, axes)
         if v.acceleration_box is None:
             assert v.mass is not None and v.max_thrust is not None
             weight = v.mass * v.g
@@ -622,6 +646,22 @@ class Spec(_Section):
                 "so no acceleration is admissible for every estimate",
                 "lower the bound",
             )
+
+    def _check_reference(self, v: Vehicle, d: Disturbance, axes: int) -> None:
+        """The reference's budget must leave a velocity box, an input ball and a thrust ball
+        that holds hover (:func:`~ccgmpc.design.reference.tightened_sets`)."""
+        if self.reference is None:
+            return
+        if axes != 3:
+            raise SpecError(
+                "reference", f"needs the 3-axis model, got axes = {axes}", "set system.axes: 3"
+            )
+        W = 0.0 if d.estimate is None else d.estimate.bound
+        try:
+            tightened_sets(v, self.reference.budget(), self.drag_rates(), W)
+        except ValueError as err:
+            problem, _, fix = str(err).removeprefix("reference: ").partition("; ")
+            raise SpecError("reference", problem, fix or "lower the reference's budget") from None
 
     def _check_weights(self) -> None:
         for name, size, definite in (("Q", self.n_x, False), ("R", self.n_u, True)):

@@ -41,6 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ccgmpc.data.certificate import Claim
+from ccgmpc.design.reference import upward_reach, vehicle_input_radius
 from ccgmpc.sets import CCG, HalfSpace
 from ccgmpc.sets._conic import SOLVED, _block_rows
 from ccgmpc.sets.halfspace import support_bound
@@ -57,20 +58,23 @@ FLOOR_MARGIN = 1e-4
 
 
 def thrust_floor(model: Model) -> tuple[HalfSpace, ...]:
-    """(H,) with H = {x : a_z ≤ g − r_U/Ω − δ − W} for a three-axis vehicle with a rate
-    limit Ω, else () (module docstring, "The thrust floor").
+    """(H,) with H = {x : a_z ≤ g − r_U/Ω − δ − W − a_v} for a three-axis vehicle with a
+    rate limit Ω, else () (module docstring, "The thrust floor").
 
-    W is the bound |â|∞ ≤ W of the external-acceleration estimate (0 without one): the
-    sets hold the error state, whose true acceleration a − â has a_z at most W higher.
+    W is the bound |â|∞ ≤ W of the external-acceleration estimate and a_v the vertical
+    acceleration a moving reference uses (0 without them): the sets hold the error
+    state, whose true acceleration e_a + ā − â has a_z at most a_v + W higher
+    (:func:`~ccgmpc.design.reference.upward_reach`); r_U is the vehicle's jerk radius
+    r_U + r_j the total u = j̄ + u_e stays in.
     """
     v = model.vehicle
     rows = model.groups.get("acceleration", ())
     if v is None or v.max_rate is None or len(rows) != 3:
         return ()
-    W = 0.0 if model.estimate is None else float(model.estimate.bound)
+    reach, radius = upward_reach(model), vehicle_input_radius(model)
     normal = np.zeros(model.n_x)
     normal[rows[2]] = 1.0
-    return (HalfSpace(normal, float(v.g) - model.r_U / v.max_rate - FLOOR_MARGIN - W),)
+    return (HalfSpace(normal, float(v.g) - radius / v.max_rate - FLOOR_MARGIN - reach),)
 
 
 def min_norm_bounds(S: CCG, rows: Sequence[int], center: np.ndarray) -> tuple[float, float]:
@@ -144,7 +148,7 @@ def thrust_certificate(model: Model, sets: Sequence[CCG]) -> tuple[list[Claim], 
     v = model.vehicle
     if v is None or v.max_rate is None or "acceleration" not in model.groups:
         return [], ()
-    threshold = model.r_U / v.max_rate
+    threshold = vehicle_input_radius(model) / v.max_rate
     lower, primal, m = min_thrust_acceleration(model, sets)
     last = len(sets) - 1
     if v.mass is not None:

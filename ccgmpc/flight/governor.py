@@ -32,6 +32,7 @@ Build-free: numpy, the set layer and the runtime.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import clarabel
 import numpy as np
@@ -127,7 +128,50 @@ class Decision:
     depth: float
 
 
-class ReferenceGovernor:
+class CertifiedIndex:
+    """The certified index m with e ∈ S_m (−1: none, after a fallback) of one controller.
+
+    After the controller's step for e: m ← i − 1 if it solved problem i (e⁺ ∈ S_{i−1}
+    for every d ∈ D, ``sequence.robust``), m ← 0 after an LQR step (e⁺ ∈ F, robustly
+    invariant), m ← −1 after a fallback.
+    """
+
+    def __init__(self, controller: Controller) -> None:
+        if controller.mode != "robust":
+            raise ValueError(
+                "the reference governor needs a robust build (its invariant holds under every "
+                "d ∈ D); build with --mode robust"
+            )
+        if controller.n_x != 9:
+            raise ValueError(f"the governor needs the 3-axis model (n_x = 9), got {controller.n_x}")
+        self.controller = controller
+        self.J = controller.sequence_length
+        self._region = controller.sequence[self.J]
+        self._depth = MembershipSolver(self._region)
+        self.index = -1
+
+    def tick(self) -> int:
+        """k = J − m puts problem m first; without a certificate (m < 0) problem J."""
+        return self.J - max(self.index, 1) if self.index >= 0 else 0
+
+    def record(self, result: StepResult) -> None:
+        """Step 3: the certified index after the controller's step (−1 after a fallback)."""
+        if result.mode == "lqr":
+            self.index = 0
+        elif result.mode == "mpc" and result.index is not None:
+            self.index = int(result.index) - 1
+        else:
+            self.index = -1
+
+    def next_region(self, result: StepResult) -> CCG:
+        """The set the certificate puts e⁺ in after ``result``: F after LQR, S_{i−1} after i."""
+        if result.mode == "lqr":
+            return self.controller.terminal
+        i = result.index if result.index is not None else max(self.index, 1)
+        return self.controller.sequence[i - 1]
+
+
+class ReferenceGovernor(CertifiedIndex):
     """The rule of the module docstring for one controller and one path.
 
     ``max_speed`` (m/s) caps the setpoint's speed: s′ ≤ s + max_speed·Ts.
@@ -138,24 +182,13 @@ class ReferenceGovernor:
     def __init__(
         self, controller: Controller, path: ReferencePath, max_speed: float | None = None
     ) -> None:
-        if controller.mode != "robust":
-            raise ValueError(
-                "the reference governor needs a robust build (its invariant holds under every "
-                "d ∈ D); build with --mode robust"
-            )
-        if controller.n_x != 9:
-            raise ValueError(f"the governor needs the 3-axis model (n_x = 9), got {controller.n_x}")
+        super().__init__(controller)
         if max_speed is not None and not (np.isfinite(max_speed) and max_speed > 0):
             raise ValueError(f"max_speed must be a positive number of m/s, got {max_speed}")
-        self.controller = controller
         self.path = path
         self.max_speed = max_speed
-        self.J = controller.sequence_length
-        self._region = controller.sequence[self.J]
-        self._depth = MembershipSolver(self._region)
         self._lines: dict[int, LineProblem] = {}
         self.s = 0.0
-        self.index = -1
 
     @staticmethod
     def setpoint(r: npt.ArrayLike) -> np.ndarray:
@@ -192,29 +225,9 @@ class ReferenceGovernor:
         if advanced:
             self.s, self.index = s_new, self.J
         return Decision(
-            self.s, self.path.at(self.s), self.index, self._tick(), advanced,
+            self.s, self.path.at(self.s), self.index, self.tick(), advanced,
             depth if advanced else float("nan"),
         )  # fmt: skip
-
-    def _tick(self) -> int:
-        """k = J − m puts problem m first; without a certificate (m < 0) problem J."""
-        return self.J - max(self.index, 1) if self.index >= 0 else 0
-
-    def record(self, result: StepResult) -> None:
-        """Step 3: the certified index after the controller's step (−1 after a fallback)."""
-        if result.mode == "lqr":
-            self.index = 0
-        elif result.mode == "mpc" and result.index is not None:
-            self.index = int(result.index) - 1
-        else:
-            self.index = -1
-
-    def next_region(self, result: StepResult) -> CCG:
-        """The set the certificate puts e⁺ in after ``result``: F after LQR, S_{i−1} after i."""
-        if result.mode == "lqr":
-            return self.controller.terminal
-        i = result.index if result.index is not None else max(self.index, 1)
-        return self.controller.sequence[i - 1]
 
     @property
     def finished(self) -> bool:
@@ -265,6 +278,82 @@ class ReferenceGovernor:
             if depth <= ACCEPT_DEPTH:
                 return s, depth
         return None
+
+
+class Trajectory(Protocol):
+    """A planned reference: x̄_k, j̄_k, ψ̄_k for every tick k ≥ 0 with x̄_{k+1} = A x̄_k + B j̄_k
+    (:class:`~ccgmpc.flight.reference.ReferencePlan`), resting after ``ticks``."""
+
+    @property
+    def ticks(self) -> int: ...
+
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, float]: ...
+
+
+@dataclass(frozen=True)
+class TrackDecision:
+    """What the trajectory governor decided at tick ``k``: the reference ``state`` x̄_k (9,),
+    its ``feedforward`` jerk j̄_k, the heading ``yaw`` ψ̄_k, the certified ``index`` m with
+    x − x̄_k ∈ S_m (−1: none) and the ``tick`` to pass to ``Controller.step``."""
+
+    k: int
+    state: np.ndarray
+    feedforward: np.ndarray
+    yaw: float
+    index: int
+    tick: int
+
+
+class TrajectoryGovernor(CertifiedIndex):
+    """The certified index along a planned exact model trajectory x̄ (docs/flight.md).
+
+    The controller regulates e_k = x_k − x̄_k and the vehicle gets u_k = j̄_k + u_e.  As
+    x̄_{k+1} = A x̄_k + B j̄_k, e_{k+1} = A e_k + B u_e + d_k: the error obeys the design
+    model, so e ∈ S_m gives e⁺ ∈ S_{m−1} for every d ∈ D and the ladder never runs dry;
+    once e ∈ F the LQR keeps it there.  x̄ never waits: the invariant needs no advance
+    rule.  The start, and every tick after a fallback (m = −1, a plant outside the
+    model), takes the largest m with e ∈ S_m (membership depth ≤ ACCEPT_DEPTH, an
+    independent conic program per set); the plan keeps its clock meanwhile, still an
+    exact trajectory.
+    """
+
+    def __init__(self, controller: Controller, plan: Trajectory) -> None:
+        super().__init__(controller)
+        self.plan = plan
+        self._solvers: dict[int, MembershipSolver] = {self.J: self._depth}
+
+    def start(self, x0: npt.ArrayLike) -> TrackDecision:
+        """Tick 0; ValueError unless x0 − x̄_0 lies in some S_m (then m is the largest)."""
+        self.index = -1
+        decision = self.decide(0, x0)
+        if decision.index < 0:
+            raise ValueError(
+                f"start: x0 − x̄_0 is outside every set S_0 … S_{self.J} of the build; start "
+                "nearer the first waypoint, at rest"
+            )
+        return decision
+
+    def decide(self, k: int, x: npt.ArrayLike) -> TrackDecision:
+        """x̄_k, j̄_k, ψ̄_k and the certified index for state x at tick k; without one (m < 0)
+        the largest m with x − x̄_k ∈ S_m, if any, restores it."""
+        state, jerk, yaw = self.plan.at(k)
+        if self.index < 0:
+            self.index = self._largest_index(np.asarray(x, dtype=float) - state)
+        return TrackDecision(k, state, jerk, yaw, self.index, self.tick())
+
+    def _largest_index(self, e: np.ndarray) -> int:
+        """max {m : depth of e in S_m ≤ ACCEPT_DEPTH} (an independent conic program per set),
+        −1 if none."""
+        for m in range(self.J, -1, -1):
+            if m not in self._solvers:
+                self._solvers[m] = MembershipSolver(self.controller.sequence[m])
+            if self._solvers[m].depth(e) <= ACCEPT_DEPTH:
+                return m
+        return -1
+
+    def finished(self, k: int) -> bool:
+        """x̄_k rests at the final waypoint."""
+        return k >= self.plan.ticks
 
 
 class LineProblem:

@@ -5,7 +5,8 @@ zero-order hold of ṗ = v, v̇ = a − K_d v, ȧ = u, so drag is in it), x̄_0 
 at rest at the first waypoint.  The controller regulates e = x − x̄_k with u_e and the
 vehicle gets u = j̄_k + u_e, so e⁺ = A e + B u_e + d exactly (docs/flight.md).
 
-**Limits** (:class:`ReferenceLimits`, the budget the build tightened X and U by):
+**Limits** (:class:`~ccgmpc.data.design.ReferenceLimits`, the budget the build
+tightened X and U by):
 
     ‖(v̄_x, v̄_y)‖ ≤ V_h,  |v̄_z| ≤ V_v,  ‖(ā_x, ā_y)‖ ≤ a_h,  |ā_z| ≤ a_v,  ‖j̄‖₂ ≤ r_j,
 
@@ -44,6 +45,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from ccgmpc.data.design import ReferenceLimits
 from ccgmpc.sets._conic import SOLVED
 from ccgmpc.sets.solver import clarabel_settings
 
@@ -53,53 +55,6 @@ CHECK_TOL = 1e-9
 """Relative slack of the check of the simulated plan against the limits."""
 MAX_TICKS = 100_000
 """Longest leg (ticks) the planner searches before giving up."""
-
-
-@dataclass(frozen=True)
-class ReferenceLimits:
-    """The reference's budget: ``speed`` (V_h, V_v) m/s and ``acceleration`` (a_h, a_v)
-    m/s² of the model state ā, each a bound on the horizontal norm and on the vertical
-    magnitude, and ``jerk`` r_j = max ‖j̄‖₂ (m/s³); ``max_speed`` bounds ‖v̄‖₂ (None: no
-    bound beyond V_h, V_v)."""
-
-    speed: tuple[float, float]
-    acceleration: tuple[float, float]
-    jerk: float
-    max_speed: float | None = None
-
-    def __post_init__(self) -> None:
-        values = (*self.speed, *self.acceleration, self.jerk)
-        if self.max_speed is not None:
-            values += (self.max_speed,)
-        if len(self.speed) != 2 or len(self.acceleration) != 2:
-            raise ValueError("reference speed and acceleration are (horizontal, vertical) pairs")
-        if not all(np.isfinite(v) and v > 0 for v in values):
-            raise ValueError(f"reference limits must be positive finite numbers, got {values}")
-
-    def scaled(self, factor: float) -> ReferenceLimits:
-        """Every limit times ``factor``."""
-        top = None if self.max_speed is None else self.max_speed * factor
-        return ReferenceLimits(
-            (self.speed[0] * factor, self.speed[1] * factor),
-            (self.acceleration[0] * factor, self.acceleration[1] * factor),
-            self.jerk * factor,
-            top,
-        )
-
-    def violation(self, states: np.ndarray, jerks: np.ndarray) -> float:
-        """The largest relative excess of the limits over the rows of ``states`` (·, 9) and
-        ``jerks`` (·, 3); ≤ 0 when every limit holds."""
-        v, a = states[:, 3:6], states[:, 6:9]
-        ratios = [
-            np.linalg.norm(v[:, :2], axis=1) / self.speed[0],
-            np.abs(v[:, 2]) / self.speed[1],
-            np.linalg.norm(a[:, :2], axis=1) / self.acceleration[0],
-            np.abs(a[:, 2]) / self.acceleration[1],
-            np.linalg.norm(jerks, axis=1) / self.jerk,
-        ]
-        if self.max_speed is not None:
-            ratios.append(np.linalg.norm(v, axis=1) / self.max_speed)
-        return float(max(np.max(r, initial=0.0) for r in ratios)) - 1.0
 
 
 @dataclass(frozen=True, eq=False)

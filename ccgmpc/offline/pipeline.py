@@ -282,6 +282,11 @@ def _facts_of(spec: Spec) -> dict[str, object]:
         if estimate is not None:
             facts["estimate_bound"] = float(estimate.bound)
             facts["estimate_rate"] = float(estimate.rate)
+        if spec.reference is not None:
+            limits = spec.reference.budget().limits(spec.drag_rates())
+            facts["reference_speed"] = [float(v) for v in limits.speed]
+            facts["reference_acceleration"] = [float(v) for v in limits.acceleration]
+            facts["reference_jerk"] = float(limits.jerk)
     if spec.vehicle is not None:
         v = spec.vehicle
         facts["vehicle"] = {

@@ -1,0 +1,143 @@
+"""Fly a mission along a planned reference: x̄_k an exact model trajectory, j̄_k its feed-forward.
+
+One tick k, with the plant's estimate (x, ψ) and the estimate â_k of the external
+acceleration (â = 0 without an estimator):
+
+1. the :class:`~ccgmpc.flight.governor.TrajectoryGovernor` gives x̄_k, j̄_k, ψ̄_k of the
+   :class:`~ccgmpc.flight.reference.ReferencePlan` and the certified index m;
+2. the controller computes u_e for e = x − (x̄_k + o_k), o_k = [0; 0; −â_k] the
+   estimate's shift, at tick J − max(m, 1);
+3. the vehicle gets u = j̄_k + u_e: :func:`~ccgmpc.flight.vehicle.command_from_jerk`
+   of the total u at the real state, yaw rate ψ̇ = clip(ψ̄_k − ψ, ±Ω);
+4. the plant advances one Ts; the estimator takes the mismatch x_{k+1} − A x_k − B u_k.
+
+As x̄_{k+1} = A x̄_k + B j̄_k, the error obeys e⁺ = A e + B u_e + d exactly (the
+estimate's shift adds the terms of :mod:`ccgmpc.flight.loop`), so the certificate
+of the build applies to e unchanged; the build's ``reference.*`` claims turn e ∈ X,
+u_e ∈ U into x ∈ the vehicle's X and u ∈ its U (docs/flight.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig
+from ccgmpc.flight.governor import TrajectoryGovernor
+from ccgmpc.flight.loop import (
+    FlightLog,
+    FlightTick,
+    _in_terminal,
+    _offset,
+    _triple,
+    _yaw_rate,
+    mission_path,
+)
+from ccgmpc.flight.mission import Mission
+from ccgmpc.flight.reference import ReferenceLimits, ReferencePlan, plan_reference
+from ccgmpc.flight.vehicle import command_from_jerk
+from ccgmpc.plant.disturbance import MEMBERSHIP_TOL
+from ccgmpc.plant.interface import Command, Plant
+from ccgmpc.plant.vehicle import Vehicle
+from ccgmpc.runtime import Controller
+from ccgmpc.runtime.checks import MembershipSolver
+
+
+def mission_plan(
+    controller: Controller, mission: Mission, limits: ReferenceLimits
+) -> ReferencePlan:
+    """The reference through the mission's path (NED) with the controller's (A, B); the
+    mission's ``max_speed`` caps ‖v̄‖ on top of ``limits``."""
+    path = mission_path(mission)
+    if mission.max_speed is not None:
+        top = (
+            mission.max_speed
+            if limits.max_speed is None
+            else min(limits.max_speed, mission.max_speed)
+        )
+        limits = ReferenceLimits(limits.speed, limits.acceleration, limits.jerk, top)
+    return plan_reference(controller.A, controller.B, path.points, path.yaws, limits)
+
+
+def fly_reference(
+    controller: Controller,
+    vehicle: Vehicle,
+    mission: Mission,
+    plant: Plant,
+    plan: ReferencePlan,
+    *,
+    plant_name: str = "linear",
+    disturbance: str = "none",
+    max_ticks: int | None = None,
+    hold_ticks: int = 0,
+    estimator: EstimatorConfig | None = None,
+    initial_estimate: npt.ArrayLike | None = None,
+) -> FlightLog:
+    """Fly ``plan`` on ``plant`` (the tick of the module docstring); the log's ``s`` is the
+    arclength the reference has covered.  Stops ``hold_ticks`` after the goal (x̄ at rest
+    at the final waypoint and e ∈ F) or after ``max_ticks`` (default the mission's, and
+    at least the plan's length).  ValueError if the start is outside S_J."""
+    c = controller
+    governor = TrajectoryGovernor(c, plan)
+    fence_lo, fence_hi = mission.geofence_ned()
+    acc = c.groups.get("acceleration", (6, 7, 8))
+    observer = (
+        None if estimator is None else AccelerationEstimator(estimator, c.A, acc, initial_estimate)
+    )
+    offset = _offset(observer, c.n_x, acc)
+    arclength = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(plan.states[:, :3], axis=0), axis=1))]
+    plant.reset(plan.states[0] + offset, float(plan.yaws[0]))
+    est = plant.estimate()
+    decision = governor.start(est.x - offset)
+    limit = max(mission.max_ticks, plan.ticks + 1) if max_ticks is None else max_ticks
+    in_X, in_U = MembershipSolver(c.X), MembershipSolver(c.U)
+    ticks: list[FlightTick] = []
+    states, refs, estimates = [est.x.copy()], [], [-offset[list(acc)]]
+    goal_at: int | None = None
+    k = 0
+    while k < limit:
+        if k > 0:
+            decision = governor.decide(k, est.x - offset)
+        e = est.x - decision.state - offset
+        result = c.step(e, k=decision.tick)
+        u = decision.feedforward + result.u
+        yaw_rate = _yaw_rate(decision.yaw - est.yaw, vehicle.max_rate)
+        ctbr = command_from_jerk(
+            u, est.x, vehicle, c.Ts, yaw_rate, yaw=est.yaw, attitude=est.attitude
+        )
+        next_region = governor.next_region(result)
+        certified = decision.index
+        governor.record(result)
+        p = est.x[:3]
+        s = float(arclength[min(k, plan.ticks)])
+        ticks.append(
+            FlightTick(
+                k, result.mode, result.index, certified, s, k < plan.ticks,
+                _triple(decision.state[:3]), _triple(p), float(np.linalg.norm(e[:3])),
+                float(np.linalg.norm(est.x[3:6])), float(np.linalg.norm(u)), ctbr.thrust,
+                ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
+                in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
+                bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
+                ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + 1e-9), result.status,
+                _triple(estimates[-1]),
+            )
+        )  # fmt: skip
+        refs.append(decision.state[:3])
+        if goal_at is None and governor.finished(k) and _in_terminal(c, e, result.mode):
+            goal_at = k
+        successor, _, _ = plan.at(k + 1)
+        plant.advance(Command(u, ctbr, successor + offset, next_region, k))
+        previous, est = est, plant.estimate()
+        if observer is not None:
+            observer.update(est.x - c.A @ previous.x - c.B @ u)
+            offset = _offset(observer, c.n_x, acc)
+        states.append(est.x.copy())
+        estimates.append(-offset[list(acc)])
+        k += 1
+        if goal_at is not None and k > goal_at + hold_ticks:
+            break
+    refs.append(refs[-1] if refs else plan.states[0, :3])
+    return FlightLog(
+        mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
+        goal_at, float(arclength[-1]), c.Ts, vehicle.max_rate, np.array(estimates), estimator,
+    )  # fmt: skip
