@@ -70,13 +70,15 @@ def fly_reference(
     disturbance: str = "none",
     max_ticks: int | None = None,
     hold_ticks: int = 0,
+    x0: npt.ArrayLike | None = None,
     estimator: EstimatorConfig | None = None,
     initial_estimate: npt.ArrayLike | None = None,
 ) -> FlightLog:
     """Fly ``plan`` on ``plant`` (the tick of the module docstring); the log's ``s`` is the
     arclength the reference has covered.  Stops ``hold_ticks`` after the goal (x̄ at rest
     at the final waypoint and e ∈ F) or after ``max_ticks`` (default the mission's, and
-    at least the plan's length).  ValueError if the start is outside S_J."""
+    at least the plan's length).  The plant starts at ``x0`` (default x̄_0 shifted by the
+    initial estimate).  ValueError if x0 − x̄_0 lies in no S_m."""
     c = controller
     governor = TrajectoryGovernor(c, plan)
     fence_lo, fence_hi = mission.geofence_ned()
@@ -86,7 +88,8 @@ def fly_reference(
     )
     offset = _offset(observer, c.n_x, acc)
     arclength = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(plan.states[:, :3], axis=0), axis=1))]
-    plant.reset(plan.states[0] + offset, float(plan.yaws[0]))
+    start = plan.states[0] + offset if x0 is None else np.asarray(x0, dtype=float)
+    plant.reset(start, float(plan.yaws[0]))
     est = plant.estimate()
     decision = governor.start(est.x - offset)
     limit = max(mission.max_ticks, plan.ticks + 1) if max_ticks is None else max_ticks

@@ -9,4 +9,5 @@ waypoints:
   - {position: [20, 20, 2], yaw: 1.5707963}
   - {position: [0, 20, 2], yaw: 3.1415927}
   - {position: [0, 0, 2], yaw: -1.5707963}
+max_speed: 5.0
 max_ticks: 3000
