@@ -259,7 +259,7 @@ class _WiderPolish(ctypes.Structure):
     ("module", "mirror", "words"),
     [
         ("ipm", _SwappedIPM, "field 21 (max_iter in the mirror) has (offset, size) (144, 8) in C"),
-        ("polish", _ShortPolish, "32 fields in C, 31 in the mirror"),
+        ("polish", _ShortPolish, "33 fields in C, 32 in the mirror"),
         (
             "polish",
             _WiderPolish,
@@ -270,7 +270,7 @@ class _WiderPolish(ctypes.Structure):
 def test_a_wrong_ctypes_mirror_is_refused_and_the_portable_path_runs(
     module: str, mirror: type[ctypes.Structure], words: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    names = {"ipm": ("ccg_ipm_abi", ipm.IPM_ABI), "polish": ("ccg_polish_abi", 1)}
+    names = {"ipm": ("ccg_ipm_abi", ipm.IPM_ABI), "polish": ("ccg_polish_abi", polish.POLISH_ABI)}
     symbol, abi = names[module]
     lib, why = load_extension(f"ccgmpc.runtime._{module}", symbol, abi, f"ccg_{module}_layout",
                               mirror)  # fmt: skip

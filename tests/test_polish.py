@@ -12,8 +12,11 @@ import pytest
 import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.data.reader import read_artifacts
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.backends import POLISHED_CLARABEL, PRECISE_CLARABEL
+from ccgmpc.runtime.ipm import DenseIPM
+from ccgmpc.runtime.ipm import compiled_library as ipm_library
 from ccgmpc.runtime.polish import Engine, KKTTolerances, Polisher, compiled_library
 from ccgmpc.sim.linear import start_state
 
@@ -219,3 +222,56 @@ def test_the_reserve_answer_flies_when_the_budget_ends_the_retries(cache_file: P
     assert res.mode == "mpc" and res.index == m and not res.polished
     assert res.budget_exceeded and "unpolished" in res.status
     assert res.successor_miss is not None and res.successor_miss <= c.successor_tol
+
+
+def _independent_kkt(problem: ConicProblem, b: np.ndarray, z: np.ndarray, y: np.ndarray) -> float:
+    """The largest KKT residual of (z, y), block by block from the cone list (not through
+    ConeRows or the polisher): cone violations of s = b − Az and of y, |sᵀy| per block and
+    ‖Pz + q + Aᵀy‖∞ with P symmetrised from its stored upper triangle."""
+    U = sp.triu(problem.P).toarray()
+    A = problem.A.toarray()
+    s = b - A @ z
+    worst = float(np.abs((U + np.triu(U, 1).T) @ z + problem.q + A.T @ y).max())
+    row = 0
+    for kind, d in problem.cones:
+        sk, yk = s[row : row + d], y[row : row + d]
+        row += d
+        if kind == "zero":
+            worst = max(worst, float(np.abs(sk).max()))
+            continue
+        if kind == "nonneg":
+            worst = max(worst, float(-sk.min()), float(-yk.min()))
+        else:
+            worst = max(worst, float(np.linalg.norm(sk[1:]) - sk[0]))
+            worst = max(worst, float(np.linalg.norm(yk[1:]) - yk[0]))
+        worst = max(worst, abs(float(sk @ yk)) if kind == "soc" else float(np.abs(sk * yk).max()))
+    return worst
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_states_a_hair_inside_their_region_are_certified(engine: Engine, cache_file: Path) -> None:
+    """Regression (issue 19): at depth 1 − 1e-9 of S_m the duals reach ~1e3 and the polish
+    certified 62 % (C) / 72 % (numpy) of the refined dense-solver answers: the δ = 1e-9 on
+    the multiplier block of the Newton matrix swamped the Schur complement (~1e-14), so the
+    cone equations stalled at 1e-11 and sᵀy = 2αφ failed.  Now every one of 36 states over
+    S_1, S_6, S_12 is certified, and an independent KKT evaluation agrees to the check's
+    1e-9 (scaled by the data)."""
+    if ipm_library()[0] is None:
+        pytest.skip("no compiled dense solver")
+    a = read_artifacts(cache_file)
+    rng = np.random.default_rng(5)
+    certified = 0
+    for p in (q for q in a.problems if q.index in (1, 6, 12)):
+        S = a.design.sequence[p.index]
+        centre = S.center_point()
+        solver, polisher = DenseIPM(p), Polisher(p, engine=engine)
+        for d in rng.normal(size=(12, S.dim)):
+            b = p.b(centre + (1 - 1e-9) * (S.support_point(d) - centre))
+            solver.solve(b)
+            z, _ = solver.refine()
+            result = polisher.polish(z, b, np.array(solver.dual))
+            if result.certified:
+                certified += 1
+                scale = max(1.0, float(np.abs(b).max()), float(np.abs(p.q).max()))
+                assert _independent_kkt(p, b, result.z, result.y) <= 1e-9 * scale
+    assert certified == 36

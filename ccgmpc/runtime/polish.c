@@ -10,10 +10,13 @@
  * Problem in Clarabel form:  min 1/2 z'Pz + q'z  s.t.  A z + s = b,  s in K,
  * K = {0}^{n_eq} x R+^{n_nn} x SOC x ... (rows in any order, given by index lists).
  *
- * C API (stable; ccg_polish_problem's fields, their order and types unchanged):
- * ccg_polish_abi, ccg_polish_dwork, ccg_polish_iwork, ccg_kkt, ccg_polish as before; added
- * ccg_polish_layout (the struct's layout report, checked against the ctypes mirror at
- * load).  Plain C99 (HOT is empty where target_clones is missing).
+ * C API: ccg_polish_abi, ccg_polish_dwork, ccg_polish_iwork, ccg_kkt, ccg_polish as
+ * before; added ccg_polish_layout (the struct's layout report, checked against the ctypes
+ * mirror at load).  ABI 2 (was 1): ccg_polish_problem gained one last field, double
+ * reg_multiplier, after tol_stat (the regularisation of the multiplier block of the
+ * Newton matrix, 1e-14 in polish.py; reg now applies to the w block only); the other
+ * fields, their order and types are unchanged.  Plain C99 (HOT is empty where
+ * target_clones is missing).
  */
 #ifdef CCG_PYTHON_MODULE
 #define PY_SSIZE_T_CLEAN
@@ -25,7 +28,7 @@
 
 #include "ccg_common.h"
 
-#define CCG_POLISH_ABI 1
+#define CCG_POLISH_ABI 2
 
 /* The problem's fields, in the order of the struct (and of its ctypes mirror in polish.py). */
 #define CCG_POLISH_FIELDS(X)                                                                 \
@@ -46,7 +49,8 @@
     X(const int *, dim)                         /* n_soc its size (>= 1) */                  \
     X(double, active_tol) /* see ACTIVE_TOL */ X(double, step_tol) X(double, residual_tol)   \
     X(double, reg) X(int, newton_steps) X(int, rounds)                                       \
-    X(double, tol_primal) X(double, tol_dual) X(double, tol_comp) X(double, tol_stat)
+    X(double, tol_primal) X(double, tol_dual) X(double, tol_comp) X(double, tol_stat)         \
+    X(double, reg_multiplier) /* regularisation of the multiplier block (reg: the w block) */
 
 typedef struct {
     CCG_POLISH_FIELDS(CCG_DECLARE)
@@ -330,7 +334,7 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
                 K[(size_t)i * S + nw + nl + c] = W->Ck[(size_t)c * nw + i];
                 K[(size_t)(nw + nl + c) * S + i] = -W->Ck[(size_t)c * nw + i];
             }
-        for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += p->reg;
+        for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += i < nw ? p->reg : p->reg_multiplier;
         if (++W->factors > MAX_FACTORS || lu_factor(K, S, W->piv) != 0) return -1;
         factored = 1;
         lu_apply(K, S, W->piv, W->step);

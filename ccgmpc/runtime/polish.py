@@ -62,12 +62,20 @@ NEWTON_STEPS = 12
 STEP_TOL = 1e-13
 RESIDUAL_TOL = 1e-12
 REG = 1e-9
-"""Regularisation δ added to the whole diagonal of the Newton matrix.  The generator
-variables of the stage sets carry no cost and are often not pinned by the active
-constraints, so the unregularised matrix is singular there; with δ the matrix
-[[H + δI, Cᵀ], [−C, δI]] is nonsingular, a Newton step becomes a step of iterative
-refinement, and the iteration still ends at a point of the active-set KKT system
-(the KKT check, not the iteration, certifies it)."""
+"""Regularisation δ added to the w block of the Newton matrix.  The generator variables of
+the stage sets carry no cost and are often not pinned by the active constraints, so the
+unregularised matrix is singular there; with δ the matrix [[H + δI, Cᵀ], [−C, εI]] is
+nonsingular, a Newton step becomes a step of iterative refinement, and the iteration
+still ends at a point of the active-set KKT system (the KKT check, not the iteration,
+certifies it)."""
+REG_MULTIPLIER = 1e-14
+"""Regularisation ε of the multiplier block (ε = δ stalled the polish on boundary states).
+Newton's constraint correction runs through the Schur complement C H̃⁻¹ Cᵀ, where
+H̃ = H − Σ α_K A_KᵀJ A_K + δI carries the cone multipliers α_K.  Near the boundary of S_m
+the duals grow like depth^(−1/2) (|y| ~ 10³ at depth 10⁻⁹ in the default build) and the
+Schur complement falls to ~10⁻¹⁴, far below δ = 10⁻⁹: the step then only moved α, the cone
+equations ½ sᵀJs stayed at ~10⁻¹¹, and sᵀy = 2αφ ≈ 5·10⁻⁸ failed the KKT check
+(docs/performance.md, "Boundary states")."""
 ACTIVE_SET_ROUNDS = 5
 """Active-set corrections: rows with a negative multiplier leave, rows violated by more than
 half the KKT check's primal tolerance (at most ``ACTIVE_TOL``) join."""
@@ -294,7 +302,7 @@ class Polisher:
             if n_k:
                 K[:n_w, n_w + n_l :] = Ck.T
                 K[n_w + n_l :, :n_w] = -Ck
-            K[np.diag_indices(size)] += REG
+            K[np.diag_indices(size)] += np.where(np.arange(size) < n_w, REG, REG_MULTIPLIER)
             step = np.linalg.solve(K, -F)
             w = w + step[:n_w]
             ylin = ylin + step[n_w : n_w + n_l]
@@ -327,10 +335,11 @@ class _ProblemC(ctypes.Structure):
         ("newton_steps", ctypes.c_int),
         ("rounds", ctypes.c_int),
         *((name, ctypes.c_double) for name in ("tol_primal", "tol_dual", "tol_comp", "tol_stat")),
+        ("reg_multiplier", ctypes.c_double),
     ]
 
 
-POLISH_ABI = 1
+POLISH_ABI = 2
 """Version of polish.c's entry points that this module calls."""
 
 
@@ -376,7 +385,7 @@ class _CompiledPolish:
             n, m, pol._eq.size, pol._nn.size, pol._soc_start.size, pol._N.shape[1],
             *data.addresses,
             ACTIVE_TOL, STEP_TOL, RESIDUAL_TOL, REG, NEWTON_STEPS, ACTIVE_SET_ROUNDS,
-            t.primal, t.dual, t.complementarity, t.stationarity,
+            t.primal, t.dual, t.complementarity, t.stationarity, REG_MULTIPLIER,
         )  # fmt: skip
         self._lib = lib
         address = ctypes.addressof(self._problem)
