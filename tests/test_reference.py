@@ -19,7 +19,7 @@ from ccgmpc.design.reference import (
     reference_claims,
     tightened_sets,
 )
-from ccgmpc.design.spec import spec_from_dict
+from ccgmpc.design.spec import SpecError, spec_from_dict
 from ccgmpc.flight.reference import ReferenceLimits, plan_reference
 from ccgmpc.sets import CCG
 
@@ -255,3 +255,34 @@ def test_tightening_refuses_a_budget_the_vehicle_cannot_carry(budget, match) -> 
     model = build_model(spec_from_dict(SPEC))
     with pytest.raises(ValueError, match=match):
         tightened_sets(model.vehicle, budget, model.drag)
+
+
+@pytest.mark.parametrize(
+    ("reference", "axes", "match"),
+    [
+        ({"speed": [5, 1], "acceleration": [0.5, 0.3], "jerk": 14}, 3, r"^reference\.jerk: 14"),
+        ({"speed": [10, 1], "acceleration": [0.5, 0.3], "jerk": 4}, 3, r"^reference\.speed: "),
+        ({"speed": [5, 1], "acceleration": [5, 1], "jerk": 4}, 3, r"^reference: the thrust"),
+        ({"speed": [5, 1], "acceleration": [0.5, 0.3], "jerk": 4}, 2, r"^reference: needs"),
+        ({"speed": [5], "acceleration": [0.5, 0.3], "jerk": 4}, 3, r"^reference\.speed"),
+    ],
+)
+def test_spec_refuses_a_reference_in_one_line(reference, axes, match) -> None:
+    data = {**SPEC, "reference": reference, "system": {"kind": "triple_integrator", "axes": axes}}
+    if axes == 2:
+        data["controller"] = {**SPEC["controller"], "Q": [100] * 4 + [10] * 2, "R": [0.1] * 2}
+        data["vehicle"] = {**SPEC["vehicle"], "position_max": [20, 20], "velocity_max": [10, 10]}
+        data["model"] = {"drag": [0.478, 0.470]}
+    with pytest.raises(SpecError, match=match) as err:
+        spec_from_dict(data)
+    assert "\n" not in str(err.value)
+
+
+def test_spec_reference_reaches_the_model_and_the_planner_limits() -> None:
+    reference = {"speed": [5, 1], "acceleration": [0.5, 0.3], "jerk": 4}
+    model = build_model(spec_from_dict({**SPEC, "reference": reference}))
+    assert model.reference == BUDGET
+    assert model.r_U == pytest.approx((3.0 * 2 * np.pi / 1.375 - 4.0) * (1 - 1e-9), rel=1e-12)
+    limits = model.reference.limits(model.drag)
+    assert limits.acceleration == pytest.approx((0.5 + 0.478 * 5, 0.3 + 0.975))
+    assert limits.speed == (5.0, 1.0) and limits.jerk == 4.0

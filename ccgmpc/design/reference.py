@@ -134,23 +134,25 @@ class ReferenceSets:
 def tightened_sets(
     vehicle: Vehicle, budget: ReferenceBudget, drag: np.ndarray, estimate_bound: float = 0.0
 ) -> ReferenceSets:
-    """U_e, V_e and 𝔸_e of the module docstring; ValueError when one would be empty or
-    would not hold hover (the message names the budget to lower)."""
+    """U_e, V_e and 𝔸_e of the module docstring; ValueError ``<field>: <problem>; <fix>``
+    when one would be empty or would not hold hover."""
     if vehicle.acceleration_box is not None:
-        raise ValueError("reference: the tightening needs the thrust ball (no acceleration_box)")
+        raise ValueError(
+            "reference: the tightening needs the thrust ball; remove vehicle.acceleration_box"
+        )
     velocity = (np.asarray(vehicle.velocity_max, dtype=float) - budget.velocity_box()) * (
         1 - ROUNDING_ROOM
     )
     if np.any(velocity <= 0):
         raise ValueError(
-            f"reference.speed {budget.speed} leaves no velocity for the error under "
-            f"vehicle.velocity_max {list(vehicle.velocity_max)}"
+            f"reference.speed: {list(budget.speed)} leaves no velocity for the error under "
+            f"vehicle.velocity_max {list(vehicle.velocity_max)}; lower it"
         )
     input_radius = (vehicle.jerk_radius() - budget.jerk) * (1 - ROUNDING_ROOM)
     if input_radius <= 0:
         raise ValueError(
-            f"reference.jerk {budget.jerk:g} leaves no input: it must be below "
-            f"T̃Ω/m = {vehicle.jerk_radius():.4g} m/s³"
+            f"reference.jerk: {budget.jerk:g} m/s³ leaves no input for the error; lower it "
+            f"below T̃Ω/m = {vehicle.jerk_radius():.4g} m/s³"
         )
     s, radius = _acceleration_ball(vehicle, budget.acceleration_radii(drag), estimate_bound)
     return ReferenceSets(velocity, np.array([0.0, 0.0, s]), radius, input_radius)

@@ -660,8 +660,9 @@ class Spec(_Section):
         try:
             tightened_sets(v, self.reference.budget(), self.drag_rates(), W)
         except ValueError as err:
-            problem, _, fix = str(err).removeprefix("reference: ").partition("; ")
-            raise SpecError("reference", problem, fix or "lower the reference's budget") from None
+            field, _, rest = str(err).partition(": ")
+            problem, _, fix = rest.partition("; ")
+            raise SpecError(field, problem, fix) from None
 
     def _check_weights(self) -> None:
         for name, size, definite in (("Q", self.n_x, False), ("R", self.n_u, True)):
