@@ -115,3 +115,18 @@ def test_bad_gains_are_one_value_error(field):
         InnerGains(**{field: -1.0})
     with pytest.raises(ValueError, match="period"):
         InnerLoop(VEHICLE, 0.0)
+
+
+def test_yaw_rate_is_slewed_at_the_yaw_acceleration():
+    """A yaw-rate step reaches the loop as a ramp of slope ṙ_max (the rotors' yaw torque is
+    small: a step saturated them on rotorpy, thrust 13.5 → 8.9 N, |d_a| = 2.1 m/s²)."""
+    loop = InnerLoop(VEHICLE, DT, InnerGains(yaw_acceleration=3.0))
+    plan = _plan(-G, np.zeros(3), yaw_rate=1.57)
+    rates = [
+        loop.command(plan, i * DT, np.eye(3), np.zeros(3), VEHICLE.hover_thrust).body_rates[2]
+        for i in range(150)
+    ]
+    expected = np.minimum(3.0 * DT * np.arange(1, 151), 1.57)
+    assert np.abs(np.array(rates) - expected).max() < 1e-12
+    down = loop.command(_plan(-G, np.zeros(3)), 0.0, np.eye(3), np.zeros(3), 13.0)
+    assert down.body_rates[2] == pytest.approx(1.57 - 3.0 * DT, abs=1e-12)

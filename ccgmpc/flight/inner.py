@@ -19,7 +19,13 @@ NED), body rates ω (FRD) and collective rotor thrust T, the loop commands
 
 with t⁺ = t + period/2 the middle of the sub-step, ω_ff the rates of eq. 4.8,
 p = (m/T_d) y_Bᵀu, q = −(m/T_d) x_Bᵀu, on the measured body axes, and the yaw rate
-of the tick's CTBR command.  z_B × z_d is the rotation axis that turns z_B
+r_c of the tick's CTBR command slewed at most ṙ_max·period per sub-step (the
+loop's one piece of state): a rotor can turn the vehicle about z_B only by the
+small drag torque k_m/k_η of its thrust, so a yaw-rate step asks the rate loop
+for far more torque than the rotors give without saturating (on rotorpy's
+Phantom 1.57 rad/s asks I_zz k_w Δr ≈ 1 N·m against ≈ 0.13 N·m at hover), and
+the saturated rotors drop the thrust (to 8.9 N) and tilt the vehicle off the
+plan (|d_a| = 2.1 m/s²).  z_B × z_d is the rotation axis that turns z_B
 towards z_d at a rate proportional to the angle between them (|z_B × z_d| =
 sin θ), expressed in the body frame by Rᵀ; its body-z component is zero.
 
@@ -50,15 +56,18 @@ MIN_THRUST_ACCELERATION = 1e-6
 @dataclass(frozen=True)
 class InnerGains:
     """``motor_time_constant`` τ_m (s), ``thrust_gain`` k_T, ``attitude_gain`` k_R (1/s),
-    ``rate_damping`` k_D (module docstring)."""
+    ``rate_damping`` k_D, ``yaw_acceleration`` ṙ_max (rad/s², the slew of the yaw rate)
+    (module docstring)."""
 
     motor_time_constant: float = 0.03
     thrust_gain: float = 2.0
     attitude_gain: float = 15.0
     rate_damping: float = 1.0
+    yaw_acceleration: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("motor_time_constant", "thrust_gain", "attitude_gain", "rate_damping"):
+        names = ("motor_time_constant", "thrust_gain", "attitude_gain", "rate_damping")
+        for name in (*names, "yaw_acceleration"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"inner loop {name} must be a non-negative number, got {value!r}")
@@ -85,7 +94,8 @@ class TickPlan:
 
 
 class InnerLoop:
-    """The loop of the module docstring for one vehicle, run every ``period`` seconds."""
+    """The loop of the module docstring for one vehicle, run every ``period`` seconds;
+    ``yaw_rate`` is the last commanded yaw rate r_c (rad/s, 0 at the start)."""
 
     def __init__(self, vehicle: Vehicle, period: float, gains: InnerGains | None = None) -> None:
         if not (np.isfinite(period) and period > 0):
@@ -93,6 +103,11 @@ class InnerLoop:
         self.vehicle = vehicle
         self.period = float(period)
         self.gains = gains or InnerGains()
+        self.yaw_rate = 0.0
+
+    def reset(self) -> None:
+        """Forget the last yaw-rate command (a vehicle at rest)."""
+        self.yaw_rate = 0.0
 
     def command(
         self,
@@ -108,12 +123,15 @@ class InnerLoop:
         The returned :class:`CTBR` has ``thrust_rate`` = Ṫ_d, the planned thrust rate.
         """
         v, k = self.vehicle, self.gains
+        slew = k.yaw_acceleration * self.period
+        self.yaw_rate += float(np.clip(plan.yaw_rate - self.yaw_rate, -slew, slew))
         t_mid = t + 0.5 * self.period
         a_now, a_mid = plan.at(t), plan.at(t_mid)
         n_now, n_mid = float(np.linalg.norm(a_now)), float(np.linalg.norm(a_mid))
         R = np.asarray(attitude, dtype=float)
         if min(n_now, n_mid) < MIN_THRUST_ACCELERATION:
-            return CTBR(float(np.clip(v.mass * n_mid, 0.0, v.max_thrust)), 0.0, np.zeros(3))
+            thrust = float(np.clip(v.mass * n_mid, 0.0, v.max_thrust))
+            return CTBR(thrust, 0.0, np.array([0.0, 0.0, self.yaw_rate]))
         e_mid = a_mid / n_mid
         T_mid = v.mass * n_mid
         thrust_rate = float(v.mass * (e_mid @ plan.jerk))
@@ -127,4 +145,4 @@ class InnerLoop:
         norm = float(np.linalg.norm(rp))
         if norm > v.max_rate:
             rp *= v.max_rate / norm
-        return CTBR(T_c, thrust_rate, np.array([rp[0], rp[1], plan.yaw_rate]))
+        return CTBR(T_c, thrust_rate, np.array([rp[0], rp[1], self.yaw_rate]))

@@ -184,6 +184,8 @@ class RotorpyPlant:
         altitude = max(float(-x[2]), 0.5)
         self._wind = self.wind_spec.rotorpy(self.dt, altitude)
         self._state = self._initial_state(x, float(yaw))
+        if self.inner is not None:
+            self.inner.reset()
         self._true = [self.model_state(self._state)]
         self._estimates = [self._observe(self._state)]
         self._inputs: list[np.ndarray] = []
