@@ -80,6 +80,9 @@ def fly_one(job: tuple[str, str, str, int, str, int, int, int]) -> dict:
         "seed": seed,
         "variant": variant,
         "ticks": report["ticks"],
+        "max_ticks": max_ticks,
+        "hold": hold,
+        "preflight": preflight if estimator is not None else 0,
         "max_abs_d": mm["max_abs"],
         "max_abs_residual": mm["residual_max_abs"],
         "outside_D_fraction": mm["outside_D_fraction"],
@@ -126,6 +129,29 @@ HEADER = (
 )
 
 
+KEY_FIELDS = ("spec", "mission", "wind", "seed", "variant")
+
+
+def _key(row: dict) -> tuple:
+    return tuple(row[k] for k in KEY_FIELDS)
+
+
+def _job_key(job: tuple) -> tuple:
+    """The key of the row a job will fly: its build's and mission's names, wind, seed, variant."""
+    from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.flight.mission import load_mission
+
+    cache, mission, wind, seed, variant = job[:5]
+    return read_artifacts(cache).name, load_mission(mission).name, wind, seed, variant
+
+
+def _write(out: Path, runs: list, rows: list[dict]) -> None:
+    """The JSON document, rewritten after every flight (a long run keeps what it flew)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    document = {"runs": runs, "uncertified_budget": UNCERTIFIED_BUDGET, "flights": rows}
+    out.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+
+
 def _plain(value: object) -> object:
     if isinstance(value, list):
         return [_plain(v) for v in value]
@@ -141,7 +167,11 @@ def main() -> None:
     parser.add_argument("--max-ticks", type=int, default=500)
     parser.add_argument("--hold", type=int, default=100)
     parser.add_argument("--preflight", type=int, default=50)
+    parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument(
+        "--merge", action="store_true", help="keep the other flights already in --out"
+    )
     parser.add_argument(
         "--out", type=Path, default=ROOT / "docs" / "bench" / "flight_guarantee.json"
     )
@@ -155,22 +185,21 @@ def main() -> None:
     jobs = [
         (caches[spec], str(m), wind, seed, variant, args.max_ticks, args.hold, args.preflight)
         for spec in specs for m in missions for wind in args.winds for seed in args.seeds
-        for variant in VARIANTS
+        for variant in args.variants
     ]  # fmt: skip
     print(HEADER, flush=True)
-    rows = []
+    runs, kept = [{k: _plain(v) for k, v in vars(args).items()}], []
+    if args.merge and args.out.exists():
+        old = json.loads(args.out.read_text(encoding="utf-8"))
+        keys = {_job_key(job) for job in jobs}
+        kept = [r for r in old["flights"] if _key(r) not in keys]
+        runs = old["runs"] + runs
+    rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for row in pool.map(fly_one, jobs):
             print(row_text(row), flush=True)
             rows.append(row)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    document = {
-        "arguments": {k: _plain(v) for k, v in vars(args).items()},
-        "specs": [str(s.relative_to(ROOT)) if s.is_relative_to(ROOT) else str(s) for s in specs],
-        "uncertified_budget": UNCERTIFIED_BUDGET,
-        "flights": rows,
-    }
-    args.out.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+            _write(args.out, runs, kept + rows)
     print(f"wrote {args.out}")
 
 
