@@ -26,6 +26,13 @@ ladder is feasible (never the fallback) under every d ∈ D.  s never decreases,
 and once s = L (the final waypoint) at most J ticks pass before e ∈ F, where it
 stays.  The proof is in docs/flight.md.
 
+**A reference with velocity.**  For a build with a ``reference`` budget the setpoint
+does not wait: :class:`TrajectoryGovernor` follows a planned exact model trajectory
+x̄_{k+1} = A x̄_k + B j̄_k (``ccgmpc.flight.reference``) and only keeps the certified
+index, with the same step-3 rule (:class:`CertifiedIndex`); e = x − x̄_k obeys the
+model, so the invariant needs no advance rule (docs/design.md, "A reference with
+velocity").
+
 Build-free: numpy, the set layer and the runtime.
 """
 
