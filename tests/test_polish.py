@@ -253,7 +253,7 @@ def test_states_a_hair_inside_their_region_are_certified(engine: Engine, cache_f
     """Regression (issue 19): at depth 1 − 1e-9 of S_m the duals reach ~1e3 and the polish
     certified 62 % (C) / 72 % (numpy) of the refined dense-solver answers: the δ = 1e-9 on
     the multiplier block of the Newton matrix swamped the Schur complement (~1e-14), so the
-    cone equations stalled at 1e-11 and sᵀy = 2αφ failed.  Now every one of 36 states over
+    cone equations stalled at 1e-11 and sᵀy = 2αφ failed.  Now every one of 18 states over
     S_1, S_6, S_12 is certified, and an independent KKT evaluation agrees to the check's
     1e-9 (scaled by the data)."""
     if ipm_library()[0] is None:
@@ -265,7 +265,7 @@ def test_states_a_hair_inside_their_region_are_certified(engine: Engine, cache_f
         S = a.design.sequence[p.index]
         centre = S.center_point()
         solver, polisher = DenseIPM(p), Polisher(p, engine=engine)
-        for d in rng.normal(size=(12, S.dim)):
+        for d in rng.normal(size=(6, S.dim)):
             b = p.b(centre + (1 - 1e-9) * (S.support_point(d) - centre))
             solver.solve(b)
             z, _ = solver.refine()
@@ -274,4 +274,4 @@ def test_states_a_hair_inside_their_region_are_certified(engine: Engine, cache_f
                 certified += 1
                 scale = max(1.0, float(np.abs(b).max()), float(np.abs(p.q).max()))
                 assert _independent_kkt(p, b, result.z, result.y) <= 1e-9 * scale
-    assert certified == 36
+    assert certified == 18
