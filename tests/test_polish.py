@@ -89,14 +89,21 @@ def test_failed_polish_falls_back_to_the_interior_point_answer(cache_file: Path)
     c = Controller.load(cache_file, solver="clarabel", time_budget=np.inf)
     rng = np.random.default_rng(3)
     m = c.indices[-1]
-    x = start_state(c, "interior", rng, index=m)
     k = c.sequence_length - m
-    loose = Controller.load(
-        cache_file, solver="clarabel", polish=False, settings=POLISHED_CLARABEL, time_budget=np.inf
-    ).step(x, k)
-    precise = Controller.load(
-        cache_file, solver="clarabel", polish=False, settings=PRECISE_CLARABEL, time_budget=np.inf
-    ).step(x, k)
+    unpolished = {
+        name: Controller.load(
+            cache_file, solver="clarabel", polish=False, settings=settings, time_budget=np.inf
+        )
+        for name, settings in (("loose", POLISHED_CLARABEL), ("precise", PRECISE_CLARABEL))
+    }
+    # an interior state whose precise solve is clean ("solved", not "to reduced accuracy",
+    # which sends the retry on to the next Clarabel setting), drawn until one is
+    x = next(
+        x
+        for x in (start_state(c, "interior", rng, index=m) for _ in range(20))
+        if unpolished["precise"].step(x, k).status == "solved"
+    )
+    loose, precise = (unpolished[name].step(x, k) for name in ("loose", "precise"))
     polished = c.step(x, k)
     # tolerances nobody meets: every polish reports failure
     impossible = KKTTolerances(primal=-1.0, dual=-1.0, complementarity=-1.0, stationarity=-1.0)

@@ -420,7 +420,8 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
         else if (y0[h] > gap(p, s, k)) W.cone[k] = CONE_BOUND;
         else W.cone[k] = CONE_OFF;
     }
-    /* a row joins when violated by more than half the KKT check's primal tolerance */
+    /* a row joins when violated by more than half the KKT check's primal tolerance, and
+     * leaves when its multiplier is negative beyond the check's dual tolerance */
     const double add_tol = fmin(p->active_tol, 0.5 * p->tol_primal * fmax(1.0, max_abs(b, p->m)));
     for (int round = 0; round < p->rounds; ++round) {
         if (newton(p, &W, y0, w, y) != 0) return -1;
@@ -428,11 +429,14 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
         int changed = 0;
         for (int i = 0; i < p->n_nn; ++i) {
             int r = p->nn[i];
-            if (W.active[i] && y[r] < 0.0) { W.active[i] = 0; changed = 1; }
+            if (W.active[i] && y[r] < -p->tol_dual) { W.active[i] = 0; changed = 1; }
             else if (!W.active[i] && s[r] < -add_tol) { W.active[i] = 1; changed = 1; }
         }
         for (int k = 0; k < p->n_soc; ++k) {
-            if (W.cone[k] == CONE_BOUND && y[p->head[k]] < 0.0) { W.cone[k] = CONE_OFF; changed = 1; }
+            if (W.cone[k] == CONE_BOUND && y[p->head[k]] < -p->tol_dual) {
+                W.cone[k] = CONE_OFF;
+                changed = 1;
+            }
             else if (W.cone[k] == CONE_OFF && gap(p, s, k) < -add_tol) {
                 W.cone[k] = CONE_BOUND;
                 changed = 1;

@@ -28,7 +28,8 @@ A_E⁺, (A_Eᵀ)⁺) is factored once per problem; a tick solves small dense sys
 of a few dozen unknowns (numpy: LAPACK at every step; C: one LU factorisation per
 active-set round, then chord steps while the residual falls 4× per step, giving up
 after eight factorisations or when the residual grows 10⁶-fold).  After each round,
-rows with a negative multiplier leave and violated rows join (``ACTIVE_SET_ROUNDS``).
+rows with a negative multiplier (beyond the check's tolerance) leave and violated rows join
+(``ACTIVE_SET_ROUNDS``).
 
 **Check.**  The polished pair counts as *certified* only if every KKT residual
 is within its tolerance (:class:`KKTTolerances`).  Otherwise the polish
@@ -77,8 +78,11 @@ Schur complement falls to ~10⁻¹⁴, far below δ = 10⁻⁹: the step then on
 equations ½ sᵀJs stayed at ~10⁻¹¹, and sᵀy = 2αφ ≈ 5·10⁻⁸ failed the KKT check
 (docs/performance.md, "Boundary states")."""
 ACTIVE_SET_ROUNDS = 5
-"""Active-set corrections: rows with a negative multiplier leave, rows violated by more than
-half the KKT check's primal tolerance (at most ``ACTIVE_TOL``) join."""
+"""Active-set corrections: rows whose multiplier is negative beyond the KKT check's dual
+tolerance leave, rows violated by more than half its primal tolerance (at most
+``ACTIVE_TOL``) join.  A multiplier of −1e-12 is zero to the check: dropping such weakly
+active cones (10 of 12 on a state of S_10) and adding them back one round at a time did
+not converge within the rounds."""
 
 
 @dataclass(frozen=True)
@@ -230,8 +234,8 @@ class Polisher:
             z, y = self._newton(w0, zp, b, lin, apex, bound, y0)
             w0 = red.apply(z, b)
             s = b - self._A @ z
-            drop_nn = lin[y[lin] < 0.0]
-            drop_k = [k for k in bound if y[self._soc_start[k]] < 0.0]
+            drop_nn = lin[y[lin] < -self.tol.dual]
+            drop_k = [k for k in bound if y[self._soc_start[k]] < -self.tol.dual]
             inactive = np.setdiff1d(self._nn, lin)
             add_nn = inactive[s[inactive] < -add_tol]
             violated = np.flatnonzero(self._rows.gaps(s) < -add_tol)
