@@ -181,13 +181,15 @@ def test_the_c_engine_is_refused_with_a_reason_when_missing(
 
 @pytest.mark.skipif(_LIB is None, reason=f"no compiled polish: {_WHY}")
 def test_rows_violated_below_the_activity_threshold_join_the_active_set(cache_file: Path) -> None:
-    """Regression: a boundary state of index 10 where the polish of the precise retry left a
-    cone violated by 9e-6, below the old joining threshold (1e-5) but far above the KKT
-    check's 1e-9, so the active set was never corrected and the step applied an
-    unpolished answer 1e-5 off in u(0).  (The loose first solve's polish still fails
-    here: too many weakly active cones; the precise retry is what certifies.  The numpy
-    engine takes other active-set rounds from the same start and still fails here, with a
-    primal residual of 4e-7: the rounds are a heuristic, the KKT check the guarantee.)"""
+    """Regression, twice on this state of index 10.  With the design of the time, the polish
+    of the precise retry left a cone violated by 9e-6, below the old joining threshold
+    (1e-5) but far above the KKT check's 1e-9, so the active set was never corrected.
+    With the sequence cut by the thrust floor, the first round makes 12 cones active, 10
+    of them with head multipliers of about −1e-12; dropping them all (any negative
+    multiplier left) and adding them back one round at a time ran out of rounds in both
+    engines (primal residual 4e-7 in C, 1.4e-5 in numpy).  Rows now leave only below the
+    check's −1e-9.  (The loose first solve's polish still fails here; the precise retry
+    is what certifies.)"""
     x = np.array([
         -0.7565012451496209, -2.369740351010603, 0.06277947264427586, 2.0642269464595353,
         5.346737636906581, -0.11192203323163197, -5.091529714226561, -7.174483520976426,
@@ -203,6 +205,7 @@ def test_rows_violated_below_the_activity_threshold_join_the_active_set(cache_fi
     result = Polisher(problem, engine="c").polish(np.asarray(z), b, np.asarray(backend.dual))
     assert result.certified
     assert Polisher(problem, engine="numpy").kkt(result.z, result.y, b).certified
+    assert Polisher(problem, engine="numpy").polish(np.asarray(z), b, backend.dual).certified
     res = c.step(x, 2)
     assert res.mode == "mpc" and res.index == 10 and res.polished
     assert "index 10 polish not certified" in res.status
