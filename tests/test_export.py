@@ -218,6 +218,15 @@ def test_bad_export_arguments_are_one_line(
     assert message in result.output and len(result.output.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
+def test_a_thesis_build_is_refused_in_one_line(
+    built: Callable[[str, str], Path], tmp_path: Path
+) -> None:
+    path = built("phantom4pro", "thesis")
+    result = CliRunner().invoke(app, ["export", str(path), "--c", str(tmp_path)])
+    assert result.exit_code == 2 and "only robust builds export to C" in result.output
+
+
 def test_a_file_that_is_not_a_build_is_one_line(tmp_path: Path) -> None:
     bogus = tmp_path / "bogus.h5"
     bogus.write_text("not hdf5")

@@ -22,6 +22,7 @@ semantics and where they differ are in docs/export.md.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import math
 import re
@@ -195,7 +196,9 @@ class _SolverData:
         for pos, (idx, problem) in enumerate(ctrl.problems.items()):
             dense = ipm.DenseIPM(problem)
             ipm_structs.append(_described(self.ipm, f"ccgx_ipm{pos}", dense._problem, dense._data))
-            self.ipm_dwork = max(self.ipm_dwork, int(lib.ccg_ipm_dwork(_address(dense._problem))))
+            self.ipm_dwork = max(
+                self.ipm_dwork, int(lib.ccg_ipm_dwork(ctypes.addressof(dense._problem)))
+            )
             self.residual_maps[idx] = dense._residual_map
             engine = ctrl._polishers[idx]._compiled
             if engine is None:
@@ -224,18 +227,10 @@ class _SolverData:
         return 8 * (self.ipm_dwork + self.polish_dwork) + 4 * self.polish_iwork
 
 
-def _address(struct: object) -> int:
-    import ctypes
-
-    return ctypes.addressof(struct)  # type: ignore[arg-type]
-
-
 def _described(arrays: _Arrays, stem: str, struct: object, data: Pinned) -> str:
     """The C initializer of one ctypes problem description: its int and double fields as
     literals, its pointer fields as exported arrays of the data they point to (found by
     address among the arrays the runtime pinned for it)."""
-    import ctypes
-
     by_address = {a.ctypes.data: a for a in data.arrays}
     fields = []
     for name, ctype in type(struct)._fields_:  # type: ignore[attr-defined]

@@ -31,8 +31,8 @@ enum {
     CCGX_NO_ANSWER = 1,   /* fallback: no problem gave a certified answer */
     CCGX_OUTSIDE = 2,     /* fallback: x outside the interval hull of every problem region */
     CCGX_BUDGET = 3,      /* fallback: the deadline or the iteration budget stopped the ladder */
-    CCGX_BAD_STATE = 4,   /* fallback with u = the centre of U: x not finite, or no workspace */
-    CCGX_BAD_WORKSPACE = 5 /* ccgx_init was not called (or failed) on this workspace */
+    CCGX_BAD_STATE = 4,   /* fallback with u = the centre of U: an entry of x is NaN or infinite */
+    CCGX_BAD_WORKSPACE = 5 /* fallback with u = the centre of U: ws NULL, or not initialised */
 };
 
 typedef struct {
