@@ -59,6 +59,7 @@ typedef struct {
     void *context;
     int iteration_budget;          /* interior-point iterations one tick may spend; 0: no cap */
     int tick;
+    int ipm_owner; /* 1 + the problem whose solves ipm_work holds (its padding is zero) */
     unsigned ready;
 } ccgx_workspace;
 

@@ -429,7 +429,10 @@ static int try_problem(int i, ccgx_workspace *ws, const double *x, ccgx_result *
     for (int r = 0; r < p->m; ++r) ws->b[r] = p->b0[r] + dotv(p->Bx + (size_t)r * CCGX_NX, x, CCGX_NX);
     if (!finite_all(ws->b, p->m) || !consistent(p, ws->b)) return 0;
     if (spent(ws, out, 0)) return -1;
-    memset(ws->ipm_work, 0, sizeof(double) * ccgx_ipm_dwork_of(i));
+    if (ws->ipm_owner != i + 1) { /* ipm.c needs a zero workspace for a problem's first solve */
+        memset(ws->ipm_work, 0, sizeof(double) * ccgx_ipm_dwork_of(i));
+        ws->ipm_owner = i + 1;
+    }
     int ok = solved(i, ws, p, IPM_TOL, 0);
     out->iterations += (int)ws->info[0];
     if (!ok) return 0;
