@@ -62,8 +62,9 @@ class ReferencePlan:
     """x̄_0 … x̄_T (``states``, (T+1, 9)), j̄_0 … j̄_{T−1} (``jerks``), the heading of each
     tick (``yaws``, (T+1,)) and the tick at which each leg ends (``leg_ends``).
 
-    Past T the reference rests: x̄_k = A^{k−T} x̄_T with j̄_k = 0 (x̄_T = [w_n; 0; 0]
-    up to rounding, a fixed point of A)."""
+    Past T the reference rests: x̄_k = A^{k−T} x̄_T with j̄_k = 0, still a model
+    trajectory (x̄_T is [w_n; 0; 0], a fixed point of A, to the leg solve's tolerance,
+    about 10⁻⁸)."""
 
     states: np.ndarray
     jerks: np.ndarray
