@@ -237,6 +237,7 @@ def summary(artifacts: Artifacts) -> dict[str, Any]:
         "Ts": a.Ts,
         "drag": a.drag.tolist(),
         "estimate": None if a.estimate is None else asdict(a.estimate),
+        "reference": None if a.reference is None else asdict(a.reference),
         "terminal_method": d.terminal_method,
         "handover": {"lqr_allowed": d.handover.lqr_allowed, "reason": d.handover.reason},
         "sets": sets,

@@ -182,8 +182,12 @@ DragVector = _physical_vector(
 EstimateBound = _physical(
     0.0, 100.0, "m/s²", "an external acceleration of at most 100 m/s²", low_open=True
 )
-ReferenceSpeed = _physical(0.0, 1e3, "m/s", "a reference speed of at most 1 km/s")
-ReferenceAcceleration = _physical(0.0, 1e3, "m/s²", "a reference acceleration of at most 1000 m/s²")
+ReferenceSpeed = _physical(
+    0.0, 1e3, "m/s", "a moving reference needs a positive speed of at most 1 km/s", low_open=True
+)
+ReferenceAcceleration = _physical(
+    0.0, 1e3, "m/s²", "a positive path acceleration of at most 1000 m/s²", low_open=True
+)
 EstimateRate = _physical(0.0, 100.0, "m/s²", "a per-tick step of the estimate of at most 100")
 SamplingTime = _physical(1e-4, 10.0, "s", "sampling from 10 kHz down to one sample per 10 s")
 Horizon = Annotated[int, Field(ge=1, le=50)]
