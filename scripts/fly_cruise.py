@@ -4,7 +4,7 @@ Usage::
 
     python scripts/fly_cruise.py [--spec configs/phantom4pro-cruise.yaml]
         [--mission configs/missions/square.yaml ...] [--wind none --wind const:3,0,0]
-        [--json out.json]
+        [--estimate W,DELTA] [--json out.json]
 
 For each mission and wind: the build (robust) of the spec, the reference plan through the
 mission's waypoints (flight/reference.py, the build's reference limits and the mission's
@@ -30,16 +30,23 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 LONG_LEG = 20.0
 """m: legs longer than this must reach the mission's max_speed."""
+PREFLIGHT = 50
+"""Ticks of the pre-flight hover that initialise the estimate."""
 HOLD = 20
 """Ticks flown after the goal; the goal is held if every one of them is an LQR step (e ∈ F)."""
 
 
-def fly_one(spec: Path, mission_file: Path, wind: str, seed: int = 0) -> dict[str, Any]:
-    """The figures of one flight (module docstring)."""
+def fly_one(
+    spec: Path, mission_file: Path, wind: str, estimate: str = "none", seed: int = 0
+) -> dict[str, Any]:
+    """The figures of one flight (module docstring); ``estimate`` ``W,δ`` runs the
+    external-acceleration estimate after a pre-flight hover of PREFLIGHT ticks (the build
+    certifies it only if its spec has that ``disturbance.estimate``)."""
     from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.flight.estimator import EstimatorConfig
     from ccgmpc.flight.loop import make_plant
     from ccgmpc.flight.mission import load_mission
-    from ccgmpc.flight.tracking import fly_reference, mission_plan
+    from ccgmpc.flight.tracking import fly_reference, mission_plan, preflight_reference_estimate
     from ccgmpc.offline.pipeline import build
     from ccgmpc.plant.interface import PlantContext
     from ccgmpc.plant.vehicle import Vehicle
@@ -57,9 +64,16 @@ def fly_one(spec: Path, mission_file: Path, wind: str, seed: int = 0) -> dict[st
     options = {"wind": None if wind == "none" else wind}
     context = PlantContext(controller, vehicle, "none", np.random.default_rng(seed), options)
     plant = make_plant("rotorpy", context)
+    estimator, initial = None, None
+    if estimate != "none":
+        estimator = EstimatorConfig(*(float(v) for v in estimate.split(",")))
+        initial = preflight_reference_estimate(
+            controller, vehicle, mission, plant, estimator, PREFLIGHT
+        )
     log = fly_reference(
-        controller, vehicle, mission, plant, plan, plant_name="rotorpy", hold_ticks=20
-    )
+        controller, vehicle, mission, plant, plan, plant_name="rotorpy", hold_ticks=HOLD,
+        estimator=estimator, initial_estimate=initial,
+    )  # fmt: skip
     tel = plant.telemetry()  # type: ignore[attr-defined]
     path = mission.path_ned()
     velocity_max = _velocity_max(spec)
@@ -77,6 +91,8 @@ def fly_one(spec: Path, mission_file: Path, wind: str, seed: int = 0) -> dict[st
     return {
         "mission": mission.name,
         "wind": wind,
+        "estimate": estimate,
+        "estimate_certified": artifacts.estimate is not None,
         "plan_time": round(plan.ticks * controller.Ts, 2),
         "time_to_goal": None if goal is None else round(goal * controller.Ts, 2),
         "reference_time": round(reference_time, 2),
@@ -113,6 +129,7 @@ def main() -> None:
     parser.add_argument("--spec", type=Path, default=ROOT / "configs/phantom4pro-cruise.yaml")
     parser.add_argument("--mission", type=Path, action="append")
     parser.add_argument("--wind", action="append")
+    parser.add_argument("--estimate", default="none", help="none or W,DELTA")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     missions = args.mission or sorted((ROOT / "configs/missions").glob("*.yaml"))
@@ -120,7 +137,7 @@ def main() -> None:
     results = []
     for mission in missions:
         for wind in winds:
-            figures = fly_one(args.spec, mission, wind)
+            figures = fly_one(args.spec, mission, wind, args.estimate)
             results.append(figures)
             print(json.dumps(figures))
     if args.json is not None:

@@ -79,6 +79,14 @@ class ReferencePlan:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
+    @classmethod
+    def rest(
+        cls, A: npt.ArrayLike, B: npt.ArrayLike, point: npt.ArrayLike, yaw: float
+    ) -> ReferencePlan:
+        """The plan without a leg: at rest at ``point`` with heading ``yaw`` for every k."""
+        x0 = np.r_[np.asarray(point, dtype=float), np.zeros(6)]
+        return cls(x0[None, :], np.zeros((0, 3)), np.array([yaw]), (), np.asarray(A), np.asarray(B))
+
     @property
     def ticks(self) -> int:
         """T, the tick at which the reference reaches the final waypoint."""

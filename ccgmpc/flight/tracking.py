@@ -144,3 +144,26 @@ def fly_reference(
         mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
         goal_at, float(arclength[-1]), c.Ts, vehicle.max_rate, np.array(estimates), estimator,
     )  # fmt: skip
+
+
+def preflight_reference_estimate(
+    controller: Controller,
+    vehicle: Vehicle,
+    mission: Mission,
+    plant: Plant,
+    estimator: EstimatorConfig,
+    ticks: int,
+) -> np.ndarray:
+    """â after hovering ``ticks`` ticks at the mission's start on the reference that rests
+    there (a plan of no leg), with the estimate running from â = 0: the ``initial_estimate``
+    of :func:`fly_reference` (:func:`~ccgmpc.flight.loop.preflight_estimate` for a moving
+    reference, whose build need not hold hover in S_J)."""
+    if ticks < 1:
+        raise ValueError(f"the pre-flight hover needs at least one tick, got {ticks}")
+    path = mission_path(mission)
+    rest = ReferencePlan.rest(controller.A, controller.B, path.points[0], float(path.yaws[0]))
+    log = fly_reference(
+        controller, vehicle, mission, plant, rest, max_ticks=ticks, hold_ticks=ticks,
+        estimator=estimator,
+    )  # fmt: skip
+    return log.estimates[-1].copy()
