@@ -117,3 +117,19 @@ def test_governor_refuses_a_start_outside_every_set(flown) -> None:
     far = plan.states[0] + np.r_[30.0, np.zeros(8)]
     with pytest.raises(ValueError, match="outside every set"):
         governor.start(far)
+
+
+def test_after_a_fallback_the_largest_certified_index_is_restored(flown) -> None:
+    """Out of the model (m = −1) the governor takes the largest m with e ∈ S_m, here for
+    e = 0 (the reference itself), against the cvxpy depths of 0 in every S_m."""
+    controller, plan, *_ = flown
+    governor = TrajectoryGovernor(controller, plan)
+    governor.start(plan.states[0])
+    governor.index = -1
+    k = plan.ticks // 2
+    decision = governor.decide(k, plan.at(k)[0])
+    depths = [depth(S, np.zeros(9)) for S in controller.sequence]
+    expected = max(m for m, t in enumerate(depths) if t <= 1 - 1e-5)
+    assert decision.index == expected and expected < controller.sequence_length
+    assert decision.tick == controller.sequence_length - max(expected, 1)
+    assert np.array_equal(decision.feedforward, plan.jerks[k])
