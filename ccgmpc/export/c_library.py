@@ -453,7 +453,7 @@ def _depth(d: _RuntimeData, stem: str, depth: DepthCertificate, F: CCG) -> str:
 
 
 def _handover(d: _RuntimeData, ctrl: Controller) -> None:
-    """The handover's stages without the exact conic test: the box, the inner map and the
+    """The handover's stages but the exact conic test: the box, the inner map and the
     box-ellipsoid test, each certified by the depth bound at 1 + τ_c
     (:mod:`ccgmpc.runtime.handover_decision`)."""
     h, F = ctrl.handover, ctrl.terminal
@@ -475,6 +475,7 @@ def _handover(d: _RuntimeData, ctrl: Controller) -> None:
     _define(d, "BE_NL", test._H.shape[1] if test is not None else 1)
     _define(d, "BE_E", test._e.start if test is not None else 0)
     _define(d, "BE_STEPS", handover_test.GRADIENT_STEPS)
+    _define(d, "BE_NEWTON", handover_test.NEWTON_STEPS)
     _define(d, "BE_MARGIN", handover_test.EXCLUSION_MARGIN)
     _define(d, "BE_SHAVE", handover_test.SHAVE)
     _define(d, "BE_STEP", test._step if test is not None else 0.0)

@@ -167,7 +167,8 @@ static void inside(double *v) {
     for (int it = 0; it < 64; ++it) {
         double bound = input_bound(v);
         if (bound <= 1.0) return;
-        for (int i = 0; i < CCGX_NU; ++i) v[i] = U_C[i] + (v[i] - U_C[i]) * ((1.0 - 4 * EPS) / bound);
+        double shrink = (1.0 - 4 * EPS) / bound;
+        for (int i = 0; i < CCGX_NU; ++i) v[i] = U_C[i] + (v[i] - U_C[i]) * shrink;
     }
     memcpy(v, U_C, sizeof(double) * CCGX_NU);
 }
@@ -291,9 +292,116 @@ static int be_excludes(const double *y, const double *r, double rr) {
     return dotv(lam, y, CCGX_NX) > (1.0 + spread) * (1.0 + BE_MARGIN);
 }
 
-/* The box-ellipsoid test at `scale` (ccgmpc.runtime.handover.BoxEllipsoidTest.decide,
- * without its active-set Newton stage): 1 if depth(x) <= scale is certified, 0 if depth
- * above scale is shown, -1 if neither. */
+/* r = y - H xi and |r|^2. */
+static double be_residual(const double *y, const double *xi, double *r) {
+    matvec(BE_H, CCGX_NX, BE_NL, xi, r);
+    for (int i = 0; i < CCGX_NX; ++i) r[i] = y[i] - r[i];
+    return dotv(r, r, CCGX_NX);
+}
+
+/* push = H' (y - H xi). */
+static void be_push(const double *y, const double *xi, double *push) {
+    double r[CCGX_NX];
+    be_residual(y, xi, r);
+    for (int j = 0; j < BE_NL; ++j) {
+        double t = 0.0;
+        for (int i = 0; i < CCGX_NX; ++i) t += BE_H[i * BE_NL + j] * r[i];
+        push[j] = t;
+    }
+}
+
+/* Solves (Hf'Hf) d = Hf'(y - H xi) on the free entries (Cholesky); 0 when not positive
+ * definite. */
+static int be_step(const double *y, const double *xi, const int *free, int nf, double *d) {
+    double M[BE_NL * BE_NL], r[CCGX_NX];
+    be_residual(y, xi, r);
+    for (int a = 0; a < nf; ++a) {
+        double t = 0.0;
+        for (int i = 0; i < CCGX_NX; ++i) t += BE_H[i * BE_NL + free[a]] * r[i];
+        d[a] = t;
+        for (int b = 0; b <= a; ++b) {
+            double m = 0.0;
+            for (int i = 0; i < CCGX_NX; ++i)
+                m += BE_H[i * BE_NL + free[a]] * BE_H[i * BE_NL + free[b]];
+            M[a * nf + b] = m;
+        }
+    }
+    for (int j = 0; j < nf; ++j) {
+        double djj = M[j * nf + j];
+        for (int k = 0; k < j; ++k) djj -= M[j * nf + k] * M[j * nf + k];
+        if (!(djj > 0.0)) return 0;
+        M[j * nf + j] = sqrt(djj);
+        for (int i = j + 1; i < nf; ++i) {
+            double t = M[i * nf + j];
+            for (int k = 0; k < j; ++k) t -= M[i * nf + k] * M[j * nf + k];
+            M[i * nf + j] = t / M[j * nf + j];
+        }
+    }
+    for (int i = 0; i < nf; ++i) {
+        for (int k = 0; k < i; ++k) d[i] -= M[i * nf + k] * d[k];
+        d[i] /= M[i * nf + i];
+    }
+    for (int i = nf - 1; i >= 0; --i) {
+        for (int k = i + 1; k < nf; ++k) d[i] -= M[k * nf + i] * d[k];
+        d[i] /= M[i * nf + i];
+    }
+    return 1;
+}
+
+/* The primal active-set method for the box (ccgmpc.runtime.handover, _newton): entries
+ * fixed at a bound form the working set; each step solves the least-squares problem in
+ * the others and moves towards it until an entry meets a bound; after a full step the
+ * entry whose gradient pushes inward the most leaves.  At most BE_NEWTON solves. */
+static void be_newton(const double *y, double *xi) {
+    double push[BE_NL], d[BE_NL];
+    int fixed[BE_NL], free[BE_NL];
+    be_push(y, xi, push);
+    for (int j = 0; j < BE_NL; ++j)
+        fixed[j] = (xi[j] >= 1.0 && push[j] >= 0.0) || (xi[j] <= -1.0 && push[j] <= 0.0);
+    for (int it = 0; it < BE_NEWTON; ++it) {
+        int nf = 0;
+        for (int j = 0; j < BE_NL; ++j)
+            if (!fixed[j]) free[nf++] = j;
+        if (nf) {
+            if (!be_step(y, xi, free, nf, d)) break;
+            int block = 0;
+            double best = HUGE_VAL;
+            for (int a = 0; a < nf; ++a) {
+                double x0 = xi[free[a]], room = HUGE_VAL;
+                if (d[a] != 0.0) room = ((d[a] > 0 ? 1.0 : -1.0) - x0) / d[a];
+                if (room < best) {
+                    best = room;
+                    block = a;
+                }
+            }
+            if (best < 1.0) {
+                for (int a = 0; a < nf; ++a) {
+                    double v = a == block ? (d[a] > 0 ? 1.0 : -1.0) : xi[free[a]] + best * d[a];
+                    xi[free[a]] = fmin(fmax(v, -1.0), 1.0);
+                }
+                fixed[free[block]] = 1;
+                continue;
+            }
+            for (int a = 0; a < nf; ++a) xi[free[a]] = fmin(fmax(xi[free[a]] + d[a], -1.0), 1.0);
+        }
+        be_push(y, xi, push);
+        int leave = -1;
+        double inward = -HUGE_VAL;
+        for (int j = 0; j < BE_NL; ++j) {
+            double sign = xi[j] > 0 ? 1.0 : xi[j] < 0 ? -1.0 : 0.0;
+            double v = fixed[j] ? -sign * push[j] : -HUGE_VAL;
+            if (v > inward) {
+                inward = v;
+                leave = j;
+            }
+        }
+        if (leave < 0 || !(inward > 0.0)) break;
+        fixed[leave] = 0;
+    }
+}
+
+/* The box-ellipsoid test at `scale` (ccgmpc.runtime.handover.BoxEllipsoidTest.decide):
+ * 1 if depth(x) <= scale is certified, 0 if depth above scale is shown, -1 if neither. */
 static int box_ellipsoid(const double *x, double scale) {
     double w[CCGX_NX], y_scale[CCGX_NX], y[CCGX_NX], xi[BE_NL], r[CCGX_NX];
     for (int i = 0; i < CCGX_NX; ++i) w[i] = x[i] - BE_C[i];
@@ -306,9 +414,7 @@ static int box_ellipsoid(const double *x, double scale) {
     matvec(BE_H_PINV, BE_NL, CCGX_NX, y, xi);
     for (int j = 0; j < BE_NL; ++j) xi[j] = fmax(fmin(xi[j], 1.0), -1.0);
     for (int it = 0; it <= BE_STEPS; ++it) {
-        matvec(BE_H, CCGX_NX, BE_NL, xi, r);
-        for (int i = 0; i < CCGX_NX; ++i) r[i] = y[i] - r[i];
-        rr = dotv(r, r, CCGX_NX);
+        rr = be_residual(y, xi, r);
         if (rr <= 1.0 || it == BE_STEPS) break;
         for (int j = 0; j < BE_NL; ++j) {
             double t = 0.0;
@@ -317,6 +423,10 @@ static int box_ellipsoid(const double *x, double scale) {
         }
     }
     if (rr <= 1.0 && be_certified(x, w, xi, target, scale)) return 1;
+    if (be_excludes(y_scale, r, rr)) return 0;
+    be_newton(y, xi);
+    if (be_certified(x, w, xi, target, scale)) return 1;
+    rr = be_residual(y, xi, r);
     return be_excludes(y_scale, r, rr) ? 0 : -1;
 }
 
@@ -384,7 +494,8 @@ static int accept(const problem_t *p, ccgx_workspace *ws, const double *x, const
     for (int i = 0; i < CCGX_NX; ++i) y[i] += bu[i];
     if (p->hint < 0) return 0;
     const cert_t *c = p->cert;
-    double rounding = c->y_gamma * up(c->y_a_norm * maxabs(x, CCGX_NX) + c->y_b_norm * maxabs(u, CCGX_NU), 3) + 0x1p-1000;
+    double size = c->y_a_norm * maxabs(x, CCGX_NX) + c->y_b_norm * maxabs(u, CCGX_NU);
+    double rounding = c->y_gamma * up(size, 3) + 0x1p-1000;
     double total = up(successor_miss(c, y, z + p->hint, ws->xi, ws->w) + rounding, 1);
     *miss = total < HUGE_VAL ? total : HUGE_VAL;
     return *miss <= SUCCESSOR_TOL;
@@ -426,7 +537,8 @@ static int spent(const ccgx_workspace *ws, const ccgx_result *out, int after) {
  * does not, -1 when the budget ran out (an answer judged after it is not applied). */
 static int try_problem(int i, ccgx_workspace *ws, const double *x, ccgx_result *out) {
     const problem_t *p = &PROBLEMS[i];
-    for (int r = 0; r < p->m; ++r) ws->b[r] = p->b0[r] + dotv(p->Bx + (size_t)r * CCGX_NX, x, CCGX_NX);
+    for (int r = 0; r < p->m; ++r)
+        ws->b[r] = p->b0[r] + dotv(p->Bx + (size_t)r * CCGX_NX, x, CCGX_NX);
     if (!finite_all(ws->b, p->m) || !consistent(p, ws->b)) return 0;
     if (spent(ws, out, 0)) return -1;
     if (ws->ipm_owner != i + 1) { /* ipm.c needs a zero workspace for a problem's first solve */
