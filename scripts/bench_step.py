@@ -4,7 +4,7 @@ Usage::
 
     python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
         [--backend clarabel|ipm|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
-        [--no-cvxpy] [--index J]
+        [--no-cvxpy] [--index J [--trajectory TICKS]]
 
 States: for every problem index, boundary points (support points pulled in by
 1e-6, as in :func:`ccgmpc.sim.linear.start_state`) and interior samples of the
@@ -17,6 +17,12 @@ c₀ + (1 − δ)(x* − c₀), half with δ = 1e-7 and half with δ = 1e-9; the
 states are stepped too, in the same passes, as the baseline of the ratios
 ``step_over_baseline`` (edge p50/p99/max over baseline p50/p99/max), which the
 machine's load cancels from; every other figure is over the edge states.
+With ``--trajectory T`` as well: closed loops instead of single ticks, from
+``samples / T`` of those edge states, each stepped T ticks at the same tick k (the
+cruise tick of problem m: the governor keeps the first choice at m) on the linear plant
+x⁺ = A x + B u + d with the ``worst`` disturbance (the vertex of D deepest in S_{m−1}),
+until the controller leaves the MPC mode; every state the loop visits is then timed as
+above (kinds "trajectory, start" and "trajectory, later ticks").
 On every MPC state the script times, all in this process:
 
 * ``step``: the controller as loaded (compact form, ``--backend``, the polish on
@@ -62,6 +68,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
+from ccgmpc.plant.disturbance import DisturbanceLaw
 from ccgmpc.runtime import Controller
 from ccgmpc.runtime.backends import PRECISE_CLARABEL
 from ccgmpc.runtime.polish import Polisher
@@ -111,6 +118,26 @@ def edge_states(
     return out
 
 
+def trajectory_states(
+    c: Controller, index: int, samples: int, ticks: int, rng: np.random.Generator
+) -> list[tuple[str, int, np.ndarray]]:
+    """(kind, tick, state) triples of closed loops from the edge of S_index (module
+    docstring): ``samples // ticks`` starts, at most ``ticks`` MPC ticks each."""
+    if ticks < 1:
+        raise ValueError(f"--trajectory needs at least one tick, got {ticks}")
+    law = DisturbanceLaw(c.D, "worst", rng)
+    out: list[tuple[str, int, np.ndarray]] = []
+    for _, k, x in edge_states(c, index, max(1, samples // ticks), rng):
+        for t in range(ticks):
+            r = c.step(x, k)
+            if r.mode != "mpc" or r.index is None:
+                break
+            out.append(("trajectory, " + ("start" if t == 0 else "later ticks"), k, x))
+            nominal = c.A @ x + c.B @ r.u
+            x = nominal + law.draw(nominal, c.sequence[r.index - 1].membership_depth)
+    return out
+
+
 def original_problems(c: Controller) -> tuple[dict[int, ConicProblem], dict[int, Any]]:
     """The problems as compiled (before the compact form) and their cvxpy DPP problems."""
     from ccgmpc.offline import compile as cc
@@ -149,18 +176,30 @@ CVXPY_SPEEDUP_TARGET = 5.0
 
 
 def run(
-    path: Path, samples: int, seed: int, backend: str, cvxpy: bool, index: int | None = None
+    path: Path,
+    samples: int,
+    seed: int,
+    backend: str,
+    cvxpy: bool,
+    index: int | None = None,
+    trajectory: int | None = None,
 ) -> dict[str, Any]:
     """Every timing and accuracy figure of the benchmark, as a JSON-ready dict; with
-    ``index`` on the edge of S_index only (:func:`edge_states`)."""
+    ``index`` on the edge of S_index only (:func:`edge_states`), with ``trajectory`` as
+    well on closed loops from there (:func:`trajectory_states`)."""
+    if trajectory is not None and index is None:
+        raise ValueError("--trajectory needs --index")
     c = Controller.load(path, solver=backend)  # type: ignore[arg-type]
     plain = Controller.load(path, solver=backend, polish=False)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     states = sample_states(c, samples, rng)
     if index is not None:
-        states = edge_states(c, index, samples, rng) + [
-            (f"{BASELINE}, {kind}", k, x) for kind, k, x in states
-        ]
+        tested = (
+            edge_states(c, index, samples, rng)
+            if trajectory is None
+            else trajectory_states(c, index, samples, trajectory, rng)
+        )
+        states = tested + [(f"{BASELINE}, {kind}", k, x) for kind, k, x in states]
     originals, dpp = original_problems(c)
     results = {i: c.step(x, k) for i, (_, k, x) in enumerate(states)}
     every_mpc = [i for i, r in results.items() if r.mode == "mpc" and r.index is not None]
@@ -211,7 +250,12 @@ def run(
         "polish": c.polish_note,
         "load_average": os.getloadavg()[0],
         "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
-        "states": "sampled per index" if index is None else f"edge of S_{index}",
+        "states": (
+            "sampled per index"
+            if index is None
+            else f"edge of S_{index}"
+            + ("" if trajectory is None else f", closed loops of up to {trajectory} ticks")
+        ),
         "samples": len(states),
         "mpc_states": len(mpc),
         "problem_used": {
@@ -444,10 +488,23 @@ def main() -> None:
         default=None,
         help="states on the edge of S_INDEX only, at the tick that picks problem INDEX",
     )
+    parser.add_argument(
+        "--trajectory",
+        type=int,
+        default=None,
+        metavar="TICKS",
+        help="with --index: closed loops of up to TICKS ticks from the edge states",
+    )
     args = parser.parse_args()
     try:
         report = run(
-            args.file, args.samples, args.seed, args.backend, not args.no_cvxpy, args.index
+            args.file,
+            args.samples,
+            args.seed,
+            args.backend,
+            not args.no_cvxpy,
+            args.index,
+            args.trajectory,
         )
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
