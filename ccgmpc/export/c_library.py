@@ -130,23 +130,46 @@ def c_double(value: float) -> str:
 
 
 class _Arrays:
-    """The ``static const`` arrays of one C file, and the bytes they take."""
+    """The ``const`` arrays of one C file, and the bytes they take.
 
-    def __init__(self) -> None:
+    Files built with one ``shared`` table define each distinct array once: an array that
+    is already defined is not written again (its first name is returned), a later file
+    that needs it declares it ``extern``, and the first file's definition loses its
+    ``static`` (the solvers' two units share the elimination's N and A_E⁺).  Without the
+    table every array is defined under its own name (C code refers to those names)."""
+
+    def __init__(self, shared: dict[tuple[bool, bytes], tuple[_Arrays, str]] | None = None):
         self.lines: list[str] = []
         self.const_bytes = 0
+        self._shared = shared
+        self._definitions: dict[str, int] = {}
 
     def add(self, name: str, values: Iterable[float] | np.ndarray, integer: bool = False) -> str:
         flat = np.asarray(values, dtype=np.int64 if integer else float).ravel()
         if flat.size == 0:
             flat = np.zeros(1, dtype=flat.dtype)
-        items = [str(int(v)) for v in flat] if integer else [c_double(v) for v in flat]
         ctype = "int" if integer else "double"
+        key = (integer, flat.tobytes())
+        if self._shared is not None and key in self._shared:
+            owner, existing = self._shared[key]
+            if owner is not self:
+                owner._publish(existing)
+                self.lines.append(f"extern const {ctype} {existing}[{flat.size}];")
+            return existing
+        if self._shared is not None:
+            self._shared[key] = (self, name)
+        items = [str(int(v)) for v in flat] if integer else [c_double(v) for v in flat]
+        self._definitions[name] = len(self.lines)
         self.lines.append(f"static const {ctype} {name}[{flat.size}] = {{")
         self.lines += _wrapped(items, "    ")
         self.lines.append("};")
         self.const_bytes += flat.size * (4 if integer else 8)
         return name
+
+    def _publish(self, name: str) -> None:
+        """Give the definition of ``name`` external linkage."""
+        at = self._definitions[name]
+        self.lines[at] = self.lines[at].removeprefix("static ")
 
     def raw(self, text: str) -> None:
         self.lines.append(text)
@@ -187,8 +210,9 @@ class _SolverData:
             raise ValueError(
                 f"export needs the compiled extensions: {why if lib is None else pwhy}"
             )
-        self.ipm = _Arrays()
-        self.polish = _Arrays()
+        shared: dict[tuple[bool, bytes], tuple[_Arrays, str]] = {}
+        self.ipm = _Arrays(shared)
+        self.polish = _Arrays(shared)
         ipm_structs, polish_structs = [], []
         self.ipm_dwork = self.polish_dwork = self.polish_iwork = 1
         self.max_rows = self.max_vars = 1
