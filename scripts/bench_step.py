@@ -36,7 +36,11 @@ On every MPC state the script times, all in this process:
 
 Accuracy: the reference u(0) is the original form solved by Clarabel at 1e-9
 and polished by the numpy engine, kept only where the KKT check certifies it;
-every method's max |Δu(0)| against it is reported.  Ratios are per-state medians
+every method's max |Δu(0)| against it is reported (``step``'s only from passes that end
+in the warm-up pass's mode and index: a tick the budget cuts short applies the fallback,
+no answer of the problem).  The warm-up pass splits each step into its solver calls
+(``StepResult.solve_time``, the refine included) and the rest (the polish, the successor
+certificate and the Python around them).  Ratios are per-state medians
 of other time / step time.  Each method runs over all states in its own pass
 (so no method inherits another's warm caches), twice, and the faster pass counts
 per state.  The garbage collector is off while timing.  The
@@ -279,6 +283,9 @@ def run(
         "step_ms_by_mode": {m: stats(v) for m, v in sorted(by_mode.items())},
         "step_ms_by_start": {m: stats(v) for m, v in sorted(by_kind.items())},
         "step_solve_ms": stats([results[i].solve_time for i in mpc]),
+        "step_outside_solver_ms": stats(
+            [results[i].step_time - results[i].solve_time for i in mpc]
+        ),
         "step_iterations_p50": float(np.median([results[i].iterations for i in mpc])),
         "step_unpolished_ms": stats(list(times["unpolished"].values())),
         "original_form_clarabel_ms": stats(list(times["original"].values())),
@@ -317,10 +324,11 @@ def timed_methods(
     """name → f(state number) = (seconds or None, u(0) or None), each timing one method."""
     bare = {i: _solver(p, clarabel_settings()) for i, p in originals.items()}
 
-    def step(i: int) -> tuple[float, np.ndarray]:
+    def step(i: int) -> tuple[float, np.ndarray | None]:
         _, k, x = states[i]
         res = c.step(x, k)
-        return res.step_time, res.u
+        ok = res.mode == results[i].mode and res.index == results[i].index
+        return res.step_time, (res.u if ok else None)
 
     def unpolished(i: int) -> tuple[float | None, np.ndarray | None]:
         _, k, x = states[i]
@@ -422,6 +430,7 @@ def render(report: dict[str, Any], console: Console) -> None:
     rows = [(f"step, {m}", s) for m, s in report["step_ms_by_mode"].items()]
     rows += [(f"step, mpc, {k} states", s) for k, s in report["step_ms_by_start"].items()]
     rows += [("  of which solver calls (warm-up pass)", report["step_solve_ms"])]
+    rows += [("  of which the rest: polish, certificate", report["step_outside_solver_ms"])]
     rows += [("step without polish (mpc states)", report["step_unpolished_ms"])]
     rows += [("original form, bare Clarabel", report["original_form_clarabel_ms"])]
     rows += [("cvxpy DPP re-solve", report["cvxpy_dpp_ms"])]
