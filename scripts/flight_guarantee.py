@@ -9,7 +9,15 @@ fallback ticks, whether the goal was reached and held (‖p − goal‖ ≤ 0.1 
 the end of the run), the final distance to the goal, and whether the guarantee held.
 
 "after" runs the estimate with the build's ``disturbance.estimate`` budget, or with
-W = 1.5 m/s², δ = 0.05 m/s² per tick (reported as not certified) when the build declares none.
+W = 1.5 m/s², δ = 0.05 m/s² per tick (reported as not certified) when the build declares none,
+after a ``--preflight`` hover that initialises it.  The seed drives only rotorpy's Dryden gusts
+and estimate noise: in still air, constant and sinusoidal wind every seed flies the same flight.
+``--merge`` keeps the other flights of an existing ``--out``; the JSON is rewritten after every
+flight.  The table of docs/simulator.md ("The guarantee in flight") was made by
+
+    python scripts/flight_guarantee.py --specs configs/phantom4pro.yaml --seeds 0 --jobs 2
+    python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 \
+        --max-ticks 900 --jobs 3 --merge
 
     python scripts/flight_guarantee.py [--specs configs/phantom4pro.yaml ...] [--seeds 0 1 2]
         [--max-ticks 500] [--hold 100] [--jobs 2] [--out docs/bench/flight_guarantee.json]
