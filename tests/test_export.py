@@ -115,7 +115,7 @@ def assert_equivalent(directory: Path, c: Controller, pairs: list[tuple[int, np.
         assert np.isfinite(u).all() and project.contains(u), (k, x, line)
         if mode == "mpc":
             cert = certificates[index]
-            xi = np.array([float(v) for v in line[9 : 9 + cert._n_xi]])
+            xi = np.array([float(v) for v in line[9 : 9 + cert.constants().n_xi]])
             miss = cert.successor_miss(x, u, xi)
             assert miss <= c.successor_tol, (k, x, line, miss)
         if mode == "lqr":

@@ -13,16 +13,19 @@ the interpreter and without Clarabel, on the build's data as ``static const`` ar
   exported problems in their form (their entry points renamed with the prefix);
 * ``Makefile``, ``example.c`` (stdin → one line per tick) and ``bench.c`` (timing).
 
-Every constant is read from the objects the Python runtime builds at load
-(:class:`~ccgmpc.runtime.ipm.DenseIPM`, :class:`~ccgmpc.runtime.polish.Polisher`,
-:class:`~ccgmpc.runtime.checks.SuccessorCertificate`, the handover test, the ladder's
-interval hulls and the generator hints), so the C tick works on the same numbers; the
-semantics and where they differ are in docs/export.md.
+Every constant is read, through their public read-only views, from the objects the Python
+runtime builds at load (:attr:`DenseIPM.compiled <ccgmpc.runtime.ipm.DenseIPM.compiled>`,
+:attr:`Polisher.compiled <ccgmpc.runtime.polish.Polisher.compiled>`,
+:meth:`SuccessorCertificate.constants <ccgmpc.runtime.checks.SuccessorCertificate.constants>`,
+:meth:`InputProjector.constants <ccgmpc.runtime.checks.InputProjector.constants>`,
+:meth:`Controller.handover_constants <ccgmpc.runtime.Controller.handover_constants>`, the
+ladder's interval hulls and the generator hints), never through their private attributes,
+so the C tick works on the same numbers; the semantics and where they differ are in
+docs/export.md.
 """
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import math
 import re
@@ -39,9 +42,14 @@ from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.runtime import handover as handover_test
 from ccgmpc.runtime import ipm, polish
-from ccgmpc.runtime.checks import DepthCertificate, InputProjector, SuccessorCertificate
+from ccgmpc.runtime.checks import (
+    DepthConstants,
+    InputProjector,
+    SuccessorCertificate,
+    SuccessorConstants,
+)
 from ccgmpc.runtime.controller import Controller
-from ccgmpc.runtime.native import Pinned
+from ccgmpc.runtime.native import CompiledProblem
 from ccgmpc.sets import CCG
 
 PREFIX_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,31}")
@@ -153,7 +161,7 @@ class _Arrays:
         if self._shared is not None and key in self._shared:
             owner, existing = self._shared[key]
             if owner is not self:
-                owner._publish(existing)
+                owner.publish(existing)
                 self.lines.append(f"extern const {ctype} {existing}[{flat.size}];")
             return existing
         if self._shared is not None:
@@ -166,7 +174,7 @@ class _Arrays:
         self.const_bytes += flat.size * (4 if integer else 8)
         return name
 
-    def _publish(self, name: str) -> None:
+    def publish(self, name: str) -> None:
         """Give the definition of ``name`` external linkage."""
         at = self._definitions[name]
         self.lines[at] = self.lines[at].removeprefix("static ")
@@ -219,19 +227,17 @@ class _SolverData:
         self.residual_maps: dict[int, np.ndarray | None] = {}
         for pos, (idx, problem) in enumerate(ctrl.problems.items()):
             dense = ipm.DenseIPM(problem)
-            ipm_structs.append(_described(self.ipm, f"ccgx_ipm{pos}", dense._problem, dense._data))
-            self.ipm_dwork = max(
-                self.ipm_dwork, int(lib.ccg_ipm_dwork(ctypes.addressof(dense._problem)))
-            )
-            self.residual_maps[idx] = dense._residual_map
-            engine = ctrl._polishers[idx]._compiled
+            solver = dense.compiled
+            ipm_structs.append(_described(self.ipm, f"ccgx_ipm{pos}", solver))
+            self.ipm_dwork = max(self.ipm_dwork, solver.work[0])
+            self.residual_maps[idx] = dense.residual_map
+            polisher = ctrl.polisher(idx)
+            engine = None if polisher is None else polisher.compiled
             if engine is None:
                 raise ValueError("export needs the compiled polish (the C engine)")
-            polish_structs.append(
-                _described(self.polish, f"ccgx_pol{pos}", engine._problem, engine._data)
-            )
-            self.polish_dwork = max(self.polish_dwork, engine._sizes[0])
-            self.polish_iwork = max(self.polish_iwork, engine._sizes[1])
+            polish_structs.append(_described(self.polish, f"ccgx_pol{pos}", engine))
+            self.polish_dwork = max(self.polish_dwork, engine.work[0])
+            self.polish_iwork = max(self.polish_iwork, engine.work[1])
             self.max_rows = max(self.max_rows, problem.n_rows)
             self.max_vars = max(self.max_vars, problem.n_variables)
         for arrays, kind, structs in (
@@ -251,21 +257,16 @@ class _SolverData:
         return 8 * (self.ipm_dwork + self.polish_dwork) + 4 * self.polish_iwork
 
 
-def _described(arrays: _Arrays, stem: str, struct: object, data: Pinned) -> str:
-    """The C initializer of one ctypes problem description: its int and double fields as
-    literals, its pointer fields as exported arrays of the data they point to (found by
-    address among the arrays the runtime pinned for it)."""
-    by_address = {a.ctypes.data: a for a in data.arrays}
+def _described(arrays: _Arrays, stem: str, problem: CompiledProblem) -> str:
+    """The C initializer of one compiled problem: its int and double fields as literals, its
+    pointer fields as exported arrays of the data they point to."""
     fields = []
-    for name, ctype in type(struct)._fields_:  # type: ignore[attr-defined]
-        value = getattr(struct, name)
-        if ctype is ctypes.c_void_p:
-            if value not in by_address:
-                raise ValueError(f"the solver field {name} points to no pinned array")
-            a = by_address[value]
-            fields.append((name, arrays.add(f"{stem}_{name}", a, integer=a.dtype.kind == "i")))
-        elif ctype is ctypes.c_int:
-            fields.append((name, str(int(value))))
+    for name, value in problem.fields:
+        if isinstance(value, np.ndarray):
+            integer = value.dtype.kind == "i"
+            fields.append((name, arrays.add(f"{stem}_{name}", value, integer=integer)))
+        elif isinstance(value, int):
+            fields.append((name, str(value)))
         else:
             fields.append((name, c_double(value)))
     return _struct(fields)
@@ -301,29 +302,32 @@ def _define(arrays: _Arrays, name: str, value: float | int) -> None:
     arrays.raw(f"#define {name} {text}")
 
 
-def _certificate(arrays: _Arrays, stem: str, cert: SuccessorCertificate, Z: CCG) -> str:
+def _certificate(arrays: _Arrays, stem: str, cert: SuccessorConstants, Z: CCG) -> str:
     """The initializer of one ``cert_t``: the constants the certificate computed at load."""
-    p = cert._p
-    null = cert._null if p else np.zeros(1)
-    shift = cert._shift if p else np.zeros(1)
+    if cert.y_round is None:
+        raise ValueError("the successor certificate was built without the dynamics (A, B)")
     fields = [
-        ("n", str(cert._n)), ("n_xi", str(cert._n_xi)), ("p", str(p)),
-        ("empty", str(int(cert._empty))), ("gauge", _gauge(arrays, f"{stem}_g", Z.blocks())),
-        ("null_map", arrays.add(f"{stem}_null", null)),
-        ("shift", arrays.add(f"{stem}_shift", shift)),
-        ("stack", arrays.add(f"{stem}_stack", cert._stack)),
-        ("offset", arrays.add(f"{stem}_offset", cert._offset)),
-        ("xi_c", arrays.add(f"{stem}_xi_c", cert._xi_c)),
+        ("n", str(cert.n)), ("n_xi", str(cert.n_xi)), ("p", str(cert.p)),
+        ("empty", str(int(cert.empty))), ("gauge", _gauge(arrays, f"{stem}_g", Z.blocks())),
+        ("null_map", arrays.add(f"{stem}_null", _or_zero(cert.null_map))),
+        ("shift", arrays.add(f"{stem}_shift", _or_zero(cert.shift))),
+        ("stack", arrays.add(f"{stem}_stack", cert.stack)),
+        ("offset", arrays.add(f"{stem}_offset", cert.offset)),
+        ("xi_c", arrays.add(f"{stem}_xi_c", cert.xi_c)),
     ]  # fmt: skip
     scalars = {
-        "beta": cert._beta if p else 0.0, "rho": cert._rho if p else 0.0,
-        "g_norm": cert._g_norm, "r_scale": cert._r_scale, "rounding": cert._round,
-        "target": cert._target, "mu_safe": cert._mu_safe, "size": cert._size,
-        "mu_c": cert._mu_c, "gamma": cert.GAMMA, "y_gamma": cert._y_round[0],
-        "y_a_norm": cert._y_round[1], "y_b_norm": cert._y_round[2],
+        "beta": cert.beta, "rho": cert.rho, "g_norm": cert.g_norm, "r_scale": cert.r_scale,
+        "rounding": cert.rounding, "target": cert.target, "mu_safe": cert.mu_safe,
+        "size": cert.size, "mu_c": cert.mu_c, "gamma": cert.gamma, "y_gamma": cert.y_round[0],
+        "y_a_norm": cert.y_round[1], "y_b_norm": cert.y_round[2],
     }  # fmt: skip
     fields += [(k, c_double(v)) for k, v in scalars.items()]
     return _struct(fields)
+
+
+def _or_zero(values: np.ndarray | None) -> np.ndarray:
+    """``values``, or the one-entry placeholder C reads for an absent array."""
+    return np.zeros(1) if values is None else values
 
 
 HINT_SAMPLES = 6
@@ -355,8 +359,8 @@ def generator_hints(ctrl: Controller, seed: int = 0) -> dict[int, int]:
             exact = polisher.polish(z, b, solver.dual)
             z = exact.z if exact.certified else z
             answers.append((x, project(problem.first_input(z)), z))
-        n = cert._n_xi
-        own = ctrl._xi.get(m)
+        n = cert.constants().n_xi
+        own = ctrl.generator_hint(m)
         starts = ([own.start] if own is not None else []) + list(range(problem.n_variables - n + 1))
         hints[m] = next(
             (s for s in starts if answers and all(
@@ -406,10 +410,10 @@ def _runtime_data(
     hints = generator_hints(ctrl)
     for pos, (idx, problem) in enumerate(ctrl.problems.items()):
         Z = ctrl.design.tightened[idx - 1]
-        cert = SuccessorCertificate(Z, (ctrl.A, ctrl.B))
+        cert = SuccessorCertificate(Z, (ctrl.A, ctrl.B)).constants()
         certs.append(_certificate(d, f"c{pos}", cert, Z))
-        d.max_xi = max(d.max_xi, cert._n_xi)
-        d.max_w = max(d.max_w, cert._p + cert._n)
+        d.max_xi = max(d.max_xi, cert.n_xi)
+        d.max_w = max(d.max_w, cert.p + cert.n)
         problems.append(_problem(d, pos, idx, problem, ctrl, residual_maps, hints))
     d.raw(f"static const cert_t CERTS[{len(certs)}] = {{")
     d.raw(",\n".join("    " + c for c in certs))
@@ -429,7 +433,7 @@ def _problem(
     residual_maps: dict[int, np.ndarray | None],
     hints: dict[int, int],
 ) -> str:
-    lo, hi = ctrl._rule.hull(idx)
+    lo, hi = ctrl.region_hull(idx)
     U0, offset = _first_input(problem)
     hint = hints[idx]
     residual = residual_maps[idx]
@@ -450,28 +454,28 @@ def _problem(
 def _input_set(d: _RuntimeData, U: CCG) -> None:
     """Π_U's data: U = {c + G ξ : g(ξ) ≤ 1} with G square and invertible, and the constants
     of the runtime's certified gauge bound (:class:`~ccgmpc.runtime.checks.InputProjector`)."""
-    project = InputProjector(U)
-    if not project._exact:
+    project = InputProjector(U).constants()
+    if project is None:
         raise ValueError("export needs U to be a box, a ball, an ellipsoid or a product of them")
-    d.add("U_C", project._center)
-    d.add("U_GINV", project._Ginv)
-    _define(d, "U_CENTRED", int(project._centred))
+    d.add("U_C", project.center)
+    d.add("U_GINV", project.G_inv)
+    _define(d, "U_CENTRED", int(project.centred))
     for name in ("rho_scale", "abs", "c_norm", "inverse"):
-        _define(d, f"U_{name.upper()}", getattr(project, f"_{name}"))
+        _define(d, f"U_{name.upper()}", getattr(project, name))
     d.raw(f"static const gauge_t U_GAUGE = {_gauge(d, 'U_GAUGE', U.blocks())};")
 
 
-def _depth(d: _RuntimeData, stem: str, depth: DepthCertificate, F: CCG) -> str:
+def _depth(d: _RuntimeData, stem: str, depth: DepthConstants, F: CCG) -> str:
     """The initializer of one ``depth_t``: the constants of the runtime's depth certificate."""
-    q, n_g = depth._M.shape
+    q, n_g = depth.M.shape
     fields = [
-        ("n", str(depth._n)), ("q", str(q)), ("n_g", str(n_g)),
+        ("n", str(depth.n)), ("q", str(q)), ("n_g", str(n_g)),
         ("available", str(int(depth.available))), ("gauge", _gauge(d, f"{stem}_g", F.blocks())),
-        ("M", d.add(f"{stem}_M", depth._M)), ("offset", d.add(f"{stem}_offset", depth._offset)),
+        ("M", d.add(f"{stem}_M", depth.M)), ("offset", d.add(f"{stem}_offset", depth.offset)),
     ]  # fmt: skip
     scalars = {
-        "beta": depth._beta, "g_scale": depth._g_scale, "r_scale": depth._r_scale,
-        "e_scale": depth._e_scale, "m_norm": depth._m_norm, "cb_norm": depth._cb_norm,
+        "beta": depth.beta, "g_scale": depth.g_scale, "r_scale": depth.r_scale,
+        "e_scale": depth.e_scale, "m_norm": depth.m_norm, "cb_norm": depth.cb_norm,
     }  # fmt: skip
     return _struct(fields + [(k, c_double(v)) for k, v in scalars.items()])
 
@@ -480,33 +484,31 @@ def _handover(d: _RuntimeData, ctrl: Controller) -> None:
     """The handover's stages but the exact conic test: the box, the inner map and the
     box-ellipsoid test, each certified by the depth bound at 1 + τ_c
     (:mod:`ccgmpc.runtime.handover_decision`)."""
-    h, F = ctrl.handover, ctrl.terminal
-    decision = ctrl._handover_decision
-    certificate = decision._certificate
-    _define(d, "HO_ALLOWED", int(h.lqr_allowed))
-    _define(d, "HO_LIMIT", certificate.limit)
-    _define(d, "HO_Q", certificate.depth._M.shape[0])
+    F = ctrl.terminal
+    h = ctrl.handover_constants()
+    _define(d, "HO_ALLOWED", int(ctrl.handover.lqr_allowed))
+    _define(d, "HO_LIMIT", h.limit)
+    _define(d, "HO_Q", h.depth.M.shape[0])
     d.add("HO_LO", h.box_lo)
     d.add("HO_HI", h.box_hi)
-    d.add("HO_C", F.c)
-    inner = decision._inner_map
-    _define(d, "HO_INNER", int(inner is not None))
+    d.add("HO_C", h.c)
+    _define(d, "HO_INNER", int(h.inner_map is not None))
     _define(d, "HO_NG", F.n_generators)
-    d.add("HO_INNER_MAP", inner if inner is not None else np.zeros(1))
-    d.raw(f"static const depth_t HO_DEPTH = {_depth(d, 'HO_DEPTH', certificate.depth, F)};")
-    test = decision._box_ellipsoid
+    d.add("HO_INNER_MAP", _or_zero(h.inner_map))
+    d.raw(f"static const depth_t HO_DEPTH = {_depth(d, 'HO_DEPTH', h.depth, F)};")
+    test = h.box_ellipsoid
     _define(d, "BE_PRESENT", int(test is not None))
-    _define(d, "BE_NL", test._H.shape[1] if test is not None else 1)
-    _define(d, "BE_E", test._e.start if test is not None else 0)
+    _define(d, "BE_NL", test.H.shape[1] if test is not None else 1)
+    _define(d, "BE_E", test.e.start if test is not None else 0)
     _define(d, "BE_STEPS", handover_test.GRADIENT_STEPS)
     _define(d, "BE_NEWTON", handover_test.NEWTON_STEPS)
     _define(d, "BE_MARGIN", handover_test.EXCLUSION_MARGIN)
     _define(d, "BE_SHAVE", handover_test.SHAVE)
-    _define(d, "BE_STEP", test._step if test is not None else 0.0)
-    for name, attr in (("BE_C", "_c"), ("BE_GE_INV", "_Ge_inv"), ("BE_H", "_H"),
-                       ("BE_H_PINV", "_H_pinv"), ("BE_GL", "_Gl")):  # fmt: skip
-        d.add(name, getattr(test, attr) if test is not None else np.zeros(1))
-    d.add("BE_LIN", test._lin if test is not None else [0], integer=True)
+    _define(d, "BE_STEP", test.step if test is not None else 0.0)
+    for name, attr in (("BE_C", "c"), ("BE_GE_INV", "G_e_inv"), ("BE_H", "H"),
+                       ("BE_H_PINV", "H_pinv"), ("BE_GL", "G_l")):  # fmt: skip
+        d.add(name, _or_zero(None if test is None else getattr(test, attr)))
+    d.add("BE_LIN", test.lin if test is not None else [0], integer=True)
 
 
 # ---------------------------------------------------------------------- files and sizes

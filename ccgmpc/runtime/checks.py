@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import clarabel
 import numpy as np
@@ -18,6 +19,7 @@ import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_settings
 from ccgmpc.runtime.backends import clarabel_solved, is_panic
+from ccgmpc.runtime.native import read_only_view
 from ccgmpc.sets import CCG
 from ccgmpc.sets._conic import BlockNormProblem
 
@@ -113,6 +115,27 @@ class BlockGauge:
             return math.inf
 
 
+@dataclass(frozen=True, eq=False)
+class InputConstants:
+    """The constants of :class:`InputProjector`'s certified gauge bound for U = {c + G ξ :
+    g(ξ) ≤ 1}, G square and invertible (arrays read-only):
+
+        ρ(u) ≤ (ρ̂ · ``rho_scale`` + ``abs`` · (‖u‖∞ + ``c_norm``) + 2⁻¹⁰⁰⁰) · ``inverse``,
+
+    ρ̂ = g(``G_inv`` (u − ``center``)) computed; ``rho_scale`` = 1 + (d + 3)·eps (d the largest
+    ℓ2 block), ``abs`` ≥ (n + 1)·eps·√n·‖M‖_F (M = ``G_inv``, the stored G⁻¹), ``c_norm`` =
+    ‖c‖∞, ``inverse`` ≥ 1 + √W e/(1 − e) with e ≥ ‖I − M G‖_F and W the block weight;
+    ``centred`` when c = 0 (u − c is then u itself)."""
+
+    center: np.ndarray
+    G_inv: np.ndarray
+    centred: bool
+    rho_scale: float
+    abs: float
+    c_norm: float
+    inverse: float
+
+
 class InputProjector:
     """Π_U: pull an input radially back into U toward a centre point of U.
 
@@ -167,6 +190,16 @@ class InputProjector:
                 raise ValueError("U is too small next to its centre for a certified gauge")
         else:
             self._center = U.center_point()
+
+    def constants(self) -> InputConstants | None:
+        """The certified gauge bound's constants (:class:`InputConstants`); None when U is not
+        in the exact form (then membership is the conic test, not certified)."""
+        if not self._exact:
+            return None
+        return InputConstants(
+            read_only_view(self._center), read_only_view(self._Ginv), self._centred,
+            self._rho_scale, self._abs, self._c_norm, self._inverse,
+        )  # fmt: skip
 
     def gauge(self, u: np.ndarray) -> float:
         """ρ̂(u), the computed gauge g(M(u − c)) (exact form of U only; class docstring)."""
@@ -376,6 +409,31 @@ def _right_inverse_bound(A: np.ndarray, X: np.ndarray) -> float:
     return _up(x_norm / (1.0 - e), 4) if e < 0.5 else math.inf
 
 
+@dataclass(frozen=True, eq=False)
+class DepthConstants:
+    """The constants of :class:`DepthCertificate`'s bound for Z ⊂ ℝⁿ (arrays read-only):
+
+        depth(x) ≤ ĝ · ``g_scale`` + ``beta`` (‖r̃‖₂ · ``r_scale`` + 2⁻⁵⁰⁰ + e_r),
+        e_r = ``e_scale`` (‖x‖∞ + ``cb_norm`` + ``m_norm`` ĝ · ``g_scale``) + 2⁻¹⁰⁰⁰,
+
+    with r̃ = ``M`` ξ̃ + ``offset`` − [x; 0] computed, ``M`` = [G; A] (q × n_g), ``offset`` =
+    [c; −b]; ``beta`` ≥ ‖Y‖₂ for an exact right inverse Y of M (∞ without one: then
+    ``available`` is False), ``g_scale`` = 1 + 2κ (κ = (d + 3)u), ``r_scale`` = 1 + (q + 3)·eps,
+    ``e_scale`` ≥ (n_g + 2)·eps·√q, ``m_norm`` ≥ ‖M‖∞, ``cb_norm`` = ‖offset‖∞; each sum of the
+    bound is rounded up (the class docstring of :class:`DepthCertificate`)."""
+
+    n: int
+    M: np.ndarray
+    offset: np.ndarray
+    available: bool
+    beta: float
+    g_scale: float
+    r_scale: float
+    e_scale: float
+    m_norm: float
+    cb_norm: float
+
+
 class DepthCertificate:
     """A certified upper bound on the membership depth of x in Z = {G ξ + c : A ξ = b, ξ ∈ C}
     from any candidate ξ̃ (proof in docs/runtime.md, "The handover certificate").
@@ -413,6 +471,13 @@ class DepthCertificate:
         self._e_scale = _up((n_g + 2) * _EPS * math.sqrt(q), 2)
         self._m_norm = _up(float(np.abs(M).sum(axis=1).max(initial=0.0)), n_g)
         self._cb_norm = float(np.abs(self._offset).max(initial=0.0))
+
+    def constants(self) -> DepthConstants:
+        """The bound's constants (:class:`DepthConstants`)."""
+        return DepthConstants(
+            self._n, read_only_view(self._M), read_only_view(self._offset), self.available,
+            self._beta, self._g_scale, self._r_scale, self._e_scale, self._m_norm, self._cb_norm,
+        )  # fmt: skip
 
     def bound(self, x: np.ndarray, xi: np.ndarray, stop: float = math.inf) -> float:
         """The certified upper bound of the class docstring on depth(x), or ``inf``; also
@@ -490,6 +555,49 @@ class DistanceSolver:
         return np.asarray(sol.x)[:-1]
 
 
+@dataclass(frozen=True, eq=False)
+class SuccessorConstants:
+    """The constants of :class:`SuccessorCertificate` for Z = {G ξ + c : A ξ = b, ξ ∈ C} ⊂ ℝⁿ,
+    ξ ∈ ℝ^{n_ξ}, with A its p independent equality rows (arrays read-only; the steps are
+    those of the certificate's class docstring, γ = ``gamma``):
+
+    * ``null_map`` = I − A⁺A and ``shift`` = A⁺b (step 1; None when p = 0), ``xi_c`` the
+      projected interior representation and ``mu_c`` = g(ξ_c), ``target`` = 1 − γ, and
+      ``mu_safe``: below it the rounding of step 2's convex combination is bounded a priori;
+    * ``stack`` = [A; G] and ``offset`` = [−b; c], so one product gives r = A ξ* − b and
+      G ξ* + c; ``beta`` ≥ ‖Y‖₂ for an exact right inverse Y of A, ``rho`` ≥ the rounding
+      of ‖r‖₂, ``r_scale`` = 1 + (p + 4)·eps (step 3: δ = β (‖r̃‖₂ r_scale + ρ), both 0 when
+      p = 0), ``g_norm`` ≥ ‖G‖∞;
+    * the bound's rounding: ‖y − G ξ* − c‖∞ + ``rounding`` (far + ``size``), ``rounding`` =
+      4(n_ξ + 2)·eps, ``size`` ≥ 2(‖G‖∞ + ‖c‖∞) + 2⁻¹⁰⁰⁰;
+    * ``y_round`` = (γ_{n+m} ≥ (n + m)·eps, ≥ ‖A_dyn‖∞, ≥ ‖B_dyn‖∞), the rounding of the
+      successor A_dyn x + B_dyn u (:meth:`SuccessorCertificate.successor_miss`); None
+      without the dynamics;
+    * ``empty`` when A ξ = b has no solution (Z is empty: nothing is certified).
+    """
+
+    n: int
+    n_xi: int
+    p: int
+    empty: bool
+    null_map: np.ndarray | None
+    shift: np.ndarray | None
+    stack: np.ndarray
+    offset: np.ndarray
+    xi_c: np.ndarray
+    beta: float
+    rho: float
+    g_norm: float
+    r_scale: float
+    rounding: float
+    target: float
+    mu_safe: float
+    size: float
+    mu_c: float
+    gamma: float
+    y_round: tuple[float, float, float] | None
+
+
 class SuccessorCertificate:
     """A certified upper bound on dist∞(y, Z) for Z = {G ξ + c : A ξ = b, ξ ∈ C}.
 
@@ -565,6 +673,18 @@ class SuccessorCertificate:
         _, xi_c = Z.depth()
         self._xi_c = self._project(np.asarray(xi_c, dtype=float))
         self._mu_c = self._gauge(self._xi_c)
+
+    def constants(self) -> SuccessorConstants:
+        """The certificate's constants (:class:`SuccessorConstants`)."""
+        p = self._p
+        return SuccessorConstants(
+            self._n, self._n_xi, p, self._empty,
+            read_only_view(self._null) if p else None, read_only_view(self._shift) if p else None,
+            read_only_view(self._stack), read_only_view(self._offset), read_only_view(self._xi_c),
+            self._beta if p else 0.0, self._rho if p else 0.0, self._g_norm, self._r_scale,
+            self._round, self._target, self._mu_safe, self._size, self._mu_c, self.GAMMA,
+            self._y_round if self._dynamics is not None else None,
+        )  # fmt: skip
 
     def _project(self, xi: np.ndarray) -> np.ndarray:
         """Step 1: ξ' = (I − A⁺A) ξ + A⁺b (ξ itself without equality rows)."""

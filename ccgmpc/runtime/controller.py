@@ -54,7 +54,7 @@ from ccgmpc.data.conic import ConicProblem
 from ccgmpc.data.design import Design, Handover, Mode
 from ccgmpc.runtime.backends import BackendFactory, is_panic
 from ccgmpc.runtime.checks import InputProjector
-from ccgmpc.runtime.handover_decision import HandoverDecision
+from ccgmpc.runtime.handover_decision import HandoverConstants, HandoverDecision
 from ccgmpc.runtime.judge import Judge, locate_hints
 from ccgmpc.runtime.policy import Choice, choose_backend, retry_factories
 from ccgmpc.runtime.polish import Polisher
@@ -337,6 +337,25 @@ class Controller:
     def polish(self) -> bool:
         """Whether answers are polished (fixed at construction; see :meth:`load`)."""
         return bool(self._polishers)
+
+    def polisher(self, m: int) -> Polisher | None:
+        """The polish of problem m (None when the controller does not polish)."""
+        return self._polishers.get(m)
+
+    def generator_hint(self, m: int) -> slice | None:
+        """Where problem m's solution holds the generator vector of Ŝ_{m−1} that the judge
+        hands to the successor certificate (located at load; None when none was found)."""
+        return self._xi.get(m)
+
+    def region_hull(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the widened interval hull of problem m's region; the ladder skips m for a
+        state outside it (:class:`~ccgmpc.runtime.tick.IndexRule`)."""
+        return self._rule.hull(m)
+
+    def handover_constants(self) -> HandoverConstants:
+        """The data of the handover's stages but the exact conic test
+        (:class:`~ccgmpc.runtime.handover_decision.HandoverConstants`)."""
+        return self._handover_decision.constants()
 
     @property
     def tick(self) -> int:

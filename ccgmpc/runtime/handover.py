@@ -37,10 +37,12 @@ exact conic test, whose minimiser is certified in the same way.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ccgmpc.runtime.checks import DepthCertificate
+from ccgmpc.runtime.native import read_only_view
 from ccgmpc.sets import CCG
 
 GRADIENT_STEPS = 8
@@ -121,6 +123,24 @@ class HandoverCertificate:
         return self.depth.bound(x, xi, self.limit) <= self.limit
 
 
+@dataclass(frozen=True, eq=False)
+class BoxEllipsoidConstants:
+    """The data of :class:`BoxEllipsoidTest` for Ω = c + G_l ξ_l + G_e ξ_e (module docstring;
+    arrays read-only): ``c``; ``lin`` the generator indices of ξ_l (the ℓ∞ blocks) and
+    ``e`` the slice of ξ_e (the ℓ2 block); ``G_l``, ``G_e_inv`` = G_e⁻¹, ``H`` = G_e⁻¹ G_l and
+    ``H_pinv`` = H⁺ (the start clip(H⁺y, −1, 1)); ``step`` = 1/‖H‖₂², the projected-gradient
+    step.  The iteration counts and margins are the module's constants."""
+
+    c: np.ndarray
+    lin: np.ndarray
+    e: slice
+    G_l: np.ndarray
+    G_e_inv: np.ndarray
+    H: np.ndarray
+    H_pinv: np.ndarray
+    step: float
+
+
 class BoxEllipsoidTest:
     """The certified inclusion and the exclusion of the module docstring for one set."""
 
@@ -140,6 +160,14 @@ class BoxEllipsoidTest:
         self._step = 1.0 / max(float(np.linalg.norm(self._H, 2)) ** 2, 1e-300)
         self._depth = DepthCertificate(F)
         self._n_g = F.n_generators
+
+    def constants(self) -> BoxEllipsoidConstants:
+        """The test's data (:class:`BoxEllipsoidConstants`)."""
+        return BoxEllipsoidConstants(
+            read_only_view(np.asarray(self._c, dtype=float)), read_only_view(self._lin), self._e,
+            read_only_view(self._Gl), read_only_view(self._Ge_inv), read_only_view(self._H),
+            read_only_view(self._H_pinv), self._step,
+        )  # fmt: skip
 
     @staticmethod
     def applies(F: CCG) -> bool:

@@ -14,12 +14,32 @@ certified depth bound (rounding included) is ≤ 1 + ``tol``, τ_c of
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ccgmpc.data.design import Handover
-from ccgmpc.runtime.checks import MembershipSolver
-from ccgmpc.runtime.handover import BoxEllipsoidTest, HandoverCertificate
+from ccgmpc.runtime.checks import DepthConstants, MembershipSolver
+from ccgmpc.runtime.handover import BoxEllipsoidConstants, BoxEllipsoidTest, HandoverCertificate
+from ccgmpc.runtime.native import read_only_view
 from ccgmpc.sets import CCG
+
+
+@dataclass(frozen=True, eq=False)
+class HandoverConstants:
+    """The data of the stages 1–3 of the module docstring (arrays read-only): ``limit`` =
+    1 + τ_c (−∞ without a usable τ_c: nothing is accepted), the hull ``box_lo``, ``box_hi``,
+    the centre ``c`` of X_0, the checked ``inner_map`` G⁺ (None without one), the constants
+    of the depth certificate of X_0 every "yes" is bounded by, and those of the
+    box-ellipsoid test (None when X_0 is not a zonotope plus one ellipsoid)."""
+
+    limit: float
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    c: np.ndarray
+    inner_map: np.ndarray | None
+    depth: DepthConstants
+    box_ellipsoid: BoxEllipsoidConstants | None
 
 
 class HandoverDecision:
@@ -48,6 +68,16 @@ class HandoverDecision:
                 self._box_ellipsoid = BoxEllipsoidTest(terminal)
             except ValueError:
                 self._box_ellipsoid = None
+
+    def constants(self) -> HandoverConstants:
+        """The stages' data (:class:`HandoverConstants`)."""
+        inner, test = self._inner_map, self._box_ellipsoid
+        return HandoverConstants(
+            self._certificate.limit, read_only_view(self._box_lo), read_only_view(self._box_hi),
+            read_only_view(np.asarray(self.terminal.c, dtype=float)),
+            None if inner is None else read_only_view(inner), self._certificate.depth.constants(),
+            None if test is None else test.constants(),
+        )  # fmt: skip
 
     def contains(self, x: np.ndarray, exact: MembershipSolver) -> bool:
         """x ∈ X_0, decided in the stages of the module docstring."""

@@ -52,7 +52,13 @@ import numpy as np
 from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.runtime.elimination import reduction
 from ccgmpc.runtime.ladder import LadderBackend
-from ccgmpc.runtime.native import Pinned, ReadOnlyBuffer, load_extension
+from ccgmpc.runtime.native import (
+    CompiledProblem,
+    Pinned,
+    ReadOnlyBuffer,
+    load_extension,
+    read_only_view,
+)
 from ccgmpc.runtime.status import SolveStatus
 
 IPM_ABI = 2
@@ -211,6 +217,18 @@ class DenseIPM:
     def residuals(self) -> tuple[float, float, float]:
         """(scaled primal residual, scaled dual residual, gap) at the last iterate."""
         return float(self._info[1]), float(self._info[2]), float(self._info[3])
+
+    @property
+    def compiled(self) -> CompiledProblem:
+        """The problem exactly as ipm.c reads it, and its workspace size (``dwork``
+        doubles); what ``ccgmpc export --c`` writes out."""
+        return CompiledProblem.of(self._problem, self._data, (self._work.size,))
+
+    @property
+    def residual_map(self) -> np.ndarray | None:
+        """I − A_E A_E⁺ (read-only) when the equality rows A_E lack full row rank (``solve``
+        refuses a b with ‖(I − A_E A_E⁺) b_E‖∞ > ``EQUALITY_TOL`` scaled), else None."""
+        return None if self._residual_map is None else read_only_view(self._residual_map)
 
     def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, np.ndarray, int]:
         """Solve for b from the start to ``tol``."""

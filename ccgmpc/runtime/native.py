@@ -138,3 +138,36 @@ class ReadOnlyBuffer:
             f"{type(obj).__name__}.{self._name} is read-only: compiled code writes into the "
             "array behind it (copy it to change it)"
         )
+
+
+def read_only_view(a: np.ndarray) -> np.ndarray:
+    """A view of ``a`` (no copy) that cannot be written through."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledProblem:
+    """A problem as its C solver reads it: every field of the ctypes struct in order, an
+    ``int`` (C ``int``), a ``float`` (C ``double``) or, for a pointer field, a read-only
+    view of the pinned array it points to; and the sizes of the workspace arrays the solver
+    needs for it (C's own ``*_dwork``/``*_iwork`` answers)."""
+
+    fields: tuple[tuple[str, int | float | np.ndarray], ...]
+    work: tuple[int, ...]
+
+    @classmethod
+    def of(cls, struct: ctypes.Structure, data: Pinned, work: Iterable[int]) -> CompiledProblem:
+        """The description of ``struct``, whose pointers must all point into ``data``."""
+        by_address = dict(zip(data.addresses, data.arrays, strict=True))
+        fields: list[tuple[str, int | float | np.ndarray]] = []
+        for name, ctype in type(struct)._fields_:  # type: ignore[attr-defined]
+            value = getattr(struct, name)
+            if ctype is ctypes.c_void_p:
+                if value not in by_address:
+                    raise ValueError(f"the solver field {name} points to no pinned array")
+                fields.append((name, read_only_view(by_address[value])))
+            else:
+                fields.append((name, int(value) if ctype is ctypes.c_int else float(value)))
+        return cls(tuple(fields), tuple(int(w) for w in work))

@@ -54,7 +54,7 @@ import scipy.sparse as sp
 
 from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.runtime.elimination import reduction
-from ccgmpc.runtime.native import Pinned, load_extension
+from ccgmpc.runtime.native import CompiledProblem, Pinned, load_extension
 
 ACTIVE_TOL = 1e-5
 """Slack below which a row or a cone counts as active when no duals are given, and the
@@ -173,6 +173,13 @@ class Polisher:
     def engine(self) -> Literal["c", "numpy"]:
         """The engine that runs: ``"c"`` or ``"numpy"``."""
         return "numpy" if self._compiled is None else "c"
+
+    @property
+    def compiled(self) -> CompiledProblem | None:
+        """The problem exactly as polish.c reads it, and its workspace sizes (``dwork``
+        doubles, ``iwork`` ints); None for the numpy engine.  What ``ccgmpc export --c``
+        writes out."""
+        return None if self._compiled is None else self._compiled.description()
 
     # ------------------------------------------------------------------ check
     def kkt(self, z: np.ndarray, y: np.ndarray, b: np.ndarray) -> KKTReport:
@@ -396,6 +403,10 @@ class _CompiledPolish:
         self._sizes = int(lib.ccg_polish_dwork(address)), int(lib.ccg_polish_iwork(address))
         self._n, self._m = n, m
         self._local = threading.local()
+
+    def description(self) -> CompiledProblem:
+        """The problem struct, its pinned data and workspace sizes (:attr:`Polisher.compiled`)."""
+        return CompiledProblem.of(self._problem, self._data, self._sizes)
 
     def _buffers(self) -> Pinned:
         """This thread's workspace and in/out arrays: (dwork, iwork, z0, y0, b, z, y, report)."""
