@@ -553,3 +553,44 @@ def test_without_the_polish_the_dense_solver_stops_at_the_tight_tolerance(
             worst = max(worst, float(np.abs(one.u - two.u).max()))
     assert plain._workspace().backend(plain.indices[-1], 0)._fast._tol == ipm.UNPOLISHED_IPM_TOL
     assert worst <= 5e-3, worst
+
+
+@pytest.mark.slow
+@needs_ipm
+def test_edge_of_a_long_sequence_is_solved_within_the_iteration_limit(tmp_path: Path) -> None:
+    """Regression (issue 21, J = 24: configs/phantom4pro.yaml with ``n_horizons: 6``):
+    support points of S_24 pulled in by 1e-9 take the dense solver 30 to 45 iterations.
+    At MAX_ITER = 30 most of them stopped at the limit, Clarabel solved the index again
+    and 77 of 200 such ticks fell back on the time budget.  Now the dense solver solves
+    each, and the tick applies a polished u(0) equal to that of the polished tight
+    Clarabel solution."""
+    from ccgmpc.offline.pipeline import build
+
+    text = (Path(__file__).resolve().parents[1] / "configs" / "phantom4pro.yaml").read_text()
+    assert text.count("n_horizons: 3") == 1
+    spec = tmp_path / "phantom4pro_j24.yaml"
+    spec.write_text(text.replace("n_horizons: 3", "n_horizons: 6"))
+    c = Controller.load(build(spec, "robust", tmp_path / "cache").path, time_budget=np.inf)
+    J = c.sequence_length
+    assert J == 24
+    problem, S = c.problems[J], c.sequence[J]
+    centre = S.center_point()
+    solver, polisher = DenseIPM(problem), Polisher(problem)
+    iterations, compared = [], 0
+    for d in np.random.default_rng(3).standard_normal((4, S.dim)):
+        x = centre + (1 - 1e-9) * (S.support_point(d / np.linalg.norm(d)) - centre)
+        b = problem.b(x)
+        status, words, _, its = solver.solve(b)
+        assert status is SolveStatus.SOLVED, words
+        iterations.append(its)
+        res = c.step(x, 0)
+        assert res.mode == "mpc" and res.index == J and "Clarabel" not in res.status, res.status
+        reference = clarabel.DefaultSolver(
+            sp.triu(problem.P, format="csc"), problem.q, problem.A, b,
+            clarabel_cones(problem.cones), clarabel_settings(TIGHT_CLARABEL),
+        ).solve()  # fmt: skip
+        exact = polisher.polish(np.array(reference.x), b, np.array(reference.z))
+        if res.polished and exact.certified:
+            assert np.abs(res.u - problem.first_input(exact.z)).max() <= POLISHED_U_TOL
+            compared += 1
+    assert max(iterations) > 30 and compared >= 2, (iterations, compared)

@@ -80,8 +80,12 @@ REFINE_TOL = 1e-11
 """Tolerance of :meth:`DenseIPM.refine`, the continuation run when the polish of the
 ``IPM_TOL`` answer does not certify: on states barely inside their region the active set
 is only readable closer to the optimum (docs/performance.md)."""
-MAX_ITER = 30
-"""The most iterations of one solve; the benchmark states need at most 16 at ``IPM_TOL``."""
+MAX_ITER = 60
+"""The most iterations of one solve.  The edge of the region S_J takes the most: at depth
+1 − 1e-9 up to 29 at ``IPM_TOL`` for J = 12 (configs/phantom4pro.yaml) and up to 45 for
+J = 24 (``n_horizons: 6``), against a median of 8 on the sampled states.  Stopping short
+hands the index to Clarabel, which then solves the whole problem again: at 30 that cost
+the J = 24 edge ticks their time budget (docs/performance.md, "The tick at index J")."""
 STEP_FRACTION = 0.99
 REG = 1e-11
 """Added to the diagonal of H + GᵀW⁻²G: H is singular on the stage sets' generator
