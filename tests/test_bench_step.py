@@ -1,0 +1,51 @@
+"""scripts/bench_step.py: the closed loops of ``--index J --trajectory TICKS``."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from ccgmpc.runtime import Controller
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def bench() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("bench_step", ROOT / "scripts" / "bench_step.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_trajectories_start_on_the_edge_and_stay_in_the_region(
+    bench: ModuleType, cache_file: Path
+) -> None:
+    """Each loop starts at an edge state of S_J (membership depth within 1e-6 of 1, by the
+    set's own conic membership test) and every later state is the linear plant's successor
+    under the worst vertex of D, which the guarantee keeps in S_{J−1}; four loops of up to
+    four ticks, all at the cruise tick k = 0."""
+    c = Controller.load(cache_file)
+    J = c.sequence_length
+    states = bench.trajectory_states(c, J, 16, 4, np.random.default_rng(0))
+    kinds = [kind for kind, _, _ in states]
+    assert kinds.count("trajectory, start") == 4 and len(states) > 4
+    assert {k for _, k, _ in states} == {0}
+    for kind, _, x in states:
+        if kind == "trajectory, start":
+            assert abs(c.sequence[J].membership_depth(x) - 1.0) <= 1e-6
+        else:
+            assert c.sequence[J - 1].membership_depth(x) <= 1.0 + 1e-6
+
+
+def test_trajectory_needs_an_index_and_a_tick(bench: ModuleType, cache_file: Path) -> None:
+    with pytest.raises(ValueError, match="--trajectory needs --index"):
+        bench.run(cache_file, 4, 0, "auto", False, None, 3)
+    c = Controller.load(cache_file)
+    with pytest.raises(ValueError, match="at least one tick"):
+        bench.trajectory_states(c, c.sequence_length, 4, 0, np.random.default_rng(0))
