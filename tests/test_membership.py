@@ -1,5 +1,6 @@
-"""The runtime's membership test, ``MembershipSolver``: a reduced-accuracy solve is decided by
-the certified depth bound, checked against an independent depth (cvxpy) on both sides.
+"""The runtime's membership test, ``MembershipSolver``: a stalled solve is retried with a fresh
+solver, and one that still does not end ``Solved`` is decided by the certified depth bound,
+checked against an independent depth (cvxpy) on both sides.
 
 Regression: on the drag-and-estimate flight config, a re-used Clarabel solver ended 92 of
 21,504 boundary-sweep successors at ``AlmostSolved`` and the solver read them as outside,
@@ -47,8 +48,8 @@ def _almost_solved(monkeypatch: pytest.MonkeyPatch, perturb: float) -> None:
     """Every solve reports AlmostSolved with its minimiser moved by ``perturb`` per entry."""
     real = BlockNormProblem.solve
 
-    def solve(self: BlockNormProblem, b: np.ndarray) -> Solve:
-        status, t, xi = real(self, b)
+    def solve(self: BlockNormProblem, b: np.ndarray, fresh: bool = False) -> Solve:
+        status, t, xi = real(self, b, fresh)
         assert status == clarabel.SolverStatus.Solved
         return clarabel.SolverStatus.AlmostSolved, t, xi + perturb
 
@@ -83,11 +84,48 @@ def test_a_wrong_iterate_never_reads_as_inside(monkeypatch: pytest.MonkeyPatch) 
     assert MembershipSolver(Z).depth(x) > 1.0
 
 
-def test_a_failed_solve_reads_as_outside(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_failed_solve_is_only_as_good_as_its_certified_iterate(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """MaxIterations twice with the iterate ξ̃ = 0: the value is the certified bound of the
+    repaired ξ̃ — never below the true depth; c itself certifies (depth 0), a point of true
+    depth 0.95 does not (a safe "no"); a solver exception is "no"."""
     Z = _set()
+    boundary = Z.c + Z.G[:, 0] / Z.membership_depth(Z.c + Z.G[:, 0])
+    near = Z.c + 0.95 * (boundary - Z.c)
+    reference = _cvxpy_depth(Z, near)
+    assert reference == pytest.approx(0.95, abs=1e-6)
 
-    def fail(self: BlockNormProblem, b: np.ndarray) -> Solve:
+    def fail(self: BlockNormProblem, b: np.ndarray, fresh: bool = False) -> Solve:
         return clarabel.SolverStatus.MaxIterations, 0.0, np.zeros(Z.n_generators)
 
     monkeypatch.setattr(BlockNormProblem, "solve", fail)
+    assert MembershipSolver(Z).depth(Z.c) == pytest.approx(0.0, abs=1e-12)
+    got = MembershipSolver(Z).depth(near)
+    assert got >= reference and got > 1.0
+
+    def boom(self: BlockNormProblem, b: np.ndarray, fresh: bool = False) -> Solve:
+        raise RuntimeError("solver error")
+
+    monkeypatch.setattr(BlockNormProblem, "solve", boom)
     assert MembershipSolver(Z).depth(Z.c) == np.inf
+
+
+def test_a_stalled_reused_solver_is_retried_fresh(monkeypatch: pytest.MonkeyPatch) -> None:
+    """InsufficientProgress on the re-used solver, Solved on a fresh one: the fresh answer."""
+    Z = _set()
+    x = Z.c + 0.5 * (Z.G @ np.ones(Z.n_generators)) / Z.n_generators
+    real = BlockNormProblem.solve
+    calls: list[bool] = []
+
+    def stall_once(self: BlockNormProblem, b: np.ndarray, fresh: bool = False) -> Solve:
+        calls.append(fresh)
+        status, t, xi = real(self, b, fresh)
+        if not fresh:
+            return clarabel.SolverStatus.InsufficientProgress, 0.0, np.zeros_like(xi)
+        return status, t, xi
+
+    monkeypatch.setattr(BlockNormProblem, "solve", stall_once)
+    got = MembershipSolver(Z).depth(x)
+    assert calls == [False, True]
+    assert got == pytest.approx(_cvxpy_depth(Z, x), abs=1e-7)

@@ -21,7 +21,7 @@ from ccgmpc.data.conic import ConeRows, ConicProblem, clarabel_settings
 from ccgmpc.runtime.backends import clarabel_solved, is_panic
 from ccgmpc.runtime.native import read_only_view
 from ccgmpc.sets import CCG
-from ccgmpc.sets._conic import BlockNormProblem
+from ccgmpc.sets._conic import INFEASIBLE, BlockNormProblem
 
 _EPS = float(np.finfo(float).eps)
 _NORMAL = 2.0**-900
@@ -318,11 +318,12 @@ class MembershipSolver:
     :meth:`CCG.membership_depth`, so x ∈ Z iff depth ≤ 1.  Only the right-hand
     side changes between calls, so the solver is built once and updated.
 
-    A solve that ends at reduced accuracy (Clarabel's ``AlmostSolved``, which a
-    re-used solver reaches on some points where a fresh one would not) is not
-    discarded: its iterate ξ̃ goes through :class:`DepthCertificate`, whose value
-    is a certified upper bound on depth(x).  So such a point reads as inside only
-    when it provably is, and as outside (a safe "no") otherwise.
+    A solve that does not end ``Solved`` (a re-used Clarabel solver stalls at
+    ``AlmostSolved`` or ``InsufficientProgress`` on some points where a fresh one
+    would not) is repeated once with a fresh solver; if that does not end ``Solved``
+    either, its iterate ξ̃ goes through :class:`DepthCertificate`, whose value is a
+    certified upper bound on depth(x).  So such a point reads as inside only when it
+    provably is, and as outside (a safe "no") otherwise.
     """
 
     def __init__(self, Z: CCG) -> None:
@@ -341,19 +342,25 @@ class MembershipSolver:
         """(depth, ξ): the depth of :meth:`depth` and the solver's minimiser; a solver
         error or panic reads as ``inf`` (not inside)."""
         np.subtract(x, self._c, out=self._rhs[: self._n])
-        try:
-            status, depth, xi = self._problem.solve(self._rhs)
-        except Exception:
+        status, depth, xi = self._attempt(fresh=False)
+        if status != clarabel.SolverStatus.Solved and status not in INFEASIBLE:
+            status, depth, xi = self._attempt(fresh=True)
+        if status == clarabel.SolverStatus.Solved:
+            return depth, xi
+        if status is None or status in INFEASIBLE or not np.isfinite(xi).all():
             return np.inf, np.zeros(0)
+        return self._certified(x, xi), xi
+
+    def _attempt(self, fresh: bool) -> tuple[clarabel.SolverStatus | None, float, np.ndarray]:
+        """One solve; a solver error or panic gives status None."""
+        try:
+            return self._problem.solve(self._rhs, fresh=fresh)
+        except Exception:
+            return None, np.inf, np.zeros(0)
         except BaseException as exc:
             if not is_panic(exc):
                 raise
-            return np.inf, np.zeros(0)
-        if status == clarabel.SolverStatus.Solved:
-            return depth, xi
-        if status == clarabel.SolverStatus.AlmostSolved:
-            return self._certified(x, xi), xi
-        return np.inf, np.zeros(0)
+            return None, np.inf, np.zeros(0)
 
     def _certified(self, x: np.ndarray, xi: np.ndarray) -> float:
         if self._certificate is None:

@@ -182,11 +182,15 @@ class BlockNormProblem:
             return np.inf, np.zeros(self._n)
         raise RuntimeError(f"Clarabel could not decide membership/emptiness: {status}")
 
-    def solve(self, b: np.ndarray) -> tuple[clarabel.SolverStatus, float, np.ndarray]:
+    def solve(
+        self, b: np.ndarray, fresh: bool = False
+    ) -> tuple[clarabel.SolverStatus, float, np.ndarray]:
         """(Clarabel's status, t, ξ) of one solve with right-hand side ``b``; t and ξ are the
-        solver's last iterate whatever the status (the caller decides what to trust)."""
+        solver's last iterate whatever the status (the caller decides what to trust).
+        ``fresh`` builds a new solver instead of updating the last one (a re-used Clarabel
+        solver sometimes stalls where a new one does not)."""
         self._rhs[: self._m] = b
-        if self._solver is None:
+        if self._solver is None or fresh:
             q = np.zeros(self._n + 1)
             q[-1] = 1.0
             P = sp.csc_matrix((self._n + 1, self._n + 1))
