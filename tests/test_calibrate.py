@@ -72,8 +72,113 @@ def test_cli_writes_json_and_refuses_bad_options(tmp_path, monkeypatch, configs,
     data = json.loads(out.read_text())
     assert data["samples"] == 60 and data["sim"] == "linear"
     assert data["Dmax"] <= DMAX + 1e-12
-    for bad in (["--quantile", "1.5"], ["--runs", "0"], ["--sim", "gazebo"]):
+    for bad in (
+        ["--quantile", "1.5"], ["--runs", "0"], ["--sim", "gazebo"],
+        ["--residual", "--sim", "linear"], ["--residual", "--margin", "0.5"],
+        ["--residual", "--workers", "0"],
+    ):  # fmt: skip
         res = runner.invoke(app, ["calibrate", spec, *bad])
         assert res.exit_code == 2
         lines = res.output.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: --")
+
+
+# --- the residual calibration (ccgmpc.sim.calibration) on synthetic flights ---
+
+TS = 0.1
+
+
+def _triple_A(ts: float = TS) -> np.ndarray:
+    """The triple integrator of eq. 4.3 per axis, three axes, x = [p; v; a]."""
+    one = np.array([[1.0, ts, ts**2 / 2], [0.0, 1.0, ts], [0.0, 0.0, 1.0]])
+    return np.kron(one, np.eye(3))
+
+
+GROUPS = {"position": (0, 1, 2), "velocity": (3, 4, 5), "acceleration": (6, 7, 8)}
+
+
+def test_external_acceleration_is_the_closed_form_least_squares():
+    from ccgmpc.sim.calibration import external_acceleration
+
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(20, 9))
+    y = external_acceleration(d, _triple_A(), (6, 7, 8))
+    # min_w Σ (dp − Ts²/2 w)² + (dv − Ts w)²  ⇒  w = (Ts²/2 dp + Ts dv) / (Ts⁴/4 + Ts²)
+    expected = (TS**2 / 2 * d[:, 0:3] + TS * d[:, 3:6]) / (TS**4 / 4 + TS**2)
+    np.testing.assert_allclose(y, expected, rtol=1e-12, atol=1e-12)
+    w = np.array([0.3, -1.1, 0.7])  # a constant external acceleration moves x by E w
+    E = np.vstack([TS**2 / 2 * np.eye(3), TS * np.eye(3), np.zeros((3, 3))])
+    np.testing.assert_allclose(external_acceleration(E @ w, _triple_A(), (6, 7, 8))[0], w)
+
+
+def _sample(rng, label, ticks):
+    from ccgmpc.sim.calibration import FlightSample
+
+    return FlightSample(
+        label, rng.normal(scale=0.01, size=(ticks, 9)), rng.normal(scale=0.1, size=(ticks, 9)),
+        np.cumsum(rng.normal(scale=0.05, size=(ticks, 3)), axis=0), 1,
+    )  # fmt: skip
+
+
+def _filtered_step(y, gain):
+    """max |ŷ_{k+1} − ŷ_k| of the low-pass ŷ_{k+1} = ŷ_k + λ (y_k − ŷ_k), ŷ_0 = y_0, by a loop."""
+    prev, worst = float(y[0]), 0.0
+    for k in range(1, len(y)):
+        now = prev + gain * (float(y[k - 1]) - prev)
+        worst, prev = max(worst, abs(now - prev)), now
+    return worst
+
+
+def test_low_pass_of_a_step_is_the_geometric_closed_form():
+    from ccgmpc.sim.calibration import low_pass
+
+    lam, c = 0.3, np.array([2.0, -1.0, 0.5])
+    y = np.vstack([np.zeros(3), np.repeat(c[None], 29, axis=0)])
+    k = np.arange(30)[:, None]
+    expected = np.where(k >= 1, c * (1 - (1 - lam) ** np.maximum(k - 1, 0)), 0.0)
+    np.testing.assert_allclose(low_pass(y, lam), expected, rtol=1e-12, atol=1e-15)
+
+
+def test_calibration_box_rate_and_bound_against_loops():
+    from ccgmpc.sim.calibration import Calibration
+
+    rng = np.random.default_rng(7)
+    samples = [_sample(rng, "a", 30), _sample(rng, "b", 45)]
+    samples[1].external[:] += 50.0  # the jump between flights is no per-tick change
+    m = 1.3
+    cal = Calibration.of(samples, GROUPS, m)
+    worst = [max(abs(s.residual[k, i]) for s in samples for k in range(len(s.residual)))
+             for i in range(9)]  # fmt: skip
+    step = max(_filtered_step(s.external[:, i], 0.3) for s in samples for i in range(3))
+    d_a = [max(abs(s.realised[k, i]) for s in samples for k in range(len(s.realised)))
+           for i in range(6, 9)]  # fmt: skip
+    assert cal.rate == pytest.approx(m * step, rel=1e-12)
+    assert cal.bound == pytest.approx(m * max(abs(v) for s in samples for v in s.external.flat))
+    assert cal.box["position"] == pytest.approx([m * w for w in worst[0:3]], rel=1e-12)
+    assert cal.box["velocity"] == pytest.approx([m * w for w in worst[3:6]], rel=1e-12)
+    expected_a = [max(m * worst[6 + i], m * d_a[i] + m * step) for i in range(3)]
+    assert cal.box["acceleration"] == pytest.approx(expected_a, rel=1e-12)
+    assert (cal.flights, cal.ticks, cal.fallback_ticks) == (2, 75, 2)
+    fragment = cal.fragment()["disturbance"]
+    assert fragment["estimate"] == {"bound": cal.bound, "rate": cal.rate}
+    assert fragment["box"]["velocity"] == cal.box["velocity"]
+
+
+def test_calibration_refuses_no_flights_and_a_margin_below_one():
+    from ccgmpc.sim.calibration import Calibration
+
+    with pytest.raises(ValueError, match="no calibration flights"):
+        Calibration.of([], GROUPS)
+    with pytest.raises(ValueError, match="margin"):
+        Calibration.of([_sample(np.random.default_rng(0), "a", 3)], GROUPS, 0.9)
+
+
+def test_hover_mission_starts_at_the_offset_inside_its_geofence():
+    from ccgmpc.flight.mission import parse_mission
+    from ccgmpc.sim.calibration import HOVER_ALTITUDE, hover_mission_text
+
+    offset = np.array([1.5, -2.25, 0.75, 9.0, 9.0, 9.0, 9.0, 9.0, 9.0])
+    mission = parse_mission(hover_mission_text(offset, 40), "hover")
+    np.testing.assert_allclose(mission.path_ned()[0], [1.5, -2.25, 0.75 - HOVER_ALTITUDE])
+    np.testing.assert_allclose(mission.path_ned()[1], [0.0, 0.0, -HOVER_ALTITUDE])
+    assert mission.max_ticks == 40

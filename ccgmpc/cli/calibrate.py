@@ -250,11 +250,37 @@ def calibrate(
             help="rotorpy: run the inner attitude and thrust loop (else hold each tick's CTBR).",
         ),
     ] = True,
+    residual: Annotated[
+        bool,
+        typer.Option(
+            "--residual",
+            help="Calibrate the residual d − Eâ + SΔâ of flights with the estimate instead: "
+            "--mission files (default: the bundled ones) and --hovers hover flights, for every "
+            "--winds and --seeds, on --workers processes; writes a spec fragment (--fragment).",
+        ),
+    ] = False,
+    winds: Annotated[
+        list[str] | None, typer.Option("--winds", help="--residual: winds (repeatable).")
+    ] = None,
+    seeds: Annotated[
+        list[int] | None, typer.Option("--seeds", help="--residual: seeds (repeatable).")
+    ] = None,
+    hovers: Annotated[
+        int, typer.Option("--hovers", help="--residual: hover flights per seed and wind.")
+    ] = 2,
+    margin: Annotated[
+        float, typer.Option("--margin", help="--residual: factor on the measured maxima (≥ 1).")
+    ] = 1.2,
+    workers: Annotated[int, typer.Option("--workers", help="--residual: processes.")] = 2,
+    fragment: Annotated[
+        Path | None, typer.Option("--fragment", help="--residual: write the spec fragment here.")
+    ] = None,
 ) -> None:
     """Fly missions, measure the realised mismatch d_k and recommend D (nothing is changed).
 
     Reports the smallest per-component box holding the quantile of d_k, the
     smallest acceleration-only Dmax, and whether a robust design exists at each.
+    With --residual: the residual box, δ and W of :mod:`ccgmpc.sim.calibration`.
     """
     from ccgmpc.cli.design import cached_build
     from ccgmpc.data.artifacts import CacheError
@@ -289,7 +315,13 @@ def calibrate(
                 load_mission(m)
             except MissionError as err:
                 fail(err)
+    if residual:
+        _check_residual_options(sim, margin, hovers, workers, winds or [])
     path = cached_build(spec)
+    if residual:
+        calibrate_residual(path, spec, mission, winds, seeds, hovers, margin, workers, fragment,
+                           out)  # fmt: skip
+        return
     try:
         controller = Controller.load(path, time_budget=math.inf)  # simulated, not wall, time
         spec_text = read_artifacts(path).spec_text
@@ -314,4 +346,87 @@ def calibrate(
         typer.echo(f"wrote {out}")
 
 
-__all__ = ["EXIT_BAD_INPUT", "calibrate", "design_exists", "fly_calibration", "recommend"]
+RESIDUAL_WINDS = ("none", "const:3,0,0", "sine:2,0.5")
+
+
+def _check_residual_options(
+    sim: str, margin: float, hovers: int, workers: int, winds: list[str]
+) -> None:
+    """One-line refusal of the options ``--residual`` cannot fly with."""
+    from ccgmpc.sim.wind import WindError, parse_wind
+
+    if sim != "rotorpy":
+        fail(ValueError(f"--residual: flies on rotorpy only, got --sim {sim}"))
+    if not margin >= 1:
+        fail(ValueError(f"--margin must be ≥ 1, got {margin}"))
+    if hovers < 0 or workers < 1:
+        fail(ValueError(f"--hovers must be ≥ 0 and --workers ≥ 1, got {hovers} and {workers}"))
+    for w in winds:
+        try:
+            parse_wind(w).rotorpy(0.01)
+        except WindError as err:
+            fail(err)
+
+
+def calibrate_residual(
+    path: Path, spec: Path, missions: list[Path] | None, winds: list[str] | None,
+    seeds: list[int] | None, hovers: int, margin: float, workers: int,
+    fragment: Path | None, out: Path | None,
+) -> None:  # fmt: skip
+    """``--residual``: fly the calibration of :mod:`ccgmpc.sim.calibration` with the build's
+    estimate budget (W = 1.5, δ = 0.05 when it declares none), print and write the fragment
+    and whether a robust design exists for it."""
+    import yaml
+
+    from ccgmpc.cli.fly import certified_estimate
+    from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.flight.estimator import DEFAULT_BOUND, DEFAULT_RATE
+    from ccgmpc.runtime import Controller
+    from ccgmpc.sim.calibration import calibration_tasks, run_calibration
+
+    artifacts = read_artifacts(path)
+    budget = certified_estimate(artifacts) or (DEFAULT_BOUND, DEFAULT_RATE)
+    bundled = sorted((Path(__file__).resolve().parents[2] / "configs" / "missions").glob("*.yaml"))
+    tasks = calibration_tasks(
+        str(path), [str(m) for m in (missions or bundled)], winds or list(RESIDUAL_WINDS),
+        seeds or [0, 1], hovers, budget,
+    )  # fmt: skip
+    groups = Controller.load(path, time_budget=math.inf).groups
+
+    def progress(sample: Any, done: int, total: int) -> None:
+        worst = np.abs(sample.residual).max(axis=0)
+        typer.echo(
+            f"[{done}/{total}] {sample.label}: {len(sample.residual)} ticks, "
+            f"max |d_e| {np.array2string(worst, precision=3)}, fallback {sample.fallback}"
+        )
+
+    result, _ = run_calibration(tasks, groups, margin, workers, progress)
+    text = yaml.safe_dump(result.fragment(), default_flow_style=None, sort_keys=False)
+    ok, why = design_exists(artifacts.spec_text, result.fragment()["disturbance"])
+    typer.echo(
+        f"# measured on {result.flights} flights, {result.ticks} ticks "
+        f"({result.fallback_ticks} fallback), estimate budget W, δ = {budget}, "
+        f"margin ×{margin:g}\n{text}"
+        + ("robust design: exists" if ok else f"robust design: none ({why})")
+    )
+    if fragment is not None:
+        fragment.parent.mkdir(parents=True, exist_ok=True)
+        fragment.write_text(f"# ccgmpc calibrate {spec} --residual (margin ×{margin:g})\n" + text)
+        typer.echo(f"wrote {fragment}")
+    if out is not None:
+        from dataclasses import asdict
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({**asdict(result), "design_exists": ok, "design_reason": why,
+                                   "flown_budget": budget}, indent=2))  # fmt: skip
+        typer.echo(f"wrote {out}")
+
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "calibrate",
+    "calibrate_residual",
+    "design_exists",
+    "fly_calibration",
+    "recommend",
+]

@@ -59,7 +59,7 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_complet
 from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -487,7 +487,7 @@ def run_campaign(
 
     t0 = time.perf_counter()
     try:
-        _execute(tasks, finished, executor, n_workers, scheduler)
+        execute(tasks, finished, executor, n_workers, scheduler)
     except BaseException:
         if results is not None:
             results.close(time.perf_counter() - t0, complete=False)
@@ -500,23 +500,27 @@ def run_campaign(
     return Campaign(records, Summary.from_records(records), settings, wall)
 
 
-def _execute(
+def execute(
     tasks: list[tuple[object, ...]],
-    finished: Callable[[RunRecord], None],
+    finished: Callable[[Any], None],
     executor: ExecutorKind,
     workers: int,
     scheduler: str | None,
+    run: Callable[..., Any] | None = None,
 ) -> None:
-    """Run ``tasks`` with :func:`run_one`, calling ``finished`` in this process as each ends."""
+    """Run ``run(*task)`` for each of ``tasks`` (None: :func:`run_one`), in this process when
+    ``workers == 1`` (local), else on the process pool or Dask cluster of the module docstring,
+    calling ``finished`` in this process as each ends; ``run`` must be importable by name."""
     if not tasks:
         return
+    run = run_one if run is None else run
     if executor == "local" and workers == 1:
         for task in tasks:
-            finished(run_one(*task))  # type: ignore[arg-type]
+            finished(run(*task))
         return
     with ExitStack() as stack:
         pool = stack.enter_context(_executor(executor, workers, scheduler, stack))
-        futures: list[Future[RunRecord]] = [pool.submit(run_one, *task) for task in tasks]
+        futures: list[Future[Any]] = [pool.submit(run, *task) for task in tasks]
         stack.callback(_cancel, futures)
         for future in as_completed(futures):
             finished(future.result())  # a failed run stops the campaign
@@ -530,7 +534,7 @@ def _sha256(path: str) -> str:
     return digest.hexdigest()
 
 
-def _cancel(futures: list[Future[RunRecord]]) -> None:
+def _cancel(futures: list[Future[Any]]) -> None:
     """Cancel the runs not yet started (after a failed run; no-op when all are done)."""
     for future in futures:
         future.cancel()
