@@ -5,6 +5,8 @@ sets while the reference moves at its full speed."""
 
 from __future__ import annotations
 
+import math
+
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -56,7 +58,7 @@ def support(S: CCG, direction: np.ndarray) -> float:
 @pytest.fixture(scope="module")
 def flown(built):
     artifacts = read_artifacts(built("phantom4pro-cruise", "robust"))
-    controller = Controller.from_artifacts(artifacts)
+    controller = Controller.from_artifacts(artifacts, time_budget=math.inf)  # no wall clock
     vehicle = Vehicle.from_artifacts(artifacts)
     mission = parse_mission(MISSION, "leg")
     plan = mission_plan(controller, mission, artifacts.reference)
@@ -83,7 +85,7 @@ def test_error_stays_in_its_certified_set_while_the_reference_moves(flown) -> No
 def test_true_state_and_input_stay_in_the_vehicle_sets_at_full_speed(flown) -> None:
     _, plan, plant, log = flown
     x = log.states
-    assert np.abs(plan.states[:, 3:6]).max() == pytest.approx(5.0, abs=2e-3)
+    assert 4.9 < np.linalg.norm(plan.states[:, 3:6], axis=1).max() <= 5.0 + 1e-9
     assert np.all(np.abs(x[:, 3:6]) <= VELOCITY_MAX)
     thrust = np.linalg.norm(x[:, 6:9] - [0.0, 0.0, 9.8], axis=1)
     assert thrust.max() <= THRUST_RADIUS

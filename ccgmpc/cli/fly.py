@@ -10,8 +10,10 @@ import typer
 from ccgmpc.cli.app import EXIT_VIOLATION, CacheOrSpecPath, TimeBudget, app, fail, time_budget
 
 if TYPE_CHECKING:
+    from ccgmpc.data.design import ReferenceLimits
     from ccgmpc.flight.estimator import EstimatorConfig
     from ccgmpc.flight.loop import FlightLog
+    from ccgmpc.flight.reference import ReferencePlan
 
 PLANT_OPTIONS = ("vehicle", "wind", "noise", "delay", "inner")
 PREFLIGHT_TICKS = 50
@@ -97,6 +99,7 @@ def fly(
     from ccgmpc.flight.loop import PLANTS, make_plant, mission_path, preflight_estimate
     from ccgmpc.flight.loop import fly as fly_mission
     from ccgmpc.flight.mission import MissionError, load_mission
+    from ccgmpc.flight.tracking import fly_reference, mission_plan, preflight_reference_estimate
     from ccgmpc.plant.disturbance import DISTURBANCES
     from ccgmpc.plant.interface import PlantContext
     from ccgmpc.plant.vehicle import Vehicle
@@ -135,7 +138,12 @@ def fly(
         )
         plant = make_plant(sim, context)
         path = mission_path(plan)
-        ReferenceGovernor(controller, path, plan.max_speed)
+        limits = artifacts.reference
+        if limits is None:
+            ReferenceGovernor(controller, path, plan.max_speed)
+            reference = None
+        else:
+            reference = mission_plan(controller, plan, limits)
         fence_margin = geofence_margin(controller, path, *plan.geofence_ned())
     except (CacheError, ValueError) as err:
         fail(err)
@@ -155,17 +163,24 @@ def fly(
         markup=False,
     )
     console.print(estimator_line(estimator, certified), markup=False)
+    if reference is not None:
+        console.print(reference_line(reference, limits, controller.Ts), markup=False)
     try:
         initial = None
+        preflight_of = preflight_estimate if reference is None else preflight_reference_estimate
         if estimator is not None and preflight:
-            initial = preflight_estimate(controller, airframe, plan, plant, estimator, preflight)
+            initial = preflight_of(controller, airframe, plan, plant, estimator, preflight)
             console.print(
                 f"pre-flight hover of {preflight} ticks: â = {_vec(initial)} m/s²", markup=False
             )
-        log = fly_mission(
-            controller, airframe, plan, plant, plant_name=sim, disturbance=disturbance,
-            max_ticks=max_ticks, hold_ticks=hold, estimator=estimator, initial_estimate=initial,
+        options = dict(
+            plant_name=sim, disturbance=disturbance, max_ticks=max_ticks, hold_ticks=hold,
+            estimator=estimator, initial_estimate=initial,
         )  # fmt: skip
+        if reference is None:
+            log = fly_mission(controller, airframe, plan, plant, **options)
+        else:
+            log = fly_reference(controller, airframe, plan, plant, reference, **options)
     except ValueError as err:
         fail(err)
     if every:
@@ -223,6 +238,16 @@ def estimator_config(text: str, certified: tuple[float, float] | None) -> Estima
     if len(values) != 2:
         raise ValueError(f"--estimate must be auto, none or W,DELTA (two numbers), got {text!r}")
     return EstimatorConfig(*values)
+
+
+def reference_line(plan: ReferencePlan, limits: ReferenceLimits, Ts: float) -> str:
+    """The planned reference: its duration and the limits it keeps (the build's)."""
+    (v_h, v_v), (a_h, a_v) = limits.speed, limits.acceleration
+    return (
+        f"reference: planned through the waypoints in {plan.ticks} ticks ({plan.ticks * Ts:.1f} "
+        f"s), |v_xy| ≤ {v_h:g}, |v_z| ≤ {v_v:g} m/s, |a_xy| ≤ {a_h:.3g}, |a_z| ≤ {a_v:.3g} m/s², "
+        f"|j| ≤ {limits.jerk:g} m/s³; its jerk is the feed-forward"
+    )
 
 
 def estimator_line(estimator: EstimatorConfig | None, certified: tuple[float, float] | None) -> str:

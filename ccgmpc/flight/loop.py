@@ -175,7 +175,9 @@ class FlightLog:
     ``goal_reached_at`` the first tick with r at the final waypoint and e ∈ F, or None,
     ``estimates`` (T+1, 3) the estimate â_k of each tick (the last row â_T, after the
     last tick; zeros without an estimator), ``estimator`` its configuration (None: no
-    estimate, â = 0)."""
+    estimate, â = 0); for a flight along a planned reference (``ccgmpc.flight.tracking``)
+    ``reference_states`` (T+1, 9) the reference x̄_k and ``feedforward`` (T, 3) its jerk
+    j̄_k (None for the governor's hover setpoints)."""
 
     mission: str
     plant: str
@@ -189,6 +191,8 @@ class FlightLog:
     rate_limit: float
     estimates: np.ndarray
     estimator: EstimatorConfig | None = None
+    reference_states: np.ndarray | None = None
+    feedforward: np.ndarray | None = None
 
     @property
     def goal_reached(self) -> bool:
@@ -321,7 +325,7 @@ def fly(
     observer = (
         None if estimator is None else AccelerationEstimator(estimator, c.A, acc, initial_estimate)
     )
-    offset = _offset(observer, c.n_x, acc)
+    offset = estimate_offset(observer, c.n_x, acc)
     start = governor.setpoint(path.at(0.0)) + offset if x0 is None else np.asarray(x0, dtype=float)
     plant.reset(start, float(path.yaws[0]))
     est = plant.estimate()
@@ -339,7 +343,7 @@ def fly(
         setpoint = governor.setpoint(decision.reference) + offset
         e = est.x - setpoint
         result = c.step(e, k=decision.tick)
-        yaw_rate = _yaw_rate(path.yaw_at(decision.s) - est.yaw, vehicle.max_rate)
+        yaw_rate = yaw_rate_command(path.yaw_at(decision.s) - est.yaw, vehicle.max_rate)
         ctbr = command_from_jerk(
             result.u, est.x, vehicle, c.Ts, yaw_rate, yaw=est.yaw, attitude=est.attitude
         )
@@ -350,23 +354,23 @@ def fly(
         ticks.append(
             FlightTick(
                 k, result.mode, result.index, certified, decision.s, decision.advanced,
-                _triple(decision.reference), _triple(p), float(np.linalg.norm(e[:3])),
+                triple(decision.reference), triple(p), float(np.linalg.norm(e[:3])),
                 float(np.linalg.norm(est.x[3:6])), float(np.linalg.norm(result.u)), ctbr.thrust,
                 ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
                 in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
                 bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
                 ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + RATE_TOL), result.status,
-                _triple(estimates[-1]),
+                triple(estimates[-1]),
             )
         )  # fmt: skip
         refs.append(decision.reference)
-        if goal_at is None and governor.finished and _in_terminal(c, e, result.mode):
+        if goal_at is None and governor.finished and in_terminal(c, e, result.mode):
             goal_at = k
         plant.advance(Command(result.u, ctbr, setpoint, next_region, k))
         previous, est = est, plant.estimate()
         if observer is not None:
             observer.update(est.x - c.A @ previous.x - c.B @ result.u)
-            offset = _offset(observer, c.n_x, acc)
+            offset = estimate_offset(observer, c.n_x, acc)
         states.append(est.x.copy())
         estimates.append(-offset[list(acc)])
         k += 1
@@ -401,7 +405,7 @@ def preflight_estimate(
     return log.estimates[-1].copy()
 
 
-def _offset(
+def estimate_offset(
     observer: AccelerationEstimator | None, n_x: int, acceleration: tuple[int, ...]
 ) -> np.ndarray:
     """x̄ − [r; 0; 0] = −â on the acceleration rows (zero without an estimator)."""
@@ -411,14 +415,17 @@ def _offset(
     return out
 
 
-def _in_terminal(controller: Controller, e: np.ndarray, mode: str) -> bool:
+def in_terminal(controller: Controller, e: np.ndarray, mode: str) -> bool:
+    """e ∈ F: the step was an LQR step, or e lies in the terminal set (MEMBERSHIP_TOL)."""
     return mode == "lqr" or controller.terminal.contains(e, MEMBERSHIP_TOL)
 
 
-def _yaw_rate(error: float, limit: float) -> float:
+def yaw_rate_command(error: float, limit: float) -> float:
+    """ψ̇ = clip(YAW_GAIN · wrap(error), ±limit), the heading error wrapped to [−π, π)."""
     wrapped = (error + np.pi) % (2 * np.pi) - np.pi
     return float(np.clip(YAW_GAIN * wrapped, -limit, limit))
 
 
-def _triple(v: np.ndarray) -> tuple[float, float, float]:
+def triple(v: np.ndarray) -> tuple[float, float, float]:
+    """The first three entries as floats (a FlightTick field)."""
     return float(v[0]), float(v[1]), float(v[2])

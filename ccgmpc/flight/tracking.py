@@ -27,11 +27,11 @@ from ccgmpc.flight.governor import TrajectoryGovernor
 from ccgmpc.flight.loop import (
     FlightLog,
     FlightTick,
-    _in_terminal,
-    _offset,
-    _triple,
-    _yaw_rate,
+    estimate_offset,
+    in_terminal,
     mission_path,
+    triple,
+    yaw_rate_command,
 )
 from ccgmpc.flight.mission import Mission
 from ccgmpc.flight.reference import ReferenceLimits, ReferencePlan, plan_reference
@@ -86,7 +86,7 @@ def fly_reference(
     observer = (
         None if estimator is None else AccelerationEstimator(estimator, c.A, acc, initial_estimate)
     )
-    offset = _offset(observer, c.n_x, acc)
+    offset = estimate_offset(observer, c.n_x, acc)
     arclength = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(plan.states[:, :3], axis=0), axis=1))]
     start = plan.states[0] + offset if x0 is None else np.asarray(x0, dtype=float)
     plant.reset(start, float(plan.yaws[0]))
@@ -104,7 +104,7 @@ def fly_reference(
         e = est.x - decision.state - offset
         result = c.step(e, k=decision.tick)
         u = decision.feedforward + result.u
-        yaw_rate = _yaw_rate(decision.yaw - est.yaw, vehicle.max_rate)
+        yaw_rate = yaw_rate_command(decision.yaw - est.yaw, vehicle.max_rate)
         ctbr = command_from_jerk(
             u, est.x, vehicle, c.Ts, yaw_rate, yaw=est.yaw, attitude=est.attitude
         )
@@ -116,33 +116,36 @@ def fly_reference(
         ticks.append(
             FlightTick(
                 k, result.mode, result.index, certified, s, k < plan.ticks,
-                _triple(decision.state[:3]), _triple(p), float(np.linalg.norm(e[:3])),
+                triple(decision.state[:3]), triple(p), float(np.linalg.norm(e[:3])),
                 float(np.linalg.norm(est.x[3:6])), float(np.linalg.norm(u)), ctbr.thrust,
                 ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
                 in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
                 bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
                 ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + 1e-9), result.status,
-                _triple(estimates[-1]),
+                triple(estimates[-1]),
             )
         )  # fmt: skip
         refs.append(decision.state[:3])
-        if goal_at is None and governor.finished(k) and _in_terminal(c, e, result.mode):
+        if goal_at is None and governor.finished(k) and in_terminal(c, e, result.mode):
             goal_at = k
         successor, _, _ = plan.at(k + 1)
         plant.advance(Command(u, ctbr, successor + offset, next_region, k))
         previous, est = est, plant.estimate()
         if observer is not None:
             observer.update(est.x - c.A @ previous.x - c.B @ u)
-            offset = _offset(observer, c.n_x, acc)
+            offset = estimate_offset(observer, c.n_x, acc)
         states.append(est.x.copy())
         estimates.append(-offset[list(acc)])
         k += 1
         if goal_at is not None and k > goal_at + hold_ticks:
             break
     refs.append(refs[-1] if refs else plan.states[0, :3])
+    reference_states = np.array([plan.at(j)[0] for j in range(len(states))])
+    feedforward = np.array([plan.at(j)[1] for j in range(len(ticks))]).reshape(-1, 3)
     return FlightLog(
         mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
         goal_at, float(arclength[-1]), c.Ts, vehicle.max_rate, np.array(estimates), estimator,
+        reference_states, feedforward,
     )  # fmt: skip
 
 

@@ -31,7 +31,7 @@ mismatch d_k is always computed on the true states.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -216,11 +216,19 @@ class RotorpyPlant:
         """(:func:`summarize` of the flight a mission loop flew, the flight) for ``ccgmpc fly``;
         ``certified`` the estimate budget (W, δ) the build certifies (None: none)."""
         estimates = None if log.estimator is None else log.estimates
-        flight = flight_of(self, log.references, tuple(t.mode for t in log.ticks), estimates)
+        moving = log.reference_states is not None
+        references = log.reference_states if moving else log.references
+        flight = flight_of(self, references, tuple(t.mode for t in log.ticks), estimates)
+        if moving:
+            flight = replace(flight, feedforward=log.feedforward[: len(flight.inputs)])
         budget = None if log.estimator is None else (log.estimator.bound, log.estimator.rate)
+        velocity_max = None
+        if moving:
+            velocity_max = velocity_limits(controller) + np.abs(references[:, 3:6]).max(axis=0)
         report = summarize(
-            flight, controller, self.model_vehicle, budget=budget, certified=certified
-        )
+            flight, controller, self.model_vehicle, velocity_max, budget=budget,
+            certified=certified,
+        )  # fmt: skip
         return report, flight
 
     def advance(self, command: Any) -> None:
@@ -287,7 +295,9 @@ class Flight:
     """A closed-loop flight: true states x_0 … x_T (model coordinates, absolute),
     the inputs u_0 … u_{T−1}, the setpoint r_k held at each tick (T+1 rows, the
     last repeated), the plant's telemetry, the sampling time and, when the flight
-    ran one, the external-acceleration estimates â_0 … â_T (T+1 rows)."""
+    ran one, the external-acceleration estimates â_0 … â_T (T+1 rows).  Along a planned
+    reference ``setpoints`` holds the whole x̄_k (T+1, 9) and ``feedforward`` its jerk j̄_k
+    (T, 3), so ``inputs − feedforward`` is the controller's u_e."""
 
     states: np.ndarray
     inputs: np.ndarray
@@ -296,12 +306,13 @@ class Flight:
     Ts: float
     modes: tuple[str, ...]
     estimates: np.ndarray | None = None
+    feedforward: np.ndarray | None = None
 
     def errors(self) -> np.ndarray:
-        """x_k − x̄_k with x̄_k = [r_k; 0; −â_k] (â = 0 without estimates): the coordinates the
-        controller regulates."""
+        """x_k − x̄_k with x̄_k = [r_k; 0; −â_k] (â = 0 without estimates), or x̄_k the planned
+        reference shifted by −â_k: the coordinates the controller regulates."""
         out = self.states.copy()
-        out[:, 0:3] -= self.setpoints
+        out[:, : self.setpoints.shape[1]] -= self.setpoints
         if self.estimates is not None:
             out[:, 6:9] += self.estimates
         return out
@@ -414,9 +425,10 @@ def summarize(
     )
     tol = 1e-6
     x_viol = sum(not c.X.contains(e, tol) for e in err)  # type: ignore[attr-defined]
-    u_viol = sum(not c.U.contains(u, tol) for u in flight.inputs)  # type: ignore[attr-defined]
+    own = flight.inputs if flight.feedforward is None else flight.inputs - flight.feedforward
+    u_viol = sum(not c.U.contains(u, tol) for u in own)  # type: ignore[attr-defined]
     tel = flight.telemetry
-    goal = flight.setpoints[-1]
+    goal = flight.setpoints[-1, :3]
     ttg = time_to_goal(flight.states[:, 0:3], flight.states[:, 3:6], goal, flight.Ts)
     rms = float(np.sqrt(np.mean(np.sum(err[:, 0:3] ** 2, axis=1))))
     return {
