@@ -22,9 +22,11 @@ feasibility problem over j̄_0 … j̄_{N−1} (SOCP, Clarabel)
     the limits above at every k,
 
 is feasible for N + 1 whenever it is for N (rest one more tick first: A [p; 0; 0] =
-[p; 0; 0]), so the least N is found by doubling then bisection.  Only the positions
-are held on the line: with an anisotropic drag a sampled trajectory whose velocity
-also stays on the line would over-determine the off-line jerk.  The solve uses the
+[p; 0; 0]), so the least N is found by doubling then bisection; at that N the plan
+that maximises the summed progress Σ_k wᵀ p̄_k is kept (it cruises at the speed
+limit).  Only the positions are held on the line: with an anisotropic drag a sampled
+trajectory whose velocity also stays on the line would over-determine the off-line
+jerk.  The solve uses the
 limits shrunk by :data:`LIMIT_ROOM`; the jerks are clipped to the ball and the whole
 plan is re-simulated from them, so every x̄_k is the model's successor of x̄_{k−1}
 (up to floating-point rounding), and the simulated states are checked against the
@@ -173,7 +175,8 @@ class LegProblem:
         return max(3, int(np.floor(length / (min(speeds) * float(self.B[6, 0])))))
 
     def fastest(self) -> list[np.ndarray]:
-        """The jerks of the least feasible N (doubling, then bisection)."""
+        """The jerks of the least feasible N (doubling, then bisection), re-solved at that N
+        for the plan furthest ahead (:meth:`solve` with ``ahead``)."""
         lo = self.lower_bound() - 1
         hi = lo + 1
         best = self.solve(hi)
@@ -192,14 +195,22 @@ class LegProblem:
                 lo = mid
             else:
                 hi, best = mid, found
-        return best
+        return self.solve(hi, ahead=True) or best
 
-    def solve(self, N: int) -> list[np.ndarray] | None:
-        """The jerks of a feasible N-tick plan whose simulation meets the limits, or None."""
+    def solve(self, N: int, ahead: bool = False) -> list[np.ndarray] | None:
+        """The jerks of a feasible N-tick plan whose simulation meets the limits, or None.
+
+        Without ``ahead`` any feasible plan (zero objective); with it the one that
+        maximises Σ_k wᵀ p̄_k, the progress summed over the ticks, so the reference
+        reaches its speed limit as early as the limits allow and cruises at it."""
         matrix, rhs, cones = self._program(N)
         n = matrix.shape[1]
         P = sp.csc_matrix((n, n))
-        solver = clarabel.DefaultSolver(P, np.zeros(n), matrix, rhs, cones, clarabel_settings())
+        q = np.zeros(n)
+        if ahead:
+            length = float(np.linalg.norm(self.end - self.start))
+            q[3 * N :] = -np.tile(np.r_[self.direction, np.zeros(6)], N) / (length * N)
+        solver = clarabel.DefaultSolver(P, q, matrix, rhs, cones, clarabel_settings())
         solution = solver.solve()
         if solution.status not in SOLVED:
             return None
