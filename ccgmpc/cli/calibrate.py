@@ -382,7 +382,7 @@ def calibrate_residual(
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import DEFAULT_BOUND, DEFAULT_RATE
     from ccgmpc.runtime import Controller
-    from ccgmpc.sim.calibration import calibration_tasks, run_calibration
+    from ccgmpc.sim.calibration import Calibration, calibration_tasks, run_calibration
 
     artifacts = read_artifacts(path)
     budget = certified_estimate(artifacts) or (DEFAULT_BOUND, DEFAULT_RATE)
@@ -400,7 +400,7 @@ def calibrate_residual(
             f"max |d_e| {np.array2string(worst, precision=3)}, fallback {sample.fallback}"
         )
 
-    result, _ = run_calibration(tasks, groups, margin, workers, progress)
+    result, samples = run_calibration(tasks, groups, margin, workers, progress)
     text = yaml.safe_dump(result.fragment(), default_flow_style=None, sort_keys=False)
     ok, why = design_exists(artifacts.spec_text, result.fragment()["disturbance"])
     typer.echo(
@@ -417,8 +417,12 @@ def calibrate_residual(
         from dataclasses import asdict
 
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({**asdict(result), "design_exists": ok, "design_reason": why,
-                                   "flown_budget": budget}, indent=2))  # fmt: skip
+        per_flight = [
+            {"label": s.label, **asdict(Calibration.of([s], groups, 1.0))} for s in samples
+        ]
+        document = {**asdict(result), "design_exists": ok, "design_reason": why,
+                    "flown_budget": budget, "per_flight_unscaled": per_flight}  # fmt: skip
+        out.write_text(json.dumps(document, indent=2))
         typer.echo(f"wrote {out}")
 
 
