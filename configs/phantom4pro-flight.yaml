@@ -14,6 +14,14 @@
 # left at hover).  D is the residual of the error dynamics: the model's
 # residual, the observer's error on p and v, and the step of â (0.05 ≤ 0.2 on a).
 #
+# D calibrated by `ccgmpc calibrate configs/phantom4pro-flight.yaml --residual
+# --winds none --winds const:3,0,0 --seeds 0 --hovers 2` (docs/simulator.md): on the
+# bundled missions in still air and 3 m/s wind the residual reached 0.0024 m,
+# 0.0454 m/s, 0.168 m/s² per tick; D is that ×1.2 (a: 0.2).  Not covered, because no
+# robust design exists for them: gusts (sine:2,0.5: residual 0.117 m/s, the low-passed
+# external acceleration moving 0.25 m/s² per tick), hover starts on the edge of S_J
+# (0.40 m/s² on a_z), and W > 1.64 (W = 2 fails F ⊆ X by 0.073).
+#
 # Q weights position and velocity alike and N·n_horizons = 3·2: with the
 # Phantom's Q and N = 4, n_horizons = 3 the robust sets are empty beyond j = 8
 # (region of attraction X_12 empty); with these the build passes every claim.
@@ -39,5 +47,5 @@ controller:
   Q: [100, 100, 100, 100, 100, 100, 10, 10, 10]
   R: [0.1, 0.1, 0.1]
 disturbance:
-  box: {position: 0.002, velocity: 0.04, acceleration: 0.2}   # per tick
+  box: {position: 0.003, velocity: 0.055, acceleration: 0.2}  # per tick
   estimate: {bound: 1.5, rate: 0.05}                          # m/s², per axis
