@@ -17,7 +17,7 @@
 # D calibrated by `ccgmpc calibrate configs/phantom4pro-flight.yaml --residual
 # --winds none --winds const:3,0,0 --seeds 0 --hovers 2` (docs/simulator.md): on the
 # bundled missions in still air and 3 m/s wind the residual reached 0.0024 m,
-# 0.0454 m/s, 0.168 m/s² per tick; D is that ×1.2 (a: 0.2).  Not covered, because no
+# 0.0454 m/s, 0.168 m/s² per tick; D is that ×1.25, ×1.21, ×1.19.  Not covered, as no
 # robust design exists for them: gusts (sine:2,0.5: residual 0.117 m/s, the low-passed
 # external acceleration moving 0.25 m/s² per tick), hover starts on the edge of S_J
 # (0.40 m/s² on a_z), and W > 1.64 (W = 2 fails F ⊆ X by 0.073).
