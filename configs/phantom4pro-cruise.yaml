@@ -20,7 +20,7 @@
 # and 3.46 + 2.12 horizontally), so the build refuses that combination; a steady wind is
 # then outside the certificate (its drag is outside D).
 #
-# Modes: robust.
+# Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
 system:
   kind: triple_integrator
   axes: 3

@@ -7,8 +7,10 @@ Usage::
         [--wind none] [--seed 0] [--anchor-speed V ...] [--max-ticks N] [--plot FILE]
         [--json FILE]
 
-For each mission, the MPC flies it on rotorpy through the reference governor
-(``ccgmpc fly --sim rotorpy``, the shipped default backend), and the anchor
+For each mission, the MPC flies it on rotorpy as ``ccgmpc fly --sim rotorpy`` does (the
+shipped default backend; along the planned velocity reference when the build has one,
+else through the reference governor; with the build's external-acceleration estimate,
+initialised by a pre-flight hover, when it certifies one), and the anchor
 (:mod:`ccgmpc.sim.anchor`: SE3Control with default gains along MinSnap through the
 same start and waypoints) flies it on the same vehicle and wind, once at the speed
 that matches the MPC's time to goal (path length / MPC time) and once at every
@@ -40,6 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MISSIONS = [ROOT / "configs" / "missions" / "climb_traverse.yaml"]
 HOLD_TICKS = 60
 """The MPC flies on 6 s after its goal, and the anchor as many ticks: both get time to settle."""
+PREFLIGHT_TICKS = 50
+"""Ticks of hover that initialise the external-acceleration estimate, as ``ccgmpc fly``."""
 
 
 def fly_both(
@@ -52,16 +56,18 @@ def fly_both(
     max_ticks: int | None = None,
 ) -> dict[str, Any]:
     """Fly one mission with the MPC and the anchor at the matched speed and at ``speeds``."""
+    from ccgmpc.cli.fly import certified_estimate, estimator_config
     from ccgmpc.data.reader import read_artifacts
-    from ccgmpc.flight.loop import fly, make_plant
+    from ccgmpc.design.spec import parse_spec
+    from ccgmpc.flight.loop import fly, make_plant, preflight_estimate
     from ccgmpc.flight.mission import load_mission
+    from ccgmpc.flight.tracking import fly_reference, mission_plan, preflight_reference_estimate
     from ccgmpc.offline.pipeline import build
     from ccgmpc.plant.interface import PlantContext
     from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
     from ccgmpc.sim.anchor import anchor_summary, fly_anchor
     from ccgmpc.sim.profile import jerk_limited_time
-    from ccgmpc.sim.rotorpy_plant import velocity_limits
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
@@ -73,13 +79,27 @@ def fly_both(
     options = {"vehicle": vehicle, "wind": wind}
     context = PlantContext(controller, model_vehicle, "none", np.random.default_rng(seed), options)
     plant = make_plant("rotorpy", context)
-    log = fly(
-        controller, model_vehicle, mission, plant, plant_name="rotorpy",
-        hold_ticks=HOLD_TICKS, max_ticks=max_ticks,
+    certified = certified_estimate(artifacts)
+    estimator = estimator_config("auto", certified)
+    reference = (
+        None if artifacts.reference is None
+        else mission_plan(controller, mission, artifacts.reference)
     )  # fmt: skip
-    mpc, flight = plant.flight_report(controller, log)  # type: ignore[attr-defined]
+    initial = None
+    if estimator is not None:
+        hover = preflight_estimate if reference is None else preflight_reference_estimate
+        initial = hover(controller, model_vehicle, mission, plant, estimator, PREFLIGHT_TICKS)
+    flown = dict(
+        plant_name="rotorpy", hold_ticks=HOLD_TICKS, max_ticks=max_ticks,
+        estimator=estimator, initial_estimate=initial,
+    )  # fmt: skip
+    log = (
+        fly(controller, model_vehicle, mission, plant, **flown) if reference is None
+        else fly_reference(controller, model_vehicle, mission, plant, reference, **flown)
+    )  # fmt: skip
+    mpc, flight = plant.flight_report(controller, log, certified)  # type: ignore[attr-defined]
     path = mission.path_ned()
-    vmax = velocity_limits(controller)
+    vmax = np.asarray(parse_spec(artifacts.spec_text, spec.stem).vehicle.velocity_max, float)
     limit = mission.max_speed or float(vmax.max())
     ttg = mpc["time_to_goal"] or len(flight.inputs) * controller.Ts
     steps = len(flight.inputs)
