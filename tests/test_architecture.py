@@ -54,6 +54,9 @@ ONBOARD = (
     "ccgmpc.flight.vehicle",
     "ccgmpc.flight.governor",
     "ccgmpc.flight.px4",
+    "ccgmpc.flight.estimator",
+    "ccgmpc.flight.inner",
+    "ccgmpc.flight.reference",
 )
 """Modules that run on the vehicle."""
 ONBOARD_MAY_REACH = ("ccgmpc.sets", "ccgmpc.data", "ccgmpc.runtime", "ccgmpc.plant")
