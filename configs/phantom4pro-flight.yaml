@@ -17,10 +17,13 @@
 # D calibrated by `ccgmpc calibrate configs/phantom4pro-flight.yaml --residual
 # --winds none --winds const:3,0,0 --seeds 0 --hovers 2` (docs/simulator.md): on the
 # bundled missions in still air and 3 m/s wind the residual reached 0.0024 m,
-# 0.0454 m/s, 0.168 m/s² per tick; D is that ×1.25, ×1.21, ×1.19.  Not covered, as no
-# robust design exists for them: gusts (sine:2,0.5: residual 0.117 m/s, the low-passed
-# external acceleration moving 0.25 m/s² per tick), hover starts on the edge of S_J
-# (0.40 m/s² on a_z), and W > 1.64 (W = 2 fails F ⊆ X by 0.073).
+# 0.0454 m/s, 0.168 m/s² per tick; D is that ×1.04, ×1.06, ×1.19.  A margin of 1.2
+# (0.003, 0.055) still builds, but its region of attraction S_6 no longer holds the
+# missions' start at rest (depth 1 > 1: the governor refuses to take off), nor does
+# (0.0025, 0.05).  Not covered, as no robust design exists for them: gusts
+# (sine:2,0.5: residual 0.117 m/s, the low-passed external acceleration moving
+# 0.25 m/s² per tick), hover starts on the edge of S_J (0.40 m/s² on a_z), W > 1.64
+# (W = 2 fails F ⊆ X by 0.073).
 #
 # Q weights position and velocity alike and N·n_horizons = 3·2: with the
 # Phantom's Q and N = 4, n_horizons = 3 the robust sets are empty beyond j = 8
@@ -47,5 +50,5 @@ controller:
   Q: [100, 100, 100, 100, 100, 100, 10, 10, 10]
   R: [0.1, 0.1, 0.1]
 disturbance:
-  box: {position: 0.003, velocity: 0.055, acceleration: 0.2}  # per tick
+  box: {position: 0.0025, velocity: 0.048, acceleration: 0.2}  # per tick
   estimate: {bound: 1.5, rate: 0.05}                          # m/s², per axis
