@@ -17,7 +17,9 @@ flight.  The table of docs/simulator.md ("The guarantee in flight") was made by
 
     python scripts/flight_guarantee.py --specs configs/phantom4pro.yaml --seeds 0 --jobs 2
     python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 \
-        --max-ticks 900 --jobs 3 --merge
+        --max-ticks 900 --variants after --jobs 2 --merge
+    python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 \
+        --max-ticks 900 --variants before --out before.json   # its flights merged in
 
     python scripts/flight_guarantee.py [--specs configs/phantom4pro.yaml ...] [--seeds 0 1 2]
         [--max-ticks 500] [--hold 100] [--jobs 2] [--out docs/bench/flight_guarantee.json]
