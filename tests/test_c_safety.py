@@ -301,7 +301,13 @@ def test_no_exposed_buffer_can_be_rebound() -> None:
     solver = DenseIPM(p, tol=1e-10)
     status, _, _, _ = solver.solve(p.b0)
     assert status.usable
-    assert _public_attributes(solver) == ["dual", "residuals", "unknowns"]
+    assert _public_attributes(solver) == [
+        "compiled",
+        "dual",
+        "residual_map",
+        "residuals",
+        "unknowns",
+    ]
     for name in _public_attributes(solver):
         with pytest.raises(AttributeError):
             setattr(solver, name, np.zeros(p.n_rows))
@@ -314,8 +320,12 @@ def test_no_exposed_buffer_can_be_rebound() -> None:
     ref = _clarabel(p)
     assert np.abs(solver.dual - np.array(ref.z)).max() <= 1e-6
     pol = Polisher(p)
-    assert _public_attributes(pol) == ["engine", "tol"]
-    for name, value in (("tol", KKTTolerances(primal=1.0)), ("engine", "numpy")):
+    assert _public_attributes(pol) == ["compiled", "engine", "tol"]
+    for name, value in (
+        ("tol", KKTTolerances(primal=1.0)),
+        ("engine", "numpy"),
+        ("compiled", None),
+    ):
         with pytest.raises(AttributeError):
             setattr(pol, name, value)
 
