@@ -59,9 +59,9 @@ def fly_both(
     from ccgmpc.cli.fly import certified_estimate, estimator_config
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.design.spec import parse_spec
-    from ccgmpc.flight.loop import fly, make_plant, preflight_estimate
+    from ccgmpc.flight.loop import make_plant
     from ccgmpc.flight.mission import load_mission
-    from ccgmpc.flight.tracking import fly_reference, mission_plan, preflight_reference_estimate
+    from ccgmpc.flight.tracking import fly_planned, mission_plan, preflight_planned
     from ccgmpc.offline.pipeline import build
     from ccgmpc.plant.interface import PlantContext
     from ccgmpc.plant.vehicle import Vehicle
@@ -87,15 +87,12 @@ def fly_both(
     )  # fmt: skip
     initial = None
     if estimator is not None:
-        hover = preflight_estimate if reference is None else preflight_reference_estimate
-        initial = hover(controller, model_vehicle, mission, plant, estimator, PREFLIGHT_TICKS)
-    flown = dict(
-        plant_name="rotorpy", hold_ticks=HOLD_TICKS, max_ticks=max_ticks,
-        estimator=estimator, initial_estimate=initial,
-    )  # fmt: skip
-    log = (
-        fly(controller, model_vehicle, mission, plant, **flown) if reference is None
-        else fly_reference(controller, model_vehicle, mission, plant, reference, **flown)
+        initial = preflight_planned(
+            controller, model_vehicle, mission, plant, reference, estimator, PREFLIGHT_TICKS
+        )
+    log = fly_planned(
+        controller, model_vehicle, mission, plant, reference, plant_name="rotorpy",
+        hold_ticks=HOLD_TICKS, max_ticks=max_ticks, estimator=estimator, initial_estimate=initial,
     )  # fmt: skip
     mpc, flight = plant.flight_report(controller, log, certified)  # type: ignore[attr-defined]
     path = mission.path_ned()
@@ -278,7 +275,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--wind", default="none")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--anchor-speed", type=float, action="append", default=[],
+        "--anchor-speed",
+        type=float,
+        action="append",
+        default=[],
         help="also fly the anchor at this min-snap speed (repeatable)",
     )
     parser.add_argument("--max-ticks", type=int, default=None, help="default: the mission's")

@@ -96,10 +96,9 @@ def fly(
     from ccgmpc.data.artifacts import CacheError
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.governor import ReferenceGovernor, geofence_margin, position_envelope
-    from ccgmpc.flight.loop import PLANTS, make_plant, mission_path, preflight_estimate
-    from ccgmpc.flight.loop import fly as fly_mission
+    from ccgmpc.flight.loop import PLANTS, make_plant, mission_path
     from ccgmpc.flight.mission import MissionError, load_mission
-    from ccgmpc.flight.tracking import fly_reference, mission_plan, preflight_reference_estimate
+    from ccgmpc.flight.tracking import fly_planned, mission_plan, preflight_planned
     from ccgmpc.plant.disturbance import DISTURBANCES
     from ccgmpc.plant.interface import PlantContext
     from ccgmpc.plant.vehicle import Vehicle
@@ -167,9 +166,10 @@ def fly(
         console.print(reference_line(reference, limits, controller.Ts), markup=False)
     try:
         initial = None
-        preflight_of = preflight_estimate if reference is None else preflight_reference_estimate
         if estimator is not None and preflight:
-            initial = preflight_of(controller, airframe, plan, plant, estimator, preflight)
+            initial = preflight_planned(
+                controller, airframe, plan, plant, reference, estimator, preflight
+            )
             console.print(
                 f"pre-flight hover of {preflight} ticks: â = {_vec(initial)} m/s²", markup=False
             )
@@ -177,10 +177,7 @@ def fly(
             plant_name=sim, disturbance=disturbance, max_ticks=max_ticks, hold_ticks=hold,
             estimator=estimator, initial_estimate=initial,
         )  # fmt: skip
-        if reference is None:
-            log = fly_mission(controller, airframe, plan, plant, **options)
-        else:
-            log = fly_reference(controller, airframe, plan, plant, reference, **options)
+        log = fly_planned(controller, airframe, plan, plant, reference, **options)
     except ValueError as err:
         fail(err)
     if every:

@@ -61,6 +61,7 @@ TEMPLATES = {
     "solvers.h": "{p}_solvers.h",
     "ipm_unit.c": "{p}_ipm.c",
     "polish_unit.c": "{p}_polish.c",
+    "state_line.h": "{p}_state_line.h",
     "example.c": "example.c",
     "bench.c": "bench.c",
     "Makefile": "Makefile",

@@ -19,6 +19,8 @@ u_e ∈ U into x ∈ the vehicle's X and u ∈ its U (docs/flight.md).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
 
@@ -28,8 +30,10 @@ from ccgmpc.flight.loop import (
     FlightLog,
     FlightTick,
     estimate_offset,
+    fly,
     in_terminal,
     mission_path,
+    preflight_estimate,
     triple,
     yaw_rate_command,
 )
@@ -170,3 +174,33 @@ def preflight_reference_estimate(
         estimator=estimator,
     )  # fmt: skip
     return log.estimates[-1].copy()
+
+
+def fly_planned(
+    controller: Controller,
+    vehicle: Vehicle,
+    mission: Mission,
+    plant: Plant,
+    plan: ReferencePlan | None,
+    **options: Any,
+) -> FlightLog:
+    """Fly ``mission`` as ``ccgmpc fly`` does: along ``plan`` (:func:`fly_reference`) when the
+    build has a velocity reference, else through the reference governor
+    (:func:`~ccgmpc.flight.loop.fly`); ``options`` go to either."""
+    if plan is None:
+        return fly(controller, vehicle, mission, plant, **options)
+    return fly_reference(controller, vehicle, mission, plant, plan, **options)
+
+
+def preflight_planned(
+    controller: Controller,
+    vehicle: Vehicle,
+    mission: Mission,
+    plant: Plant,
+    plan: ReferencePlan | None,
+    estimator: EstimatorConfig,
+    ticks: int,
+) -> np.ndarray:
+    """The pre-flight hover that initialises â for :func:`fly_planned` with the same ``plan``."""
+    hover = preflight_estimate if plan is None else preflight_reference_estimate
+    return hover(controller, vehicle, mission, plant, estimator, ticks)

@@ -22,10 +22,10 @@ ccgx_ipm.o: ccgx_ipm.c ipm.c ccg_common.h ccgx_solvers.h
 ccgx_polish.o: ccgx_polish.c polish.c ccg_common.h ccgx_solvers.h
 	$(CC) $(CFLAGS) -c ccgx_polish.c -o $@
 
-example: example.c ccgx.h libccgx.a
+example: example.c ccgx.h ccgx_state_line.h libccgx.a
 	$(CC) $(CFLAGS) example.c libccgx.a -lm -o $@
 
-bench: bench.c ccgx.h libccgx.a
+bench: bench.c ccgx.h ccgx_state_line.h libccgx.a
 	$(CC) $(CFLAGS) bench.c libccgx.a -lm -o $@
 
 clean:

@@ -9,6 +9,7 @@
 #include <time.h>
 
 #include "ccgx.h"
+#include "ccgx_state_line.h"
 
 static ccgx_workspace ws;
 
@@ -23,13 +24,13 @@ int main(int argc, char **argv) {
     if (ccgx_init(&ws) != 0) return 2;
     char line[4096];
     while (fgets(line, sizeof line, stdin)) {
-        char *at = line, *end;
-        long k = strtol(at, &end, 10);
-        if (end == at) continue;
+        long k;
         double x[CCGX_NX];
-        for (int i = 0; i < CCGX_NX; ++i) {
-            at = end;
-            x[i] = strtod(at, &end);
+        int got = ccgx_read_state(line, &k, x);
+        if (got == 0) continue;
+        if (got < 0) {
+            fprintf(stderr, "error: a line needs k and %d numbers\n", CCGX_NX);
+            return 2;
         }
         double best = -1.0;
         ccgx_result r;

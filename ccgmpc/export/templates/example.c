@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "ccgx.h"
+#include "ccgx_state_line.h"
 
 static ccgx_workspace ws; /* one workspace: static because it is large for a stack */
 
@@ -33,17 +34,11 @@ int main(int argc, char **argv) {
     ccgx_set_iteration_budget(&ws, budget);
     char line[4096];
     while (fgets(line, sizeof line, stdin)) {
-        char *at = line, *end;
-        long k = strtol(at, &end, 10);
-        if (end == at) continue;
+        long k;
         double x[CCGX_NX];
-        int i = 0;
-        for (; i < CCGX_NX; ++i) {
-            at = end;
-            x[i] = strtod(at, &end);
-            if (end == at) break;
-        }
-        if (i < CCGX_NX) {
+        int got = ccgx_read_state(line, &k, x);
+        if (got == 0) continue;
+        if (got < 0) {
             fprintf(stderr, "error: a line needs k and %d numbers\n", CCGX_NX);
             return 2;
         }
