@@ -58,14 +58,11 @@ import scipy.linalg
 
 from ccgmpc.data.design import Estimate
 from ccgmpc.data.validate import zero_order_hold
-from ccgmpc.design.reference import ReferenceBudget, tightened_sets
+from ccgmpc.design.reference import ROUNDING_ROOM, ReferenceBudget, tightened_sets
 from ccgmpc.design.spec import LinearSystem, Spec, SpecError, Vehicle
 from ccgmpc.sets import CCG
 
 AXIS_NAMES = ("x", "y", "z")
-ROUNDING_ROOM = 1e-9
-"""Relative room the estimate's tightening leaves, so that the sound containment check of
-:mod:`ccgmpc.design.estimate` passes despite rounding."""
 
 
 @dataclass(frozen=True)

@@ -64,8 +64,8 @@ def thrust_floor(model: Model) -> tuple[HalfSpace, ...]:
     W is the bound |â|∞ ≤ W of the external-acceleration estimate and a_v the vertical
     acceleration a moving reference uses (0 without them): the sets hold the error
     state, whose true acceleration e_a + ā − â has a_z at most a_v + W higher
-    (:func:`~ccgmpc.design.reference.upward_reach`); r_U is the vehicle's jerk radius
-    r_U + r_j the total u = j̄ + u_e stays in.
+    (:func:`~ccgmpc.design.reference.upward_reach`); the rate bound uses r_U + r_j, the radius
+    the total jerk u = j̄ + u_e stays in (:func:`~ccgmpc.design.reference.vehicle_input_radius`).
     """
     v = model.vehicle
     rows = model.groups.get("acceleration", ())

@@ -26,7 +26,6 @@ docs/export.md.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import re
 import shutil
@@ -38,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ccgmpc.data.codegen_layout import file_sha256
 from ccgmpc.data.conic import ConeRows, ConicProblem
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.runtime import handover as handover_test
@@ -113,7 +113,7 @@ def export_c(
     ctrl = Controller.from_artifacts(
         artifacts, solver="ipm", time_budget=math.inf, source=str(path)
     )
-    build_id = hashlib.sha256(path.read_bytes()).hexdigest()
+    build_id = file_sha256(path)
     solvers = _SolverData(ctrl)
     data = _runtime_data(ctrl, build_id, solvers.residual_maps)
     out = Path(directory)

@@ -46,11 +46,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.flight.vehicle import MIN_THRUST_ACCELERATION
 from ccgmpc.plant.vehicle import CTBR, Vehicle
 
 _E3 = np.array([0.0, 0.0, 1.0])
-MIN_THRUST_ACCELERATION = 1e-6
-"""‖a_T‖ below this (m/s²) leaves the thrust direction undefined; the loop keeps the attitude."""
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ import numpy.typing as npt
 from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig
 from ccgmpc.flight.governor import TrajectoryGovernor
 from ccgmpc.flight.loop import (
+    RATE_TOL,
     FlightLog,
     FlightTick,
     estimate_offset,
@@ -125,7 +126,7 @@ def fly_reference(
                 ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
                 in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
                 bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
-                ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + 1e-9), result.status,
+                ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + RATE_TOL), result.status,
                 triple(estimates[-1]),
             )
         )  # fmt: skip

@@ -186,7 +186,7 @@ class _QocoBackend:
     QOCO's form is min ½zᵀPz + cᵀz s.t. A_eq z = b_eq, h − G z ∈ ℝ₊ˡ × SOC…,
     so the zero-cone rows become (A_eq, b_eq) and the non-negative rows, then
     the second-order rows in their order, become (G, h) (the split of
-    :func:`~ccgmpc.runtime.generated.qoco_rows`).  Indices are int32.
+    :func:`~ccgmpc.data.codegen_layout.qoco_rows`).  Indices are int32.
     The tolerances default to 1e-8 (QOCO's 1e-7 leaves u(0) ~3e-4 off the
     Clarabel solution at the thesis' weights, 1e-9 often ends "inaccurate");
     ``settings`` overrides them.

@@ -123,9 +123,7 @@ class ReadOnlyBuffer:
     def __get__(self, obj: object, owner: type | None = None) -> Any:
         if obj is None:
             return self
-        view = getattr(obj, f"_{self._name}").view()
-        view.flags.writeable = False
-        return view
+        return read_only_view(getattr(obj, f"_{self._name}"))
 
     def __set__(self, obj: object, value: object) -> None:
         raise AttributeError(self._refusal(obj))

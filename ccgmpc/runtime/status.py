@@ -7,8 +7,9 @@ only, never the words:
 
 * :attr:`SolveStatus.usable` — the solver claims a solution (``SOLVED``,
   ``REDUCED_ACCURACY``).  A claim, not a proof: the successor certificate decides.
-* :attr:`SolveStatus.is_verdict` — a certificate that the problem has no solution
-  (Clarabel's primal or dual infeasibility certificate).  Only then does the tick stop
+* :attr:`SolveStatus.is_verdict` — a solver's certificate that the problem has no
+  solution: Clarabel's primal or dual infeasibility certificate, at full or reduced
+  accuracy, or OSQP's (also its "inaccurate" one).  Only then does the tick stop
   retrying an index.  The dense solver's Farkas stop (``FARKAS_HINT``) and the
   divergence stop are hints, not verdicts: the index is retried.
 """

@@ -1,4 +1,4 @@
-"""Half-spaces H = {x : hᵀx ≤ β} against CCGs: a sound containment test and the exact cut.
+"""Half-spaces H = {x : hᵀx ≤ β} against CCGs: a containment test and the exact cut.
 
 A half-space is not bounded, so it is not a CCG; its intersection with a
 bounded CCG Z is one.  If ℓ ≤ min {hᵀx : x ∈ Z} then
@@ -8,7 +8,9 @@ bounded CCG Z is one.  If ℓ ≤ min {hᵀx : x ∈ Z} then
 the generalised intersection (thesis eq. 3.24c) with the interval [ℓ, β], one
 ℓ∞ generator and one equality row more than Z.  Any lower bound ℓ gives the
 same set, so a sound one makes the cut exact.  Containment Z ⊆ H holds iff
-h_Z(h) ≤ β; :meth:`HalfSpace.margin` decides it from an upper bound on h_Z(h).
+h_Z(h) ≤ β; :meth:`HalfSpace.margin` decides it from an upper bound on h_Z(h): exact
+(closed form) for a CCG without equality rows, else a conic bound whose soundness rests
+on the solver's dual residual being below :data:`SUPPORT_SLACK` (not derived here).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ import numpy as np
 from ccgmpc.sets.ccg import CCG, ArrayLike
 
 SUPPORT_SLACK = 1e-7
-"""Relative slack added to a conic support bound (the dual residual is ~1e-8)."""
+"""Relative slack added to a conic support bound.  It covers a dual iterate whose residual
+is ~1e-8 at the solver's tolerances (measured, not derived), so that the weak-duality
+bound of an almost-feasible dual still bounds h_Z from above."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,9 +77,10 @@ class HalfSpace:
 
 
 def support_bound(Z: CCG, direction: np.ndarray) -> float:
-    """A sound upper bound on h_Z(l): the closed form when Z has no equality rows, else
+    """An upper bound on h_Z(l): the closed form (exact) when Z has no equality rows, else
     max(primal, −dual objective) of the conic program plus a relative ``SUPPORT_SLACK``
-    (weak duality); −inf for an empty Z."""
+    (weak duality, sound while the dual residual stays below the slack); −inf for an
+    empty Z."""
     value = float(Z._support_upper(np.asarray(direction, dtype=float)[None, :])[0])
     if Z.is_unconstrained or not np.isfinite(value):
         return value
