@@ -20,6 +20,12 @@
 # and 3.46 + 2.12 horizontally), so the build refuses that combination; a steady wind is
 # then outside the certificate (its drag is outside D).
 #
+# max_generators: 80 caps each tightened set Ŝ_j at 80 generators (an inner
+# approximation that keeps the guarantee, docs/design.md, "Order reduction"): uncapped the
+# sets carry 135-153 generators and the tick at the edge of S_6 cost about 23 ms; capped,
+# about 1.7 ms, with S_6's support function at least 0.998 of the uncapped one's
+# (`python scripts/compare_order.py --spec configs/phantom4pro-cruise.yaml`).
+#
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
 system:
   kind: triple_integrator
@@ -40,6 +46,7 @@ controller:
   n_horizons: 2
   Q: [100, 100, 100, 100, 100, 100, 10, 10, 10]
   R: [0.1, 0.1, 0.1]
+  max_generators: 80
 disturbance:
   box: {position: 0.003, velocity: 0.06, acceleration: 0.1}   # per tick
 reference:

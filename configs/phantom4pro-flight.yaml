@@ -29,6 +29,15 @@
 # Phantom's Q and N = 4, n_horizons = 3 the robust sets are empty beyond j = 8
 # (region of attraction X_12 empty); with these the build passes every claim.
 #
+# max_generators: 50 caps each tightened set Ŝ_j at 50 generators by merging nearly
+# parallel ones (an inner approximation: the guarantee is kept, docs/design.md, "Order
+# reduction").  Uncapped, D's nine generators per term make the terminal set and every
+# S_j carry 168-180 generators and the tick at the edge of S_6 cost 15-30 ms; capped,
+# 0.4-0.6 ms, and S_6's support function is at least 0.981 (median 0.993) of the uncapped
+# one's over 200 random directions (`python scripts/compare_order.py`).  The price, on
+# the linear model: the square takes 84.0 s instead of 83.6 s, the climb and traverse
+# 191.6 s instead of 168.8 s (a cap of 80 costs 3.5 % there, for a 2.2 ms tick).
+#
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
 system:
   kind: triple_integrator
@@ -49,6 +58,7 @@ controller:
   n_horizons: 2
   Q: [100, 100, 100, 100, 100, 100, 10, 10, 10]
   R: [0.1, 0.1, 0.1]
+  max_generators: 50
 disturbance:
   box: {position: 0.0025, velocity: 0.048, acceleration: 0.2}  # per tick
   estimate: {bound: 1.5, rate: 0.05}                          # m/s², per axis

@@ -98,6 +98,30 @@ def test_robust_successor_lands_in_previous_set_for_every_vertex(
                 assert S_prev.contains(model.A @ x + model.B @ u + d + e, tol=MEMBERSHIP_TOL)
 
 
+@pytest.fixture(scope="module")
+def capped(model_of: Callable[[str], Model]) -> tuple[Model, Design]:
+    """configs/phantom4pro-flight.yaml, whose spec caps the tightened sets' generators."""
+    flight = model_of("phantom4pro-flight")
+    assert flight.max_generators is not None
+    return flight, make_design(flight, "robust")
+
+
+def test_capped_sets_keep_the_cap_and_the_robust_step(capped: tuple[Model, Design]) -> None:
+    """Every tightened set of the capped build has ≤ max_generators generators, and the
+    successor of sampled states of S_J lands in S_{J−1} for every vertex of the full box D
+    (512 vertices), u from a separate cvxpy solve into the capped Ŝ_{J−1}."""
+    model, design = capped
+    assert all(T.n_generators <= model.max_generators for T in design.tightened)
+    J = len(design.sequence) - 1
+    vertices = _vertices(model.D)
+    assert len(vertices) == 2**9
+    for x in design.sequence[J].sample(2, rng=J):
+        u = _input_into(model, x, design.tightened[J - 1])
+        assert u is not None
+        for d in vertices:
+            assert design.sequence[J - 1].contains(model.A @ x + model.B @ u + d, tol=1e-8)
+
+
 @pytest.mark.parametrize("j", [1, 5, 12])
 def test_membership_tolerance_rejects_a_point_ten_margins_outside(robust: Design, j: int) -> None:
     """The other side: a point 10ε beyond a support point of S_{j−1} (outside by the support

@@ -27,7 +27,7 @@ geofence: {min: [-5, -5, -6], max: [5, 5, -0.5]}
 start: [0, 0, -2]
 waypoints:
   - {position: [1, 1, -2.5]}
-max_ticks: 120
+max_ticks: 160
 """
 BUDGET = EstimatorConfig(bound=1.5, rate=0.05)
 ROUNDING = 1e-9

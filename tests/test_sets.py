@@ -290,6 +290,84 @@ def test_reduce_preserves_support(d: Drawn, seed: int) -> None:
     assert_close(Z.reduce().support(L), Z.support(L))
 
 
+def _cvxpy_support(Z: CCG, L: np.ndarray) -> np.ndarray:
+    """h_Z(l) for each row l, by a cvxpy conic program (independent of ccgmpc.sets)."""
+    import cvxpy as cp
+
+    out = []
+    for direction in L:
+        xi = cp.Variable(Z.n_generators)
+        cons = [Z.A @ xi == Z.b] if Z.n_constraints else []
+        cons += [cp.norm(xi[sl], "inf" if kind == "linf" else 2) <= 1 for kind, sl in Z.blocks()]
+        prob = cp.Problem(cp.Maximize(direction @ (Z.G @ xi + Z.c)), cons)
+        prob.solve(solver=cp.CLARABEL)
+        out.append(prob.value)
+    return np.array(out)
+
+
+@SETTINGS
+@given(ccgs(), st.integers(1, 4), seeds)
+def test_merge_generators_is_an_inner_approximation(d: Drawn, extra: int, seed: int) -> None:
+    """Z' = Z.merge_generators(q) ⊆ Z: h_Z'(l) ≤ h_Z(l) (cvxpy), at most q generators, and
+    the ℓ2 blocks kept whole."""
+    rng = np.random.default_rng(seed)
+    Z = d.Z
+    G = np.hstack([Z.G, rng.standard_normal((Z.dim, extra + 2))])
+    A = np.hstack([Z.A, rng.standard_normal((Z.n_constraints, extra + 2))])
+    xi0 = np.concatenate([d.xi0, rng.uniform(-0.5, 0.5, extra + 2)])
+    wide = CCG(G, Z.c, A, A @ xi0, [*Z.cones, ("linf", extra + 2)])
+    n_l2 = sum(dim for kind, dim in wide.cones if kind == "l2")
+    q = n_l2 + int(rng.integers(0, wide.n_generators - n_l2))
+    merged = wide.merge_generators(q)
+    assert merged.n_generators <= q
+    assert [dim for kind, dim in merged.cones if kind == "l2"] == [
+        dim for kind, dim in wide.cones if kind == "l2"
+    ]
+    L = directions(Z.dim, m=6, seed=seed % 1000)
+    if merged.is_empty():
+        return
+    assert_le(merged.support(L), _cvxpy_support(wide, L), rtol=1e-5)
+    for x in merged.sample(3, rng=seed):
+        assert wide.contains(x, tol=1e-6)
+
+
+def test_merge_generators_is_exact_for_parallel_generators() -> None:
+    """g, 2g and −g/2 merge into 3.5 g: the support Σ|lᵀg_i| (closed form) is unchanged."""
+    g = np.array([1.0, -2.0, 0.5])
+    G = np.column_stack([g, np.eye(3), 2 * g, -0.5 * g])
+    Z = CCG(G, [0.5, 0.0, -1.0])
+    merged = Z.merge_generators(4)
+    assert merged.n_generators == 4
+    L = np.random.default_rng(0).standard_normal((50, 3))
+    assert_close(merged.support(L), np.abs(L @ G).sum(axis=1) + L @ Z.c)
+
+
+def test_merge_generators_loss_is_at_most_twice_the_orthogonal_part() -> None:
+    """h_j = λ h_k + r: one merge loses at most 2‖r‖ of support in any unit direction, and
+    loses some (the bound has both sides: the loss is positive where the signs differ)."""
+    h_k, h_j = np.array([2.0, 0.0]), np.array([0.6, 0.3])
+    r = h_j - (h_j @ h_k) / (h_k @ h_k) * h_k
+    Z = CCG(np.column_stack([h_k, h_j]), np.zeros(2))
+    merged = Z.merge_generators(1)
+    angles = np.linspace(0.0, 2 * np.pi, 721)
+    L = np.column_stack([np.cos(angles), np.sin(angles)])
+    loss = np.abs(L @ Z.G).sum(axis=1) - np.abs(L @ merged.G).sum(axis=1)
+    assert np.all(loss >= -1e-12) and loss.max() <= 2 * np.linalg.norm(r) + 1e-12
+    assert loss.max() > 0.5 * np.linalg.norm(r)
+
+
+def test_merge_generators_refusals_and_no_op() -> None:
+    Z = CCG.ball(1.0, 3) + CCG.box([1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="ℓ2 blocks alone hold 3"):
+        Z.merge_generators(2)
+    with pytest.raises(ValueError, match="integer"):
+        Z.merge_generators(True)
+    with pytest.raises(ValueError, match="integer"):
+        Z.merge_generators(4.5)  # type: ignore[arg-type]
+    assert Z.merge_generators(6) is Z
+    assert Z.merge_generators(3).cones == (("l2", 3),)
+
+
 def test_reduce_keeps_inconsistent_rows() -> None:
     Z = CCG(np.eye(2), [0.0, 0.0], [[1.0, 0.0], [2.0, 0.0]], [0.5, 1.1])
     assert Z.is_empty()

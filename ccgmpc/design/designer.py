@@ -206,6 +206,7 @@ def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
             model.N * model.n_horizons,
             SOLVER_MARGIN,
             thrust_floor(model),
+            model.max_generators,
         )
     except ValueError as err:
         raise NoRobustDesign(

@@ -77,7 +77,8 @@ class Model:
     diagonal (empty for a linear system) and ``estimate`` the budget (W, δ) of the
     external-acceleration estimate (None: no estimate; X is then not tightened);
     ``reference`` the budget of a moving reference (None: hover at a setpoint), by which
-    X and U are tightened.
+    X and U are tightened; ``max_generators`` the spec's cap on the generators of each
+    tightened set of the robust sequence (None: no cap).
     """
 
     name: str
@@ -103,6 +104,7 @@ class Model:
     drag: np.ndarray = field(default_factory=lambda: np.zeros(0))
     estimate: Estimate | None = None
     reference: ReferenceBudget | None = None
+    max_generators: int | None = None
 
     @property
     def n_x(self) -> int:
@@ -192,7 +194,7 @@ def build_model(spec: Spec) -> Model:
         X=X, U=U, D=D, terminal=terminal, groups=groups,
         state_labels=state_labels, input_labels=input_labels,
         terminal_terms=c.terminal_terms, vehicle=spec.vehicle, drag=drag, estimate=estimate,
-        reference=reference,
+        reference=reference, max_generators=c.max_generators,
     )  # fmt: skip
 
 

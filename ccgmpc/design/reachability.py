@@ -193,22 +193,27 @@ def robust_sequence(
     steps: int,
     solver_margin: float = 1e-6,
     floors: Sequence[HalfSpace] = (),
+    max_generators: int | None = None,
 ) -> RobustSequence:
     """S_j = X ∩ H_1 ∩ … ∩ H_f ∩ (A⁻¹ Ŝ_{j−1} ⊕ (−A⁻¹B)U), Ŝ_{j−1} ⊆ S_{j−1} ⊖ (D ⊕ ε B∞).
 
     ε = ``solver_margin``; H_i are the half-spaces ``floors`` (the thrust floor of
     :func:`ccgmpc.design.thrust.thrust_floor`), cut exactly by :meth:`HalfSpace.cut`.
-    A smaller S_j keeps the step's proof: each of its states still has a u ∈ U
-    with A x + B u + d ∈ S_{j−1} for every d ∈ D.
+    With ``max_generators``, Ŝ_{j−1} is the inner order reduction
+    :meth:`~ccgmpc.sets.CCG.merge_generators` of the Pontryagin step's set, and the
+    recursion continues from it.
+    A smaller Ŝ_{j−1} or S_j keeps the step's proof: each state of S_j still has a
+    u ∈ U with A x + B u + d ∈ S_{j−1} for every d ∈ D.
     """
     A_inv = _inverse(A)
     sets, tight, shrink, residual = [terminal], [], [], 0.0
     for _ in range(steps):
         step = pontryagin_inner(sets[-1], D, solver_margin)
-        tight.append(step.set)
+        inner = step.set if max_generators is None else step.set.merge_generators(max_generators)
+        tight.append(inner)
         shrink.append(step.max_shrink)
         residual = max(residual, step.residual)
-        S = intersect_admissible(backward_step(step.set, A_inv, B, U), X)
+        S = intersect_admissible(backward_step(inner, A_inv, B, U), X)
         for H in floors:
             S = H.cut(S)
         sets.append(S.reduce())

@@ -16,7 +16,9 @@ The disturbance of a triple integrator is either ``Dmax`` (per-step bound on
 each acceleration, eq. 4.11) or ``box`` (per-step half-widths on position,
 velocity and acceleration: D = box(h_p) × box(h_v) × box(h_a)).
 ``controller.terminal_terms`` fixes the number of terms k of the certified
-terminal set Ω_k (default: the smallest admissible k).  ``model.drag`` adds a
+terminal set Ω_k (default: the smallest admissible k), and
+``controller.max_generators`` caps the order of the robust sets (an inner
+approximation, docs/design.md, "Order reduction").  ``model.drag`` adds a
 linear drag v̇ = a − K_d v per axis (K_d = diag(drag) in 1/s, default 0: the
 triple integrator), and ``disturbance.estimate: {bound: W, rate: δ}`` declares
 an onboard estimate â of the external acceleration with |â|∞ ≤ W and
@@ -192,6 +194,7 @@ EstimateRate = _physical(0.0, 100.0, "m/s²", "a per-tick step of the estimate o
 SamplingTime = _physical(1e-4, 10.0, "s", "sampling from 10 kHz down to one sample per 10 s")
 Horizon = Annotated[int, Field(ge=1, le=50)]
 TerminalTerms = Annotated[int, Field(ge=1, le=100)]
+MaxGenerators = Annotated[int, Field(ge=1, le=10_000)]
 MAX_THRUST_TO_WEIGHT = 20.0
 MAX_JERK = 1e5
 MIN_WEIGHT_RATIO = 1e-12
@@ -432,7 +435,10 @@ class ControllerSpec(_Section):
     ``N`` is the MPC horizon, ``n_horizons`` the number of horizons in the
     backward sequence (its length is N·n_horizons ≤ :data:`MAX_SEQUENCE`), and
     ``terminal_terms`` the number of terms k of the certified terminal set Ω_k
-    (default: the smallest k whose set fits in X and U with a margin).
+    (default: the smallest k whose set fits in X and U with a margin), and
+    ``max_generators`` caps the generators of each tightened set Ŝ_j of a robust
+    build by :meth:`~ccgmpc.sets.CCG.merge_generators` (an inner approximation, so
+    the guarantee is kept; default: no cap).
     """
 
     Ts: SamplingTime
@@ -441,6 +447,7 @@ class ControllerSpec(_Section):
     Q: WeightMatrix
     R: WeightMatrix
     terminal_terms: TerminalTerms | None = None
+    max_generators: MaxGenerators | None = None
 
     @model_validator(mode="after")
     def _sequence_length(self) -> ControllerSpec:

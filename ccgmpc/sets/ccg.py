@@ -71,6 +71,31 @@ def _as_vector(value: ArrayLike, name: str, size: int | None = None) -> np.ndarr
     return arr
 
 
+def _merge_columns(H: np.ndarray, keep: int) -> np.ndarray:
+    """Merge columns of H in place down to ``keep`` (:meth:`CCG.merge_generators`): the
+    mask of the columns left, each merged column h_k + s h_j stored in column k."""
+    n = H.shape[1]
+    alive = np.ones(n, dtype=bool)
+    dots = H.T @ H
+    for _ in range(n - keep):
+        if keep == 0:
+            alive[:] = False
+            break
+        sq = np.diag(dots).copy()
+        small, big = np.minimum.outer(sq, sq), np.maximum.outer(sq, sq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cost = small - np.where(big > 0, dots**2 / big, 0.0)
+        cost[~alive] = np.inf
+        cost[:, ~alive] = np.inf
+        np.fill_diagonal(cost, np.inf)
+        a, b = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        j, k = (a, b) if sq[a] <= sq[b] else (b, a)
+        H[:, k] += np.copysign(1.0, dots[j, k]) * H[:, j]
+        alive[j] = False
+        dots[:, k] = dots[k, :] = H.T @ H[:, k]
+    return alive
+
+
 def _normalise_cones(cones: Sequence[tuple[str, int]] | None, n_gen: int) -> tuple[Block, ...]:
     """Validate a block list against ξ and merge adjacent ℓ∞ blocks (a box of boxes is a box)."""
     blocks = [("linf", n_gen)] if cones is None else [(str(k), d) for k, d in cones]
@@ -290,6 +315,49 @@ class CCG:
         G, A = self.G[:, used], self.A[:, used]
         A, b = _row_basis(A, self.b, tol, a_tol)
         return CCG(G, self.c, A, b, kept_cones)
+
+    def merge_generators(self, max_generators: int) -> CCG:
+        """An inner approximation with at most ``max_generators`` generators.
+
+        Tying two ℓ∞ coordinates, ξ_j = s ξ_k with s = ±1, keeps every other
+        coordinate free and |ξ_j| = |ξ_k| ≤ 1, so it restricts ξ to a subset of
+        the feasible ones: the set with the lifted column h_k = [g_k; a_k] of G
+        and A replaced by h_k + s h_j and column j removed is contained in Z,
+        whatever the constraints A ξ = b.  Parallel columns, h_j = λ h_k, merge
+        exactly (ξ_k h_k + ξ_j h_j spans [−1 − |λ|, 1 + |λ|] h_k).  Writing
+        h_j = λ h_k + r with r ⊥ h_k (h_j the shorter), the support function of
+        the lifted zonotope drops by at most 2‖r‖ in any unit direction; each
+        merge takes the pair of ℓ∞ columns with the smallest ‖r‖, s = sign(h_kᵀh_j)
+        (O(n²) per merge for n columns).  ℓ2 blocks are kept whole; ValueError
+        when they alone hold more than ``max_generators`` generators.
+        """
+        if isinstance(max_generators, bool) or int(max_generators) != max_generators:
+            raise ValueError(f"max_generators must be an integer, got {max_generators!r}")
+        linf = np.zeros(self.n_generators, dtype=bool)
+        for kind, sl in self.blocks():
+            linf[sl] = kind == "linf"
+        keep_linf = int(max_generators) - int((~linf).sum())
+        if keep_linf < 0:
+            raise ValueError(
+                f"the ℓ2 blocks alone hold {int((~linf).sum())} generators, more than "
+                f"max_generators = {max_generators}"
+            )
+        if linf.sum() <= keep_linf:
+            return self
+        H = np.vstack([self.G, self.A])[:, linf].copy()
+        alive = _merge_columns(H, keep_linf)
+        cols, cones, start = [], [], 0
+        for kind, sl in self.blocks():
+            if kind == "linf":
+                kept = np.flatnonzero(alive[start : start + (sl.stop - sl.start)]) + start
+                cols.append(H[:, kept])
+                start += sl.stop - sl.start
+                cones.append(("linf", kept.size))
+            else:
+                cols.append(np.vstack([self.G[:, sl], self.A[:, sl]]))
+                cones.append((kind, sl.stop - sl.start))
+        lifted = np.hstack(cols)
+        return CCG(lifted[: self.dim], self.c, lifted[self.dim :], self.b, cones)
 
     def __add__(self, other: CCG | ArrayLike) -> CCG:
         if isinstance(other, CCG):
