@@ -4,7 +4,7 @@ Usage::
 
     python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
         [--backend clarabel|ipm|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
-        [--no-cvxpy] [--index J [--trajectory TICKS]]
+        [--no-cvxpy] [--index J [--pull 1e-7 1e-9] [--trajectory TICKS]]
 
 States: for every problem index, boundary points (support points pulled in by
 1e-6, as in :func:`ccgmpc.sim.linear.start_state`) and interior samples of the
@@ -13,7 +13,9 @@ choice is that problem; plus samples of the terminal set (the LQR path).
 With ``--index m`` instead: the edge of S_m only, where the reference governor
 keeps the state in cruise (m = J, stepped at k = 0): support points x* in
 random directions scaled towards the set's central point c₀ to
-c₀ + (1 − δ)(x* − c₀), half with δ = 1e-7 and half with δ = 1e-9; the default
+c₀ + (1 − δ)(x* − c₀), split evenly over ``--pull`` (default δ = 1e-7 and 1e-9;
+``--pull 1e-3`` is where the governor's advance leaves the state, its
+``ADVANCE_DEPTH``); the default
 states are stepped too, in the same passes, as the baseline of the ratios
 ``step_over_baseline`` (edge p50/p99/max over baseline p50/p99/max), which the
 machine's load cancels from; every other figure is over the edge states.
@@ -105,18 +107,24 @@ EDGE_PULLS = (1e-7, 1e-9)
 
 
 def edge_states(
-    c: Controller, index: int, samples: int, rng: np.random.Generator
+    c: Controller,
+    index: int,
+    samples: int,
+    rng: np.random.Generator,
+    pulls: tuple[float, ...] = EDGE_PULLS,
 ) -> list[tuple[str, int, np.ndarray]]:
     """(kind, tick, state) triples on the edge of S_index, stepped at the tick whose first
-    choice is problem ``index`` (k = 0 for index J), ``samples`` split over ``EDGE_PULLS``."""
+    choice is problem ``index`` (k = 0 for index J), ``samples`` split over ``pulls``."""
     if c.mode != "robust" or index not in c.indices:
         raise ValueError(f"--index needs a robust build and one of its indices {list(c.indices)}")
     S = c.sequence[index]
     centre = S.center_point()
     k = c.sequence_length - index
     out: list[tuple[str, int, np.ndarray]] = []
-    for pull in EDGE_PULLS:
-        for d in rng.standard_normal((max(1, samples // len(EDGE_PULLS)), S.dim)):
+    if not pulls or not all(0.0 < p < 1.0 for p in pulls):
+        raise ValueError(f"--pull takes numbers in (0, 1), got {list(pulls)}")
+    for pull in pulls:
+        for d in rng.standard_normal((max(1, samples // len(pulls)), S.dim)):
             x = centre + (1 - pull) * (S.support_point(d / np.linalg.norm(d)) - centre)
             out.append((f"edge, pulled in by {pull:g}", k, x))
     return out
@@ -187,6 +195,7 @@ def run(
     cvxpy: bool,
     index: int | None = None,
     trajectory: int | None = None,
+    pulls: tuple[float, ...] = EDGE_PULLS,
 ) -> dict[str, Any]:
     """Every timing and accuracy figure of the benchmark, as a JSON-ready dict; with
     ``index`` on the edge of S_index only (:func:`edge_states`), with ``trajectory`` as
@@ -199,7 +208,7 @@ def run(
     states = sample_states(c, samples, rng)
     if index is not None:
         tested = (
-            edge_states(c, index, samples, rng)
+            edge_states(c, index, samples, rng, pulls)
             if trajectory is None
             else trajectory_states(c, index, samples, trajectory, rng)
         )
@@ -498,6 +507,14 @@ def main() -> None:
         help="states on the edge of S_INDEX only, at the tick that picks problem INDEX",
     )
     parser.add_argument(
+        "--pull",
+        type=float,
+        nargs="+",
+        default=list(EDGE_PULLS),
+        metavar="DELTA",
+        help="with --index: edge states c₀ + (1 − δ)(x* − c₀) for each δ (default 1e-7 1e-9)",
+    )
+    parser.add_argument(
         "--trajectory",
         type=int,
         default=None,
@@ -514,6 +531,7 @@ def main() -> None:
             not args.no_cvxpy,
             args.index,
             args.trajectory,
+            tuple(args.pull),
         )
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None

@@ -49,3 +49,16 @@ def test_trajectory_needs_an_index_and_a_tick(bench: ModuleType, cache_file: Pat
     c = Controller.load(cache_file)
     with pytest.raises(ValueError, match="at least one tick"):
         bench.trajectory_states(c, c.sequence_length, 4, 0, np.random.default_rng(0))
+
+
+def test_edge_states_at_the_governors_margin(bench: ModuleType, cache_file: Path) -> None:
+    """``--pull 1e-3``: states strictly inside S_J, deeper than the default edge states (whose
+    depth is within 1e-6 of 1), labelled by their pull; a pull outside (0, 1) is refused."""
+    c = Controller.load(cache_file)
+    J = c.sequence_length
+    margin = bench.edge_states(c, J, 6, np.random.default_rng(1), (1e-3,))
+    assert {kind for kind, _, _ in margin} == {"edge, pulled in by 0.001"} and len(margin) == 6
+    for _, k, x in margin:
+        assert k == 0 and 0.99 < c.sequence[J].membership_depth(x) < 1.0 - 1e-5
+    with pytest.raises(ValueError, match="--pull takes numbers in"):
+        bench.edge_states(c, J, 6, np.random.default_rng(1), (0.0,))

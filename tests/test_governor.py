@@ -8,6 +8,7 @@ import pytest
 
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.flight.governor import (
+    ADVANCE_DEPTH,
     LineProblem,
     ReferenceGovernor,
     ReferencePath,
@@ -29,15 +30,15 @@ waypoints:
 """
 
 
-def _inside(S: CCG, x: np.ndarray, tol: float = 1e-6) -> bool:
-    """x ∈ S by a cvxpy feasibility program: G ξ + c = x, A ξ = b, block norms ≤ 1 + tol."""
+def _inside(S: CCG, x: np.ndarray, tol: float = 1e-6, radius: float = 1.0) -> bool:
+    """x ∈ S by a cvxpy feasibility program: G ξ + c = x, A ξ = b, block norms ≤ radius + tol."""
     xi = cp.Variable(S.n_generators)
     constraints = [S.G @ xi + S.c == x]
     if S.n_constraints:
         constraints.append(S.A @ xi == S.b)
     for kind, sl in S.blocks():
         norm = cp.norm(xi[sl], "inf" if kind == "linf" else 2)
-        constraints.append(norm <= 1 + tol)
+        constraints.append(norm <= radius + tol)
     problem = cp.Problem(cp.Minimize(0), constraints)
     problem.solve(solver=cp.CLARABEL)
     return problem.status == cp.OPTIMAL
@@ -86,6 +87,20 @@ def test_setpoint_never_moves_backwards_and_stays_on_the_path(flown) -> None:
     assert np.allclose(refs[:, 0], s) and np.allclose(refs[:, 1:], 0.0)
     J = controller.sequence_length
     assert all(t.certified_index == J for t in log.ticks if t.advanced)
+
+
+def test_advances_keep_the_cruise_margin_and_reach_it(flown) -> None:
+    """Both sides of ADVANCE_DEPTH: after every advance e = x − x̄(r) has depth ≤ ρ in S_J
+    (block norms ≤ ρ, cvxpy), and where the set limited the advance (not the path's end) it
+    is within 10⁻³ of that depth, not deeper."""
+    controller, _, log = flown
+    S_J = controller.sequence[-1]
+    advanced = [k for k, t in enumerate(log.ticks) if t.advanced and t.s < 30.0 - 1e-9]
+    assert len(advanced) > 20
+    for k in advanced[::6]:
+        e = log.states[k] - np.r_[log.references[k], np.zeros(6)]
+        assert _inside(S_J, e, tol=1e-7, radius=ADVANCE_DEPTH), k
+        assert not _inside(S_J, e, tol=0.0, radius=ADVANCE_DEPTH - 1e-3), k
 
 
 def test_line_problem_matches_bisection_with_independent_membership(cache_file) -> None:

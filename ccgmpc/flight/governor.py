@@ -9,13 +9,15 @@ e⁺ ∈ S_{m−1} for every d ∈ D (``sequence.robust`` claim).
 **Rule.**  The governor keeps the path position s (arclength, r = r(s)) and a
 certified index m with e ∈ S_m (m = 0: e ∈ F).  Each tick, with state x:
 
-1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J}, s_cap = the end
-   of the path or s + v_max·Ts, by one conic program per path segment
+1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J^ρ}, s_cap = the end
+   of the path or s + v_max·Ts, S_J^ρ = {G ξ + c : A ξ = b, ‖ξ_b‖ ≤ ρ} ⊆ S_J the
+   points of depth ≤ ρ = ``ADVANCE_DEPTH``, by one conic program per path segment
    (:class:`LineProblem`; on a segment the feasible σ form an interval, the
-   preimage of the convex S_J under an affine map).  The candidate is accepted
+   preimage of a convex set under an affine map).  The candidate is accepted
    only if the membership depth of x − x̄(r(s′)) in S_J, recomputed by an
-   independent conic program, is ≤ 1 − 10⁻⁶; otherwise it is pulled towards s
-   and re-checked.  On acceptance s ← s′ and m ← J.
+   independent conic program, is ≤ ρ; otherwise it is pulled towards s and
+   re-checked.  On acceptance s ← s′ and
+   m ← J.
 2. *Keep.*  Otherwise r and m stay.
 3. The controller solves problem m first (tick k = J − m); after its step,
    m ← i − 1 if it solved problem i, m ← 0 after an LQR step (e ∈ F, which F's
@@ -53,8 +55,15 @@ from ccgmpc.sets._conic import SOLVED, _block_rows
 from ccgmpc.sets.solver import clarabel_settings
 
 ACCEPT_DEPTH = 1.0 - 1e-6
-"""An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J (strictly inside)."""
-LINE_RADIUS = 1.0 - 2e-6
+"""A state is in S_m when its depth there is ≤ this (strictly inside): the start, and the
+return of the invariant after a fallback."""
+ADVANCE_DEPTH = 1.0 - 1e-3
+"""An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J.  At the very edge of
+S_J problem J's feasible set shrinks to a point and the dense interior-point solver needs
+about twice the iterations (20–23 against 10–12 at depth 0.999 on configs/phantom4pro.yaml,
+``python scripts/bench_step.py FILE --index 12 --pull 1e-3``): the margin halves the cruise
+tick for 0.1 % of the region's scale."""
+LINE_RADIUS = ADVANCE_DEPTH - 1e-6
 """The line search looks for the furthest point of depth ≤ this, so that its candidate
 usually passes the acceptance check at once."""
 PULL_BACK = (1e-6, 1e-4, 1e-2, 0.1, 0.5)
@@ -282,7 +291,7 @@ class ReferenceGovernor(CertifiedIndex):
             if s <= lo + 1e-12:
                 return None
             depth = self.region_depth(x, s)
-            if depth <= ACCEPT_DEPTH:
+            if depth <= ADVANCE_DEPTH:
                 return s, depth
         return None
 
