@@ -175,3 +175,57 @@ def test_hover_setpoint_is_a_one_waypoint_mission(cache_file) -> None:
     e = log.states[-1] - np.r_[0.4, 0.0, -1.0, np.zeros(6)]
     assert _inside(controller.terminal, e)
     assert abs(plant.estimate().yaw - 1.0) < 0.5 * 1.0
+
+
+CORNER = """
+frame: ned
+geofence: {{min: [-10, -10, -10], max: [20, 20, 10]}}
+waypoints:
+  - {{position: [0, 0, 0]}}
+  - {{position: [8, 0, 0]}}
+  - {{position: [8, 8, 0]}}
+acceptance_radius: {radius}
+"""
+
+
+@pytest.fixture(scope="module")
+def corner_flights(cache_file):
+    """The same 90° corner flown with the default hold (0.3 m) and without, vertex d."""
+    artifacts = read_artifacts(cache_file)
+    controller = Controller.from_artifacts(artifacts)
+    vehicle = Vehicle.from_artifacts(artifacts)
+    logs = {}
+    for radius in ("0.3", "null"):
+        mission = parse_mission(CORNER.format(radius=radius), f"corner {radius}")
+        plant = LinearPlant(controller, "vertex", np.random.default_rng(3))
+        logs[radius] = fly(controller, vehicle, mission, plant, disturbance="vertex", hold_ticks=2)
+    return controller, logs
+
+
+def _past_the_corner_early(controller, log) -> list[bool]:
+    """Per tick with the setpoint past the corner w = (8, 0, 0): was the vehicle still
+    farther than 0.3 m from w and outside w's terminal set (cvxpy)?  Only the first tick of
+    each pass is decisive, so every tick is tested until the first one past the corner."""
+    w = np.array([8.0, 0.0, 0.0])
+    out = []
+    for k, tick in enumerate(log.ticks):
+        if tick.s <= 8.0 + 1e-9:
+            continue
+        e = log.states[k] - np.r_[w, np.zeros(6)]
+        out.append(np.linalg.norm(e[:3]) > 0.3 and not _inside(controller.terminal, e))
+        break
+    return out
+
+
+def test_the_setpoint_waits_at_a_corner_until_the_vehicle_reaches_it(corner_flights) -> None:
+    """Both sides of the hold: with acceptance_radius 0.3 the first tick whose setpoint is
+    past the corner starts from a vehicle within 0.3 m of it or in its terminal set, and the
+    mission completes (no stall); with null the setpoint turns the corner while the vehicle
+    is still away from it, and the mission is faster."""
+    controller, logs = corner_flights
+    held, free = logs["0.3"], logs["null"]
+    assert held.goal_reached and free.goal_reached
+    assert held.constraint_violations == 0 and held.violations["fallback"] == 0
+    assert _past_the_corner_early(controller, held) == [False]
+    assert _past_the_corner_early(controller, free) == [True]
+    assert len(free.ticks) < len(held.ticks)

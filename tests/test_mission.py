@@ -36,6 +36,7 @@ def test_enu_positions_and_yaws_become_ned() -> None:
 def test_ned_is_the_default_and_the_start_defaults_to_the_first_waypoint() -> None:
     mission = parse_mission(FENCE + "waypoints: [{position: [1, 2, 3]}, {position: [4, 5, 6]}]")
     assert mission.frame == "ned" and mission.max_ticks == 3000 and mission.max_speed is None
+    assert mission.acceptance_radius == 0.3
     assert np.allclose(mission.path_ned(), [[1, 2, 3], [1, 2, 3], [4, 5, 6]])
 
 
@@ -48,6 +49,9 @@ def test_ned_is_the_default_and_the_start_defaults_to_the_first_waypoint() -> No
         (FENCE + "start: [0, 0, 9]\nwaypoints: [{position: [0, 0, 2]}]", "start"),
         ("geofence: {min: [0, 0, 1], max: [1, 1, 1]}\nwaypoints: [{position: [0, 0, 1]}]",
          "geofence.max[2]"),
+        (FENCE + "acceptance_radius: 0\nwaypoints: [{position: [0, 0, 2]}]", "acceptance_radius"),
+        (FENCE + "acceptance_radius: -1\nwaypoints: [{position: [0, 0, 2]}]",
+         "acceptance_radius"),
     ],
 )  # fmt: skip
 def test_errors_name_the_field(text: str, field: str) -> None:

@@ -139,7 +139,7 @@ def fly(
         path = mission_path(plan)
         limits = artifacts.reference
         if limits is None:
-            ReferenceGovernor(controller, path, plan.max_speed)
+            ReferenceGovernor(controller, path, plan.max_speed, plan.acceptance_radius)
             reference = None
         else:
             reference = mission_plan(controller, plan, limits)

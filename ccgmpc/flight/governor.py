@@ -23,6 +23,13 @@ certified index m with e ∈ S_m (m = 0: e ∈ F).  Each tick, with state x:
    m ← i − 1 if it solved problem i, m ← 0 after an LQR step (e ∈ F, which F's
    certified robust invariance keeps).
 
+Holding r at a corner w never stalls the mission: with r = w the step-3 rule
+brings e into F within J ticks (invariant below), which releases the hold.  It
+keeps the setpoint from turning the corner while the vehicle still lags behind
+it: the error vector would turn with it, and the controller answer with a jerk
+step of up to 2r_U, whose lag in the vehicle's thrust and attitude is the
+largest residual of a flight (docs/simulator.md).
+
 **Invariant.**  At every tick e ∈ S_m with 0 ≤ m ≤ J, so some problem of the
 ladder is feasible (never the fallback) under every d ∈ D.  s never decreases,
 and once s = L (the final waypoint) at most J ticks pass before e ∈ F, where it
@@ -191,19 +198,28 @@ class ReferenceGovernor(CertifiedIndex):
     """The rule of the module docstring for one controller and one path.
 
     ``max_speed`` (m/s) caps the setpoint's speed: s′ ≤ s + max_speed·Ts.
-    Needs a robust-mode controller (the invariant uses the ``sequence.robust``
-    claim under every d ∈ D).
+    ``acceptance_radius`` (m) holds r at each corner until the vehicle is that
+    close to it or x − x̄(corner) ∈ F (None: no hold).  Needs a robust-mode
+    controller (the invariant uses the ``sequence.robust`` claim under every d ∈ D).
     """
 
     def __init__(
-        self, controller: Controller, path: ReferencePath, max_speed: float | None = None
+        self,
+        controller: Controller,
+        path: ReferencePath,
+        max_speed: float | None = None,
+        acceptance_radius: float | None = None,
     ) -> None:
         super().__init__(controller)
-        if max_speed is not None and not (np.isfinite(max_speed) and max_speed > 0):
-            raise ValueError(f"max_speed must be a positive number of m/s, got {max_speed}")
+        for name, value in (("max_speed", max_speed), ("acceptance_radius", acceptance_radius)):
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value}")
         self.path = path
         self.max_speed = max_speed
+        self.acceptance_radius = acceptance_radius
         self._lines: dict[int, LineProblem] = {}
+        self._terminal = MembershipSolver(controller.terminal)
+        self._reached = 0
         self.s = 0.0
 
     @staticmethod
@@ -217,7 +233,7 @@ class ReferenceGovernor(CertifiedIndex):
 
     def start(self, x0: npt.ArrayLike) -> Decision:
         """Begin at s = 0; ValueError unless x0 − x̄(r(0)) lies in S_J (then m = J)."""
-        self.s, self.index = 0.0, -1
+        self.s, self.index, self._reached = 0.0, -1, 0
         depth = self.region_depth(x0, 0.0)
         if not depth <= ACCEPT_DEPTH:
             raise ValueError(
@@ -256,6 +272,7 @@ class ReferenceGovernor(CertifiedIndex):
         cap = path.length
         if self.max_speed is not None:
             cap = min(cap, self.s + self.max_speed * self.controller.Ts)
+        cap = min(cap, self._corner_cap(x))
         best, best_depth = self.s, float("nan")
         lo = self.s
         while lo < cap:
@@ -269,6 +286,24 @@ class ReferenceGovernor(CertifiedIndex):
                 break
             lo = hi
         return best, best_depth
+
+    def _corner_cap(self, x: np.ndarray) -> float:
+        """The arclength of the first corner ahead that the vehicle has not reached (∞ if
+        none, or without an acceptance radius); a corner is reached once ‖p − w‖ ≤ the
+        acceptance radius or x − x̄(w) ∈ F, and stays reached."""
+        if self.acceptance_radius is None:
+            return float("inf")
+        path = self.path
+        corner = max(int(np.searchsorted(path.cumulative, self.s, side="left")), 1)
+        while corner < len(path.points) - 1:
+            if corner > self._reached:
+                w = path.points[corner]
+                near = float(np.linalg.norm(x[:3] - w)) <= self.acceptance_radius
+                if not near and self._terminal.depth(x - self.setpoint(w)) > ACCEPT_DEPTH:
+                    return float(path.cumulative[corner])
+                self._reached = corner
+            corner += 1
+        return float("inf")
 
     def _furthest_on_segment(
         self, x: np.ndarray, i: int, lo: float, hi: float

@@ -319,7 +319,7 @@ def fly(
     """
     c = controller
     path = mission_path(mission)
-    governor = ReferenceGovernor(c, path, mission.max_speed)
+    governor = ReferenceGovernor(c, path, mission.max_speed, mission.acceptance_radius)
     fence_lo, fence_hi = mission.geofence_ned()
     acc = c.groups.get("acceleration", (6, 7, 8))
     observer = (

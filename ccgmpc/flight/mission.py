@@ -13,13 +13,16 @@ Example (``configs/missions/square.yaml``)::
     max_ticks: 3000
 
 The name defaults to the file stem; ``max_speed`` (m/s, optional) caps the
-setpoint's speed.  The vehicle starts hovering at ``start`` (default: the first waypoint).  All
-positions are absolute, in ``frame``; :meth:`Mission.path_ned` gives them in the
-model's NED frame.  :func:`load_mission` and :func:`parse_mission` validate a
-file; every problem is one :class:`MissionError` line ``field: problem; fix``
-(the translator of :mod:`ccgmpc.data.documents`).  The geofence is an
-axis-aligned box that must contain the start and every waypoint; what it
-certifies about the flown path is stated in docs/flight.md.
+setpoint's speed; ``acceptance_radius`` (m, default 0.3; ``null``: none) holds the
+setpoint at each corner until the vehicle is that close to it or settled in the
+corner's terminal set (PX4's acceptance radius, docs/flight.md).  The vehicle
+starts hovering at ``start`` (default: the first waypoint).  All positions are
+absolute, in ``frame``; :meth:`Mission.path_ned` gives them in the model's NED
+frame.  :func:`load_mission` and :func:`parse_mission` validate a file; every
+problem is one :class:`MissionError` line ``field: problem; fix`` (the
+translator of :mod:`ccgmpc.data.documents`).  The geofence is an axis-aligned
+box that must contain the start and every waypoint; what it certifies about the
+flown path is stated in docs/flight.md.
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ from ccgmpc.data.documents import FieldError, load_yaml_document, validate_docum
 from ccgmpc.plant.frames import enu_to_ned
 
 MAX_WAYPOINTS = 1000
+ACCEPTANCE_RADIUS = 0.3
+"""m: the default acceptance radius of a corner waypoint (module docstring)."""
 
 
 def _three(value: list[float]) -> list[float]:
@@ -97,6 +102,7 @@ class Mission(_Section):
     start: Position | None = None
     waypoints: Annotated[list[Waypoint], AfterValidator(_waypoint_count)]
     max_speed: PositiveFloat | None = None
+    acceptance_radius: PositiveFloat | None = ACCEPTANCE_RADIUS
     max_ticks: int = Field(default=3000, ge=1, le=1_000_000)
 
     @model_validator(mode="after")
