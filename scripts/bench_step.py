@@ -14,8 +14,7 @@ With ``--index m`` instead: the edge of S_m only, where the reference governor
 keeps the state in cruise (m = J, stepped at k = 0): support points x* in
 random directions scaled towards the set's central point c₀ to
 c₀ + (1 − δ)(x* − c₀), split evenly over ``--pull`` (default δ = 1e-7 and 1e-9;
-``--pull 1e-3`` is where the governor's advance leaves the state, its
-``ADVANCE_DEPTH``); the default
+``--pull 1e-3`` measures how fast the tick recovers away from the very edge); the default
 states are stepped too, in the same passes, as the baseline of the ratios
 ``step_over_baseline`` (edge p50/p99/max over baseline p50/p99/max), which the
 machine's load cancels from; every other figure is over the edge states.

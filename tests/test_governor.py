@@ -8,7 +8,6 @@ import pytest
 
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.flight.governor import (
-    ADVANCE_DEPTH,
     LineProblem,
     ReferenceGovernor,
     ReferencePath,
@@ -87,20 +86,6 @@ def test_setpoint_never_moves_backwards_and_stays_on_the_path(flown) -> None:
     assert np.allclose(refs[:, 0], s) and np.allclose(refs[:, 1:], 0.0)
     J = controller.sequence_length
     assert all(t.certified_index == J for t in log.ticks if t.advanced)
-
-
-def test_advances_keep_the_cruise_margin_and_reach_it(flown) -> None:
-    """Both sides of ADVANCE_DEPTH: after every advance e = x − x̄(r) has depth ≤ ρ in S_J
-    (block norms ≤ ρ, cvxpy), and where the set limited the advance (not the path's end) it
-    is within 10⁻³ of that depth, not deeper."""
-    controller, _, log = flown
-    S_J = controller.sequence[-1]
-    advanced = [k for k, t in enumerate(log.ticks) if t.advanced and t.s < 30.0 - 1e-9]
-    assert len(advanced) > 20
-    for k in advanced[::6]:
-        e = log.states[k] - np.r_[log.references[k], np.zeros(6)]
-        assert _inside(S_J, e, tol=1e-7, radius=ADVANCE_DEPTH), k
-        assert not _inside(S_J, e, tol=0.0, radius=ADVANCE_DEPTH - 1e-3), k
 
 
 def test_line_problem_matches_bisection_with_independent_membership(cache_file) -> None:
@@ -229,3 +214,23 @@ def test_the_setpoint_waits_at_a_corner_until_the_vehicle_reaches_it(corner_flig
     assert _past_the_corner_early(controller, held) == [False]
     assert _past_the_corner_early(controller, free) == [True]
     assert len(free.ticks) < len(held.ticks)
+
+
+def test_the_setpoint_accelerates_at_most_max_acceleration(cache_file) -> None:
+    """Both sides of max_acceleration: with 3 m/s² every advance exceeds the last by at most
+    3·Ts² (the first from rest included); with null the first advance alone is larger."""
+    artifacts = read_artifacts(cache_file)
+    controller = Controller.from_artifacts(artifacts)
+    vehicle = Vehicle.from_artifacts(artifacts)
+    steps = {}
+    for limit in ("3", "null"):
+        text = CORNER.format(radius="0.3") + f"max_acceleration: {limit}\nmax_ticks: 60\n"
+        mission = parse_mission(text, f"ramp {limit}")
+        plant = LinearPlant(controller, "none", np.random.default_rng(0))
+        log = fly(controller, vehicle, mission, plant, hold_ticks=0)
+        s = np.array([0.0, *(t.s for t in log.ticks)])
+        steps[limit] = np.diff(s)
+    bound = 3.0 * controller.Ts**2
+    assert np.all(np.diff(np.r_[0.0, steps["3"]]) <= bound + 1e-12)
+    assert steps["3"].max() > 10 * bound  # the limit shapes the start, it does not stall
+    assert steps["null"][0] > 2 * bound

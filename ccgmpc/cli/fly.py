@@ -139,7 +139,9 @@ def fly(
         path = mission_path(plan)
         limits = artifacts.reference
         if limits is None:
-            ReferenceGovernor(controller, path, plan.max_speed, plan.acceptance_radius)
+            ReferenceGovernor(
+                controller, path, plan.max_speed, plan.acceptance_radius, plan.max_acceleration
+            )
             reference = None
         else:
             reference = mission_plan(controller, plan, limits)

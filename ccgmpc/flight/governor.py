@@ -9,14 +9,13 @@ e⁺ ∈ S_{m−1} for every d ∈ D (``sequence.robust`` claim).
 **Rule.**  The governor keeps the path position s (arclength, r = r(s)) and a
 certified index m with e ∈ S_m (m = 0: e ∈ F).  Each tick, with state x:
 
-1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J^ρ}, s_cap = the end
-   of the path or s + v_max·Ts, S_J^ρ = {G ξ + c : A ξ = b, ‖ξ_b‖ ≤ ρ} ⊆ S_J the
-   points of depth ≤ ρ = ``ADVANCE_DEPTH``, by one conic program per path segment
+1. *Advance.*  s′ = max {σ ∈ [s, s_cap] : x − x̄(r(σ)) ∈ S_J}, s_cap = the end
+   of the path or s + v_max·Ts, by one conic program per path segment
    (:class:`LineProblem`; on a segment the feasible σ form an interval, the
-   preimage of a convex set under an affine map).  The candidate is accepted
+   preimage of the convex S_J under an affine map).  The candidate is accepted
    only if the membership depth of x − x̄(r(s′)) in S_J, recomputed by an
-   independent conic program, is ≤ ρ; otherwise it is pulled towards s and
-   re-checked.  On acceptance s ← s′ and
+   independent conic program, is ≤ 1 − 10⁻⁶; otherwise it is pulled towards s
+   and re-checked.  On acceptance s ← s′ and
    m ← J.
 2. *Keep.*  Otherwise r and m stay.
 3. The controller solves problem m first (tick k = J − m); after its step,
@@ -28,7 +27,11 @@ brings e into F within J ticks (invariant below), which releases the hold.  It
 keeps the setpoint from turning the corner while the vehicle still lags behind
 it: the error vector would turn with it, and the controller answer with a jerk
 step of up to 2r_U, whose lag in the vehicle's thrust and attitude is the
-largest residual of a flight (docs/simulator.md).
+largest residual of a flight (docs/simulator.md).  The acceleration limit does
+the same for every start of the setpoint: a setpoint that jumps by what S_J
+allows moves the error to the edge of S_J in one tick, and the controller
+answers with a jerk step.  Both rules only shorten advances, so the invariant
+below is untouched, and neither stalls: Δs grows by a_max·Ts² per tick.
 
 **Invariant.**  At every tick e ∈ S_m with 0 ≤ m ≤ J, so some problem of the
 ladder is feasible (never the fallback) under every d ∈ D.  s never decreases,
@@ -62,15 +65,12 @@ from ccgmpc.sets._conic import SOLVED, _block_rows
 from ccgmpc.sets.solver import clarabel_settings
 
 ACCEPT_DEPTH = 1.0 - 1e-6
-"""A state is in S_m when its depth there is ≤ this (strictly inside): the start, and the
-return of the invariant after a fallback."""
-ADVANCE_DEPTH = 1.0 - 1e-3
-"""An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J.  At the very edge of
-S_J problem J's feasible set shrinks to a point and the dense interior-point solver needs
-about twice the iterations (20–23 against 10–12 at depth 0.999 on configs/phantom4pro.yaml,
-``python scripts/bench_step.py FILE --index 12 --pull 1e-3``): the margin halves the cruise
-tick for 0.1 % of the region's scale."""
-LINE_RADIUS = ADVANCE_DEPTH - 1e-6
+"""An advance is accepted only if x − x̄(r′) has depth ≤ this in S_J (strictly inside).
+Not a geometric margin: on a set with active intersection or cut rows a point deep inside
+F can have depth 0.999998 in S_J (the flight config's climb), so a depth margin such as
+1 − 10⁻³ stalled that climb; the tick at a pulled-in edge is measured by
+``scripts/bench_step.py --pull`` instead."""
+LINE_RADIUS = 1.0 - 2e-6
 """The line search looks for the furthest point of depth ≤ this, so that its candidate
 usually passes the acceptance check at once."""
 PULL_BACK = (1e-6, 1e-4, 1e-2, 0.1, 0.5)
@@ -199,8 +199,10 @@ class ReferenceGovernor(CertifiedIndex):
 
     ``max_speed`` (m/s) caps the setpoint's speed: s′ ≤ s + max_speed·Ts.
     ``acceptance_radius`` (m) holds r at each corner until the vehicle is that
-    close to it or x − x̄(corner) ∈ F (None: no hold).  Needs a robust-mode
-    controller (the invariant uses the ``sequence.robust`` claim under every d ∈ D).
+    close to it or x − x̄(corner) ∈ F (None: no hold); ``max_acceleration`` (m/s²)
+    limits the setpoint's acceleration along the path: each advance exceeds the last
+    by at most max_acceleration·Ts² (None: no limit).  Needs a robust-mode controller
+    (the invariant uses the ``sequence.robust`` claim under every d ∈ D).
     """
 
     def __init__(
@@ -209,14 +211,22 @@ class ReferenceGovernor(CertifiedIndex):
         path: ReferencePath,
         max_speed: float | None = None,
         acceptance_radius: float | None = None,
+        max_acceleration: float | None = None,
     ) -> None:
         super().__init__(controller)
-        for name, value in (("max_speed", max_speed), ("acceptance_radius", acceptance_radius)):
+        limits = {
+            "max_speed": max_speed,
+            "acceptance_radius": acceptance_radius,
+            "max_acceleration": max_acceleration,
+        }
+        for name, value in limits.items():
             if value is not None and not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
         self.path = path
         self.max_speed = max_speed
         self.acceptance_radius = acceptance_radius
+        self.max_acceleration = max_acceleration
+        self._last_advance = 0.0
         self._lines: dict[int, LineProblem] = {}
         self._terminal = MembershipSolver(controller.terminal)
         self._reached = 0
@@ -233,7 +243,7 @@ class ReferenceGovernor(CertifiedIndex):
 
     def start(self, x0: npt.ArrayLike) -> Decision:
         """Begin at s = 0; ValueError unless x0 − x̄(r(0)) lies in S_J (then m = J)."""
-        self.s, self.index, self._reached = 0.0, -1, 0
+        self.s, self.index, self._reached, self._last_advance = 0.0, -1, 0, 0.0
         depth = self.region_depth(x0, 0.0)
         if not depth <= ACCEPT_DEPTH:
             raise ValueError(
@@ -254,6 +264,7 @@ class ReferenceGovernor(CertifiedIndex):
             self.index = self.J
         s_new, depth = self._advance(xv) if self.index >= 0 else (self.s, float("nan"))
         advanced = s_new > self.s
+        self._last_advance = s_new - self.s
         if advanced:
             self.s, self.index = s_new, self.J
         return Decision(
@@ -273,6 +284,9 @@ class ReferenceGovernor(CertifiedIndex):
         if self.max_speed is not None:
             cap = min(cap, self.s + self.max_speed * self.controller.Ts)
         cap = min(cap, self._corner_cap(x))
+        if self.max_acceleration is not None:
+            step = self._last_advance + self.max_acceleration * self.controller.Ts**2
+            cap = min(cap, self.s + step)
         best, best_depth = self.s, float("nan")
         lo = self.s
         while lo < cap:
@@ -326,7 +340,7 @@ class ReferenceGovernor(CertifiedIndex):
             if s <= lo + 1e-12:
                 return None
             depth = self.region_depth(x, s)
-            if depth <= ADVANCE_DEPTH:
+            if depth <= ACCEPT_DEPTH:
                 return s, depth
         return None
 

@@ -319,7 +319,9 @@ def fly(
     """
     c = controller
     path = mission_path(mission)
-    governor = ReferenceGovernor(c, path, mission.max_speed, mission.acceptance_radius)
+    governor = ReferenceGovernor(
+        c, path, mission.max_speed, mission.acceptance_radius, mission.max_acceleration
+    )
     fence_lo, fence_hi = mission.geofence_ned()
     acc = c.groups.get("acceleration", (6, 7, 8))
     observer = (

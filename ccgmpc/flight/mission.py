@@ -15,7 +15,10 @@ Example (``configs/missions/square.yaml``)::
 The name defaults to the file stem; ``max_speed`` (m/s, optional) caps the
 setpoint's speed; ``acceptance_radius`` (m, default 0.3; ``null``: none) holds the
 setpoint at each corner until the vehicle is that close to it or settled in the
-corner's terminal set (PX4's acceptance radius, docs/flight.md).  The vehicle
+corner's terminal set (PX4's acceptance radius); ``max_acceleration`` (m/s²,
+default 3 as PX4's MPC_ACC_HOR; ``null``: none) limits the setpoint's
+acceleration along the path (docs/flight.md, "Waypoint missions and the
+reference governor").  The vehicle
 starts hovering at ``start`` (default: the first waypoint).  All positions are
 absolute, in ``frame``; :meth:`Mission.path_ned` gives them in the model's NED
 frame.  :func:`load_mission` and :func:`parse_mission` validate a file; every
@@ -39,6 +42,8 @@ from ccgmpc.plant.frames import enu_to_ned
 MAX_WAYPOINTS = 1000
 ACCEPTANCE_RADIUS = 0.3
 """m: the default acceptance radius of a corner waypoint (module docstring)."""
+MAX_ACCELERATION = 3.0
+"""m/s²: the default limit on the setpoint's acceleration along the path."""
 
 
 def _three(value: list[float]) -> list[float]:
@@ -103,6 +108,7 @@ class Mission(_Section):
     waypoints: Annotated[list[Waypoint], AfterValidator(_waypoint_count)]
     max_speed: PositiveFloat | None = None
     acceptance_radius: PositiveFloat | None = ACCEPTANCE_RADIUS
+    max_acceleration: PositiveFloat | None = MAX_ACCELERATION
     max_ticks: int = Field(default=3000, ge=1, le=1_000_000)
 
     @model_validator(mode="after")
