@@ -1,0 +1,58 @@
+# rotorpy's Crazyflie for flight on rotorpy, the recipe of configs/phantom4pro-flight.yaml:
+# linear drag in the model, an onboard estimate of the external acceleration inside the
+# guarantee and a per-component residual D measured on rotorpy.  Flown with --inner off
+# (the tick's CTBR command held): with the inner loop on it tumbles (`ccgmpc fly
+# configs/crazyflie-flight.yaml --mission configs/missions/square.yaml --sim rotorpy
+# --vehicle crazyflie --max-ticks 300`: roll/pitch rate 16.3 rad/s against Ω = 6.28, 295
+# of 300 ticks fall back), as configs/crazyflie.yaml does at Ts = 0.1 (2998 of 3000).
+#
+# model.drag: K_d fitted by least squares of the drag-free model's mismatch d_v on
+# −Ts·v (v the tick's mean velocity; still air, the bundled missions and two hover
+# flights at Ts = 0.1, --inner off): max |d_v| fell from (0.096, 0.100, 0.061) to
+# (0.021, 0.023, 0.061) m/s.
+#
+# Ts = 0.2 s: at Ts = 0.1 the motors' lag (τ_m = 0.072 s: about τ_m·r_U = 0.98 m/s² of
+# thrust acceleration behind a jerk at the rate bound) leaves a residual of up to 1.0 m/s²
+# on a_z, and the ×1.2 box fails the drift claim (the disturbance moves the acceleration
+# by up to 1.839 m/s² per step, the input moves it back by at most Ts·r_U = 1.356).  At
+# Ts = 0.2 it passes; at this D, Q = 1000/100/10 or 100/100/10 fail −K F ⊆ U (margin
+# −0.43, −0.11), Q = 1 on every state passes every claim.
+#
+# D and the estimate budget: the residual calibration of `ccgmpc calibrate --residual`
+# (ccgmpc.sim.calibration, margin 1.2) on the bundled missions in still air and
+# const:3,0,0, seed 0, no hover flights (hover starts drawn in S_J lie below the ground),
+# flown on rotorpy's crazyflie with --inner off and W = 1.5, δ = 0.05 under Dmax = 0.2.
+# `ccgmpc calibrate --residual` itself flies the Phantom airframe with the inner loop
+# whatever --vehicle says (it does not pass --vehicle or --no-inner on), so it does not
+# reproduce these figures.  Residual maxima 0.0037, 0.0036, 0.0106 m; 0.041, 0.039,
+# 0.114 m/s; 0.31, 0.31, 0.91 m/s² per tick; the low-passed external acceleration moved
+# 0.172 m/s² per tick, max |y| 0.887: D is ×1.2 (acceleration ×1.2 |d_a| + δ), δ = 0.2068,
+# W = 1.065.  Checked by flying it: `ccgmpc fly configs/crazyflie-flight.yaml --mission
+# configs/missions/square.yaml --sim rotorpy --vehicle crazyflie --inner off --wind
+# const:3,0,0 --hold 100` (and climb_traverse, and --wind none): guarantee HELD,
+# outside_D_fraction 0, no X or U violation, goal held (docs/simulator.md).
+#
+# Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
+system: {kind: triple_integrator, axes: 3}
+vehicle:
+  mass: 0.03
+  max_thrust: 0.575
+  rate_thrust: 0.06475
+  max_rate: 2*pi
+  position_max: [20, 20, 20]
+  velocity_max: [10, 10, 6]
+  g: 9.81
+model:
+  drag: [0.243, 0.242, 0.085]  # 1/s, v̇ = a − K_d v
+controller:
+  Ts: 0.2
+  N: 3
+  n_horizons: 2
+  Q: [1, 1, 1, 1, 1, 1, 1, 1, 1]
+  R: [0.1, 0.1, 0.1]
+disturbance:
+  box:
+    position: [0.004409, 0.004302, 0.01268]   # m per tick
+    velocity: [0.04884, 0.04731, 0.1365]      # m/s per tick
+    acceleration: [0.5372, 0.5294, 1.244]     # m/s² per tick
+  estimate: {bound: 1.065, rate: 0.2068}      # m/s², per axis
