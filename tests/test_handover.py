@@ -108,14 +108,24 @@ def test_applies_only_to_a_zonotope_plus_one_ellipsoid() -> None:
     assert not BoxEllipsoidTest.applies(CCG.ball(1.0, 3).minkowski_sum(CCG.ball(2.0, 3)))
 
 
-def test_exclusion_never_refuses_a_point_within_the_scale_and_refuses_most_outside() -> None:
+def _wide_set(rng: np.random.Generator) -> CCG:
+    """c + G_l ξ_l (40 segments, shrinking as A_cl^i D does) ⊕ G_e B₂ in ℝ⁵: more box
+    generators than rows, as the terminal set of a full box D (171 in ℝ⁹), where the
+    active-set step's normal equations are singular."""
+    G_l = rng.normal(size=(5, 40)) * 0.8 ** np.arange(40)
+    G_e = np.diag([0.5, 0.8, 0.3, 0.6, 0.4]) @ np.linalg.qr(rng.normal(size=(5, 5)))[0]
+    return CCG(np.hstack([G_l, G_e]), rng.normal(size=5), cones=[("linf", 40), ("l2", 5)])
+
+
+@pytest.mark.parametrize("make", [_set, _wide_set])
+def test_exclusion_never_refuses_a_point_within_the_scale_and_refuses_most_outside(make) -> None:
     """``decide(x, ρ) is False`` is a proof (weak duality) that the membership depth exceeds
     ρ, and True a certified depth ≤ ρ: both checked against the reference on both sides."""
     rng = np.random.default_rng(2)
-    F = _set(rng)
+    F = make(rng)
     test, ref = BoxEllipsoidTest(F), Reference(F)
     lo, hi = F.interval_hull()
-    points = rng.uniform(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo), size=(400, 3))
+    points = rng.uniform(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo), size=(400, F.dim))
     for scale in (1.0 + 1e-9, 1.2):
         for x in points:
             verdict = test.decide(x, scale)

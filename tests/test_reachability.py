@@ -227,3 +227,17 @@ def test_algorithm4_states_above_k_need_not_reach_the_obstacle_set(
         x for x in (seq[9].support_point(d) for d in L) if _input_into(model, x, seq[8]) is None
     ]
     assert stuck
+
+
+def test_a_cap_below_the_ball_generators_names_the_field(
+    capped: tuple[Model, Design],
+) -> None:
+    """A cap the ℓ2 blocks alone exceed is refused with the field to raise, not with "reduce
+    the disturbance": the capped flight model at 30 (its Ŝ_1 holds 33 ball generators)."""
+    from dataclasses import replace
+
+    from ccgmpc.design.designer import NoRobustDesign
+
+    model, _ = capped
+    with pytest.raises(NoRobustDesign, match=r"controller\.max_generators: the ℓ2 blocks of Ŝ_"):
+        make_design(replace(model, max_generators=30), "robust")

@@ -208,6 +208,11 @@ def _robust_sequence(model: Model, term: TerminalSet) -> SequenceResult:
             thrust_floor(model),
             model.max_generators,
         )
+    except reachability.GeneratorCapError as err:
+        raise NoRobustDesign(
+            f"controller.max_generators: {err}; raise it (each step of the sequence adds the "
+            "ℓ2 blocks of U and of the thrust ball) or remove it"
+        ) from None
     except ValueError as err:
         raise NoRobustDesign(
             f"no robust design found: the robust backward step failed ({err}); "

@@ -32,6 +32,10 @@ SHRINK_MARGIN = 1e-7
 feasibility tolerance is ~1e-9), so a shrink filled to the limit stays below 1."""
 
 
+class GeneratorCapError(ValueError):
+    """``max_generators`` is below the generators of the ℓ2 blocks of a tightened set."""
+
+
 @dataclass(frozen=True, eq=False)
 class PontryaginStep:
     """Ŝ = S ⊖ D approximated from inside by scaling ξ (see :func:`pontryagin_inner`)."""
@@ -207,9 +211,9 @@ def robust_sequence(
     """
     A_inv = _inverse(A)
     sets, tight, shrink, residual = [terminal], [], [], 0.0
-    for _ in range(steps):
+    for j in range(steps):
         step = pontryagin_inner(sets[-1], D, solver_margin)
-        inner = step.set if max_generators is None else step.set.merge_generators(max_generators)
+        inner = step.set if max_generators is None else _capped(step.set, max_generators, j)
         tight.append(inner)
         shrink.append(step.max_shrink)
         residual = max(residual, step.residual)
@@ -218,6 +222,17 @@ def robust_sequence(
             S = H.cut(S)
         sets.append(S.reduce())
     return RobustSequence(tuple(sets), tuple(tight), tuple(shrink), residual)
+
+
+def _capped(S: CCG, max_generators: int, j: int) -> CCG:
+    """S.merge_generators(max_generators), or GeneratorCapError naming the count it needs."""
+    balls = sum(dim for kind, dim in S.cones if kind == "l2")
+    if balls > max_generators:
+        raise GeneratorCapError(
+            f"the ℓ2 blocks of Ŝ_{j} alone hold {balls} generators, more than "
+            f"max_generators = {max_generators}"
+        )
+    return S.merge_generators(max_generators)
 
 
 def shrink_thesis(Z: CCG, groups: Mapping[str, Sequence[int]], e_max: float = 1e-6) -> CCG:

@@ -123,6 +123,16 @@ class HandoverCertificate:
         return self.depth.bound(x, xi, self.limit) <= self.limit
 
 
+def _least_squares_step(Hf: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The least-squares step d of the free columns Hf (n × f) towards the residual r:
+    (HfᵀHf)⁻¹Hfᵀr when f ≤ n, else the least-norm solution Hfᵀ(HfHfᵀ)⁻¹r of Hf d = r.  With
+    more free entries than rows, as for a terminal set of 171 box generators in ℝ⁹, the
+    normal equations are singular.  LinAlgError when the system is singular."""
+    if Hf.shape[1] <= Hf.shape[0]:
+        return np.linalg.solve(Hf.T @ Hf, Hf.T @ r)
+    return Hf.T @ np.linalg.solve(Hf @ Hf.T, r)
+
+
 @dataclass(frozen=True, eq=False)
 class BoxEllipsoidConstants:
     """The data of :class:`BoxEllipsoidTest` for Ω = c + G_l ξ_l + G_e ξ_e (module docstring;
@@ -219,7 +229,8 @@ class BoxEllipsoidTest:
         step solves the least-squares problem in the other entries and moves towards its
         solution until an entry meets a bound (which joins W); after a full step the entry
         of W whose gradient pushes inward the most leaves W, and none leaving means the
-        minimiser.  At most ``NEWTON_STEPS`` solves."""
+        minimiser.  The step is :func:`_least_squares_step`.  At most ``NEWTON_STEPS``
+        solves."""
         H = self._H
         xi = xi.copy()
         push = H.T @ (y - H @ xi)
@@ -229,7 +240,7 @@ class BoxEllipsoidTest:
             if free.any():
                 Hf = H[:, free]
                 try:
-                    d = np.linalg.solve(Hf.T @ Hf, Hf.T @ (y - H @ xi))
+                    d = _least_squares_step(Hf, y - H @ xi)
                 except np.linalg.LinAlgError:
                     break
                 xf = xi[free]
