@@ -33,6 +33,9 @@
 # outside_D_fraction 0, no X or U violation, goal held (docs/simulator.md).
 #
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
+# max_generators: 70 keeps S_J's support function at least 0.990 (median 0.997) of the
+# uncapped one's and cuts the tick at its edge from 12.8 ms to 1.2 ms
+# (`python scripts/compare_order.py --spec configs/crazyflie-flight.yaml --caps 70`).
 system: {kind: triple_integrator, axes: 3}
 vehicle:
   mass: 0.03
@@ -50,6 +53,7 @@ controller:
   n_horizons: 2
   Q: [1, 1, 1, 1, 1, 1, 1, 1, 1]
   R: [0.1, 0.1, 0.1]
+  max_generators: 70   # inner order reduction (docs/design.md, "Order reduction")
 disturbance:
   box:
     position: [0.004409, 0.004302, 0.01268]   # m per tick

@@ -32,6 +32,9 @@
 # no X or U violation, goal held (docs/simulator.md).
 #
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
+# max_generators: 40 keeps S_J's support function at least 0.992 (median 0.997) of the
+# uncapped one's and cuts the tick at its edge from 4.5 ms to 0.9 ms
+# (`python scripts/compare_order.py --spec configs/hummingbird-flight.yaml --caps 40`).
 system: {kind: triple_integrator, axes: 3}
 vehicle:
   mass: 0.5
@@ -49,6 +52,7 @@ controller:
   n_horizons: 1
   Q: [1, 1, 1, 1, 1, 1, 1, 1, 1]
   R: [0.1, 0.1, 0.1]
+  max_generators: 40   # inner order reduction (docs/design.md, "Order reduction")
 disturbance:
   box:
     position: [0.08633, 0.04307, 0.1077]      # m per tick
