@@ -1,7 +1,10 @@
 """The guarantee in flight on rotorpy: the mismatch and the per-flight certificate report,
 before (CTBR held over the tick, no estimate) and after (inner loop, estimate, shifted setpoint).
 
-For each spec, bundled mission, wind and seed it flies the mission twice through the governor
+For each spec, wind and seed it flies every bundled mission and ``--hovers`` hover flights
+(named hover0, hover1, …: from a position drawn in the region of attraction S_J with
+``default_rng(seed)`` to a hover 2 m up, the flights of
+:func:`ccgmpc.sim.calibration.calibration_tasks`), each through the governor once per variant,
 and records, from ``RotorpyPlant.flight_report``: the largest |d| per quantity (the realised
 mismatch) and of the residual d − Eâ + SΔâ, ``outside_D_fraction`` (residual ∉ D, exact box
 test), the estimate's |â| > W and |Δâ| > δ fractions, X/U violations of the true state and
@@ -10,24 +13,34 @@ the end of the run), the final distance to the goal, and whether the guarantee h
 
 "after" runs the estimate with the build's ``disturbance.estimate`` budget, or with
 W = 1.5 m/s², δ = 0.05 m/s² per tick (reported as not certified) when the build declares none,
-after a ``--preflight`` hover that initialises it.  The seed drives only rotorpy's Dryden gusts
-and estimate noise: in still air, constant and sinusoidal wind every seed flies the same flight.
-``--merge`` keeps the other flights of an existing ``--out``; the JSON is rewritten after every
-flight.  The table of docs/simulator.md ("The guarantee in flight") was made by
+after a ``--preflight`` hover that initialises it.  The seed draws the hover starts and drives
+rotorpy's Dryden gusts and estimate noise: in still air, constant and sinusoidal wind every seed
+flies the same mission flights and different hover flights.  A row is keyed by (spec, mission,
+wind, seed, variant); ``--merge`` keeps the other flights of an existing ``--out``; the JSON is
+rewritten after every flight.  The tables of docs/simulator.md ("The guarantee in flight") were
+made by
 
-    python scripts/flight_guarantee.py --specs configs/phantom4pro.yaml --seeds 0 --jobs 2
+    python scripts/flight_guarantee.py --specs configs/phantom4pro.yaml --seeds 0 --hovers 0 \
+        --jobs 2
     python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 \
-        --max-ticks 900 --variants after --jobs 2 --merge
-    python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 \
-        --max-ticks 900 --variants before --out before.json   # its flights merged in
+        --max-ticks 900 --variants before --hovers 0 --out before.json   # its flights merged in
+    python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 1 2 \
+        --max-ticks 900 --variants after --hovers 2 --jobs 1 --merge
+    python scripts/flight_guarantee.py --specs configs/phantom4pro-flight.yaml --seeds 0 1 2 \
+        --max-ticks 900 --variants after --hovers 2 --winds dryden-light --jobs 1 \
+        --out docs/bench/flight_guarantee_dryden.json   # needs torch: ccgmpc[dryden]
+
+Usage:
 
     python scripts/flight_guarantee.py [--specs configs/phantom4pro.yaml ...] [--seeds 0 1 2]
-        [--max-ticks 500] [--hold 100] [--jobs 2] [--out docs/bench/flight_guarantee.json]
+        [--winds none ...] [--hovers 2] [--hover-ticks 300] [--max-ticks 500] [--hold 100]
+        [--jobs 1] [--merge] [--out docs/bench/flight_guarantee.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -48,22 +61,23 @@ def default_specs() -> list[Path]:
     return specs + ([flight] if flight.exists() else [])
 
 
-def fly_one(job: tuple[str, str, str, int, str, int, int, int]) -> dict:
-    """One flight: (cache file, mission, wind, seed, variant, max ticks, hold, preflight)."""
+def fly_one(job: tuple[str, str, str, str, int, str, int, int, int]) -> dict:
+    """One flight: (cache file, mission name, mission text, wind, seed, variant, max ticks, hold,
+    preflight)."""
     from ccgmpc.cli.fly import certified_estimate
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import EstimatorConfig
     from ccgmpc.flight.loop import fly, make_plant, preflight_estimate
-    from ccgmpc.flight.mission import load_mission
+    from ccgmpc.flight.mission import parse_mission
     from ccgmpc.plant.interface import PlantContext
     from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
 
-    cache, mission_file, wind, seed, variant, max_ticks, hold, preflight = job
+    cache, name, text, wind, seed, variant, max_ticks, hold, preflight = job
     artifacts = read_artifacts(cache)
     controller = Controller.from_artifacts(artifacts, time_budget=float("inf"))
     vehicle = Vehicle.from_artifacts(artifacts)
-    mission = load_mission(mission_file)
+    mission = parse_mission(text, name)
     after = variant == "after"
     certified = certified_estimate(artifacts)
     estimator = EstimatorConfig(*(certified or UNCERTIFIED_BUDGET)) if after else None
@@ -85,7 +99,9 @@ def fly_one(job: tuple[str, str, str, int, str, int, int, int]) -> dict:
     mm = report["mismatch"]
     return {
         "spec": artifacts.name,
+        "build": Path(cache).name,
         "mission": mission.name,
+        "start": None if mission.start is None else [float(v) for v in mission.start],
         "wind": wind,
         "seed": seed,
         "variant": variant,
@@ -148,11 +164,40 @@ def _key(row: dict) -> tuple:
 
 def _job_key(job: tuple) -> tuple:
     """The key of the row a job will fly: its build's and mission's names, wind, seed, variant."""
-    from ccgmpc.data.reader import read_artifacts
-    from ccgmpc.flight.mission import load_mission
+    from ccgmpc.flight.mission import parse_mission
 
-    cache, mission, wind, seed, variant = job[:5]
-    return read_artifacts(cache).name, load_mission(mission).name, wind, seed, variant
+    cache, name, text, wind, seed, variant = job[:6]
+    return _build_name(cache), parse_mission(text, name).name, wind, seed, variant
+
+
+@functools.cache
+def _build_name(cache: str) -> str:
+    from ccgmpc.data.reader import read_artifacts
+
+    return read_artifacts(cache).name
+
+
+def flight_jobs(
+    cache: str, missions: list[Path], winds: list[str], seeds: list[int], hovers: int,
+    variants: list[str], ticks: tuple[int, int, int, int],
+) -> list[tuple]:  # fmt: skip
+    """The jobs of one build: every mission file and ``hovers`` hover flights per seed (named
+    hover0, hover1, …), for every wind, seed and variant.  The flights are those of
+    :func:`ccgmpc.sim.calibration.calibration_tasks` (the hover starts drawn from the region of
+    attraction with ``default_rng(seed)``); ``ticks`` = (max ticks of a mission, of a hover,
+    hold ticks after the goal, pre-flight hover ticks)."""
+    from ccgmpc.sim.calibration import calibration_tasks
+
+    tasks = calibration_tasks(
+        cache, [str(m) for m in missions], winds, seeds, hovers, UNCERTIFIED_BUDGET, ticks
+    )
+    jobs = []
+    for _, label, text, wind, seed, _, _ in tasks:
+        name = str(label).split()[0]
+        max_ticks = ticks[1] if name.startswith("hover") else ticks[0]
+        for variant in variants:
+            jobs.append((cache, name, text, wind, seed, variant, max_ticks, ticks[2], ticks[3]))
+    return jobs
 
 
 def _write(out: Path, runs: list, rows: list[dict]) -> None:
@@ -175,6 +220,8 @@ def main() -> None:
     parser.add_argument("--winds", nargs="+", default=list(WINDS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--max-ticks", type=int, default=500)
+    parser.add_argument("--hovers", type=int, default=2, help="hover flights per seed and wind")
+    parser.add_argument("--hover-ticks", type=int, default=300)
     parser.add_argument("--hold", type=int, default=100)
     parser.add_argument("--preflight", type=int, default=50)
     parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
@@ -192,17 +239,23 @@ def main() -> None:
     specs = args.specs or default_specs()
     missions = args.missions or sorted((ROOT / "configs" / "missions").glob("*.yaml"))
     caches = {spec: str(build(spec, "robust", ROOT / "cache").path) for spec in specs}
+    ticks = (args.max_ticks, args.hover_ticks, args.hold, args.preflight)
     jobs = [
-        (caches[spec], str(m), wind, seed, variant, args.max_ticks, args.hold, args.preflight)
-        for spec in specs for m in missions for wind in args.winds for seed in args.seeds
-        for variant in args.variants
-    ]  # fmt: skip
+        job
+        for spec in specs
+        for job in flight_jobs(
+            caches[spec], missions, args.winds, args.seeds, args.hovers, args.variants, ticks
+        )
+    ]
+    keys = [_job_key(job) for job in jobs]
+    if len(set(keys)) != len(keys):
+        raise SystemExit("two flights share a (spec, mission, wind, seed, variant) key")
     print(HEADER, flush=True)
     runs, kept = [{k: _plain(v) for k, v in vars(args).items()}], []
     if args.merge and args.out.exists():
         old = json.loads(args.out.read_text(encoding="utf-8"))
-        keys = {_job_key(job) for job in jobs}
-        kept = [r for r in old["flights"] if _key(r) not in keys]
+        flown = set(keys)
+        kept = [r for r in old["flights"] if _key(r) not in flown]
         runs = old["runs"] + runs
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
