@@ -192,7 +192,7 @@ def flight_jobs(
         cache, [str(m) for m in missions], winds, seeds, hovers, UNCERTIFIED_BUDGET, ticks
     )
     jobs = []
-    for _, label, text, wind, seed, _, _ in tasks:
+    for _, label, text, wind, seed, *_ in tasks:
         name = str(label).split()[0]
         max_ticks = ticks[1] if name.startswith("hover") else ticks[0]
         for variant in variants:

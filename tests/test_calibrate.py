@@ -182,3 +182,29 @@ def test_hover_mission_starts_at_the_offset_inside_its_geofence():
     np.testing.assert_allclose(mission.path_ned()[0], [1.5, -2.25, 0.75 - HOVER_ALTITUDE])
     np.testing.assert_allclose(mission.path_ned()[1], [0.0, 0.0, -HOVER_ALTITUDE])
     assert mission.max_ticks == 40
+
+
+class _PlantOptions(Exception):
+    """Raised by the stand-in plant factory with the options it was given."""
+
+
+def test_residual_flights_go_to_the_vehicle_and_inner_loop_asked_for(cache_file, monkeypatch):
+    """``calibrate --residual --vehicle crazyflie --no-inner``: every task carries the vehicle
+    and the inner-loop choice, and fly_sample hands both to the plant (it flew rotorpy's
+    Phantom with the inner loop on whatever was asked)."""
+    import ccgmpc.flight.loop as loop
+    from ccgmpc.sim.calibration import calibration_tasks, fly_sample
+
+    tasks = calibration_tasks(
+        str(cache_file), [], ["none"], [0], 1, (1.5, 0.05), (20, 20, 2, 2),
+        vehicle="crazyflie", inner=False,
+    )  # fmt: skip
+    assert len(tasks) == 1 and tasks[0][-2:] == ("crazyflie", False)
+
+    def fake_plant(name, context):
+        raise _PlantOptions(name, dict(context.options))
+
+    monkeypatch.setattr(loop, "make_plant", fake_plant)
+    with pytest.raises(_PlantOptions) as seen:
+        fly_sample(*tasks[0])
+    assert seen.value.args == ("rotorpy", {"vehicle": "crazyflie", "wind": "none", "inner": "off"})

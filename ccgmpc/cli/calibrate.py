@@ -320,7 +320,7 @@ def calibrate(
     path = cached_build(spec)
     if residual:
         calibrate_residual(path, spec, mission, winds, seeds, hovers, margin, workers, fragment,
-                           out)  # fmt: skip
+                           out, vehicle, inner)  # fmt: skip
         return
     try:
         controller = Controller.load(path, time_budget=math.inf)  # simulated, not wall, time
@@ -371,7 +371,7 @@ def _check_residual_options(
 def calibrate_residual(
     path: Path, spec: Path, missions: list[Path] | None, winds: list[str] | None,
     seeds: list[int] | None, hovers: int, margin: float, workers: int,
-    fragment: Path | None, out: Path | None,
+    fragment: Path | None, out: Path | None, vehicle: str = "phantom", inner: bool = True,
 ) -> None:  # fmt: skip
     """``--residual``: fly the calibration of :mod:`ccgmpc.sim.calibration` with the build's
     estimate budget (W = 1.5, δ = 0.05 when it declares none), print and write the fragment
@@ -389,7 +389,7 @@ def calibrate_residual(
     bundled = sorted((Path(__file__).resolve().parents[2] / "configs" / "missions").glob("*.yaml"))
     tasks = calibration_tasks(
         str(path), [str(m) for m in (missions or bundled)], winds or list(RESIDUAL_WINDS),
-        seeds or [0, 1], hovers, budget,
+        seeds or [0, 1], hovers, budget, vehicle=vehicle, inner=inner,
     )  # fmt: skip
     groups = Controller.load(path, time_budget=math.inf).groups
 
@@ -404,7 +404,8 @@ def calibrate_residual(
     text = yaml.safe_dump(result.fragment(), default_flow_style=None, sort_keys=False)
     ok, why = design_exists(artifacts.spec_text, result.fragment()["disturbance"])
     typer.echo(
-        f"# measured on {result.flights} flights, {result.ticks} ticks "
+        f"# measured on {result.flights} flights of rotorpy's {vehicle} (inner loop "
+        f"{'on' if inner else 'off'}), {result.ticks} ticks "
         f"({result.fallback_ticks} fallback), estimate budget W, δ = {budget}, "
         f"margin ×{margin:g}\n{text}"
         + ("robust design: exists" if ok else f"robust design: none ({why})")

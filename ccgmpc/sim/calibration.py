@@ -171,11 +171,14 @@ def calibration_tasks(
     hovers: int,
     budget: tuple[float, float],
     ticks: tuple[int, int, int, int] = (900, 100, 30, 50),
+    vehicle: str = "phantom",
+    inner: bool = True,
 ) -> list[tuple[object, ...]]:
     """The flights of a calibration, each (cache, label, mission text, wind, seed, budget,
-    ticks): every mission file and ``hovers`` hover flights per seed (starts drawn from S_J
-    with ``default_rng(seed)``), for every wind and seed.  ``ticks`` = (max ticks of a
-    mission, of a hover, hold ticks after the goal, pre-flight hover ticks)."""
+    ticks, vehicle, inner): every mission file and ``hovers`` hover flights per seed (starts
+    drawn from S_J with ``default_rng(seed)``), for every wind and seed, on rotorpy's
+    ``vehicle`` with the inner loop on or off.  ``ticks`` = (max ticks of a mission, of a
+    hover, hold ticks after the goal, pre-flight hover ticks)."""
     from pathlib import Path
 
     from ccgmpc.runtime import Controller
@@ -190,17 +193,19 @@ def calibration_tasks(
             offset = start_state(controller, "interior", rng)
             flights.append((f"hover{i}", hover_mission_text(offset, ticks[1]), seed))
     return [
-        (cache, f"{name} {wind} {seed}", text, wind, seed, budget, ticks)
+        (cache, f"{name} {wind} {seed}", text, wind, seed, budget, ticks, vehicle, inner)
         for name, text, seed in flights for wind in winds
     ]  # fmt: skip
 
 
 def fly_sample(
     cache: str, label: str, mission_text: str, wind: str, seed: int,
-    budget: tuple[float, float], ticks: tuple[int, int, int, int],
+    budget: tuple[float, float], ticks: tuple[int, int, int, int], vehicle: str = "phantom",
+    inner: bool = True,
 ) -> FlightSample:  # fmt: skip
-    """Fly one calibration task on rotorpy (inner loop, estimate with ``budget`` (W, δ) after a
-    pre-flight hover) and return its :class:`FlightSample`; run on a worker."""
+    """Fly one calibration task on rotorpy's ``vehicle`` (the inner loop on or off, the
+    estimate with ``budget`` (W, δ) after a pre-flight hover) and return its
+    :class:`FlightSample`; run on a worker."""
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import EstimatorConfig
     from ccgmpc.flight.loop import fly, make_plant, preflight_estimate
@@ -211,16 +216,16 @@ def fly_sample(
 
     artifacts = read_artifacts(cache)
     controller = Controller.from_artifacts(artifacts, time_budget=float("inf"))
-    vehicle = Vehicle.from_artifacts(artifacts)
+    model = Vehicle.from_artifacts(artifacts)
     mission = parse_mission(mission_text, label.split()[0])
     estimator = EstimatorConfig(*budget)
-    options = {"wind": wind, "inner": "on"}
-    context = PlantContext(controller, vehicle, "none", np.random.default_rng(seed), options)
+    options = {"vehicle": vehicle, "wind": wind, "inner": "on" if inner else "off"}
+    context = PlantContext(controller, model, "none", np.random.default_rng(seed), options)
     plant = make_plant("rotorpy", context)
     max_ticks = ticks[0] if not label.startswith("hover") else ticks[1]
-    initial = preflight_estimate(controller, vehicle, mission, plant, estimator, ticks[3])
+    initial = preflight_estimate(controller, model, mission, plant, estimator, ticks[3])
     log = fly(
-        controller, vehicle, mission, plant, plant_name="rotorpy", max_ticks=max_ticks,
+        controller, model, mission, plant, plant_name="rotorpy", max_ticks=max_ticks,
         hold_ticks=ticks[2], estimator=estimator, initial_estimate=initial,
     )  # fmt: skip
     _, flight = plant.flight_report(controller, log)  # type: ignore[attr-defined]
