@@ -22,8 +22,8 @@
 #
 # max_generators: 80 caps each tightened set Ŝ_j at 80 generators (an inner
 # approximation that keeps the guarantee, docs/design.md, "Order reduction"): uncapped the
-# sets carry 135-153 generators and the tick at the edge of S_6 cost about 23 ms; capped,
-# about 1.7 ms, with S_6's support function at least 0.998 of the uncapped one's
+# sets carry 135-153 generators and the tick at the edge of S_6 cost 21-23 ms; capped,
+# 1.7-3.0 ms, with S_6's support function at least 0.998 of the uncapped one's
 # (`python scripts/compare_order.py --spec configs/phantom4pro-cruise.yaml`).
 #
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
