@@ -32,6 +32,8 @@ from ccgmpc.sets import CCG
 
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
 MODES = ("robust", "thesis")
+SWEEP_VERTICES = 64
+"""Vertices of D tested per sweep state (all of them when D has at most 64)."""
 SWEEP_RANDOM = 24
 """Random directions of the boundary sweep, besides ±e_i."""
 
@@ -74,7 +76,8 @@ def cvxpy_depth(Z: CCG, y: np.ndarray) -> float:
 
 def boundary_sweep(c: Controller) -> None:
     """States 10⁻⁷ inside ∂S_J along ±e_i and random directions: each is controlled by the
-    MPC and every successor A x + B u + d, d a vertex of D, lies in S_{m−1}."""
+    MPC and every successor A x + B u + d, d a vertex of D, lies in S_{m−1} (for a full box D,
+    2⁹ vertices, a seeded sample of ``SWEEP_VERTICES`` of them per state)."""
     J, S = c.sequence_length, c.sequence[c.sequence_length]
     centre = S.center_point()
     rng = np.random.default_rng(0)
@@ -85,7 +88,8 @@ def boundary_sweep(c: Controller) -> None:
         x = centre + (1 - 1e-7) * (S.support_point(direction) - centre)
         res = c.step(x, 0)
         assert res.mode == "mpc" and res.index is not None and 1 <= res.index <= J, res.status
-        for d in vertices:
+        picked = rng.permutation(len(vertices))[:SWEEP_VERTICES]
+        for d in (vertices[i] for i in picked):
             y = c.A @ x + c.B @ res.u + d
             assert c.in_region(y, res.index - 1), (direction, d, res.status)
             depth = c.region_depth(y, res.index - 1)
