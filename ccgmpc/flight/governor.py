@@ -15,8 +15,11 @@ certified index m with e ∈ S_m (m = 0: e ∈ F).  Each tick, with state x:
    preimage of the convex S_J under an affine map).  The candidate is accepted
    only if the membership depth of x − x̄(r(s′)) in S_J, recomputed by an
    independent conic program, is ≤ 1 − 10⁻⁶; otherwise it is pulled towards s
-   and re-checked.  On acceptance s ← s′ and
-   m ← J.
+   and re-checked.  On acceptance s ← s′ and m ← J.  *Corners:* s_cap is also
+   the arclength of the next corner w (a waypoint other than the last) until the
+   vehicle has reached it: ‖p − w‖ ≤ the acceptance radius, or x − x̄(w) ∈ F.
+   *Smooth setpoint:* with a setpoint acceleration a_max, s_cap ≤ s + Δs⁻ +
+   a_max·Ts², Δs⁻ the last tick's advance.
 2. *Keep.*  Otherwise r and m stay.
 3. The controller solves problem m first (tick k = J − m); after its step,
    m ← i − 1 if it solved problem i, m ← 0 after an LQR step (e ∈ F, which F's
