@@ -35,8 +35,8 @@
 # S_j carry 168-180 generators and the tick at the edge of S_6 cost 15-30 ms; capped,
 # 0.4-0.7 ms, and S_6's support function is at least 0.981 (median 0.993) of the uncapped
 # one's over 200 random directions (`python scripts/compare_order.py`).  The price, on
-# the linear model: the square takes 84.0 s instead of 83.6 s, the climb and traverse
-# 191.6 s instead of 168.8 s (a cap of 80 costs 3.5 % there, for a 2.2 ms tick).
+# the linear model: the square takes 87.2 s instead of 86.8 s, the climb and traverse
+# 192.4 s instead of 169.5 s (a cap of 80: 175.5 s).
 #
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
 system:

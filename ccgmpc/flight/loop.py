@@ -287,6 +287,75 @@ _EMPTY_TICK = FlightTick(
 )  # fmt: skip
 
 
+class EstimateTrack:
+    """The external-acceleration estimate of a flight and the equilibrium shift it makes:
+    ``offset`` = x̄ − [r; 0; 0] = −â on the acceleration rows (zero without an estimator),
+    ``history`` the −â of every tick so far (the :class:`FlightLog`'s ``estimates``)."""
+
+    def __init__(
+        self,
+        controller: Controller,
+        estimator: EstimatorConfig | None,
+        initial: npt.ArrayLike | None,
+    ) -> None:
+        self._A, self._B = controller.A, controller.B
+        self._acc = controller.groups.get("acceleration", (6, 7, 8))
+        self._observer = (
+            None
+            if estimator is None
+            else AccelerationEstimator(estimator, controller.A, self._acc, initial)
+        )
+        self.offset = estimate_offset(self._observer, controller.n_x, self._acc)
+        self.history = [-self.offset[list(self._acc)]]
+
+    def update(self, previous: np.ndarray, x: np.ndarray, u: np.ndarray) -> None:
+        """After a tick x_k = ``previous`` → x_{k+1} = ``x`` under u: the observer sees the
+        realised mismatch x − A x_k − B u, and the shift follows its new â."""
+        if self._observer is not None:
+            self._observer.update(x - self._A @ previous - self._B @ u)
+            self.offset = estimate_offset(self._observer, len(x), self._acc)
+        self.history.append(-self.offset[list(self._acc)])
+
+
+class TickChecks:
+    """The checks every flight loop records per tick, on the true state: e ∈ X and u ∈ U
+    (independent membership programs, ``MEMBERSHIP_TOL``), the geofence and the rate limit."""
+
+    def __init__(self, controller: Controller, vehicle: Vehicle, mission: Mission) -> None:
+        self._in_X, self._in_U = MembershipSolver(controller.X), MembershipSolver(controller.U)
+        self._fence = mission.geofence_ned()
+        self._max_rate = vehicle.max_rate
+
+    def record(
+        self,
+        k: int,
+        result: Any,
+        certified: int,
+        s: float,
+        advanced: bool,
+        reference: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+        u: np.ndarray,
+        ctbr: Any,
+        yaw_rate: float,
+        estimate: np.ndarray,
+    ) -> FlightTick:
+        """The :class:`FlightTick` of tick k: state x, error e, the applied u, its CTBR."""
+        p = x[:3]
+        lo, hi = self._fence
+        return FlightTick(
+            k, result.mode, result.index, certified, s, advanced, triple(reference), triple(p),
+            float(np.linalg.norm(e[:3])), float(np.linalg.norm(x[3:6])),
+            float(np.linalg.norm(u)), ctbr.thrust, ctbr.roll_pitch_rate, yaw_rate,
+            result.solve_time, self._in_X.depth(e) <= 1 + MEMBERSHIP_TOL,
+            self._in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
+            bool(np.all(p >= lo) and np.all(p <= hi)),
+            ctbr.roll_pitch_rate <= self._max_rate * (1 + RATE_TOL), result.status,
+            triple(estimate),
+        )  # fmt: skip
+
+
 def mission_path(mission: Mission) -> ReferencePath:
     """The governor's path (NED): start, then the waypoints, with their headings."""
     yaws = mission.yaws_ned()
@@ -322,27 +391,22 @@ def fly(
     governor = ReferenceGovernor(
         c, path, mission.max_speed, mission.acceptance_radius, mission.max_acceleration
     )
-    fence_lo, fence_hi = mission.geofence_ned()
-    acc = c.groups.get("acceleration", (6, 7, 8))
-    observer = (
-        None if estimator is None else AccelerationEstimator(estimator, c.A, acc, initial_estimate)
-    )
-    offset = estimate_offset(observer, c.n_x, acc)
-    start = governor.setpoint(path.at(0.0)) + offset if x0 is None else np.asarray(x0, dtype=float)
+    track = EstimateTrack(c, estimator, initial_estimate)
+    checks = TickChecks(c, vehicle, mission)
+    hover = governor.setpoint(path.at(0.0)) + track.offset
+    start = hover if x0 is None else np.asarray(x0, dtype=float)
     plant.reset(start, float(path.yaws[0]))
     est = plant.estimate()
-    decision = governor.start(est.x - offset)
+    decision = governor.start(est.x - track.offset)
     limit = mission.max_ticks if max_ticks is None else max_ticks
-    in_X, in_U = MembershipSolver(c.X), MembershipSolver(c.U)
     ticks: list[FlightTick] = []
     states, refs = [est.x.copy()], []
-    estimates = [-offset[list(acc)]]
     goal_at: int | None = None
     k = 0
     while k < limit:
         if k > 0:
-            decision = governor.decide(est.x - offset)
-        setpoint = governor.setpoint(decision.reference) + offset
+            decision = governor.decide(est.x - track.offset)
+        setpoint = governor.setpoint(decision.reference) + track.offset
         e = est.x - setpoint
         result = c.step(e, k=decision.tick)
         yaw_rate = yaw_rate_command(path.yaw_at(decision.s) - est.yaw, vehicle.max_rate)
@@ -352,17 +416,10 @@ def fly(
         next_region = governor.next_region(result)
         certified = decision.index
         governor.record(result)
-        p = est.x[:3]
         ticks.append(
-            FlightTick(
-                k, result.mode, result.index, certified, decision.s, decision.advanced,
-                triple(decision.reference), triple(p), float(np.linalg.norm(e[:3])),
-                float(np.linalg.norm(est.x[3:6])), float(np.linalg.norm(result.u)), ctbr.thrust,
-                ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
-                in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
-                bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
-                ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + RATE_TOL), result.status,
-                triple(estimates[-1]),
+            checks.record(
+                k, result, certified, decision.s, decision.advanced, decision.reference, est.x,
+                e, result.u, ctbr, yaw_rate, track.history[-1],
             )
         )  # fmt: skip
         refs.append(decision.reference)
@@ -370,18 +427,15 @@ def fly(
             goal_at = k
         plant.advance(Command(result.u, ctbr, setpoint, next_region, k))
         previous, est = est, plant.estimate()
-        if observer is not None:
-            observer.update(est.x - c.A @ previous.x - c.B @ result.u)
-            offset = estimate_offset(observer, c.n_x, acc)
+        track.update(previous.x, est.x, result.u)
         states.append(est.x.copy())
-        estimates.append(-offset[list(acc)])
         k += 1
         if goal_at is not None and k > goal_at + hold_ticks:
             break
     refs.append(refs[-1] if refs else path.at(0.0))
     return FlightLog(
         mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
-        goal_at, path.length, c.Ts, vehicle.max_rate, np.array(estimates), estimator,
+        goal_at, path.length, c.Ts, vehicle.max_rate, np.array(track.history), estimator,
     )  # fmt: skip
 
 

@@ -24,28 +24,25 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig
+from ccgmpc.flight.estimator import EstimatorConfig
 from ccgmpc.flight.governor import TrajectoryGovernor
 from ccgmpc.flight.loop import (
-    RATE_TOL,
+    EstimateTrack,
     FlightLog,
     FlightTick,
-    estimate_offset,
+    TickChecks,
     fly,
     in_terminal,
     mission_path,
     preflight_estimate,
-    triple,
     yaw_rate_command,
 )
 from ccgmpc.flight.mission import Mission
 from ccgmpc.flight.reference import ReferenceLimits, ReferencePlan, plan_reference
 from ccgmpc.flight.vehicle import command_from_jerk
-from ccgmpc.plant.disturbance import MEMBERSHIP_TOL
 from ccgmpc.plant.interface import Command, Plant
 from ccgmpc.plant.vehicle import Vehicle
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.checks import MembershipSolver
 
 
 def mission_plan(
@@ -86,27 +83,22 @@ def fly_reference(
     initial estimate).  ValueError if x0 − x̄_0 lies in no S_m."""
     c = controller
     governor = TrajectoryGovernor(c, plan)
-    fence_lo, fence_hi = mission.geofence_ned()
-    acc = c.groups.get("acceleration", (6, 7, 8))
-    observer = (
-        None if estimator is None else AccelerationEstimator(estimator, c.A, acc, initial_estimate)
-    )
-    offset = estimate_offset(observer, c.n_x, acc)
+    track = EstimateTrack(c, estimator, initial_estimate)
+    checks = TickChecks(c, vehicle, mission)
     arclength = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(plan.states[:, :3], axis=0), axis=1))]
-    start = plan.states[0] + offset if x0 is None else np.asarray(x0, dtype=float)
+    start = plan.states[0] + track.offset if x0 is None else np.asarray(x0, dtype=float)
     plant.reset(start, float(plan.yaws[0]))
     est = plant.estimate()
-    decision = governor.start(est.x - offset)
+    decision = governor.start(est.x - track.offset)
     limit = max(mission.max_ticks, plan.ticks + 1) if max_ticks is None else max_ticks
-    in_X, in_U = MembershipSolver(c.X), MembershipSolver(c.U)
     ticks: list[FlightTick] = []
-    states, refs, estimates = [est.x.copy()], [], [-offset[list(acc)]]
+    states, refs = [est.x.copy()], []
     goal_at: int | None = None
     k = 0
     while k < limit:
         if k > 0:
-            decision = governor.decide(k, est.x - offset)
-        e = est.x - decision.state - offset
+            decision = governor.decide(k, est.x - track.offset)
+        e = est.x - decision.state - track.offset
         result = c.step(e, k=decision.tick)
         u = decision.feedforward + result.u
         yaw_rate = yaw_rate_command(decision.yaw - est.yaw, vehicle.max_rate)
@@ -116,31 +108,21 @@ def fly_reference(
         next_region = governor.next_region(result)
         certified = decision.index
         governor.record(result)
-        p = est.x[:3]
         s = float(arclength[min(k, plan.ticks)])
         ticks.append(
-            FlightTick(
-                k, result.mode, result.index, certified, s, k < plan.ticks,
-                triple(decision.state[:3]), triple(p), float(np.linalg.norm(e[:3])),
-                float(np.linalg.norm(est.x[3:6])), float(np.linalg.norm(u)), ctbr.thrust,
-                ctbr.roll_pitch_rate, yaw_rate, result.solve_time,
-                in_X.depth(e) <= 1 + MEMBERSHIP_TOL, in_U.depth(result.u) <= 1 + MEMBERSHIP_TOL,
-                bool(np.all(p >= fence_lo) and np.all(p <= fence_hi)),
-                ctbr.roll_pitch_rate <= vehicle.max_rate * (1 + RATE_TOL), result.status,
-                triple(estimates[-1]),
+            checks.record(
+                k, result, certified, s, k < plan.ticks, decision.state[:3], est.x, e, u, ctbr,
+                yaw_rate, track.history[-1],
             )
         )  # fmt: skip
         refs.append(decision.state[:3])
         if goal_at is None and governor.finished(k) and in_terminal(c, e, result.mode):
             goal_at = k
         successor, _, _ = plan.at(k + 1)
-        plant.advance(Command(u, ctbr, successor + offset, next_region, k))
+        plant.advance(Command(u, ctbr, successor + track.offset, next_region, k))
         previous, est = est, plant.estimate()
-        if observer is not None:
-            observer.update(est.x - c.A @ previous.x - c.B @ u)
-            offset = estimate_offset(observer, c.n_x, acc)
+        track.update(previous.x, est.x, u)
         states.append(est.x.copy())
-        estimates.append(-offset[list(acc)])
         k += 1
         if goal_at is not None and k > goal_at + hold_ticks:
             break
@@ -149,8 +131,8 @@ def fly_reference(
     feedforward = np.array([plan.at(j)[1] for j in range(len(ticks))]).reshape(-1, 3)
     return FlightLog(
         mission.name, plant_name, disturbance, tuple(ticks), np.array(states), np.array(refs),
-        goal_at, float(arclength[-1]), c.Ts, vehicle.max_rate, np.array(estimates), estimator,
-        reference_states, feedforward,
+        goal_at, float(arclength[-1]), c.Ts, vehicle.max_rate, np.array(track.history),
+        estimator, reference_states, feedforward,
     )  # fmt: skip
 
 
