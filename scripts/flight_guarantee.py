@@ -2,14 +2,27 @@
 before (CTBR held over the tick, no estimate) and after (inner loop, estimate, shifted setpoint).
 
 For each spec, wind and seed it flies every bundled mission and ``--hovers`` hover flights
-(named hover0, hover1, …: from a position drawn in the region of attraction S_J with
-``default_rng(seed)`` to a hover 2 m up, the flights of
-:func:`ccgmpc.sim.calibration.calibration_tasks`), each through the governor once per variant,
-and records, from ``RotorpyPlant.flight_report``: the largest |d| per quantity (the realised
+(named hover0, hover1, …; :func:`hover_jobs`), each through the governor once per variant, on
+rotorpy's ``--vehicle`` (the Phantom by default), and records, from
+``RotorpyPlant.flight_report``: the largest |d| per quantity (the realised
 mismatch) and of the residual d − Eâ + SΔâ, ``outside_D_fraction`` (residual ∉ D, exact box
 test), the estimate's |â| > W and |Δâ| > δ fractions, X/U violations of the true state and
 fallback ticks, whether the goal was reached and held (‖p − goal‖ ≤ 0.1 m and ‖v‖ ≤ 0.1 m/s to
 the end of the run), the final distance to the goal, and whether the guarantee held.
+
+**Hover flights.**  Each starts at r + p, p the position part of a point of the region of
+attraction S_J drawn with ``default_rng(seed)`` (the draws of
+:func:`ccgmpc.sim.calibration.calibration_tasks`, the same offsets for the same seed), and
+hovers at the point r straight above the origin at the altitude h = max(2 m, z_max + 0.5 m),
+z_max the largest downward position (NED +z) of the sequence S_0 … S_J and the terminal set
+(their support functions).  So every start the region can give, and every position the
+robust sequence lets the flight take on its way to r, lies at least 0.5 m above the ground:
+for the Phantom flight build z_max = 1.22 m and the hover stays 2 m up; the Crazyflie's and
+Hummingbird's regions reach 11.65 m and 10.43 m below their setpoint, so they hover 12.15 m
+and 10.93 m up (at 2 m, their starts were drawn below the ground and refused).  The sample
+of the region is unchanged: the controller regulates the error e = x − [r; 0; −â], and
+neither the model nor D depends on the absolute position; only the ground does, and the
+Dryden wind's intensity, which follows the start altitude.
 
 "after" runs the estimate with the build's ``disturbance.estimate`` budget, or with
 W = 1.5 m/s², δ = 0.05 m/s² per tick (reported as not certified) when the build declares none,
@@ -30,11 +43,18 @@ made by
         --max-ticks 900 --variants after --hovers 2 --winds dryden-light --jobs 1 \
         --out docs/bench/flight_guarantee_dryden.json   # needs torch: ccgmpc[dryden]
 
+and the Hummingbird and Crazyflie rows (docs/simulator.md, "Hummingbird and Crazyflie in
+flight") by
+
+    python scripts/flight_guarantee.py --specs configs/<v>-flight.yaml --vehicle <v> \
+        --seeds 0 1 2 --max-ticks 900 --variants after --hovers 2 --jobs 1 --merge
+
 Usage:
 
     python scripts/flight_guarantee.py [--specs configs/phantom4pro.yaml ...] [--seeds 0 1 2]
-        [--winds none ...] [--hovers 2] [--hover-ticks 300] [--max-ticks 500] [--hold 100]
-        [--jobs 1] [--merge] [--out docs/bench/flight_guarantee.json]
+        [--vehicle phantom] [--winds none ...] [--hovers 2] [--hover-ticks 300]
+        [--max-ticks 500] [--hold 100] [--jobs 1] [--merge]
+        [--out docs/bench/flight_guarantee.json]
 """
 
 from __future__ import annotations
@@ -52,6 +72,8 @@ ROOT = Path(__file__).resolve().parents[1]
 WINDS = ("none", "const:3,0,0", "sine:2,0.5")
 VARIANTS = ("before", "after")
 UNCERTIFIED_BUDGET = (1.5, 0.05)
+HOVER_CLEARANCE = 0.5
+"""Least height (m) above the ground of every position the hover flights' region allows."""
 
 
 def default_specs() -> list[Path]:
@@ -61,9 +83,9 @@ def default_specs() -> list[Path]:
     return specs + ([flight] if flight.exists() else [])
 
 
-def fly_one(job: tuple[str, str, str, str, int, str, int, int, int]) -> dict:
+def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dict:
     """One flight: (cache file, mission name, mission text, wind, seed, variant, max ticks, hold,
-    preflight)."""
+    preflight, rotorpy vehicle)."""
     from ccgmpc.cli.fly import certified_estimate
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import EstimatorConfig
@@ -73,7 +95,7 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int]) -> dict:
     from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
 
-    cache, name, text, wind, seed, variant, max_ticks, hold, preflight = job
+    cache, name, text, wind, seed, variant, max_ticks, hold, preflight, airframe = job
     artifacts = read_artifacts(cache)
     controller = Controller.from_artifacts(artifacts, time_budget=float("inf"))
     vehicle = Vehicle.from_artifacts(artifacts)
@@ -81,7 +103,7 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int]) -> dict:
     after = variant == "after"
     certified = certified_estimate(artifacts)
     estimator = EstimatorConfig(*(certified or UNCERTIFIED_BUDGET)) if after else None
-    options = {"wind": wind, "inner": "on" if after else "off"}
+    options = {"vehicle": airframe, "wind": wind, "inner": "on" if after else "off"}
     context = PlantContext(controller, vehicle, "none", np.random.default_rng(seed), options)
     plant = make_plant("rotorpy", context)
     start = time.perf_counter()
@@ -100,6 +122,7 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int]) -> dict:
     return {
         "spec": artifacts.name,
         "build": Path(cache).name,
+        "vehicle": airframe,
         "mission": mission.name,
         "start": None if mission.start is None else [float(v) for v in mission.start],
         "wind": wind,
@@ -177,26 +200,69 @@ def _build_name(cache: str) -> str:
     return read_artifacts(cache).name
 
 
+def hover_altitude(controller: object) -> float:
+    """h = max(2 m, z_max + HOVER_CLEARANCE), z_max the largest downward position offset (NED
+    +z) of the sets S_0 … S_J and the terminal set (module docstring)."""
+    from ccgmpc.sim.calibration import HOVER_ALTITUDE
+
+    c = controller
+    down = np.eye(c.n_x)[[c.groups.get("position", (0, 1, 2))[2]]]  # type: ignore[attr-defined]
+    sets = [*c.sequence, c.terminal]  # type: ignore[attr-defined]
+    z_max = max(float(region.support(down)[0]) for region in sets)
+    return max(HOVER_ALTITUDE, z_max + HOVER_CLEARANCE)
+
+
+def hover_text(offset: np.ndarray, altitude: float, max_ticks: int) -> str:
+    """A NED mission from r + ``offset`` (position, m) to the hover r = (0, 0, −altitude)."""
+    from ccgmpc.sim.calibration import HOVER_FENCE
+
+    r = np.array([0.0, 0.0, -altitude])
+    start = ", ".join(f"{v:.6g}" for v in r + np.asarray(offset, dtype=float)[:3])
+    lo, hi = r - HOVER_FENCE, np.append(r[:2] + HOVER_FENCE, 0.0)  # NED: z ≤ 0 above ground
+    return (
+        "frame: ned\n"
+        f"geofence: {{min: [{', '.join(map(str, lo))}], max: [{', '.join(map(str, hi))}]}}\n"
+        f"start: [{start}]\n"
+        f"waypoints:\n  - {{position: [{', '.join(map(str, r))}]}}\n"
+        f"max_ticks: {max_ticks}\n"
+    )
+
+
+def hover_jobs(cache: str, seeds: list[int], hovers: int, max_ticks: int) -> list[tuple]:
+    """(name, mission text, seed) of ``hovers`` hover flights per seed (module docstring): the
+    offsets of :func:`ccgmpc.sim.calibration.calibration_tasks`, drawn in S_J with
+    ``default_rng(seed)``, around the hover point of :func:`hover_altitude`."""
+    from ccgmpc.runtime import Controller
+    from ccgmpc.sim.linear import start_state
+
+    controller = Controller.load(cache, time_budget=float("inf"))
+    altitude = hover_altitude(controller)
+    flights = []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        for i in range(hovers):
+            offset = start_state(controller, "interior", rng)
+            flights.append((f"hover{i}", hover_text(offset, altitude, max_ticks), seed))
+    return flights
+
+
 def flight_jobs(
     cache: str, missions: list[Path], winds: list[str], seeds: list[int], hovers: int,
-    variants: list[str], ticks: tuple[int, int, int, int],
+    variants: list[str], ticks: tuple[int, int, int, int], vehicle: str = "phantom",
 ) -> list[tuple]:  # fmt: skip
-    """The jobs of one build: every mission file and ``hovers`` hover flights per seed (named
-    hover0, hover1, …), for every wind, seed and variant.  The flights are those of
-    :func:`ccgmpc.sim.calibration.calibration_tasks` (the hover starts drawn from the region of
-    attraction with ``default_rng(seed)``); ``ticks`` = (max ticks of a mission, of a hover,
-    hold ticks after the goal, pre-flight hover ticks)."""
-    from ccgmpc.sim.calibration import calibration_tasks
-
-    tasks = calibration_tasks(
-        cache, [str(m) for m in missions], winds, seeds, hovers, UNCERTIFIED_BUDGET, ticks
-    )
+    """The jobs of one build on rotorpy's ``vehicle``: every mission file and ``hovers`` hover
+    flights per seed (named hover0, hover1, …; :func:`hover_jobs`), for every wind, seed and
+    variant; ``ticks`` = (max ticks of a mission, of a hover, hold ticks after the goal,
+    pre-flight hover ticks)."""
+    flights = [(m.stem, m.read_text(encoding="utf-8"), seed) for seed in seeds for m in missions]
+    flights += hover_jobs(cache, seeds, hovers, ticks[1])
     jobs = []
-    for _, label, text, wind, seed, *_ in tasks:
-        name = str(label).split()[0]
+    for name, text, seed in sorted(flights, key=lambda f: f[2]):
         max_ticks = ticks[1] if name.startswith("hover") else ticks[0]
-        for variant in variants:
-            jobs.append((cache, name, text, wind, seed, variant, max_ticks, ticks[2], ticks[3]))
+        for wind in winds:
+            for variant in variants:
+                job = (cache, name, text, wind, seed, variant, max_ticks, ticks[2], ticks[3])
+                jobs.append((*job, vehicle))
     return jobs
 
 
@@ -218,6 +284,9 @@ def main() -> None:
     parser.add_argument("--specs", nargs="+", type=Path, default=None)
     parser.add_argument("--missions", nargs="+", type=Path, default=None)
     parser.add_argument("--winds", nargs="+", default=list(WINDS))
+    parser.add_argument(
+        "--vehicle", default="phantom", help="rotorpy airframe: phantom, hummingbird, crazyflie"
+    )
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--max-ticks", type=int, default=500)
     parser.add_argument("--hovers", type=int, default=2, help="hover flights per seed and wind")
@@ -240,13 +309,8 @@ def main() -> None:
     missions = args.missions or sorted((ROOT / "configs" / "missions").glob("*.yaml"))
     caches = {spec: str(build(spec, "robust", ROOT / "cache").path) for spec in specs}
     ticks = (args.max_ticks, args.hover_ticks, args.hold, args.preflight)
-    jobs = [
-        job
-        for spec in specs
-        for job in flight_jobs(
-            caches[spec], missions, args.winds, args.seeds, args.hovers, args.variants, ticks
-        )
-    ]
+    options = (args.winds, args.seeds, args.hovers, args.variants, ticks, args.vehicle)
+    jobs = [job for spec in specs for job in flight_jobs(caches[spec], missions, *options)]
     keys = [_job_key(job) for job in jobs]
     if len(set(keys)) != len(keys):
         raise SystemExit("two flights share a (spec, mission, wind, seed, variant) key")

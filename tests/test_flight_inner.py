@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -109,7 +110,9 @@ def test_thrust_lead_and_feedback_remove_the_motor_lag():
     assert led < 0.05 * plain
 
 
-@pytest.mark.parametrize("field", ["motor_time_constant", "thrust_gain", "rate_damping"])
+@pytest.mark.parametrize(
+    "field", ["motor_time_constant", "thrust_gain", "rate_damping", "rate_derivative"]
+)
 def test_bad_gains_are_one_value_error(field):
     with pytest.raises(ValueError, match=field):
         InnerGains(**{field: -1.0})
@@ -130,3 +133,79 @@ def test_yaw_rate_is_slewed_at_the_yaw_acceleration():
     assert np.abs(np.array(rates) - expected).max() < 1e-12
     down = loop.command(_plan(-G, np.zeros(3)), 0.0, np.eye(3), np.zeros(3), 13.0)
     assert down.body_rates[2] == pytest.approx(1.57 - 3.0 * DT, abs=1e-12)
+
+
+# The vehicle's rate loop: rotorpy's cmd_ctbr commands α_c = k_w (ω_c − ω) as a moment, the
+# motors deliver it through a first-order lag τ_m (τ_m α̇ + α = α_c, ω̇ = α), the command held
+# over each sub-step.  Integrated here exactly over each sub-step, independently of the loop.
+CRAZYFLIE_RATE_GAIN, CRAZYFLIE_MOTOR = 200.0, 0.072
+
+
+def _sub_step(h: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """exp over h of the chain θ̇ = ω, ω̇ = α, τ α̇ = α_c − α with α_c held: (Φ, Γ)."""
+    from scipy.linalg import expm
+
+    M = np.zeros((4, 4))
+    M[0, 1] = M[1, 2] = 1.0
+    M[2, 2], M[2, 3] = -1.0 / tau, 1.0 / tau
+    E = expm(M * h)
+    return E[:3, :3], E[:3, 3]
+
+
+def _pitch_response(gains: InnerGains, period: float, seconds: float, tilt=0.0, jerk=0.0):
+    """(θ, ω) per sub-step of a pitch-only flight under ``gains`` on the Crazyflie's rate loop:
+    the body pitched by θ about y_B, the plan a hover (jerk along x: a pitch-rate feed-forward
+    −jerk/g), the command from :class:`InnerLoop`, the vehicle integrated by :func:`_sub_step`."""
+    Phi, Gam = _sub_step(period, CRAZYFLIE_MOTOR)
+    loop = InnerLoop(VEHICLE, period, gains)
+    plan = _plan(-G, [jerk, 0.0, 0.0])
+    z = np.array([tilt, 0.0, 0.0])
+    out = []
+    for _ in range(round(seconds / period)):
+        R = Rotation.from_rotvec([0.0, z[0], 0.0]).as_matrix()
+        cmd = loop.command(plan, 0.0, R, np.array([0.0, z[1], 0.0]), VEHICLE.hover_thrust)
+        z = Phi @ z + Gam * CRAZYFLIE_RATE_GAIN * (cmd.body_rates[1] - z[1])
+        out.append(z[:2].copy())
+    return np.array(out)
+
+
+def test_the_phantom_keeps_its_gains_and_the_hummingbird_its_rate_gains():
+    assert InnerGains.for_vehicle(30.0, 0.03) == InnerGains()
+    hb = InnerGains.for_vehicle(1.0, 0.005)
+    assert hb == InnerGains(motor_time_constant=0.005)
+    with pytest.raises(ValueError, match="rate gain"):
+        InnerGains.for_vehicle(0.0, 0.03)
+
+
+@pytest.mark.parametrize("adapted", [False, True])
+def test_rate_step_overshoot_is_the_closed_form_second_order_one(adapted):
+    """Without the attitude gain, a pitch-rate feed-forward step is followed as the second-order
+    τ_m ω̈ + (1 + k_w k_A) ω̇ + k_w (1 + k_D) ω = k_w (1 + k_D) ω_d: its overshoot is
+    exp(−π ζ / √(1 − ζ²)), ζ from the roots of that polynomial (sampled finely, 0.1 ms)."""
+    base = InnerGains(motor_time_constant=CRAZYFLIE_MOTOR)
+    if adapted:
+        base = InnerGains.for_vehicle(CRAZYFLIE_RATE_GAIN, CRAZYFLIE_MOTOR)
+    gains = replace(base, attitude_gain=0.0)
+    k_w = CRAZYFLIE_RATE_GAIN
+    poly = [CRAZYFLIE_MOTOR, 1 + k_w * gains.rate_derivative, k_w * (1 + gains.rate_damping)]
+    root = np.roots(poly)[0]
+    zeta = -root.real / abs(root)
+    assert zeta == pytest.approx(0.35 if adapted else 0.0932, abs=5e-4)
+    jerk = -2.0
+    rate = _pitch_response(gains, 1e-4, 0.3, jerk=jerk)[:, 1]
+    target = -(VEHICLE.mass / VEHICLE.hover_thrust) * jerk
+    overshoot = rate.max() / target - 1
+    assert overshoot == pytest.approx(math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)), abs=0.01)
+    if adapted:
+        assert rate[-1] == pytest.approx(target, rel=0.01)
+
+
+def test_the_crazyflie_tilt_diverges_with_the_phantom_gains_and_settles_with_its_own():
+    """At rotorpy's 5 ms sub-step, a 0.05 rad pitch error: with the Phantom's gains it grows
+    (the tumble of the flights), with the gains for the Crazyflie it decays."""
+    own = InnerGains.for_vehicle(CRAZYFLIE_RATE_GAIN, CRAZYFLIE_MOTOR)
+    assert own.motor_time_constant == CRAZYFLIE_MOTOR and own.rate_derivative > 0
+    phantom = _pitch_response(InnerGains(), DT, 1.0, tilt=0.05)[:, 0]
+    settled = _pitch_response(own, DT, 1.0, tilt=0.05)[:, 0]
+    assert np.abs(phantom[-40:]).max() > 0.05
+    assert np.abs(settled[-40:]).max() < 0.05 * 0.01

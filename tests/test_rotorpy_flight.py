@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 rotorpy = pytest.importorskip("rotorpy", reason="rotorpy is the [sim] extra; .ci/run installs it")
 
@@ -16,7 +17,7 @@ from ccgmpc.cli import app  # noqa: E402
 from ccgmpc.data.reader import read_artifacts  # noqa: E402
 from ccgmpc.flight.estimator import EstimatorConfig  # noqa: E402
 from ccgmpc.flight.loop import fly, make_plant, preflight_estimate  # noqa: E402
-from ccgmpc.flight.mission import parse_mission  # noqa: E402
+from ccgmpc.flight.mission import MissionError, parse_mission  # noqa: E402
 from ccgmpc.plant.interface import PlantContext  # noqa: E402
 from ccgmpc.plant.vehicle import Vehicle  # noqa: E402
 from ccgmpc.runtime import Controller  # noqa: E402
@@ -124,3 +125,81 @@ def test_estimate_and_inner_options_refuse_bad_input(cache_file, tmp_path):
         res = CliRunner().invoke(app, [*base, *extra])
         assert res.exit_code == 2, res.output
         assert res.output.strip().startswith(message), res.output
+
+
+def _flight_guarantee_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "flight_guarantee.py"
+    spec = importlib.util.spec_from_file_location("flight_guarantee", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_crazyflie_inner_loop_follows_a_jerk_pulse_without_tumbling():
+    """rotorpy's Crazyflie with the inner loop of its own gains (the Phantom's tumble it, 16
+    rad/s): a one-tick jerk pulse and its opposite, the model's a(t) followed to 0.01 m/s²."""
+    import math
+
+    from ccgmpc.flight.vehicle import command_from_jerk
+    from ccgmpc.sim.rotorpy_plant import RotorpyPlant, inner_gains
+    from ccgmpc.sim.vehicles import load_vehicle
+
+    sim = load_vehicle("crazyflie")
+    gains = inner_gains(sim)
+    assert gains.motor_time_constant == sim.params["tau_m"] and gains.rate_derivative > 0
+    assert gains.rate_damping_ratio(sim.params["k_w"]) == pytest.approx(0.35)
+    model = Vehicle(mass=sim.mass, g=9.81, max_thrust=sim.max_thrust,
+                    rate_thrust=0.22 * sim.mass * 9.81, max_rate=2 * math.pi)  # fmt: skip
+    plant = RotorpyPlant(sim, model, 0.2, inner=gains)
+    plant.reset(np.zeros(9))
+    pulse = np.array([2.0, -1.0, 0.0])
+    jerks = [pulse, -pulse, *[np.zeros(3)] * 4]
+    for u in jerks:
+        est = plant.estimate()
+        plant.fly_ctbr(command_from_jerk(u, est.x, model, 0.2, attitude=est.attitude), u)
+    tel = plant.telemetry()
+    planned = np.cumsum([np.zeros(3), *(0.2 * u for u in jerks)], axis=0)
+    assert np.abs(tel.true_states[:, 6:9] - planned).max() < 0.01
+    assert tel.rates.max() < 1.0 and tel.rates[-1] < 1e-3
+
+
+def test_hover_starts_of_the_guarantee_report_lie_above_the_ground(built):
+    """The report's hover flights on the Crazyflie build: every start of S_J around the hover
+    point is above the ground (500 samples of S_J), the drawn starts are the calibration's
+    offsets, and the same offsets about the calibration's 2 m hover lie below the ground."""
+    from ccgmpc.sim.calibration import calibration_tasks
+
+    script = _flight_guarantee_script()
+    path = str(built("crazyflie-flight", "robust"))
+    controller = Controller.load(path, time_budget=float("inf"))
+    altitude = script.hover_altitude(controller)
+    samples = controller.sequence[controller.sequence_length].sample(500, np.random.default_rng(1))
+    assert (samples[:, 2] - altitude).max() <= -script.HOVER_CLEARANCE
+    hovers = script.hover_jobs(path, [0, 1], 2, 300)
+    old = calibration_tasks(path, [], ["none"], [0, 1], 2, (1.5, 0.05), (900, 300, 100, 50))
+    old_starts = np.array([yaml.safe_load(t[2])["start"] for t in old], dtype=float)
+    assert (old_starts[:, 2] > 0).any()  # NED: z > 0 is below the ground
+    with pytest.raises(MissionError, match="outside the geofence"):
+        for task in old:
+            parse_mission(task[2], "old")
+    starts = np.array([parse_mission(text, name).start for name, text, _ in hovers])
+    goals = np.array([parse_mission(text, name).path_ned()[-1] for name, text, _ in hovers])
+    assert (starts[:, 2] < 0).all()
+    np.testing.assert_allclose(goals, np.tile([0.0, 0.0, -altitude], (len(goals), 1)))
+    np.testing.assert_allclose(starts - goals, old_starts - [0.0, 0.0, -2.0], atol=1e-4)
+
+
+def test_crazyflie_hover_from_its_region_holds_the_guarantee_with_the_inner_loop(built):
+    """A short hover flight of the report (the inner loop on, the build's estimate budget)
+    from a start of S_J above the ground: flown, not refused, and covered on every tick."""
+    script = _flight_guarantee_script()
+    path = str(built("crazyflie-flight", "robust"))
+    name, text, seed = script.hover_jobs(path, [0], 1, 300)[0]
+    row = script.fly_one((path, name, text, "none", seed, "after", 15, 0, 3, "crazyflie"))
+    assert row["ticks"] == 15 and row["fallback"] == 0
+    assert row["violations_X"] == row["violations_U"] == 0
+    assert row["outside_D_fraction"] == 0.0 and row["guarantee_held"]
+    assert row["max_rate"] < 1.0

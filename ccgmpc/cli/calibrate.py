@@ -87,10 +87,9 @@ def fly_calibration(
             traj = simulate(controller, x0, steps, "random", rng)
             rows.append(mismatch.realised(traj.states, traj.inputs, controller.A, controller.B))
         return np.vstack(rows)
-    from ccgmpc.flight.inner import InnerGains
     from ccgmpc.offline.pipeline import spec_facts
     from ccgmpc.plant.vehicle import Vehicle
-    from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold
+    from ccgmpc.sim.rotorpy_plant import RotorpyPlant, hold, inner_gains
     from ccgmpc.sim.vehicles import load_vehicle
     from ccgmpc.sim.wind import parse_wind
 
@@ -105,7 +104,7 @@ def fly_calibration(
     for run in range(runs):
         plant = RotorpyPlant(
             sim_vehicle, model_vehicle, controller.Ts, parse_wind(wind), seed=seed + run,
-            inner=InnerGains() if inner else None,
+            inner=inner_gains(sim_vehicle) if inner else None,
         )  # fmt: skip
         x0 = ref + start_state(controller, "interior", rng)
         flight = hold(controller, plant, x0, r, steps)

@@ -36,12 +36,31 @@ the decay.  For a rate loop ω̇ = k_w (ω_c − ω) the attitude error θ obeys
 command within Tmax and Ω; what the vehicle then does is measured, not
 certified.
 
+**The vehicle's rate loop and motors.**  rotorpy's ``cmd_ctbr`` rate loop commands
+the angular acceleration α_c = k_w (ω_c − ω) as a moment I α_c, and the rotors
+deliver it through their lag, first order with τ_m (linearised about hover), so
+τ_m α̇ + α = α_c, α = ω̇: the inertia cancels, and the mass only sets the hover
+point.  With the rate damping the roll/pitch rate then obeys
+
+    τ_m ω̈ + (1 + k_w k_A) ω̇ + k_w (1 + k_D) ω = k_w (1 + k_D) ω_d,
+
+damping ratio ζ = (1 + k_w k_A) / (2 √(τ_m k_w (1 + k_D))), where k_A (s) is the
+``rate_derivative`` gain: ω_c −= k_A α̂, α̂ = (ω − ω_prev)/period the measured
+rates' change over the last sub-step (the D-term of a rate controller; a second
+piece of state).  The gains were tuned on rotorpy's Phantom (k_w = 30 s⁻¹,
+τ_m = 0.03 s: ζ = 0.37 with k_A = 0); on the Crazyflie (k_w = 200 s⁻¹,
+τ_m = 0.072 s) the same gains give ζ = 0.093, and the loop sampled every 5 ms
+is unstable: the vehicle tumbles.  :meth:`InnerGains.for_vehicle` therefore
+takes τ_m for the thrust lead and the smallest k_A ≥ 0 that gives
+ζ ≥ ``MIN_RATE_DAMPING_RATIO`` = 0.35, keeping the Phantom's other gains; the
+Phantom (ζ = 0.37) keeps k_A = 0 and its gains exactly.
+
 Build-free: numpy and the plant layer only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -50,26 +69,56 @@ from ccgmpc.flight.vehicle import MIN_THRUST_ACCELERATION
 from ccgmpc.plant.vehicle import CTBR, Vehicle
 
 _E3 = np.array([0.0, 0.0, 1.0])
+MIN_RATE_DAMPING_RATIO = 0.35
+"""ζ of the rate loop with motors that :meth:`InnerGains.for_vehicle` keeps at least (the
+Phantom's tuning gives 0.37, module docstring)."""
 
 
 @dataclass(frozen=True)
 class InnerGains:
     """``motor_time_constant`` τ_m (s), ``thrust_gain`` k_T, ``attitude_gain`` k_R (1/s),
-    ``rate_damping`` k_D, ``yaw_acceleration`` ṙ_max (rad/s², the slew of the yaw rate)
-    (module docstring)."""
+    ``rate_damping`` k_D, ``yaw_acceleration`` ṙ_max (rad/s², the slew of the yaw rate),
+    ``rate_derivative`` k_A (s, the D-term on the measured rates) (module docstring).
+    The defaults are the Phantom's tuning; :meth:`for_vehicle` adapts them to a vehicle."""
 
     motor_time_constant: float = 0.03
     thrust_gain: float = 2.0
     attitude_gain: float = 15.0
     rate_damping: float = 1.0
     yaw_acceleration: float = 3.0
+    rate_derivative: float = 0.0
 
     def __post_init__(self) -> None:
         names = ("motor_time_constant", "thrust_gain", "attitude_gain", "rate_damping")
-        for name in (*names, "yaw_acceleration"):
+        for name in (*names, "yaw_acceleration", "rate_derivative"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"inner loop {name} must be a non-negative number, got {value!r}")
+
+    @classmethod
+    def for_vehicle(cls, rate_gain: float, motor_time_constant: float) -> InnerGains:
+        """The gains for a vehicle whose rate loop is ω̇ = k_w (ω_c − ω) (``rate_gain`` k_w,
+        1/s) through motors of time constant τ_m (``motor_time_constant``, s): the lead
+        τ_m, and the smallest k_A ≥ 0 with ζ ≥ MIN_RATE_DAMPING_RATIO at the default k_D
+        (module docstring); the other gains are the defaults."""
+        k_w, tau = float(rate_gain), float(motor_time_constant)
+        if not (np.isfinite(k_w) and k_w > 0 and np.isfinite(tau) and tau >= 0):
+            raise ValueError(
+                f"rate gain must be positive and motor time constant non-negative: {k_w}, {tau}"
+            )
+        base = cls(motor_time_constant=tau)
+        need = 2.0 * MIN_RATE_DAMPING_RATIO * np.sqrt(tau * k_w * (1.0 + base.rate_damping))
+        return replace(base, rate_derivative=float(max(0.0, (need - 1.0) / k_w)))
+
+    def rate_damping_ratio(self, rate_gain: float) -> float:
+        """ζ of the rate loop with motors under these gains (module docstring), for a vehicle
+        whose rate loop has gain ``rate_gain`` k_w and whose motors lag by the lead τ_m."""
+        k_w, tau = float(rate_gain), self.motor_time_constant
+        if tau == 0:
+            return float("inf")
+        return (1.0 + k_w * self.rate_derivative) / (
+            2.0 * np.sqrt(tau * k_w * (1.0 + self.rate_damping))
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,7 +143,8 @@ class TickPlan:
 
 class InnerLoop:
     """The loop of the module docstring for one vehicle, run every ``period`` seconds;
-    ``yaw_rate`` is the last commanded yaw rate r_c (rad/s, 0 at the start)."""
+    ``yaw_rate`` is the last commanded yaw rate r_c (rad/s, 0 at the start), and the last
+    measured roll/pitch rates are kept for the rate derivative (none at the start)."""
 
     def __init__(self, vehicle: Vehicle, period: float, gains: InnerGains | None = None) -> None:
         if not (np.isfinite(period) and period > 0):
@@ -103,10 +153,12 @@ class InnerLoop:
         self.period = float(period)
         self.gains = gains or InnerGains()
         self.yaw_rate = 0.0
+        self._last_rates: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the last yaw-rate command (a vehicle at rest)."""
+        """Forget the last yaw-rate command and measured rates (a vehicle at rest)."""
         self.yaw_rate = 0.0
+        self._last_rates = None
 
     def command(
         self,
@@ -128,6 +180,8 @@ class InnerLoop:
         a_now, a_mid = plan.at(t), plan.at(t_mid)
         n_now, n_mid = float(np.linalg.norm(a_now)), float(np.linalg.norm(a_mid))
         R = np.asarray(attitude, dtype=float)
+        measured = np.array(rates, dtype=float)[:2]
+        last, self._last_rates = self._last_rates, measured
         if min(n_now, n_mid) < MIN_THRUST_ACCELERATION:
             thrust = float(np.clip(v.mass * n_mid, 0.0, v.max_thrust))
             return CTBR(thrust, 0.0, np.array([0.0, 0.0, self.yaw_rate]))
@@ -140,7 +194,9 @@ class InnerLoop:
         feed = (v.mass / T_mid) * np.array([y_B @ plan.jerk, -(x_B @ plan.jerk)])
         tilt = (R.T @ np.cross(z_B, -a_now / n_now))[:2]
         desired = feed + k.attitude_gain * tilt
-        rp = desired + k.rate_damping * (desired - np.asarray(rates, dtype=float)[:2])
+        rp = desired + k.rate_damping * (desired - measured)
+        if k.rate_derivative and last is not None:
+            rp = rp - (k.rate_derivative / self.period) * (measured - last)
         norm = float(np.linalg.norm(rp))
         if norm > v.max_rate:
             rp *= v.max_rate / norm

@@ -479,8 +479,8 @@ def make_plant(context: Any) -> RotorpyPlant:
     Options (text, None for the default): ``vehicle`` (phantom), ``wind`` (none),
     ``noise`` σ (0), ``delay`` ticks (0), ``sim_rate`` Hz (200), ``inner`` on or off
     (on: the inner attitude and thrust loop of :mod:`ccgmpc.flight.inner` runs at
-    ``sim_rate``; off: the tick's CTBR command is held).  The seed comes from the
-    context's random generator.
+    ``sim_rate`` with the gains of :func:`inner_gains`; off: the tick's CTBR command is
+    held).  The seed comes from the context's random generator.
     """
     from ccgmpc.sim.vehicles import VEHICLES, load_vehicle
     from ccgmpc.sim.wind import parse_wind
@@ -519,13 +519,20 @@ def make_plant(context: Any) -> RotorpyPlant:
     inner = opts.get("inner", "on")
     if inner not in ("on", "off"):
         raise ValueError(f"--inner must be on or off, got {inner!r}")
+    sim = load_vehicle(name)
     return RotorpyPlant(
-        load_vehicle(name), context.vehicle, context.controller.Ts,
+        sim, context.vehicle, context.controller.Ts,
         wind, sim_rate=number("sim_rate", 200.0),
         noise=number("noise", 0.0), delay=int(delay),
         seed=int(context.rng.integers(2**31 - 1)),
-        inner=InnerGains() if inner == "on" else None,
+        inner=inner_gains(sim) if inner == "on" else None,
     )  # fmt: skip
+
+
+def inner_gains(vehicle: SimVehicle) -> InnerGains:
+    """The inner loop's gains for rotorpy's ``vehicle``: :meth:`InnerGains.for_vehicle` of its
+    rate-loop gain k_w (rotorpy's default 1 s⁻¹ when unset) and motor time constant τ_m."""
+    return InnerGains.for_vehicle(vehicle.params.get("k_w", 1.0), vehicle.params["tau_m"])
 
 
 def report_lines(summary: dict) -> list[str]:
