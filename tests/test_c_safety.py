@@ -345,17 +345,17 @@ def test_the_zero_padding_holds_after_hostile_solves_and_its_check_sees_a_pad() 
     assert [int(_IPM.ccg_ipm_padded(k)) for k in range(10)] == [0, 4, 4, 4, 4, 8, 8, 8, 8, 12]
     p = _problem()
     solver = DenseIPM(p)
-    assert solver.unknowns == 5 and p.n_rows - 2 == 11  # n_w, n_k: both pad
+    assert solver.unknowns == 5 and p.n_rows - 2 == 11  # n_w = 5: the rows of G pad to 8
     for bad in HOSTILE_B.values():
         solver.solve(bad(p.b0))
         solver.refine()
         assert solver.padding_is_zero()
     solver.solve(p.b0)
-    Gt = solver._data.arrays[3]
-    Gt.flags.writeable = True
-    Gt[-1, -1] = 1e-300
+    G = solver._data.arrays[3]
+    G.flags.writeable = True
+    G[-1, -1] = 1e-300
     assert not solver.padding_is_zero()
-    Gt[-1, -1] = 0.0
+    G[-1, -1] = 0.0
     assert solver.padding_is_zero()
 
 
@@ -363,14 +363,14 @@ def test_the_zero_padding_holds_after_hostile_solves_and_its_check_sees_a_pad() 
 def test_a_non_zero_pad_is_refused_where_the_data_is_laid_out(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    laid_out = ipm._padded_transpose
+    laid_out = ipm._padded_rows
 
     def dirty(lib: ctypes.CDLL, G: np.ndarray) -> np.ndarray:
-        Gt = laid_out(lib, G)
-        Gt[-1, -1] = 1.0
-        return Gt
+        padded = laid_out(lib, G)
+        padded[-1, -1] = 1.0
+        return padded
 
-    monkeypatch.setattr(ipm, "_padded_transpose", dirty)
+    monkeypatch.setattr(ipm, "_padded_rows", dirty)
     with pytest.raises(RuntimeError, match="zero padding"):
         DenseIPM(_problem())
 

@@ -7,6 +7,10 @@
  * (AVX2 + FMA; GCC >= 12) or AVX2 (older GCC), and the baseline.  Elsewhere the
  * attribute is empty and the baseline is all there is.
  *
+ * v4d: four doubles in one vector (the GCC/Clang vector extension) or, without it or with
+ * CCG_NO_VECTOR defined, in a struct with the same operations lane by lane; the hot
+ * kernels of both files are written with it.
+ *
  * CCG_DECLARE and CCG_OFFSET_SIZE expand a struct's field list, written once as an X-macro
  * X(type, name), into the struct and into its layout report: the Python mirror (ctypes)
  * of the struct is compared against that report at load.
@@ -16,6 +20,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 #if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
 #if __GNUC__ >= 12
@@ -32,6 +37,61 @@
 #else
 #define INLINE static inline
 #endif
+
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wpsabi" /* v4d never crosses a call: all users inline */
+#elif defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(CCG_NO_VECTOR)
+/* Four doubles in one vector (the GCC/Clang extension); the operations are macros, so
+ * that no vector is passed by value. */
+typedef double v4d __attribute__((vector_size(32)));
+#define splat(x) ((v4d){(x), (x), (x), (x)})
+#define madd(acc, a, b) ((acc) + (a) * (b))
+#define add4(a, b) ((a) + (b))
+#define hsum(v) (((v)[0] + (v)[1]) + ((v)[2] + (v)[3]))
+#define mul4(a, b) ((a) * (b))
+#else
+/* Four doubles in a struct, for a compiler without the vector extension (or with
+ * CCG_NO_VECTOR defined): the same kernels, lane by lane. */
+typedef struct {
+    double x[4];
+} v4d;
+
+INLINE v4d splat(double x) {
+    v4d v = {{x, x, x, x}};
+    return v;
+}
+INLINE v4d madd(v4d acc, v4d a, v4d b) {
+    for (int i = 0; i < 4; ++i) acc.x[i] += a.x[i] * b.x[i];
+    return acc;
+}
+INLINE v4d add4(v4d a, v4d b) {
+    for (int i = 0; i < 4; ++i) a.x[i] += b.x[i];
+    return a;
+}
+INLINE double hsum(v4d v) { return (v.x[0] + v.x[1]) + (v.x[2] + v.x[3]); }
+INLINE v4d mul4(v4d a, v4d b) {
+    for (int i = 0; i < 4; ++i) a.x[i] *= b.x[i];
+    return a;
+}
+#endif
+
+/* Loads through memcpy, so no alignment is assumed. */
+INLINE v4d load4(const double *x) {
+    v4d v;
+    memcpy(&v, x, sizeof v);
+    return v;
+}
+
+/* Stores through memcpy, so no alignment is assumed (a macro: no vector passed by value). */
+#define store4(x, v)                               \
+    do {                                           \
+        v4d store4_v = (v);                        \
+        memcpy((x), &store4_v, sizeof store4_v);   \
+    } while (0)
 
 /* A struct field of an X-macro field list. */
 #define CCG_DECLARE(type, name) type name;

@@ -14,10 +14,12 @@
  * workspace), no global state: one problem may be used from several threads with
  * one workspace each.
  *
- * C API (stable; ccg_ipm_problem's fields, their order and types unchanged): ccg_ipm_abi,
- * ccg_ipm_dwork, ccg_ipm_solve as before; added ccg_ipm_layout (the struct's layout
- * report, checked against the ctypes mirror at load), ccg_ipm_padded (the padding of
- * G's dimensions) and ccg_ipm_padding_is_zero (the zero-padding invariant).
+ * C API (ABI 3): ccg_ipm_abi, ccg_ipm_dwork, ccg_ipm_solve, ccg_ipm_layout (the
+ * struct's layout report, checked against the ctypes mirror at load), ccg_ipm_padded (the
+ * row stride of G) and ccg_ipm_padding_is_zero (the zero-padding invariant).  ABI 3
+ * replaced ABI 2's field Gt (G' with both dimensions padded) by G (G row by row, each row
+ * padded to pad4(n_w)), so that the scaling W^{-1}G and the normal matrix run as vector
+ * operations along the rows of G.
  *
  * Plain C99: the GCC/Clang vector extension and target_clones are used when present,
  * else the same kernels run on a portable four-double struct.
@@ -32,7 +34,7 @@
 
 #include "ccg_common.h"
 
-#define CCG_IPM_ABI 2
+#define CCG_IPM_ABI 3
 
 /* The problem's fields, in the order of the struct (and of its ctypes mirror in ipm.py). */
 #define CCG_IPM_FIELDS(X)                                                                    \
@@ -40,7 +42,7 @@
     X(const int *, eq)     /* n_eq zero-cone rows of b */                                     \
     X(const int *, krow)   /* n_k rows of b in K order: non-negative rows, then each block */ \
     X(const int *, dim)    /* n_soc sizes (>= 1) of the second-order blocks, in K order */    \
-    X(const double *, Gt)  /* pad4(n_w) x pad4(n_k): G' = (A_K N)', zero-padded */            \
+    X(const double *, G)   /* n_k x pad4(n_w): G = A_K N, each row zero-padded */             \
     X(const double *, H)   /* n_w x n_w: N'PN */                                              \
     X(const double *, L0)  /* n_w x n_w: lower Cholesky factor of H + G'G + reg I */          \
     X(const double *, c0)  /* n_w: N'q */                                                     \
@@ -67,14 +69,14 @@ size_t ccg_ipm_layout(size_t *out, size_t cap) {
     return ccg_layout(report, sizeof report / sizeof *report, out, cap);
 }
 
-/* Rows of G' and of W^{-1}G' are padded to a multiple of 4 doubles (and their number to a
- * multiple of 4 rows) with zeros, so that the vector kernels need no tail. */
+/* The rows of G and of W^{-1}G are padded to a multiple of 4 doubles with zeros, so that
+ * the normal matrix's tiles may read whole vectors past column n_w (and discard them). */
 static int pad4(int n) { return (n + 3) & ~3; }
 
 int ccg_ipm_padded(int n) { return pad4(n); }
 
 typedef struct {
-    double *M, *Ght, *w, *c, *rd, *Hw, *dw;
+    double *M, *Gs, *w, *c, *rd, *Hw, *dw;
     double *h, *s, *z, *lam, *rp, *wrp, *rc, *lrc, *ds, *dz, *dsa, *dza, *d, *v, *tmp_k;
     double *eta, *bE;
 } work_t;
@@ -84,9 +86,9 @@ typedef struct {
 static size_t carve(const ccg_ipm_problem *p, double *x, work_t *W) {
     work_t unused;
     if (W == NULL) W = &unused;
-    size_t nw = (size_t)p->n_w, kp = (size_t)pad4(p->n_k);
+    size_t nw = (size_t)p->n_w, kp = (size_t)p->n_k, nwp = (size_t)pad4(p->n_w);
     struct { double **at; size_t n; } parts[] = {
-        {&W->M, nw * nw}, {&W->Ght, (size_t)pad4(p->n_w) * kp},
+        {&W->M, nw * nw}, {&W->Gs, (size_t)p->n_k * nwp},
         {&W->w, nw}, {&W->c, nw}, {&W->rd, nw}, {&W->Hw, nw}, {&W->dw, nw},
         {&W->h, kp}, {&W->s, kp}, {&W->z, kp}, {&W->lam, kp}, {&W->rp, kp}, {&W->wrp, kp},
         {&W->rc, kp}, {&W->lrc, kp}, {&W->ds, kp}, {&W->dz, kp}, {&W->dsa, kp},
@@ -103,79 +105,20 @@ static size_t carve(const ccg_ipm_problem *p, double *x, work_t *W) {
 
 size_t ccg_ipm_dwork(const ccg_ipm_problem *p) { return carve(p, NULL, NULL); }
 
-/* 1 when the padding that the kernels read whole is zero, else 0: G' and W^{-1}G' (in
- * the workspace) outside their n_w x n_k block, and h, z and tmp_k past n_k (dot4 reads
- * padded rows, normal_matrix all pad4(n_w) rows; nothing ever writes there).  The
- * workspace is only read. */
+/* 1 when the padding of the rows of G and of W^{-1}G (in the workspace) past column n_w
+ * is zero, else 0 (the normal matrix's tiles read it and discard what they read; nothing
+ * ever writes there).  The workspace is only read. */
 int ccg_ipm_padding_is_zero(const ccg_ipm_problem *p, double *work) {
     work_t W;
     carve(p, work, &W);
-    int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k);
-    for (int a = 0; a < pad4(nw); ++a)
-        for (int i = 0; i < kp; ++i)
-            if ((a >= nw || i >= nk) && (p->Gt[(size_t)a * kp + i] != 0.0 ||
-                                         W.Ght[(size_t)a * kp + i] != 0.0))
-                return 0;
-    for (int i = nk; i < kp; ++i)
-        if (W.h[i] != 0.0 || W.z[i] != 0.0 || W.tmp_k[i] != 0.0) return 0;
+    int nw = p->n_w, nwp = pad4(p->n_w);
+    for (int i = 0; i < p->n_k; ++i)
+        for (int a = nw; a < nwp; ++a)
+            if (p->G[(size_t)i * nwp + a] != 0.0 || W.Gs[(size_t)i * nwp + a] != 0.0) return 0;
     return 1;
 }
 
-#if defined(__clang__)
-#pragma clang diagnostic ignored "-Wpsabi" /* v4d never crosses a call: all users inline */
-#elif defined(__GNUC__)
-#pragma GCC diagnostic ignored "-Wpsabi"
-#endif
-
-#if (defined(__GNUC__) || defined(__clang__)) && !defined(CCG_NO_VECTOR)
-/* Four doubles in one vector (the GCC/Clang extension); the operations are macros, so
- * that no vector is passed by value. */
-typedef double v4d __attribute__((vector_size(32)));
-#define splat(x) ((v4d){(x), (x), (x), (x)})
-#define madd(acc, a, b) ((acc) + (a) * (b))
-#define add4(a, b) ((a) + (b))
-#define hsum(v) (((v)[0] + (v)[1]) + ((v)[2] + (v)[3]))
-#else
-/* Four doubles in a struct, for a compiler without the vector extension (or with
- * CCG_NO_VECTOR defined): the same kernels, lane by lane. */
-typedef struct {
-    double x[4];
-} v4d;
-
-INLINE v4d splat(double x) {
-    v4d v = {{x, x, x, x}};
-    return v;
-}
-INLINE v4d madd(v4d acc, v4d a, v4d b) {
-    for (int i = 0; i < 4; ++i) acc.x[i] += a.x[i] * b.x[i];
-    return acc;
-}
-INLINE v4d add4(v4d a, v4d b) {
-    for (int i = 0; i < 4; ++i) a.x[i] += b.x[i];
-    return a;
-}
-INLINE double hsum(v4d v) { return (v.x[0] + v.x[1]) + (v.x[2] + v.x[3]); }
-#endif
-
-/* Loads through memcpy, so no alignment is assumed. */
-INLINE v4d load4(const double *x) {
-    v4d v;
-    memcpy(&v, x, sizeof v);
-    return v;
-}
-
-/* a'b for n a multiple of 4 (padded rows). */
-INLINE double dot4(const double *a, const double *b, int n) {
-    v4d s0 = splat(0.0), s1 = s0;
-    int i = 0;
-    for (; i + 8 <= n; i += 8) {
-        s0 = madd(s0, load4(a + i), load4(b + i));
-        s1 = madd(s1, load4(a + i + 4), load4(b + i + 4));
-    }
-    if (i < n) s0 = madd(s0, load4(a + i), load4(b + i));
-    v4d sum = add4(s0, s1);
-    return hsum(sum);
-}
+/* The four-double vector v4d and its operations: ccg_common.h. */
 
 /* a'b for any n. */
 INLINE double dot(const double *a, const double *b, int n) {
@@ -194,16 +137,32 @@ INLINE void gemv(const double *M, int rows, int cols, int ld, const double *v, c
         out[r] = dot(M + (size_t)r * ld, v, cols) + (add ? add[r] : 0.0);
 }
 
-/* out = R' v for the n_w rows R of length kp (G v from G', or W^{-1}G v from its rows). */
-INLINE void rows_t_v(const double *R, int nw, int kp, const double *v, double *out) {
-    memset(out, 0, sizeof(double) * kp);
-    for (int a = 0; a < nw; ++a) {
-        const double *g = R + (size_t)a * kp;
-        v4d va = splat(v[a]);
-        for (int i = 0; i < kp; i += 4) {
-            v4d o = madd(load4(out + i), va, load4(g + i));
-            memcpy(out + i, &o, sizeof o);
-        }
+/* out = R v, out_r = R_r' v over the first n columns of the rows R_r of stride ld (G w
+ * from G, or W^{-1}G dw from its rows). */
+INLINE void rows_v(const double *R, int rows, int n, int ld, const double *v, double *out) {
+    for (int r = 0; r < rows; ++r) out[r] = dot(R + (size_t)r * ld, v, n);
+}
+
+/* out = R' y = sum_r y_r R_r over the first n columns of the rows R_r of stride ld (G'z
+ * from G, or (W^{-1}G)' r from its rows): two rows per pass, vectors along the row. */
+INLINE void rows_t_y(const double *R, int rows, int n, int ld, const double *y, double *out) {
+    memset(out, 0, sizeof(double) * n);
+    int r = 0;
+    for (; r + 2 <= rows; r += 2) {
+        const double *g0 = R + (size_t)r * ld, *g1 = g0 + ld;
+        double y0 = y[r], y1 = y[r + 1];
+        v4d v0 = splat(y0), v1 = splat(y1);
+        int a = 0;
+        for (; a + 4 <= n; a += 4) store4(out + a, madd(madd(load4(out + a), v0, load4(g0 + a)), v1, load4(g1 + a)));
+        for (; a < n; ++a) out[a] += y0 * g0[a] + y1 * g1[a];
+    }
+    for (; r < rows; ++r) {
+        const double *g = R + (size_t)r * ld;
+        double yr = y[r];
+        v4d vr = splat(yr);
+        int a = 0;
+        for (; a + 4 <= n; a += 4) store4(out + a, madd(load4(out + a), vr, load4(g + a)));
+        for (; a < n; ++a) out[a] += yr * g[a];
     }
 }
 
@@ -299,6 +258,43 @@ INLINE void scale(const ccg_ipm_problem *p, const work_t *W, const double *x, do
     FOR_EACH_SOC(p, k, o) soc_scale(W->v + o, W->eta[k], x + o, p->dim[k], out + o, inverse);
 }
 
+/* Gs = W^{-1} G, row by row over the first n_w columns: row i / d_i on the non-negative
+ * rows; on a block k of rows o..o+d-1, W^{-1} = (2 Jv v'J - J) / eta, so with
+ * t = G_k' J v (one pass over the block's rows) row j is (2 (Jv)_j t - J_jj G_j) / eta,
+ * (Jv)_0 = v_0, (Jv)_j = -v_j, J_00 = 1, J_jj = -1. */
+INLINE void scale_rows(const ccg_ipm_problem *p, work_t *W) {
+    int nw = p->n_w, nwp = pad4(p->n_w), n4 = nw & ~3;
+    for (int i = 0; i < p->n_nn; ++i) {
+        const double *g = p->G + (size_t)i * nwp;
+        double *out = W->Gs + (size_t)i * nwp, e = 1.0 / W->d[i];
+        v4d ve = splat(e);
+        for (int a = 0; a < n4; a += 4) store4(out + a, mul4(ve, load4(g + a)));
+        for (int a = n4; a < nw; ++a) out[a] = e * g[a];
+    }
+    FOR_EACH_SOC(p, k, o) {
+        int d = p->dim[k];
+        const double *v = W->v + o, *g = p->G + (size_t)o * nwp;
+        double *out = W->Gs + (size_t)o * nwp, e = 1.0 / W->eta[k];
+        for (int a = 0; a < n4; a += 4) {
+            v4d t = mul4(splat(v[0]), load4(g + a));
+            for (int j = 1; j < d; ++j) t = madd(t, splat(-v[j]), load4(g + (size_t)j * nwp + a));
+            for (int j = 0; j < d; ++j) {
+                const double *gj = g + (size_t)j * nwp;
+                double cj = 2.0 * e * (j ? -v[j] : v[0]), sj = j ? e : -e;
+                store4(out + (size_t)j * nwp + a, madd(mul4(splat(cj), t), splat(sj), load4(gj + a)));
+            }
+        }
+        for (int a = n4; a < nw; ++a) {
+            double t = v[0] * g[a];
+            for (int j = 1; j < d; ++j) t -= v[j] * g[(size_t)j * nwp + a];
+            for (int j = 0; j < d; ++j) {
+                double cj = 2.0 * e * (j ? -v[j] : v[0]), sj = j ? e : -e;
+                out[(size_t)j * nwp + a] = cj * t + sj * g[(size_t)j * nwp + a];
+            }
+        }
+    }
+}
+
 /* out = u o v (the Jordan product: u_i v_i, and soc_arrow per block). */
 INLINE void arrow(const ccg_ipm_problem *p, const double *u, const double *v, double *out) {
     for (int i = 0; i < p->n_nn; ++i) out[i] = u[i] * v[i];
@@ -335,7 +331,9 @@ INLINE void shift_into_cone(const ccg_ipm_problem *p, double *v) {
     if (t >= -1e-8) add_identity(p, v, 1.0 + t);
 }
 
-/* In-place lower Cholesky factor of the n x n row-major M; -1 unless positive definite. */
+/* In-place lower Cholesky factor of the n x n row-major M; -1 unless positive definite.
+ * Column j of L is computed four rows at a time (each row's dot product with row j summed
+ * as dot() sums it, so the factor is that of the one-row loop). */
 INLINE int cholesky(double *M, int n) {
     for (int j = 0; j < n; ++j) {
         double *rj = M + (size_t)j * n;
@@ -343,7 +341,30 @@ INLINE int cholesky(double *M, int n) {
         if (!(djj > 0.0)) return -1;
         double ljj = sqrt(djj), inv = 1.0 / ljj;
         rj[j] = ljj;
-        for (int i = j + 1; i < n; ++i) {
+        int i = j + 1, j4 = j & ~3;
+        for (; i + 4 <= n; i += 4) {
+            double *r0 = M + (size_t)i * n, *r1 = r0 + n, *r2 = r1 + n, *r3 = r2 + n;
+            v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
+            for (int k = 0; k < j4; k += 4) {
+                v4d x = load4(rj + k);
+                s0 = madd(s0, load4(r0 + k), x);
+                s1 = madd(s1, load4(r1 + k), x);
+                s2 = madd(s2, load4(r2 + k), x);
+                s3 = madd(s3, load4(r3 + k), x);
+            }
+            double t0 = hsum(s0), t1 = hsum(s1), t2 = hsum(s2), t3 = hsum(s3);
+            for (int k = j4; k < j; ++k) {
+                t0 += r0[k] * rj[k];
+                t1 += r1[k] * rj[k];
+                t2 += r2[k] * rj[k];
+                t3 += r3[k] * rj[k];
+            }
+            r0[j] = (r0[j] - t0) * inv;
+            r1[j] = (r1[j] - t1) * inv;
+            r2[j] = (r2[j] - t2) * inv;
+            r3[j] = (r3[j] - t3) * inv;
+        }
+        for (; i < n; ++i) {
             double *ri = M + (size_t)i * n;
             ri[j] = (ri[j] - dot(ri, rj, j)) * inv;
         }
@@ -351,65 +372,78 @@ INLINE int cholesky(double *M, int n) {
     return 0;
 }
 
-/* x = (L L')^{-1} x for the lower factor L (row-major). */
+/* x = (L L')^{-1} x for the lower factor L (row-major): forward by rows, then L' x = y
+ * backward by the rows of L (x_i = y_i / L_ii, then y_j -= L_ij x_i for j < i). */
 INLINE void chol_solve(const double *L, int n, double *x) {
     for (int i = 0; i < n; ++i) x[i] = (x[i] - dot(L + (size_t)i * n, x, i)) / L[(size_t)i * n + i];
     for (int i = n - 1; i >= 0; --i) {
-        double t = x[i];
-        for (int j = i + 1; j < n; ++j) t -= L[(size_t)j * n + i] * x[j];
-        x[i] = t / L[(size_t)i * n + i];
+        const double *li = L + (size_t)i * n;
+        double xi = x[i] / li[i];
+        x[i] = xi;
+        v4d m = splat(-xi);
+        int j = 0;
+        for (; j + 4 <= i; j += 4) store4(x + j, madd(load4(x + j), m, load4(li + j)));
+        for (; j < i; ++j) x[j] -= li[j] * xi;
     }
 }
 
-/* M = H + Ght Ght' + reg I (lower triangle) for Ght = the columns of W^{-1}G as rows:
- * 4 x 2 blocks of dot products over the padded rows, eight vector accumulators. */
+/* The 4 x (4 vec) tile of Gs'Gs at rows r..r+3, columns c..c+4 vec-1 (vec = 1 or 2), over
+ * the n_k rows of Gs (stride ld): written to M (plus H) where column <= row < n_w. */
+#define NORMAL_TILE(vec)                                                                     \
+    do {                                                                                     \
+        v4d acc[4][vec];                                                                     \
+        for (int ii = 0; ii < 4; ++ii)                                                       \
+            for (int jj = 0; jj < (vec); ++jj) acc[ii][jj] = splat(0.0);                      \
+        for (int i = 0; i < nk; ++i) {                                                       \
+            const double *g = R + (size_t)i * ld;                                            \
+            v4d x[vec];                                                                      \
+            for (int jj = 0; jj < (vec); ++jj) x[jj] = load4(g + c + 4 * jj);                \
+            for (int ii = 0; ii < 4; ++ii) {                                                 \
+                v4d gr = splat(g[r + ii]);                                                   \
+                for (int jj = 0; jj < (vec); ++jj) acc[ii][jj] = madd(acc[ii][jj], gr, x[jj]); \
+            }                                                                                \
+        }                                                                                    \
+        for (int ii = 0; ii < 4 && r + ii < nw; ++ii)                                        \
+            for (int jj = 0; jj < (vec); ++jj) {                                             \
+                double lane[4];                                                              \
+                memcpy(lane, &acc[ii][jj], sizeof lane);                                     \
+                for (int q = 0; q < 4; ++q) {                                                \
+                    int row = r + ii, col = c + 4 * jj + q;                                  \
+                    if (col <= row)                                                          \
+                        W->M[(size_t)row * nw + col] = p->H[(size_t)row * nw + col] + lane[q]; \
+                }                                                                            \
+            }                                                                                \
+    } while (0)
+
+/* M = H + Gs'Gs + reg I (lower triangle) for Gs = W^{-1}G: tiles of 4 rows x 8 columns
+ * (4 x 4 where 8 columns would pass the padded row), each a sum over the rows of Gs of
+ * four broadcasts times two vectors, eight vector accumulators.  Columns past n_w (the
+ * zero padding) are read and discarded. */
 INLINE void normal_matrix(const ccg_ipm_problem *p, work_t *W) {
-    int nw = p->n_w, kp = pad4(p->n_k), nwp = pad4(p->n_w);
-    const double *R = W->Ght;
-    for (int a = 0; a < nwp; a += 4) {
-        const double *A0 = R + (size_t)a * kp, *A1 = A0 + kp, *A2 = A1 + kp, *A3 = A2 + kp;
-        for (int b = 0; b <= a + 2; b += 2) {
-            const double *B0 = R + (size_t)b * kp, *B1 = B0 + kp;
-            v4d z = splat(0.0);
-            v4d s00 = z, s01 = z, s10 = z, s11 = z, s20 = z, s21 = z, s30 = z, s31 = z;
-            for (int k = 0; k < kp; k += 4) {
-                v4d b0 = load4(B0 + k), b1 = load4(B1 + k), x = load4(A0 + k);
-                s00 = madd(s00, x, b0);
-                s01 = madd(s01, x, b1);
-                x = load4(A1 + k);
-                s10 = madd(s10, x, b0);
-                s11 = madd(s11, x, b1);
-                x = load4(A2 + k);
-                s20 = madd(s20, x, b0);
-                s21 = madd(s21, x, b1);
-                x = load4(A3 + k);
-                s30 = madd(s30, x, b0);
-                s31 = madd(s31, x, b1);
-            }
-            v4d sums[4][2] = {{s00, s01}, {s10, s11}, {s20, s21}, {s30, s31}};
-            for (int i = 0; i < 4; ++i)
-                for (int j = 0; j < 2; ++j) {
-                    int r = a + i, c = b + j;
-                    if (r < nw && c <= r)
-                        W->M[(size_t)r * nw + c] = p->H[(size_t)r * nw + c] + hsum(sums[i][j]);
-                }
+    int nw = p->n_w, nk = p->n_k, ld = pad4(p->n_w);
+    const double *R = W->Gs;
+    for (int r = 0; r < nw; r += 4)
+        for (int c = 0; c <= r; c += 8) {
+            if (c + 8 <= ld)
+                NORMAL_TILE(2);
+            else
+                NORMAL_TILE(1);
         }
-    }
     for (int a = 0; a < nw; ++a) W->M[(size_t)a * nw + a] += p->reg;
 }
 
 /* One Newton direction for the complementarity right-hand side rc (module docstring):
- * lrc = lam \ rc, (H + G'W^{-2}G) dw = -rd - Ght (W^{-1} rp + lrc),
- * dz = Ght' dw + W^{-1} rp + lrc (scaled), ds = lrc - dz (scaled). */
+ * lrc = lam \ rc, (H + G'W^{-2}G) dw = -rd - Gs' (W^{-1} rp + lrc),
+ * dz = Gs dw + W^{-1} rp + lrc (scaled), ds = lrc - dz (scaled), Gs = W^{-1}G. */
 INLINE void newton(const ccg_ipm_problem *p, work_t *W, const double *rc, double *ds,
                    double *dz) {
-    int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k);
+    int nw = p->n_w, nk = p->n_k, ld = pad4(p->n_w);
     arrow_solve(p, W->lam, rc, W->lrc);
     for (int i = 0; i < nk; ++i) W->tmp_k[i] = W->wrp[i] + W->lrc[i];
-    for (int a = 0; a < nw; ++a)
-        W->dw[a] = -W->rd[a] - dot4(W->Ght + (size_t)a * kp, W->tmp_k, kp);
+    rows_t_y(W->Gs, nk, nw, ld, W->tmp_k, W->dw);
+    for (int a = 0; a < nw; ++a) W->dw[a] = -W->rd[a] - W->dw[a];
     chol_solve(W->M, nw, W->dw);
-    rows_t_v(W->Ght, nw, kp, W->dw, dz);
+    rows_v(W->Gs, nk, nw, ld, W->dw, dz);
     for (int i = 0; i < nk; ++i) {
         dz[i] += W->tmp_k[i];
         ds[i] = W->lrc[i] - dz[i];
@@ -418,10 +452,11 @@ INLINE void newton(const ccg_ipm_problem *p, work_t *W, const double *rc, double
 
 /* CVXOPT's start: (H + G'G) w = -c + G'h, s = h - G w, z = -s, each shifted into K. */
 INLINE void start(const ccg_ipm_problem *p, work_t *W) {
-    int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k);
-    for (int a = 0; a < nw; ++a) W->w[a] = -W->c[a] + dot4(p->Gt + (size_t)a * kp, W->h, kp);
+    int nw = p->n_w, nk = p->n_k, ld = pad4(p->n_w);
+    rows_t_y(p->G, nk, nw, ld, W->h, W->w);
+    for (int a = 0; a < nw; ++a) W->w[a] = -W->c[a] + W->w[a];
     chol_solve(p->L0, nw, W->w);
-    rows_t_v(p->Gt, nw, kp, W->w, W->s);
+    rows_v(p->G, nk, nw, ld, W->w, W->s);
     for (int i = 0; i < nk; ++i) {
         W->s[i] = W->h[i] - W->s[i];
         W->z[i] = -W->s[i];
@@ -435,10 +470,11 @@ INLINE void start(const ccg_ipm_problem *p, work_t *W) {
  * feasible w has |w|_1 >= 1/farkas (0 <= s'z = h'z - w'G'z); else 0. */
 INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, double t,
                      double *info) {
-    int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k);
+    int nw = p->n_w, nk = p->n_k, ld = pad4(p->n_w);
     gemv(p->H, nw, nw, nw, W->w, NULL, W->Hw);
-    for (int a = 0; a < nw; ++a) W->rd[a] = W->Hw[a] + W->c[a] + dot4(p->Gt + (size_t)a * kp, W->z, kp);
-    rows_t_v(p->Gt, nw, kp, W->w, W->rp);
+    rows_t_y(p->G, nk, nw, ld, W->z, W->rd);
+    for (int a = 0; a < nw; ++a) W->rd[a] = W->Hw[a] + W->c[a] + W->rd[a];
+    rows_v(p->G, nk, nw, ld, W->w, W->rp);
     for (int i = 0; i < nk; ++i) W->rp[i] += W->s[i] - W->h[i];
     double gap = dot(W->s, W->z, nk);
     double pobj = 0.5 * dot(W->w, W->Hw, nw) + dot(W->c, W->w, nw);
@@ -455,7 +491,7 @@ INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, 
  * iterate left in W; returns the status and leaves the iterate in W. */
 HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double t, int resume,
                        double *info) {
-    int nw = p->n_w, nk = p->n_k, kp = pad4(p->n_k), nu = p->n_nn + p->n_soc;
+    int nw = p->n_w, nk = p->n_k, nu = p->n_nn + p->n_soc;
     double hn = fmax(1.0, max_abs(W->h, nk)), cn = fmax(1.0, max_abs(W->c, nw));
     if (!resume) start(p, W);
     for (int it = 0;; ++it) {
@@ -465,8 +501,7 @@ HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double t, int resume
         if (it == p->max_iter) return IPM_MAX_ITER;
         if (!(max_abs(W->w, nw) <= p->diverged)) return IPM_DIVERGED;
         if (scaling(p, W) < 0) return IPM_NUMERICAL;
-        for (int a = 0; a < nw; ++a)
-            scale(p, W, p->Gt + (size_t)a * kp, W->Ght + (size_t)a * kp, 1);
+        scale_rows(p, W);
         normal_matrix(p, W);
         if (cholesky(W->M, nw) < 0) return IPM_NUMERICAL;
         scale(p, W, W->rp, W->wrp, 1);

@@ -61,8 +61,9 @@ from ccgmpc.runtime.native import (
 )
 from ccgmpc.runtime.status import SolveStatus
 
-IPM_ABI = 2
-"""Version of ipm.c's entry points that this module calls."""
+IPM_ABI = 3
+"""Version of ipm.c's entry points that this module calls (3: the field ``G`` holds G row
+by row, ABI 2's ``Gt`` held Gᵀ)."""
 IPM_TOL = 1e-5
 """Stopping tolerance on the primal and dual residuals (each scaled by max(1, ‖h‖∞),
 max(1, ‖c‖∞)) and on the gap sᵀz (absolute, or relative to the objective).  The
@@ -120,7 +121,7 @@ class _ProblemC(ctypes.Structure):
     _fields_ = [
         *((name, ctypes.c_int) for name in ("n", "m", "n_eq", "n_w", "n_k", "n_nn", "n_soc")),
         *((name, ctypes.c_void_p) for name in ("eq", "krow", "dim")),
-        *((name, ctypes.c_void_p) for name in ("Gt", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
+        *((name, ctypes.c_void_p) for name in ("G", "H", "L0", "c0", "Tc", "Th", "N", "AEp")),
         *((name, ctypes.c_double) for name in ("step_fraction", "reg", "diverged")),
         ("farkas", ctypes.c_double),
         ("max_iter", ctypes.c_int),
@@ -171,7 +172,7 @@ class DenseIPM:
         H = N.T @ P @ N
         L0 = np.linalg.cholesky(H + G.T @ G + REG * np.eye(H.shape[0]))
         arrays = {
-            "eq": eq, "krow": krow, "dim": rows.soc_dims, "Gt": _padded_transpose(lib, G),
+            "eq": eq, "krow": krow, "dim": rows.soc_dims, "G": _padded_rows(lib, G),
             "H": H, "L0": L0, "c0": N.T @ q, "Tc": N.T @ P @ AEp, "Th": A[krow] @ AEp, "N": N,
             "AEp": AEp,
         }  # fmt: skip
@@ -204,8 +205,8 @@ class DenseIPM:
             raise RuntimeError("ipm.c's zero padding of G' or of the workspace is not zero")
 
     def padding_is_zero(self) -> bool:
-        """Whether the padding ipm.c's kernels read whole (G', W⁻¹G', h, z past their
-        sizes) is zero, the invariant its vector loops without tails rely on."""
+        """Whether the padding of the rows of G and W⁻¹G past column n_w is zero (ipm.c's
+        normal-matrix tiles read it whole and discard it; nothing writes there)."""
         return bool(self._lib.ccg_ipm_padding_is_zero(self._address, self._buffers.addresses[0]))
 
     @property
@@ -271,12 +272,12 @@ def _required_library() -> ctypes.CDLL:
     return lib
 
 
-def _padded_transpose(lib: ctypes.CDLL, G: np.ndarray) -> np.ndarray:
-    """Gᵀ in the layout of ipm.c: its dimensions padded (``ccg_ipm_padded``) with zeros."""
-    rows, cols = (int(lib.ccg_ipm_padded(k)) for k in (G.shape[1], G.shape[0]))
-    Gt = np.zeros((rows, cols))
-    Gt[: G.shape[1], : G.shape[0]] = G.T
-    return Gt
+def _padded_rows(lib: ctypes.CDLL, G: np.ndarray) -> np.ndarray:
+    """G in the layout of ipm.c: row by row, each row padded with zeros to
+    ``ccg_ipm_padded(n_w)`` entries."""
+    padded = np.zeros((G.shape[0], int(lib.ccg_ipm_padded(G.shape[1]))))
+    padded[:, : G.shape[1]] = G
+    return padded
 
 
 def _c_array(a: np.ndarray, dtype: type) -> np.ndarray:

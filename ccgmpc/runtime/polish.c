@@ -306,15 +306,51 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
             int r = W->brows[t];
             W->weight[t] = -alpha[W->bseg[t]] * ((r == p->head[W->bcone[W->bseg[t]]]) ? 1.0 : -1.0);
         }
-        for (int i = 0; i < nw; ++i) {
-            double *Ki = K + (size_t)i * S;
-            for (int t = 0; t < nb; ++t) {
-                const double *an = p->AN + (size_t)W->brows[t] * nw;
-                double fi = W->weight[t] * an[i];
-                if (fi != 0.0)
-                    for (int j = 0; j < nw; ++j) Ki[j] += fi * an[j];
+        /* the lower triangle in tiles of 4 rows x 8 columns (sums over the bound rows held in
+         * 32 accumulators), then mirrored */
+        for (int i0 = 0; i0 < nw; i0 += 4) {
+            int ni = nw - i0 < 4 ? nw - i0 : 4;
+            for (int j0 = 0; j0 < i0 + ni; j0 += 8) {
+                int nj = nw - j0 < 8 ? nw - j0 : 8;
+                double acc[4][8] = {{0.0}};
+                if (ni == 4 && nj == 8) {
+                    v4d a00 = splat(0.0), a01 = a00, a10 = a00, a11 = a00;
+                    v4d a20 = a00, a21 = a00, a30 = a00, a31 = a00;
+                    for (int t = 0; t < nb; ++t) {
+                        const double *an = p->AN + (size_t)W->brows[t] * nw;
+                        double wt = W->weight[t];
+                        v4d x0 = load4(an + j0), x1 = load4(an + j0 + 4), f = splat(wt * an[i0]);
+                        a00 = madd(a00, f, x0);
+                        a01 = madd(a01, f, x1);
+                        f = splat(wt * an[i0 + 1]);
+                        a10 = madd(a10, f, x0);
+                        a11 = madd(a11, f, x1);
+                        f = splat(wt * an[i0 + 2]);
+                        a20 = madd(a20, f, x0);
+                        a21 = madd(a21, f, x1);
+                        f = splat(wt * an[i0 + 3]);
+                        a30 = madd(a30, f, x0);
+                        a31 = madd(a31, f, x1);
+                    }
+                    v4d sums[4][2] = {{a00, a01}, {a10, a11}, {a20, a21}, {a30, a31}};
+                    memcpy(acc, sums, sizeof acc);
+                } else {
+                    for (int t = 0; t < nb; ++t) {
+                        const double *an = p->AN + (size_t)W->brows[t] * nw;
+                        double wt = W->weight[t];
+                        for (int ii = 0; ii < ni; ++ii) {
+                            double fi = wt * an[i0 + ii];
+                            for (int q = 0; q < nj; ++q) acc[ii][q] += fi * an[j0 + q];
+                        }
+                    }
+                }
+                for (int ii = 0; ii < ni; ++ii)
+                    for (int q = 0; q < nj && j0 + q <= i0 + ii; ++q)
+                        K[(size_t)(i0 + ii) * S + j0 + q] += acc[ii][q];
             }
         }
+        for (int i = 0; i < nw; ++i)
+            for (int j = i + 1; j < nw; ++j) K[(size_t)i * S + j] = K[(size_t)j * S + i];
         for (int j = 0; j < nl; ++j) {
             const double *an = p->AN + (size_t)W->lin[j] * nw;
             for (int i = 0; i < nw; ++i) {

@@ -432,6 +432,6 @@ class _CompiledPolish:
         if code < 0:
             why = "a singular system or a diverging Newton iteration"
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {why}")
-        kkt = KKTReport(*(float(v) for v in report), bool(code == 1))
+        kkt = KKTReport(*report.tolist(), bool(code == 1))
         reason = "KKT conditions hold" if kkt.certified else "KKT check failed"
         return PolishResult(z_out.copy(), y_out.copy(), kkt, kkt.certified, reason)
