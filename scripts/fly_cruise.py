@@ -4,7 +4,7 @@ Usage::
 
     python scripts/fly_cruise.py [--spec configs/phantom4pro-cruise.yaml]
         [--mission configs/missions/square.yaml ...] [--wind none --wind const:3,0,0]
-        [--estimate W,DELTA] [--json out.json]
+        [--estimate W,DELTA] [--phases] [--json out.json]
 
 For each mission and wind: the build (robust) of the spec, the reference plan through the
 mission's waypoints (flight/reference.py, the build's reference limits and the mission's
@@ -15,6 +15,11 @@ largest speed per axis against the spec's velocity_max, thrust against Tmax, rol
 rate against Ω, the largest speed on each leg longer than 20 m, whether the goal is held
 (every tick of the HOLD after it in F), the violation and fallback counts and the
 solve-time percentiles.
+
+``--phases`` also prints, per leg, where the time goes (:func:`leg_phases`): how long the
+jerk-limited reference and the plan x̄ each spend accelerating to their top speed on the
+leg, cruising at it (within 0.1 %) and braking to rest, and the largest distance between
+the vehicle and x̄ on the leg; the flight's own loss is its time to goal less the plan's.
 """
 
 from __future__ import annotations
@@ -34,6 +39,79 @@ PREFLIGHT = 50
 """Ticks of the pre-flight hover that initialise the estimate."""
 HOLD = 20
 """Ticks flown after the goal; the goal is held if every one of them is an LQR step (e ∈ F)."""
+CRUISE = 1e-3
+"""A profile cruises while its speed along the leg is within this fraction of its top speed."""
+SAMPLE = 1e-3
+"""s: the step at which the jerk-limited profile is sampled to find its phases."""
+
+
+def _phases(speed: np.ndarray, dt: float) -> tuple[float, float, float]:
+    """(accelerating, cruising, braking) durations of a rest-to-rest speed profile sampled
+    every ``dt``: cruising from the first to the last sample within CRUISE of the top."""
+    top = np.flatnonzero(speed >= (1 - CRUISE) * speed.max())
+    return top[0] * dt, (top[-1] - top[0]) * dt, (len(speed) - 1 - top[-1]) * dt
+
+
+def leg_phases(
+    plan: Any, points: np.ndarray, true_states: np.ndarray, vehicle: Any,
+    velocity_max: np.ndarray, speed: float, Ts: float,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """Per leg of ``points`` (the plan's waypoints, NED): the phases (:func:`_phases`) of the
+    time-optimal jerk-limited rest-to-rest profile (ruckig, the limits of
+    :func:`ccgmpc.sim.profile.leg_limits`) and of the plan x̄ along the leg, each profile's
+    top speed, and the largest ‖p − p̄‖ of the flight over the leg's ticks."""
+    import ruckig
+
+    from ccgmpc.sim.profile import leg_limits
+
+    out = []
+    for i, (k0, k1) in enumerate(zip((0, *plan.leg_ends[:-1]), plan.leg_ends, strict=True)):
+        delta = points[i + 1] - points[i]
+        length = float(np.linalg.norm(delta))
+        limits = leg_limits(delta, vehicle, velocity_max, speed)
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [length]
+        inp.current_velocity = inp.current_acceleration = [0.0]
+        inp.target_velocity = inp.target_acceleration = [0.0]
+        inp.max_velocity, inp.max_acceleration = [limits.speed], [limits.acceleration]
+        inp.max_jerk = [limits.jerk]
+        profile = ruckig.Trajectory(1)
+        ruckig.Ruckig(1).calculate(inp, profile)
+        times = np.linspace(0.0, profile.duration, int(np.ceil(profile.duration / SAMPLE)) + 1)
+        ref_speed = np.array([profile.at_time(t)[1][0] for t in times])
+        along = plan.states[k0 : k1 + 1, 3:6] @ (delta / length)
+        n = min(k1 + 1, len(true_states))
+        gap = np.linalg.norm(true_states[k0:n, :3] - plan.states[k0:n, :3], axis=1)
+        out.append({
+            "leg": i + 1,
+            "length": round(length, 2),
+            "reference": [round(v, 2) for v in _phases(ref_speed, times[1] - times[0])]
+            + [round(profile.duration, 2)],
+            "reference_top_speed": round(float(ref_speed.max()), 3),
+            "plan": [round(v, 2) for v in _phases(along, Ts)] + [round((k1 - k0) * Ts, 2)],
+            "plan_top_speed": round(float(along.max()), 3),
+            "max_tracking_distance": round(float(gap.max()), 3),
+        })  # fmt: skip
+    return out
+
+
+def phase_table(figures: dict[str, Any]) -> str:
+    """The ``phases`` of one flight as a Markdown table, seconds (reference / plan)."""
+    rows = [
+        f"{figures['mission']} (wind {figures['wind']}): time to goal "
+        f"{figures['time_to_goal']} s, plan {figures['plan_time']} s, jerk-limited reference "
+        f"{figures['reference_time']} s\n",
+        "| leg | m | accelerating | cruising | braking | leg | top speed (m/s) | max ‖p − p̄‖ |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for leg in figures["phases"]:
+        ref, plan = leg["reference"], leg["plan"]
+        cells = " | ".join(f"{r:.2f} / {p:.1f}" for r, p in zip(ref, plan, strict=True))
+        rows.append(
+            f"| {leg['leg']} | {leg['length']:g} | {cells} | {leg['reference_top_speed']:.2f} / "
+            f"{leg['plan_top_speed']:.2f} | {leg['max_tracking_distance']:.3f} |"
+        )
+    return "\n".join(rows)
 
 
 def fly_one(
@@ -44,7 +122,7 @@ def fly_one(
     certifies it only if its spec has that ``disturbance.estimate``)."""
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import EstimatorConfig
-    from ccgmpc.flight.loop import make_plant
+    from ccgmpc.flight.loop import make_plant, mission_path
     from ccgmpc.flight.mission import load_mission
     from ccgmpc.flight.tracking import fly_reference, mission_plan, preflight_reference_estimate
     from ccgmpc.offline.pipeline import build
@@ -81,9 +159,10 @@ def fly_one(
     reference_time = jerk_limited_time(path[0], path[1:], vehicle, velocity_max, speed)
     goal = log.goal_reached_at
     v = tel.true_states[:, 3:6]
+    points = mission_path(mission).points  # the plan's legs (a start on w₀ is no leg)
     legs = []
     for i, (k0, k1) in enumerate(zip((0, *plan.leg_ends[:-1]), plan.leg_ends, strict=True)):
-        length = float(np.linalg.norm(path[i + 1] - path[i]))
+        length = float(np.linalg.norm(points[i + 1] - points[i]))
         if length > LONG_LEG:
             legs.append(
                 (round(length, 2), round(float(np.linalg.norm(v[k0 : k1 + 1], axis=1).max()), 3))
@@ -107,6 +186,9 @@ def fly_one(
         "max_rate": round(float(tel.rates.max()), 3),
         "rate_limit": round(vehicle.max_rate, 3),
         "long_legs": legs,
+        "phases": leg_phases(
+            plan, points, tel.true_states, vehicle, velocity_max, speed, controller.Ts
+        ),
         "violations": log.violations,
         "modes": log.summary()["modes"],
         "solve_ms": {
@@ -130,6 +212,7 @@ def main() -> None:
     parser.add_argument("--mission", type=Path, action="append")
     parser.add_argument("--wind", action="append")
     parser.add_argument("--estimate", default="none", help="none or W,DELTA")
+    parser.add_argument("--phases", action="store_true", help="print where the time goes")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     missions = args.mission or sorted((ROOT / "configs/missions").glob("*.yaml"))
@@ -140,6 +223,8 @@ def main() -> None:
             figures = fly_one(args.spec, mission, wind, args.estimate)
             results.append(figures)
             print(json.dumps(figures))
+            if args.phases:
+                print(phase_table(figures))
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
 

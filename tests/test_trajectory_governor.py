@@ -5,7 +5,9 @@ sets while the reference moves at its full speed."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
@@ -14,11 +16,14 @@ import pytest
 from ccgmpc.data.reader import read_artifacts
 from ccgmpc.flight.governor import TrajectoryGovernor
 from ccgmpc.flight.loop import LinearPlant
-from ccgmpc.flight.mission import parse_mission
+from ccgmpc.flight.mission import load_mission, parse_mission
 from ccgmpc.flight.tracking import fly_reference, mission_plan
 from ccgmpc.plant.vehicle import Vehicle
 from ccgmpc.runtime import Controller
 from ccgmpc.sets import CCG
+from ccgmpc.sim.profile import jerk_limited_time
+
+SQUARE = Path(__file__).resolve().parents[1] / "configs" / "missions" / "square.yaml"
 
 MISSION = """
 frame: ned
@@ -135,3 +140,25 @@ def test_after_a_fallback_the_largest_certified_index_is_restored(flown) -> None
     assert decision.index == expected and expected < controller.sequence_length
     assert decision.tick == controller.sequence_length - max(expected, 1)
     assert np.array_equal(decision.feedforward, plan.jerks[k])
+
+
+def test_cruise_budget_plans_the_square_within_its_target_and_the_jerk_4_budget_did_not(
+    built,
+) -> None:
+    """The shipped budget (‖j̄‖ ≤ 4.7 m/s³) plans the square in at most 1.25× the ruckig time of
+    the jerk-limited profile (sim/profile.py, independent of the planner); the budget before it
+    (‖j̄‖ ≤ 4, a path acceleration of 0.1 m/s² vertically), through the same model, did not."""
+    pytest.importorskip("ruckig")
+    artifacts = read_artifacts(built("phantom4pro-cruise", "robust"))
+    controller = Controller.from_artifacts(artifacts, time_budget=math.inf)
+    mission = load_mission(SQUARE)
+    path = mission.path_ned()
+    target = 1.25 * jerk_limited_time(
+        path[0], path[1:], Vehicle.from_artifacts(artifacts), VELOCITY_MAX, mission.max_speed
+    )
+    shipped = artifacts.reference
+    assert mission_plan(controller, mission, shipped).ticks * controller.Ts <= target
+    before = dataclasses.replace(
+        shipped, jerk=4.0, acceleration=(shipped.acceleration[0], 0.1 + 0.975 * 1.0)
+    )
+    assert mission_plan(controller, mission, before).ticks * controller.Ts > target
