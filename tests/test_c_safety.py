@@ -230,12 +230,13 @@ def test_a_cache_file_with_a_zero_size_cone_is_refused(cache_file: Path, tmp_pat
 
 # ---------------------------------------------------------------------- struct layout
 class _SwappedIPM(ctypes.Structure):
-    """ipm.py's mirror with two int fields exchanged for doubles (the last fields)."""
+    """ipm.py's mirror with the double farkas and the int max_iter exchanged."""
 
     _fields_ = [
-        *((f, t) for f, t in ipm._ProblemC._fields_[:-2]),  # type: ignore[misc]
+        *((f, t) for f, t in ipm._ProblemC._fields_[:-4]),  # type: ignore[misc]
         ("max_iter", ctypes.c_int),
         ("farkas", ctypes.c_double),
+        *((f, t) for f, t in ipm._ProblemC._fields_[-2:]),  # type: ignore[misc]
     ]
 
 

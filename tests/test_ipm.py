@@ -477,13 +477,17 @@ def test_refine_makes_a_barely_feasible_state_exact(
     x = _pulled_to(c, axis, sign, 1 - 1e-7)
     problem = c.problems[J]
     b = problem.b(x)
-    solver = DenseIPM(problem)
+    solver = DenseIPM(problem, early_tol=0.0)  # the IPM_TOL answer itself, no early stop
     ok, words, z, _ = solver.solve(b)
     assert ok, words
     polisher = Polisher(problem)
     assert not polisher.polish(z, b, solver.dual).certified
-    refined, more = solver.refine()
-    assert 0 < more <= ipm.MAX_ITER and polisher.polish(refined, b, solver.dual).certified
+    stages = []
+    while (step := solver.refine()) is not None:  # to IPM_TOL if it stopped early, then REFINE_TOL
+        stages.append(step)
+    refined, more = stages[-1][0], sum(its for _, its in stages)
+    assert 1 <= len(stages) <= 2 and 0 < more <= ipm.MAX_ITER
+    assert polisher.polish(refined, b, solver.dual).certified
 
     res = c.step(x, 0)
     assert res.mode == "mpc" and res.index == J and res.polished, res.status
@@ -594,3 +598,40 @@ def test_edge_of_a_long_sequence_is_solved_within_the_iteration_limit(tmp_path: 
             assert np.abs(res.u - problem.first_input(exact.z)).max() <= POLISHED_U_TOL
             compared += 1
     assert max(iterations) > 30 and compared >= 2, (iterations, compared)
+
+
+@needs_ipm
+def test_the_early_stop_saves_iterations_at_the_edge_and_its_refine_goes_in_stages(
+    cache_file: Path,
+) -> None:
+    """At the edge of S_J the early stop (``EARLY_TOL``, ``SPLIT``) ends the solve before
+    ``IPM_TOL`` on some states and never after it; every polish that certifies gives the
+    u(0) of the polished ``IPM_TOL`` answer; ``refine`` after an early stop first continues
+    to ``IPM_TOL`` (the scaled residuals then meet it), then to ``REFINE_TOL``, then has
+    nothing left."""
+    c = Controller.load(cache_file)
+    J = c.sequence_length
+    problem, S = c.problems[J], c.sequence[J]
+    centre = S.center_point()
+    early, plain = DenseIPM(problem), DenseIPM(problem, early_tol=0.0)
+    polisher = Polisher(problem)
+    saved = compared = 0
+    for d in np.random.default_rng(3).standard_normal((16, S.dim)):
+        b = problem.b(centre + (1 - 1e-7) * (S.support_point(d / np.linalg.norm(d)) - centre))
+        ok0, _, z0, n0 = plain.solve(b)
+        ok, words, z, n = early.solve(b)
+        assert ok0 and ok, words
+        assert n <= n0
+        first, reference = polisher.polish(z, b, early.dual), polisher.polish(z0, b, plain.dual)
+        if first.certified and reference.certified:
+            compared += 1
+            gap = np.abs(problem.first_input(first.z) - problem.first_input(reference.z)).max()
+            assert gap <= POLISHED_U_TOL
+        if n < n0:
+            saved += 1
+            step = early.refine()
+            assert step is not None and step[1] > 0
+            assert max(early.residuals[:2]) <= ipm.IPM_TOL
+        assert early.refine() is not None  # to REFINE_TOL
+        assert early.refine() is None
+    assert saved >= 4 and compared >= 12

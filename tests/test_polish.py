@@ -277,8 +277,9 @@ def test_states_a_hair_inside_their_region_are_certified(engine: Engine, cache_f
         solver, polisher = DenseIPM(p), Polisher(p, engine=engine)
         for d in rng.normal(size=(6, S.dim)):
             b = p.b(centre + (1 - 1e-9) * (S.support_point(d) - centre))
-            solver.solve(b)
-            z, _ = solver.refine()
+            _, _, z, _ = solver.solve(b)
+            while (step := solver.refine()) is not None:  # every stage, to REFINE_TOL
+                z = step[0]
             result = polisher.polish(z, b, np.array(solver.dual))
             if result.certified:
                 certified += 1

@@ -19,7 +19,8 @@
  * row stride of G) and ccg_ipm_padding_is_zero (the zero-padding invariant).  ABI 3
  * replaced ABI 2's field Gt (G' with both dimensions padded) by G (G row by row, each row
  * padded to pad4(n_w)), so that the scaling W^{-1}G and the normal matrix run as vector
- * operations along the rows of G.
+ * operations along the rows of G, and added the last two fields early_tol and split (the
+ * early stop of a fresh solve, see iterate; early_tol = 0 turns it off).
  *
  * Plain C99: the GCC/Clang vector extension and target_clones are used when present,
  * else the same kernels run on a portable four-double struct.
@@ -51,7 +52,9 @@
     X(const double *, N)   /* n x n_w */                                                      \
     X(const double *, AEp) /* n x n_eq: A_E^+ */                                              \
     X(double, step_fraction) X(double, reg) X(double, diverged) X(double, farkas)            \
-    X(int, max_iter)
+    X(int, max_iter)                                                                         \
+    X(double, early_tol) /* 0, or the looser tolerance of the early stop (iterate) */        \
+    X(double, split)     /* the early stop's margin on the polish's active-set comparisons */
 
 typedef struct {
     CCG_IPM_FIELDS(CCG_DECLARE)
@@ -78,7 +81,7 @@ int ccg_ipm_padded(int n) { return pad4(n); }
 typedef struct {
     double *M, *Gs, *w, *c, *rd, *Hw, *dw;
     double *h, *s, *z, *lam, *rp, *wrp, *rc, *lrc, *ds, *dz, *dsa, *dza, *d, *v, *tmp_k;
-    double *eta, *bE;
+    double *eta, *bE, *cls;
 } work_t;
 
 /* Points W's arrays into x and returns the doubles they take; with x = NULL (and W = NULL)
@@ -94,6 +97,7 @@ static size_t carve(const ccg_ipm_problem *p, double *x, work_t *W) {
         {&W->rc, kp}, {&W->lrc, kp}, {&W->ds, kp}, {&W->dz, kp}, {&W->dsa, kp},
         {&W->dza, kp}, {&W->d, kp}, {&W->v, kp}, {&W->tmp_k, kp},
         {&W->eta, (size_t)p->n_soc}, {&W->bE, (size_t)p->n_eq},
+        {&W->cls, (size_t)(p->n_nn + p->n_soc)},
     };
     size_t used = 0;
     for (size_t i = 0; i < sizeof parts / sizeof *parts; ++i) {
@@ -469,7 +473,7 @@ INLINE void start(const ccg_ipm_problem *p, work_t *W) {
  * is a Farkas direction: z in K, h'z < 0 and |G'z|_inf <= farkas |h'z|, so that every
  * feasible w has |w|_1 >= 1/farkas (0 <= s'z = h'z - w'G'z); else 0. */
 INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, double t,
-                     double *info) {
+                     double *info, int *loose) {
     int nw = p->n_w, nk = p->n_k, ld = pad4(p->n_w);
     gemv(p->H, nw, nw, nw, W->w, NULL, W->Hw);
     rows_t_y(p->G, nk, nw, ld, W->z, W->rd);
@@ -482,9 +486,51 @@ INLINE int residuals(const ccg_ipm_problem *p, work_t *W, double hn, double cn, 
     info[2] = max_abs(W->rd, nw) / cn;
     info[3] = gap;
     if (info[1] <= t && info[2] <= t && (gap <= t || gap <= t * fabs(pobj))) return 1;
+    double e = p->early_tol;
+    *loose = info[1] <= e && info[2] <= e && (gap <= e || gap <= e * fabs(pobj));
     double hz = dot(W->h, W->z, nk), gz = 0.0;
     for (int a = 0; a < nw; ++a) gz = fmax(gz, fabs(W->rd[a] - W->Hw[a] - W->c[a]));
     return hz < 0.0 && gz <= p->farkas * -hz ? -1 : 0;
+}
+
+/* a < b with the margin k >= 1: a k < b for a >= 0; for a < 0, b >= 0 or a < b k. */
+INLINE int clearly_less(double a, double b, double k) {
+    return a >= 0.0 ? a * k < b : (b >= 0.0 || a < b * k);
+}
+
+/* 1 when a < b with the margin k, 0 when b < a with it, -1 when neither (or a NaN). */
+INLINE int side(double a, double b, double k) {
+    return clearly_less(a, b, k) ? 1 : clearly_less(b, a, k) ? 0 : -1;
+}
+
+/* The active set the polish reads off this iterate (polish.c, ccg_polish: its slack is
+ * b - A z, here s' = h - G w = s - rp, its duals are z): a non-negative row is active when
+ * s'_i < z_i; a block is at the apex when s'_0 < gap(z), else on the boundary when
+ * z_0 > gap(s').  Writes the classes (1 active / 0 not; 1 apex, 2 boundary, 0 neither) to
+ * cls and returns 1 when every comparison holds with the margin `split`, -1 when one
+ * does not; *same says whether the classes equal those cls held. */
+INLINE int active_set(const ccg_ipm_problem *p, work_t *W, int *same) {
+    double k = p->split, *sp = W->tmp_k;
+    for (int i = 0; i < p->n_k; ++i) sp[i] = W->s[i] - W->rp[i];
+    *same = 1;
+    for (int i = 0; i < p->n_nn; ++i) {
+        int c = side(sp[i], W->z[i], k);
+        if (c < 0) return -1;
+        *same &= W->cls[i] == (double)c;
+        W->cls[i] = c;
+    }
+    FOR_EACH_SOC(p, b, o) {
+        int d = p->dim[b], c = side(sp[o], soc_gap(W->z + o, d), k);
+        if (c < 0) return -1;
+        if (c == 0) {
+            c = side(soc_gap(sp + o, d), W->z[o], k);
+            if (c < 0) return -1;
+            c = 2 * c;
+        }
+        *same &= W->cls[p->n_nn + b] == (double)c;
+        W->cls[p->n_nn + b] = c;
+    }
+    return 1;
 }
 
 /* The iteration (module docstring) to tolerance t, from the start or (resume) from the
@@ -493,11 +539,22 @@ HOT static int iterate(const ccg_ipm_problem *p, work_t *W, double t, int resume
                        double *info) {
     int nw = p->n_w, nk = p->n_k, nu = p->n_nn + p->n_soc;
     double hn = fmax(1.0, max_abs(W->h, nk)), cn = fmax(1.0, max_abs(W->c, nw));
+    int early = !resume && p->early_tol > 0.0, readable = 0;
     if (!resume) start(p, W);
     for (int it = 0;; ++it) {
         info[0] = it;
-        int verdict = residuals(p, W, hn, cn, t, info);
+        int loose = 0, same = 0;
+        int verdict = residuals(p, W, hn, cn, t, info, &loose);
         if (verdict) return verdict > 0 ? IPM_SOLVED : IPM_FARKAS;
+        /* the early stop: converged to early_tol, and the active set the polish reads off
+         * is clear by the margin and the same as at the previous iterate */
+        if (early && loose) {
+            int was = readable;
+            readable = active_set(p, W, &same) > 0;
+            if (readable && was && same) return IPM_SOLVED;
+        } else {
+            readable = 0;
+        }
         if (it == p->max_iter) return IPM_MAX_ITER;
         if (!(max_abs(W->w, nw) <= p->diverged)) return IPM_DIVERGED;
         if (scaling(p, W) < 0) return IPM_NUMERICAL;

@@ -25,11 +25,14 @@ of the largest one that stays in K (closed form per cone).  The start is CVXOPT'
 (H + GᵀG) w = −c + Gᵀh, s = h − Gw, z = −s, each shifted into K.
 
 **What it does not do.**  It gives no infeasibility verdict.  It stops with
-"solved" when the scaled residuals and the gap are below ``IPM_TOL``; otherwise when
+"solved" when the scaled residuals and the gap are below ``IPM_TOL``, or (the early stop,
+with the polish on) below ``EARLY_TOL`` once the active set the polish reads off the
+iterate is clear and settled; otherwise when
 its dual is a Farkas direction to ``FARKAS`` (a strong hint, not a verdict), after
 ``MAX_ITER`` iterations, when w grows past ``DIVERGED`` or when a point leaves K
 numerically — and it never reports "infeasible".  :meth:`DenseIPM.refine` continues
-the last iteration to ``REFINE_TOL`` when the polish asks for it.  That is why the controller
+the last iteration, to ``IPM_TOL`` after an early stop and then to ``REFINE_TOL``, when
+the polish asks for it.  That is why the controller
 uses it only with Clarabel behind it (:class:`~ccgmpc.runtime.ladder.LadderBackend`):
 whenever this solver does not report "solved", Clarabel answers for the index.
 Its answer is not trusted either way: the active-set polish makes u(0) exact and the
@@ -95,6 +98,18 @@ DIVERGED = 1e10
 """Bound on ‖w‖∞ past which the iteration is abandoned (an infeasible or unbounded
 problem, which Clarabel then classifies)."""
 
+EARLY_TOL = 3e-3
+"""The early stop (with the polish on, ``tol`` = ``IPM_TOL``): a fresh solve also stops once
+its scaled residuals and gap are below ``EARLY_TOL`` and the active set the polish reads
+off the iterate (a non-negative row is active when its slack is below its dual; a cone is
+at the apex when s₀ < z₀ − ‖z₁‖, else on the boundary when z₀ > s₀ − ‖s₁‖) holds every
+one of those comparisons by the factor ``SPLIT`` and is the same as at the previous
+iterate.  It saves the last iterations where the active set is already readable; where it
+is not, the polish fails and :meth:`DenseIPM.refine` continues the same iteration to
+``IPM_TOL`` first, then to ``REFINE_TOL`` (docs/performance.md, "The tick at index J")."""
+SPLIT = 30.0
+"""The margin of the early stop's comparisons (``EARLY_TOL``)."""
+
 IPM_NOTE = "ipm (compiled dense interior point, Clarabel behind it)"
 """The backend note of a controller that solves with this module."""
 
@@ -125,6 +140,8 @@ class _ProblemC(ctypes.Structure):
         *((name, ctypes.c_double) for name in ("step_fraction", "reg", "diverged")),
         ("farkas", ctypes.c_double),
         ("max_iter", ctypes.c_int),
+        ("early_tol", ctypes.c_double),
+        ("split", ctypes.c_double),
     ]
 
 
@@ -159,7 +176,14 @@ class DenseIPM:
     dual = ReadOnlyBuffer()
     """The dual y of the last solve in Clarabel's row order (read by the polish)."""
 
-    def __init__(self, problem: ConicProblem, tol: float = IPM_TOL, max_iter: int = MAX_ITER):
+    def __init__(
+        self,
+        problem: ConicProblem,
+        tol: float = IPM_TOL,
+        max_iter: int = MAX_ITER,
+        early_tol: float | None = None,
+        split: float = SPLIT,
+    ) -> None:
         lib = _required_library()
         rows = ConeRows.of(problem.cones)
         P, A = problem.symmetric_P(), problem.A.toarray()
@@ -185,9 +209,12 @@ class DenseIPM:
         self._problem = _ProblemC(
             n, m, eq.size, N.shape[1], krow.size, rows.nonneg.size, len(soc), *data.addresses,
             STEP_FRACTION, REG, DIVERGED, FARKAS, max_iter,
+            (EARLY_TOL if tol == IPM_TOL else 0.0) if early_tol is None else early_tol, split,
         )  # fmt: skip
         self._data = data
         self._tol = float(tol)
+        self._stage = 2
+        """Stages of :meth:`refine` done since the last solve (2: none left)."""
         self._eq = eq
         self._residual_map: np.ndarray | None = None
         if q.size - N.shape[1] < eq.size:
@@ -240,6 +267,7 @@ class DenseIPM:
         if b.shape != self._b.shape:
             raise ValueError(f"b must have shape {self._b.shape}, got {b.shape}")
         self._b[:] = b
+        self._stage = 0
         if self._residual_map is not None:
             bE = b[self._eq]
             gap = float(np.abs(self._residual_map @ bE).max(initial=0.0))
@@ -248,12 +276,18 @@ class DenseIPM:
                 return SolveStatus.NOT_SOLVED, words, np.zeros(self._z.size), 0
         return self._run(self._tol, resume=False)
 
-    def refine(self) -> tuple[np.ndarray, int]:
-        """Continue the last solve to ``REFINE_TOL`` from where it stopped; returns the
-        last iterate z (whatever the status: the polish's KKT check judges it, not this
-        solver) and the further iterations.  ``dual`` is updated."""
-        _, _, z, its = self._run(REFINE_TOL, resume=True)
-        return z, its
+    def refine(self) -> tuple[np.ndarray, int] | None:
+        """Continue the last solve from where it stopped, one stage per call: to ``tol`` when
+        the solve stopped early (``EARLY_TOL``), then to ``REFINE_TOL``; returns the last
+        iterate z (whatever the status: the polish's KKT check judges it, not this solver)
+        and the further iterations, None once both stages are done.  ``dual`` is updated."""
+        while self._stage < 2:
+            self._stage += 1
+            tol = self._tol if self._stage == 1 else REFINE_TOL
+            _, _, z, its = self._run(tol, resume=True)
+            if its or self._stage == 2:
+                return z, its
+        return None
 
     def _run(self, tol: float, resume: bool) -> tuple[SolveStatus, str, np.ndarray, int]:
         addresses = self._buffers.addresses

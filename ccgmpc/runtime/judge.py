@@ -22,7 +22,7 @@ into U (:class:`~ccgmpc.runtime.checks.InputProjector`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from time import perf_counter
 from typing import Any
@@ -70,23 +70,36 @@ def polished(polisher: Polisher | None, backend: Any, b: np.ndarray, z: Any) -> 
 
 
 def exact_answer(
-    polisher: Polisher | None, backend: Any, b: np.ndarray, z: Any, may_refine: bool
+    polisher: Polisher | None,
+    backend: Any,
+    b: np.ndarray,
+    z: Any,
+    may_refine: bool | Callable[[], bool],
 ) -> Exact:
-    """The polish of z, and when that does not certify, ``may_refine`` holds and the backend
-    can continue its last solve (``refine``), the polish of the refined answer."""
+    """The polish of z, and while that does not certify, ``may_refine`` holds (a bool, or a
+    callable asked before each continuation) and the backend can continue its last solve
+    (``refine``, one stage per call, None when it has none left), the polish of each
+    refined answer."""
     first = polished(polisher, backend, b, z)
     refine = getattr(backend, "refine", None)
-    if first is not None or polisher is None or refine is None or not may_refine:
+    allowed = may_refine if callable(may_refine) else lambda: may_refine
+    if first is not None or polisher is None or refine is None:
         return Exact(first)
-    ts = perf_counter()
-    try:
-        more = refine()
-    except Exception:
-        more = None
-    seconds = perf_counter() - ts
-    if more is None:
-        return Exact(None, False, 0, seconds)
-    return Exact(polished(polisher, backend, b, more[0]), True, more[1], seconds)
+    refined, iterations, seconds = False, 0, 0.0
+    while allowed():
+        ts = perf_counter()
+        try:
+            more = refine()
+        except Exception:
+            more = None
+        seconds += perf_counter() - ts
+        if more is None:
+            break
+        refined, iterations = True, iterations + more[1]
+        found = polished(polisher, backend, b, more[0])
+        if found is not None:
+            return Exact(found, True, iterations, seconds)
+    return Exact(None, refined, iterations, seconds)
 
 
 class Judge:

@@ -36,14 +36,15 @@ class LadderBackend:
         self._limit = seconds
 
     def refine(self) -> tuple[Any, int] | None:
-        """The fast solver's continuation of its last solve to a tighter tolerance, when it
-        answered last and can continue (:meth:`ccgmpc.runtime.ipm.DenseIPM.refine`)."""
+        """The fast solver's next continuation of its last solve to a tighter tolerance, when
+        it answered last and can continue (:meth:`ccgmpc.runtime.ipm.DenseIPM.refine`);
+        None when it cannot."""
         refine = getattr(self._fast, "refine", None)
         if self.last_used != self.name or refine is None:
             return None
-        z, its = refine()
+        more = refine()
         self.dual = getattr(self._fast, "dual", None)
-        return z, its
+        return more
 
     def solve(self, b: np.ndarray) -> tuple[SolveStatus, str, Any, int]:
         status, words, z, its = self._fast.solve(b)

@@ -249,8 +249,9 @@ class TickRun:
     ) -> tuple[Answer | str, bool, bool]:
         """(the judge's verdict, whether it is on the certified polished z, whether the
         backend refined): the polished answer first, then the interior-point one."""
+        deadline = self._deadline
         exact = exact_answer(
-            self._polishers.get(idx), backend, b, z, may_refine=not self._deadline.spent()
+            self._polishers.get(idx), backend, b, z, may_refine=lambda: not deadline.spent()
         )
         self.log.iterations += exact.iterations
         self.log.solve_time += exact.seconds
