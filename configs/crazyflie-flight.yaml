@@ -1,10 +1,14 @@
 # rotorpy's Crazyflie for flight on rotorpy, the recipe of configs/phantom4pro-flight.yaml:
 # linear drag in the model, an onboard estimate of the external acceleration inside the
-# guarantee and a per-component residual D measured on rotorpy.  Flown with --inner off
-# (the tick's CTBR command held): with the inner loop on it tumbles (`ccgmpc fly
-# configs/crazyflie-flight.yaml --mission configs/missions/square.yaml --sim rotorpy
-# --vehicle crazyflie --max-ticks 300`: roll/pitch rate 16.3 rad/s against Ω = 6.28, 295
-# of 300 ticks fall back), as configs/crazyflie.yaml does at Ts = 0.1 (2998 of 3000).
+# guarantee and a per-component residual D measured on rotorpy.  Flown with the inner loop
+# on, its gains those of InnerGains.for_vehicle for the Crazyflie's rate loop (k_w = 200 s⁻¹)
+# and motors (τ_m = 0.072 s): the thrust lead τ_m and a rate-derivative term that damps the
+# rate loop to ζ = 0.35 (docs/simulator.md).  With the Phantom's gains, which the inner loop
+# had for every vehicle before, it tumbled (roll/pitch rate 16.3 rad/s against Ω = 6.28,
+# 295 of 300 ticks fell back), so D below was measured with --inner off (the tick's CTBR
+# command held); the inner-loop flights stay well inside it (scripts/flight_guarantee.py
+# --specs configs/crazyflie-flight.yaml --vehicle crazyflie: residual at most 0.0011 m,
+# 0.011 m/s, 0.017 m/s² on the missions in still air and constant wind).
 #
 # model.drag: K_d fitted by least squares of the drag-free model's mismatch d_v on
 # −Ts·v (v the tick's mean velocity; still air, the bundled missions and two hover
@@ -20,17 +24,18 @@
 #
 # D and the estimate budget: the residual calibration of `ccgmpc calibrate --residual`
 # (ccgmpc.sim.calibration, margin 1.2) on the bundled missions in still air and
-# const:3,0,0, seed 0, no hover flights (hover starts drawn in S_J lie below the ground),
-# flown on rotorpy's crazyflie with --inner off and W = 1.5, δ = 0.05 under Dmax = 0.2.
-# `ccgmpc calibrate --residual` itself flies the Phantom airframe with the inner loop
-# whatever --vehicle says (it does not pass --vehicle or --no-inner on), so it does not
-# reproduce these figures.  Residual maxima 0.0037, 0.0036, 0.0106 m; 0.041, 0.039,
+# const:3,0,0, seed 0, no hover flights (calibrate draws hover starts in S_J about a 2 m
+# hover, below the ground for this region), flown on rotorpy's crazyflie with --inner off
+# and W = 1.5, δ = 0.05 under Dmax = 0.2 (`ccgmpc calibrate --residual --vehicle crazyflie
+# --no-inner`; before it passed --vehicle and --no-inner on, calibrate flew the Phantom
+# airframe with the inner loop).  Residual maxima 0.0037, 0.0036, 0.0106 m; 0.041, 0.039,
 # 0.114 m/s; 0.31, 0.31, 0.91 m/s² per tick; the low-passed external acceleration moved
 # 0.172 m/s² per tick, max |y| 0.887: D is ×1.2 (acceleration ×1.2 |d_a| + δ), δ = 0.2068,
-# W = 1.065.  Checked by flying it: `ccgmpc fly configs/crazyflie-flight.yaml --mission
-# configs/missions/square.yaml --sim rotorpy --vehicle crazyflie --inner off --wind
-# const:3,0,0 --hold 100` (and climb_traverse, and --wind none): guarantee HELD,
-# outside_D_fraction 0, no X or U violation, goal held (docs/simulator.md).
+# W = 1.065.  Checked by flying it, with the inner loop on and with --inner off: `ccgmpc
+# fly configs/crazyflie-flight.yaml --mission configs/missions/square.yaml --sim rotorpy
+# --vehicle crazyflie --wind const:3,0,0 --hold 100` (and climb_traverse, --wind none, the
+# hover flights of scripts/flight_guarantee.py): guarantee HELD, outside_D_fraction 0, no X
+# or U violation, goal held (docs/simulator.md).
 #
 # Modes: robust and thesis (thesis mode builds, NOT CERTIFIED: terminal.rpi).
 # max_generators: 70 keeps S_J's support function at least 0.990 (median 0.997) of the

@@ -143,6 +143,7 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dic
         "fallback": log.violations["fallback"],
         "goal_reached": log.goal_reached,
         "goal_held_from": report["time_to_goal"],
+        "goal": [float(v) for v in goal],
         "final_distance": float(np.linalg.norm(flight.states[-1, :3] - goal)),
         "max_rate": report["limits"]["max_rate"],
         "max_thrust": report["limits"]["max_thrust"],
@@ -237,6 +238,8 @@ def hover_jobs(cache: str, seeds: list[int], hovers: int, max_ticks: int) -> lis
 
     controller = Controller.load(cache, time_budget=float("inf"))
     altitude = hover_altitude(controller)
+    if hovers:
+        print(f"hover point of {Path(cache).name}: {altitude:.2f} m up", flush=True)
     flights = []
     for seed in seeds:
         rng = np.random.default_rng(seed)
