@@ -15,19 +15,20 @@ NED), body rates ω (FRD) and collective rotor thrust T, the loop commands
 
     T_c = clip(T_d(t⁺) + τ_m Ṫ_d + k_T (T_d(t) − T), 0, Tmax)            (lead + thrust feedback)
     ω_d = ω_ff(t⁺) + k_R [Rᵀ(z_B × z_d(t))]_xy                           (rates: eq. 4.8 + attitude)
-    ω_c = ω_d + k_D (ω_d − ω_xy),  scaled to ‖ω_c‖ ≤ Ω                   (rate damping, limit)
+    ω_c = ω_d + k_D (ω_d − ω_xy) − k_A α̂,  scaled to ‖ω_c‖ ≤ Ω          (rate damping, limit)
 
 with t⁺ = t + period/2 the middle of the sub-step, ω_ff the rates of eq. 4.8,
 p = (m/T_d) y_Bᵀu, q = −(m/T_d) x_Bᵀu, on the measured body axes, and the yaw rate
 r_c of the tick's CTBR command slewed at most ṙ_max·period per sub-step (the
-loop's one piece of state): a rotor can turn the vehicle about z_B only by the
-small drag torque k_m/k_η of its thrust, so a yaw-rate step asks the rate loop
-for far more torque than the rotors give without saturating (on rotorpy's
-Phantom 1.57 rad/s asks I_zz k_w Δr ≈ 1 N·m against ≈ 0.13 N·m at hover), and
-the saturated rotors drop the thrust (to 8.9 N) and tilt the vehicle off the
-plan (|d_a| = 2.1 m/s²).  z_B × z_d is the rotation axis that turns z_B
-towards z_d at a rate proportional to the angle between them (|z_B × z_d| =
-sin θ), expressed in the body frame by Rᵀ; its body-z component is zero.
+loop's state, with the last measured rates of α̂, below): a rotor can turn the
+vehicle about z_B only by the small drag torque k_m/k_η of its thrust, so a
+yaw-rate step asks the rate loop for far more torque than the rotors give
+without saturating (on rotorpy's Phantom 1.57 rad/s asks I_zz k_w Δr ≈ 1 N·m
+against ≈ 0.13 N·m at hover), and the saturated rotors drop the thrust (to
+8.9 N) and tilt the vehicle off the plan (|d_a| = 2.1 m/s²).  z_B × z_d is the
+rotation axis that turns z_B towards z_d at a rate proportional to the angle
+between them (|z_B × z_d| = sin θ), expressed in the body frame by Rᵀ; its
+body-z component is zero.
 
 For a motor that is first order in thrust, Ṫ = (T_c − T)/τ_m, the thrust error
 ε = T − T_d obeys ε̇ = −(1 + k_T) ε/τ_m: the lead removes the lag and k_T speeds
@@ -46,8 +47,8 @@ point.  With the rate damping the roll/pitch rate then obeys
 
 damping ratio ζ = (1 + k_w k_A) / (2 √(τ_m k_w (1 + k_D))), where k_A (s) is the
 ``rate_derivative`` gain: ω_c −= k_A α̂, α̂ = (ω − ω_prev)/period the measured
-rates' change over the last sub-step (the D-term of a rate controller; a second
-piece of state).  The gains were tuned on rotorpy's Phantom (k_w = 30 s⁻¹,
+rates' change over the last sub-step (the D-term of a rate controller; 0 on the
+first sub-step after a reset).  The gains were tuned on rotorpy's Phantom (k_w = 30 s⁻¹,
 τ_m = 0.03 s: ζ = 0.37 with k_A = 0); on the Crazyflie (k_w = 200 s⁻¹,
 τ_m = 0.072 s) the same gains give ζ = 0.093, and the loop sampled every 5 ms
 is unstable: the vehicle tumbles.  :meth:`InnerGains.for_vehicle` therefore
