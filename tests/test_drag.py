@@ -255,6 +255,8 @@ def test_no_estimate_no_tightening_and_no_claims() -> None:
         ("{bound: 0, rate: 0.05}", r"^disturbance.estimate.bound: 0 m/s² is outside \(0, 100\]"),
         ("{bound: 1, rate: -1}", r"^disturbance.estimate.rate: -1 m/s² is outside \[0, 100\]"),
         ("{bound: 1}", r"^disturbance.estimate.rate"),
+        ("{bound: 1, rate: 0.05, gain: 0}", r"^disturbance.estimate.gain: 0 is outside \(0, 1\]"),
+        ("{bound: 1, rate: 0.05, gain: 1.5}", r"^disturbance.estimate.gain: 1.5 is outside"),
     ],
 )
 def test_bad_estimate_is_one_line(estimate: str, message: str) -> None:
@@ -296,7 +298,7 @@ def test_drag_build_passes_every_claim_and_stores_the_budget(planar_build: Path)
     assert {"estimate.thrust", "estimate.hover", "estimate.rate", "spec.drift"} <= names
     np.testing.assert_array_equal(a.drag, [0.478, 0.470])
     assert a.estimate == Estimate(1.5, 0.05)
-    assert summary(a)["estimate"] == {"bound": 1.5, "rate": 0.05}
+    assert summary(a)["estimate"] == {"bound": 1.5, "rate": 0.05, "gain": None}
     A_exp, B_exp = assembled([scipy.linalg.expm(continuous_axis(k) * 0.1) for k in (0.478, 0.47)])
     np.testing.assert_allclose(a.A, A_exp, rtol=0, atol=1e-14)
     np.testing.assert_allclose(a.B, B_exp, rtol=0, atol=1e-14)
@@ -318,9 +320,25 @@ def test_the_file_check_recomputes_the_drag_model(planar_build: Path) -> None:
         ({**facts, "drag": [0.478, -0.47]}, "model.drag .* is not 2 rates ≥ 0"),
         ({**facts, "drag": [0.478]}, "model.drag .* is not 2 rates ≥ 0"),
         ({**facts, "estimate_rate": None}, "only one of estimate_bound"),
+        ({**facts, "estimate_gain": 1.5}, r"and a gain in \(0, 1\]"),
     ):
         with pytest.raises(ValueError, match=message):
             validate(dataclasses.replace(a, spec_facts=bad))
+
+
+def test_the_estimate_gain_is_stored_and_read_back(planar_build: Path) -> None:
+    """A spec's ``estimate.gain`` reaches the file's facts and :attr:`Artifacts.estimate`;
+    without one the facts hold none and the estimate's gain is None."""
+    from ccgmpc.data.reader import read_artifacts
+    from ccgmpc.offline.pipeline import spec_facts
+
+    with_gain = PLANAR.replace("{bound: 1.5, rate: 0.05}", "{bound: 1.5, rate: 0.05, gain: 0.7}")
+    facts = spec_facts(with_gain, "g")
+    assert facts["estimate_gain"] == 0.7 and "estimate_gain" not in spec_facts(PLANAR, "p")
+    a = read_artifacts(planar_build)
+    stored = dataclasses.replace(a, spec_facts={**a.spec_facts, "estimate_gain": 0.7})
+    assert stored.estimate == Estimate(1.5, 0.05, 0.7) and a.estimate.gain is None
+    validate(stored)
 
 
 def test_a_robust_design_with_an_empty_region_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:

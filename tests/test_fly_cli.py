@@ -104,6 +104,8 @@ def test_missing_mission_file(cache_file, tmp_path) -> None:
         (["--every", "-1"], "--every"),
         (["--sim", "rotorpy", "--disturbance", "worst"], "--disturbance worst draws"),
         (["--time-budget", "0"], "--time-budget"),
+        (["--estimate", "1.5,0.05,0.3,1"], "--estimate must be auto, none or W,DELTA[,GAIN]"),
+        (["--estimate", "1.5,0.05,0"], "estimator gain must be in (0, 1]"),
     ],
 )
 def test_bad_options_exit_2(cache_file, tmp_path, extra: list[str], words: str) -> None:
@@ -134,3 +136,22 @@ def test_a_registered_plant_flies_and_a_broken_certificate_exits_1(
     result = runner.invoke(app, args)
     assert result.exit_code == 1, result.output
     assert "goal NOT reached" in result.output
+
+
+def test_the_estimate_flies_the_gain_the_build_stores() -> None:
+    """``--estimate auto`` takes W, δ and the spec's gain λ from the file (the estimator's
+    0.3 when the spec gives none); ``W,DELTA,GAIN`` sets all three."""
+    from types import SimpleNamespace
+
+    from ccgmpc.cli.fly import certified_estimate, estimator_config
+    from ccgmpc.data.design import Estimate
+
+    stored = certified_estimate(SimpleNamespace(estimate=Estimate(1.5, 0.2, 1.0)))
+    assert stored == (1.5, 0.2, 1.0)
+    auto = estimator_config("auto", stored)
+    assert (auto.bound, auto.rate, auto.gain) == (1.5, 0.2, 1.0)
+    default = certified_estimate(SimpleNamespace(estimate=Estimate(1.5, 0.05)))
+    assert default == (1.5, 0.05, 0.3)
+    given = estimator_config("1.2,0.1,0.6", stored)
+    assert (given.bound, given.rate, given.gain) == (1.2, 0.1, 0.6)
+    assert certified_estimate(SimpleNamespace(estimate=None)) is None

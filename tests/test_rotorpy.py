@@ -136,3 +136,25 @@ def test_fly_without_rotorpy_says_how_to_install(cache_file, tmp_path, monkeypat
     assert res.exit_code == 2
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and "pip install 'ccgmpc[sim]'" in lines[0]
+
+
+def test_the_wind_and_its_clock_carry_on_across_a_reset(setup):
+    """A second flight on the same plant (the mission after a pre-flight hover) meets the gust
+    at the world's time, not restarted at phase zero: after 5 + 5 ticks the last sub-step's
+    wind is the closed-form sine at t = 10·Ts − dt (ENU east A sin(2πf(t + 1/(4f))), north
+    A sin(2πf t)), which differs from the value at 5·Ts − dt a restarted clock would give."""
+    controller, vehicle, sim = setup
+    plant = RotorpyPlant(sim, vehicle, controller.Ts, parse_wind("sine:2,0.5"), seed=0)
+    hold(controller, plant, _start(HOVER), HOVER, 5)
+    hold(controller, plant, _start(HOVER), HOVER, 5)
+
+    def sine(t: float) -> np.ndarray:
+        a, f = 2.0, 0.5
+        return np.array(
+            [a * np.sin(2 * np.pi * f * (t + 0.25 / f)), a * np.sin(2 * np.pi * f * t), 0.0]
+        )
+
+    last = 10 * controller.Ts - plant.dt
+    assert plant.t == pytest.approx(10 * controller.Ts, abs=1e-9)
+    assert np.allclose(plant._state["wind"], sine(last), atol=1e-9)
+    assert np.abs(sine(last) - sine(5 * controller.Ts - plant.dt)).max() > 0.5

@@ -373,18 +373,18 @@ def calibrate_residual(
     fragment: Path | None, out: Path | None, vehicle: str = "phantom", inner: bool = True,
 ) -> None:  # fmt: skip
     """``--residual``: fly the calibration of :mod:`ccgmpc.sim.calibration` with the build's
-    estimate budget (W = 1.5, δ = 0.05 when it declares none), print and write the fragment
+    estimate (W = 1.5, δ = 0.05, λ = 0.3 when it declares none), print and write the fragment
     and whether a robust design exists for it."""
     import yaml
 
     from ccgmpc.cli.fly import certified_estimate
     from ccgmpc.data.reader import read_artifacts
-    from ccgmpc.flight.estimator import DEFAULT_BOUND, DEFAULT_RATE
+    from ccgmpc.flight.estimator import DEFAULT_BOUND, DEFAULT_GAIN, DEFAULT_RATE
     from ccgmpc.runtime import Controller
     from ccgmpc.sim.calibration import Calibration, calibration_tasks, run_calibration
 
     artifacts = read_artifacts(path)
-    budget = certified_estimate(artifacts) or (DEFAULT_BOUND, DEFAULT_RATE)
+    budget = certified_estimate(artifacts) or (DEFAULT_BOUND, DEFAULT_RATE, DEFAULT_GAIN)
     bundled = sorted((Path(__file__).resolve().parents[2] / "configs" / "missions").glob("*.yaml"))
     tasks = calibration_tasks(
         str(path), [str(m) for m in (missions or bundled)], winds or list(RESIDUAL_WINDS),
@@ -405,7 +405,7 @@ def calibrate_residual(
     typer.echo(
         f"# measured on {result.flights} flights of rotorpy's {vehicle} (inner loop "
         f"{'on' if inner else 'off'}), {result.ticks} ticks "
-        f"({result.fallback_ticks} fallback), estimate budget W, δ = {budget}, "
+        f"({result.fallback_ticks} fallback), estimate W, δ, λ = {budget}, "
         f"margin ×{margin:g}\n{text}"
         + ("robust design: exists" if ok else f"robust design: none ({why})")
     )

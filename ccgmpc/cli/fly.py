@@ -71,8 +71,9 @@ def fly(
         str,
         typer.Option(
             "--estimate",
-            help="External-acceleration estimate: auto (the build's disturbance.estimate "
-            "budget, none without one), none, or W,DELTA (m/s², m/s² per tick).",
+            help="External-acceleration estimate: auto (the build's disturbance.estimate, "
+            "none without one), none, or W,DELTA[,GAIN] (m/s², m/s² per tick, low-pass "
+            "gain in (0, 1], default 0.3).",
         ),
     ] = "auto",
     preflight: Annotated[
@@ -214,15 +215,24 @@ def fly(
         raise typer.Exit(EXIT_VIOLATION)
 
 
-def certified_estimate(artifacts: object) -> tuple[float, float] | None:
-    """(W, δ) of the build's ``disturbance.estimate``, or None (none, or a file without it)."""
+def certified_estimate(artifacts: object) -> tuple[float, float, float] | None:
+    """(W, δ, λ) of the build's ``disturbance.estimate``: the certified bound and rate and the
+    filter gain the spec asks for (the estimator's default without one); None without an
+    estimate (none, or a file without it)."""
+    from ccgmpc.flight.estimator import DEFAULT_GAIN
+
     budget = getattr(artifacts, "estimate", None)
-    return None if budget is None else (float(budget.bound), float(budget.rate))
+    if budget is None:
+        return None
+    gain = DEFAULT_GAIN if budget.gain is None else float(budget.gain)
+    return float(budget.bound), float(budget.rate), gain
 
 
-def estimator_config(text: str, certified: tuple[float, float] | None) -> EstimatorConfig | None:
-    """The estimator of ``--estimate``: ``auto`` the build's budget (None without one),
-    ``none``, or ``W,DELTA``; ValueError in one line otherwise."""
+def estimator_config(
+    text: str, certified: tuple[float, float, float] | None
+) -> EstimatorConfig | None:
+    """The estimator of ``--estimate``: ``auto`` the build's (None without one), ``none``,
+    or ``W,DELTA[,GAIN]``; ValueError in one line otherwise."""
     from ccgmpc.flight.estimator import EstimatorConfig
 
     if text == "none" or (text == "auto" and certified is None):
@@ -234,8 +244,10 @@ def estimator_config(text: str, certified: tuple[float, float] | None) -> Estima
         values = [float(v) for v in parts]
     except ValueError:
         values = []
-    if len(values) != 2:
-        raise ValueError(f"--estimate must be auto, none or W,DELTA (two numbers), got {text!r}")
+    if len(values) not in (2, 3):
+        raise ValueError(
+            f"--estimate must be auto, none or W,DELTA[,GAIN] (two or three numbers), got {text!r}"
+        )
     return EstimatorConfig(*values)
 
 

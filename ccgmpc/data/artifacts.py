@@ -88,8 +88,8 @@ class Artifacts:
     """What the build's spec parser read from ``spec_text`` that the model must match:
     ``kind``, ``Ts`` and ``axes`` (triple integrator) or ``A``, ``B`` (linear); for a
     triple integrator also ``drag`` (K_d per axis, 1/s) and, with an estimate,
-    ``estimate_bound`` (W) and ``estimate_rate`` (δ), read by :attr:`drag` and
-    :attr:`estimate`, and, with a reference, ``reference_speed``,
+    ``estimate_bound`` (W), ``estimate_rate`` (δ) and optionally ``estimate_gain`` (λ),
+    read by :attr:`drag` and :attr:`estimate`, and, with a reference, ``reference_speed``,
     ``reference_acceleration`` (the limits of the model state ā, drag compensation
     included) and ``reference_jerk``, read by :attr:`reference`."""
 
@@ -111,7 +111,8 @@ class Artifacts:
             return None
         if bound is None or rate is None:
             raise ValueError("the stored spec facts give only one of estimate_bound and _rate")
-        return Estimate(float(bound), float(rate))
+        gain = self.spec_facts.get("estimate_gain")
+        return Estimate(float(bound), float(rate), None if gain is None else float(gain))
 
     @property
     def reference(self) -> ReferenceLimits | None:

@@ -27,11 +27,14 @@ class Estimate:
     then acts on the error e = x − [r; 0; −â]; the build tightens the acceleration
     set by W and certifies that the acceleration part of D holds the δ-box
     (docs/design.md, "Drag and the external-acceleration estimate").  The
-    estimator must saturate â to the bound and rate-limit it to the rate.
+    estimator must saturate â to the bound and rate-limit it to the rate.  ``gain``
+    is the filter's low-pass gain λ the spec asks for (None: the estimator's
+    default); the certificate holds for every λ ∈ (0, 1].
     """
 
     bound: float
     rate: float
+    gain: float | None = None
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,9 @@ damaged before it was sealed, or sealed by something else, is refused too:
   files written before drag existed), computed as exp([[A_c, B_c], [0, 0]]·Ts)
   (:func:`zero_order_hold`); the stored drag rates are non-negative and the
   stored estimate (``estimate_bound`` W > 0, ``estimate_rate`` δ ≥ 0, both or
-  neither) finite; for ``linear`` specs A and B equal the stored spec's
-  matrices.  Both to a relative :data:`MODEL_RTOL`.  Q = Qᵀ ⪰ 0, R = Rᵀ ≻ 0.
+  neither, and an optional ``estimate_gain`` λ ∈ (0, 1]) finite; for ``linear`` specs
+  A and B equal the stored spec's matrices.  Both to a relative :data:`MODEL_RTOL`.
+  Q = Qᵀ ⪰ 0, R = Rᵀ ≻ 0.
 * **LQR.**  With S = R + BᵀPB: ‖K − S⁻¹BᵀPA‖ ≤ :data:`RICCATI_RTOL`·‖K‖,
   ‖P − (AᵀPA − AᵀPB S⁻¹BᵀPA + Q)‖ ≤ RICCATI_RTOL·‖P‖ (the discrete Riccati
   equation, §4.2.2), P = Pᵀ, A_cl = A − BK to MODEL_RTOL, ρ(A_cl) < 1.
@@ -155,8 +156,13 @@ def _spec_matrices(a: Artifacts) -> tuple[np.ndarray, np.ndarray]:
     axes = facts.get("axes")
     _fail_unless(axes in (2, 3) and _is_int(axes), f"the stored spec has system.axes {axes!r}")
     _fail_unless(
-        a.estimate is None or (a.estimate.bound > 0 and a.estimate.rate >= 0),
-        f"the stored estimate {a.estimate!r} is not W > 0, δ ≥ 0",
+        a.estimate is None
+        or (
+            a.estimate.bound > 0
+            and a.estimate.rate >= 0
+            and (a.estimate.gain is None or 0 < a.estimate.gain <= 1)
+        ),
+        f"the stored estimate {a.estimate!r} is not W > 0, δ ≥ 0 (and a gain in (0, 1])",
     )
     drag = a.drag
     _fail_unless(

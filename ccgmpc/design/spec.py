@@ -191,6 +191,7 @@ ReferenceAcceleration = _physical(
     0.0, 1e3, "m/s²", "a positive path acceleration of at most 1000 m/s²", low_open=True
 )
 EstimateRate = _physical(0.0, 100.0, "m/s²", "a per-tick step of the estimate of at most 100")
+EstimateGain = _physical(0.0, 1.0, "", "a low-pass gain per tick lies in (0, 1]", low_open=True)
 SamplingTime = _physical(1e-4, 10.0, "s", "sampling from 10 kHz down to one sample per 10 s")
 Horizon = Annotated[int, Field(ge=1, le=50)]
 TerminalTerms = Annotated[int, Field(ge=1, le=100)]
@@ -472,10 +473,13 @@ class DisturbanceBox(_Section):
 
 class EstimateSpec(_Section):
     """The onboard estimate â of the external acceleration: |â|∞ ≤ ``bound`` (W, m/s² per
-    axis) and |â⁺ − â|∞ ≤ ``rate`` (δ, m/s² per tick)."""
+    axis) and |â⁺ − â|∞ ≤ ``rate`` (δ, m/s² per tick).  ``gain`` is the filter's low-pass
+    gain λ per tick (default: the estimator's 0.3); it is not part of the certificate,
+    which holds for every λ because the filter saturates â to W and its step to δ."""
 
     bound: EstimateBound
     rate: EstimateRate
+    gain: EstimateGain | None = None
 
 
 class Disturbance(_Section):

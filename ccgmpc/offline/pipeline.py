@@ -282,6 +282,8 @@ def _facts_of(spec: Spec) -> dict[str, object]:
         if estimate is not None:
             facts["estimate_bound"] = float(estimate.bound)
             facts["estimate_rate"] = float(estimate.rate)
+            if estimate.gain is not None:
+                facts["estimate_gain"] = float(estimate.gain)
         if spec.reference is not None:
             limits = spec.reference.budget().limits(spec.drag_rates())
             facts["reference_speed"] = [float(v) for v in limits.speed]

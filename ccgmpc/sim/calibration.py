@@ -169,7 +169,7 @@ def calibration_tasks(
     winds: Sequence[str],
     seeds: Sequence[int],
     hovers: int,
-    budget: tuple[float, float],
+    budget: tuple[float, ...],
     ticks: tuple[int, int, int, int] = (900, 100, 30, 50),
     vehicle: str = "phantom",
     inner: bool = True,
@@ -200,11 +200,11 @@ def calibration_tasks(
 
 def fly_sample(
     cache: str, label: str, mission_text: str, wind: str, seed: int,
-    budget: tuple[float, float], ticks: tuple[int, int, int, int], vehicle: str = "phantom",
+    budget: tuple[float, ...], ticks: tuple[int, int, int, int], vehicle: str = "phantom",
     inner: bool = True,
 ) -> FlightSample:  # fmt: skip
     """Fly one calibration task on rotorpy's ``vehicle`` (the inner loop on or off, the
-    estimate with ``budget`` (W, δ) after a pre-flight hover) and return its
+    estimate with ``budget`` (W, δ) or (W, δ, λ) after a pre-flight hover) and return its
     :class:`FlightSample`; run on a worker."""
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import EstimatorConfig

@@ -176,13 +176,17 @@ class RotorpyPlant:
 
     # ------------------------------------------------------------------ loop
     def reset(self, x0: npt.ArrayLike, yaw: float = 0.0) -> None:
-        """Place the vehicle at model state x0 (NED) with heading ``yaw`` (rad), rates zero."""
+        """Place the vehicle at model state x0 (NED) with heading ``yaw`` (rad), rates zero.
+
+        The wind belongs to the world, not to one flight: it is made at the first reset (at
+        that altitude) and it and its clock carry on across later resets, so a mission flown
+        after a pre-flight hover on the same plant meets the gust where the hover left it
+        instead of a gust restarted at phase zero."""
         x = np.asarray(x0, dtype=float)
         if x.shape != (9,) or not np.isfinite(x).all():
             raise ValueError(f"x0 must be a finite vector of length 9, got {x0!r}")
-        self.t = 0.0
-        altitude = max(float(-x[2]), 0.5)
-        self._wind = self.wind_spec.rotorpy(self.dt, altitude)
+        if self._wind is None:
+            self._wind = self.wind_spec.rotorpy(self.dt, max(float(-x[2]), 0.5))
         self._state = self._initial_state(x, float(yaw))
         if self.inner is not None:
             self.inner.reset()
