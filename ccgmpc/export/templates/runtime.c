@@ -310,40 +310,64 @@ static void be_push(const double *y, const double *xi, double *push) {
     }
 }
 
-/* Solves (Hf'Hf) d = Hf'(y - H xi) on the free entries (Cholesky); 0 when not positive
- * definite. */
+/* v = M^-1 v for the n x n symmetric M (lower triangle read, overwritten by its Cholesky
+ * factor); 0 when M is not positive definite. */
+static int chol_solve(double *M, int n, double *v) {
+    for (int j = 0; j < n; ++j) {
+        double djj = M[j * n + j];
+        for (int k = 0; k < j; ++k) djj -= M[j * n + k] * M[j * n + k];
+        if (!(djj > 0.0)) return 0;
+        M[j * n + j] = sqrt(djj);
+        for (int i = j + 1; i < n; ++i) {
+            double t = M[i * n + j];
+            for (int k = 0; k < j; ++k) t -= M[i * n + k] * M[j * n + k];
+            M[i * n + j] = t / M[j * n + j];
+        }
+    }
+    for (int i = 0; i < n; ++i) {
+        for (int k = 0; k < i; ++k) v[i] -= M[i * n + k] * v[k];
+        v[i] /= M[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        for (int k = i + 1; k < n; ++k) v[i] -= M[k * n + i] * v[k];
+        v[i] /= M[i * n + i];
+    }
+    return 1;
+}
+
+/* The least-squares step on the free entries Hf towards r = y - H xi
+ * (ccgmpc.runtime.handover._least_squares_step): d = (Hf'Hf)^-1 Hf'r when nf <= CCGX_NX,
+ * else the least-norm solution d = Hf'(Hf Hf')^-1 r of Hf d = r.  Either system has at
+ * most CCGX_NX rows.  0 when it is not positive definite. */
 static int be_step(const double *y, const double *xi, const int *free, int nf, double *d) {
-    double M[BE_NL * BE_NL], r[CCGX_NX];
+    double M[CCGX_NX * CCGX_NX], r[CCGX_NX];
     be_residual(y, xi, r);
+    if (nf <= CCGX_NX) {
+        for (int a = 0; a < nf; ++a) {
+            double t = 0.0;
+            for (int i = 0; i < CCGX_NX; ++i) t += BE_H[i * BE_NL + free[a]] * r[i];
+            d[a] = t;
+            for (int b = 0; b <= a; ++b) {
+                double m = 0.0;
+                for (int i = 0; i < CCGX_NX; ++i)
+                    m += BE_H[i * BE_NL + free[a]] * BE_H[i * BE_NL + free[b]];
+                M[a * nf + b] = m;
+            }
+        }
+        return chol_solve(M, nf, d);
+    }
+    for (int i = 0; i < CCGX_NX; ++i)
+        for (int k = 0; k <= i; ++k) {
+            double m = 0.0;
+            for (int a = 0; a < nf; ++a)
+                m += BE_H[i * BE_NL + free[a]] * BE_H[k * BE_NL + free[a]];
+            M[i * CCGX_NX + k] = m;
+        }
+    if (!chol_solve(M, CCGX_NX, r)) return 0;
     for (int a = 0; a < nf; ++a) {
         double t = 0.0;
         for (int i = 0; i < CCGX_NX; ++i) t += BE_H[i * BE_NL + free[a]] * r[i];
         d[a] = t;
-        for (int b = 0; b <= a; ++b) {
-            double m = 0.0;
-            for (int i = 0; i < CCGX_NX; ++i)
-                m += BE_H[i * BE_NL + free[a]] * BE_H[i * BE_NL + free[b]];
-            M[a * nf + b] = m;
-        }
-    }
-    for (int j = 0; j < nf; ++j) {
-        double djj = M[j * nf + j];
-        for (int k = 0; k < j; ++k) djj -= M[j * nf + k] * M[j * nf + k];
-        if (!(djj > 0.0)) return 0;
-        M[j * nf + j] = sqrt(djj);
-        for (int i = j + 1; i < nf; ++i) {
-            double t = M[i * nf + j];
-            for (int k = 0; k < j; ++k) t -= M[i * nf + k] * M[j * nf + k];
-            M[i * nf + j] = t / M[j * nf + j];
-        }
-    }
-    for (int i = 0; i < nf; ++i) {
-        for (int k = 0; k < i; ++k) d[i] -= M[i * nf + k] * d[k];
-        d[i] /= M[i * nf + i];
-    }
-    for (int i = nf - 1; i >= 0; --i) {
-        for (int k = i + 1; k < nf; ++k) d[i] -= M[k * nf + i] * d[k];
-        d[i] /= M[i * nf + i];
     }
     return 1;
 }
