@@ -486,7 +486,7 @@ def test_refine_makes_a_barely_feasible_state_exact(
     while (step := solver.refine()) is not None:  # to IPM_TOL if it stopped early, then REFINE_TOL
         stages.append(step)
     refined, more = stages[-1][0], sum(its for _, its in stages)
-    assert 1 <= len(stages) <= 2 and 0 < more <= ipm.MAX_ITER
+    assert len(stages) == 2 and 0 < more <= ipm.MAX_ITER
     assert polisher.polish(refined, b, solver.dual).certified
 
     res = c.step(x, 0)
@@ -607,8 +607,8 @@ def test_the_early_stop_saves_iterations_at_the_edge_and_its_refine_goes_in_stag
     """At the edge of S_J the early stop (``EARLY_TOL``, ``SPLIT``) ends the solve before
     ``IPM_TOL`` on some states and never after it; every polish that certifies gives the
     u(0) of the polished ``IPM_TOL`` answer; ``refine`` after an early stop first continues
-    to ``IPM_TOL`` (the scaled residuals then meet it), then to ``REFINE_TOL``, then has
-    nothing left."""
+    to ``IPM_TOL`` (the scaled residuals then meet it, and the iterate is the one the solve
+    without the early stop ends at), then to ``REFINE_TOL``, then has nothing left."""
     c = Controller.load(cache_file)
     J = c.sequence_length
     problem, S = c.problems[J], c.sequence[J]
@@ -627,11 +627,12 @@ def test_the_early_stop_saves_iterations_at_the_edge_and_its_refine_goes_in_stag
             compared += 1
             gap = np.abs(problem.first_input(first.z) - problem.first_input(reference.z)).max()
             assert gap <= POLISHED_U_TOL
-        if n < n0:
-            saved += 1
-            step = early.refine()
-            assert step is not None and step[1] > 0
-            assert max(early.residuals[:2]) <= ipm.IPM_TOL
+        saved += n < n0
+        step = early.refine()  # to IPM_TOL: further iterations only after an early stop
+        assert step is not None and (step[1] > 0) == (n < n0)
+        assert max(early.residuals[:2]) <= ipm.IPM_TOL
+        if n < n0:  # the iterate of the solve without the early stop
+            assert np.array_equal(step[0], z0)
         assert early.refine() is not None  # to REFINE_TOL
         assert early.refine() is None
     assert saved >= 4 and compared >= 12

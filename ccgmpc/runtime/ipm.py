@@ -277,17 +277,17 @@ class DenseIPM:
         return self._run(self._tol, resume=False)
 
     def refine(self) -> tuple[np.ndarray, int] | None:
-        """Continue the last solve from where it stopped, one stage per call: to ``tol`` when
-        the solve stopped early (``EARLY_TOL``), then to ``REFINE_TOL``; returns the last
-        iterate z (whatever the status: the polish's KKT check judges it, not this solver)
-        and the further iterations, None once both stages are done.  ``dual`` is updated."""
-        while self._stage < 2:
-            self._stage += 1
-            tol = self._tol if self._stage == 1 else REFINE_TOL
-            _, _, z, its = self._run(tol, resume=True)
-            if its or self._stage == 2:
-                return z, its
-        return None
+        """Continue the last solve from where it stopped, one stage per call: first to
+        ``tol`` (no further iteration unless the solve stopped early at ``EARLY_TOL``: the
+        iterate a solve without the early stop ends at), then to ``REFINE_TOL``; returns
+        the last iterate z (whatever the status: the polish's KKT check judges it, not this
+        solver) and the further iterations, None once both stages are done.  ``dual`` is
+        updated."""
+        if self._stage >= 2:
+            return None
+        self._stage += 1
+        _, _, z, its = self._run(self._tol if self._stage == 1 else REFINE_TOL, resume=True)
+        return z, its
 
     def _run(self, tol: float, resume: bool) -> tuple[SolveStatus, str, np.ndarray, int]:
         addresses = self._buffers.addresses

@@ -49,12 +49,16 @@ class Answer:
 @dataclass(frozen=True, eq=False)
 class Exact:
     """The outcome of :func:`exact_answer`: the certified polished z (None when the polish
-    did not certify), whether the backend refined, its further iterations and seconds."""
+    did not certify), whether the backend refined, its further iterations and seconds, and
+    ``unpolished``: the iterate to judge as it is when no polish certifies — the first
+    continuation's (the backend at its own tolerance, after an early stop), None for the
+    backend's first answer."""
 
     z: np.ndarray | None
     refined: bool = False
     iterations: int = 0
     seconds: float = 0.0
+    unpolished: Any = None
 
 
 def polished(polisher: Polisher | None, backend: Any, b: np.ndarray, z: Any) -> np.ndarray | None:
@@ -79,13 +83,13 @@ def exact_answer(
     """The polish of z, and while that does not certify, ``may_refine`` holds (a bool, or a
     callable asked before each continuation) and the backend can continue its last solve
     (``refine``, one stage per call, None when it has none left), the polish of each
-    refined answer."""
+    refined answer that moved (a stage of no further iteration is not polished again)."""
     first = polished(polisher, backend, b, z)
     refine = getattr(backend, "refine", None)
     allowed = may_refine if callable(may_refine) else lambda: may_refine
     if first is not None or polisher is None or refine is None:
         return Exact(first)
-    refined, iterations, seconds = False, 0, 0.0
+    refined, iterations, seconds, unpolished = False, 0, 0.0, None
     while allowed():
         ts = perf_counter()
         try:
@@ -96,10 +100,13 @@ def exact_answer(
         if more is None:
             break
         refined, iterations = True, iterations + more[1]
+        unpolished = more[0] if unpolished is None else unpolished
+        if not more[1]:
+            continue  # no further iteration: the iterate whose polish just failed
         found = polished(polisher, backend, b, more[0])
         if found is not None:
-            return Exact(found, True, iterations, seconds)
-    return Exact(None, refined, iterations, seconds)
+            return Exact(found, True, iterations, seconds, unpolished)
+    return Exact(None, refined, iterations, seconds, unpolished)
 
 
 class Judge:

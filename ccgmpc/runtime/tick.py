@@ -248,7 +248,8 @@ class TickRun:
         self, idx: int, backend: Backend, b: np.ndarray, z: Any
     ) -> tuple[Answer | str, bool, bool]:
         """(the judge's verdict, whether it is on the certified polished z, whether the
-        backend refined): the polished answer first, then the interior-point one."""
+        backend refined): the polished answer first, then the interior-point one (after an
+        early stop, that iteration continued to the backend's own tolerance)."""
         deadline = self._deadline
         exact = exact_answer(
             self._polishers.get(idx), backend, b, z, may_refine=lambda: not deadline.spent()
@@ -260,4 +261,5 @@ class TickRun:
             answer = self._judge.accept(idx, self._x, b, exact.z, successors)
             if isinstance(answer, Answer):
                 return answer, True, exact.refined
-        return self._judge.accept(idx, self._x, b, z, successors), False, exact.refined
+        loose = z if exact.unpolished is None else exact.unpolished
+        return self._judge.accept(idx, self._x, b, loose, successors), False, exact.refined
