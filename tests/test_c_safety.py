@@ -345,7 +345,7 @@ HOSTILE_B = {
 def test_the_zero_padding_holds_after_hostile_solves_and_its_check_sees_a_pad() -> None:
     assert [int(_IPM.ccg_ipm_padded(k)) for k in range(10)] == [0, 4, 4, 4, 4, 8, 8, 8, 8, 12]
     p = _problem()
-    solver = DenseIPM(p)
+    solver = DenseIPM(p, early_tol=ipm.EARLY_TOL)  # the early stop's paths too
     assert solver.unknowns == 5 and p.n_rows - 2 == 11  # n_w = 5: the rows of G pad to 8
     for bad in HOSTILE_B.values():
         solver.solve(bad(p.b0))
@@ -510,7 +510,7 @@ def drive(cache: str, folder: str) -> None:
     problems = [*a.problems, *_hand_problems()]
     count = 0
     for p in problems:
-        solver, pol = DenseIPM(p), Polisher(p, engine="c")
+        solver, pol = DenseIPM(p, early_tol=ipm.EARLY_TOL), Polisher(p, engine="c")
         states = [np.zeros(p.n_x), *(rng.standard_normal(p.n_x) * s for s in (0.1, 1.0, 10.0))]
         rhs = [p.b(x) for x in states]
         rhs += [bad(rhs[0]) for bad in HOSTILE_B.values()]

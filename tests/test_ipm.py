@@ -477,7 +477,7 @@ def test_refine_makes_a_barely_feasible_state_exact(
     x = _pulled_to(c, axis, sign, 1 - 1e-7)
     problem = c.problems[J]
     b = problem.b(x)
-    solver = DenseIPM(problem, early_tol=0.0)  # the IPM_TOL answer itself, no early stop
+    solver = DenseIPM(problem)  # the IPM_TOL answer itself (no early stop by default)
     ok, words, z, _ = solver.solve(b)
     assert ok, words
     polisher = Polisher(problem)
@@ -613,7 +613,7 @@ def test_the_early_stop_saves_iterations_at_the_edge_and_its_refine_goes_in_stag
     J = c.sequence_length
     problem, S = c.problems[J], c.sequence[J]
     centre = S.center_point()
-    early, plain = DenseIPM(problem), DenseIPM(problem, early_tol=0.0)
+    early, plain = DenseIPM(problem, early_tol=ipm.EARLY_TOL), DenseIPM(problem)
     polisher = Polisher(problem)
     saved = compared = 0
     for d in np.random.default_rng(3).standard_normal((16, S.dim)):

@@ -99,7 +99,9 @@ DIVERGED = 1e10
 problem, which Clarabel then classifies)."""
 
 EARLY_TOL = 3e-3
-"""The early stop (with the polish on, ``tol`` = ``IPM_TOL``): a fresh solve also stops once
+"""The early stop (``DenseIPM(early_tol=EARLY_TOL)``: the controller's dense solver when it
+polishes; off by default, so ``ccgmpc export --c`` keeps the plain stop): a fresh solve also
+stops once
 its scaled residuals and gap are below ``EARLY_TOL`` and the active set the polish reads
 off the iterate (a non-negative row is active when its slack is below its dual; a cone is
 at the apex when s₀ < z₀ − ‖z₁‖, else on the boundary when z₀ > s₀ − ‖s₁‖) holds every
@@ -181,7 +183,7 @@ class DenseIPM:
         problem: ConicProblem,
         tol: float = IPM_TOL,
         max_iter: int = MAX_ITER,
-        early_tol: float | None = None,
+        early_tol: float = 0.0,
         split: float = SPLIT,
     ) -> None:
         lib = _required_library()
@@ -209,7 +211,7 @@ class DenseIPM:
         self._problem = _ProblemC(
             n, m, eq.size, N.shape[1], krow.size, rows.nonneg.size, len(soc), *data.addresses,
             STEP_FRACTION, REG, DIVERGED, FARKAS, max_iter,
-            (EARLY_TOL if tol == IPM_TOL else 0.0) if early_tol is None else early_tol, split,
+            early_tol, split,
         )  # fmt: skip
         self._data = data
         self._tol = float(tol)
@@ -321,14 +323,16 @@ def _c_array(a: np.ndarray, dtype: type) -> np.ndarray:
 
 
 def dense_ipm_factory(
-    fallback: Callable[[ConicProblem], object], tol: float = IPM_TOL
+    fallback: Callable[[ConicProblem], object], tol: float = IPM_TOL, early_tol: float = 0.0
 ) -> Callable[[ConicProblem], object]:
-    """A backend factory: per problem the dense solver (stopping at ``tol``) with
-    ``fallback(problem)`` (Clarabel) behind it, which answers whenever the dense solver
-    does not report "solved".  Raises ValueError at once when the extension is missing."""
+    """A backend factory: per problem the dense solver (stopping at ``tol``, or early at
+    ``early_tol``: ``EARLY_TOL``) with ``fallback(problem)`` (Clarabel) behind it, which
+    answers whenever the dense solver does not report "solved".  Raises ValueError at once
+    when the extension is missing."""
     _required_library()
 
     def make(problem: ConicProblem) -> LadderBackend:
-        return LadderBackend(DenseIPM(problem, tol=tol), fallback(problem), name="ipm")
+        dense = DenseIPM(problem, tol=tol, early_tol=early_tol)
+        return LadderBackend(dense, fallback(problem), name="ipm")
 
     return make

@@ -82,7 +82,10 @@ def choose_backend(
     lib, why = ipm.compiled_library()
     if lib is not None and solver in ("auto", "ipm"):
         tol = ipm.IPM_TOL if polish else ipm.UNPOLISHED_IPM_TOL
-        factory = ipm.dense_ipm_factory(backend_factory("clarabel", clarabel), tol=tol)
+        early = ipm.EARLY_TOL if polish else 0.0
+        factory = ipm.dense_ipm_factory(
+            backend_factory("clarabel", clarabel), tol=tol, early_tol=early
+        )
         return BackendChoice("ipm", factory, ipm.IPM_NOTE)
     if solver == "ipm":
         raise ValueError(f"the dense interior-point solver is not available: {why}")
