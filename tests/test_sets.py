@@ -725,3 +725,17 @@ def test_halfspace_refusals() -> None:
         HalfSpace([1.0, 0.0], np.inf)
     with pytest.raises(ValueError, match="R\\^3 against a set in R\\^2"):
         HalfSpace([1.0, 0.0, 0.0], 0.0).cut(box)
+
+
+def test_inconsistent_equalities_are_empty_without_a_solver() -> None:
+    """A ξ = b with b outside the range of A (least-squares residual 0.56, numpy) is empty:
+    depth inf and is_empty, where Clarabel alone stops at its iteration limit (the merge of
+    a drawn set down to one generator that a hypothesis run found)."""
+    A = np.array([[1.50844656], [1.4318436]])
+    b = np.array([0.4120771, -0.38361197])
+    xi, *_ = np.linalg.lstsq(A, b, rcond=None)
+    assert np.linalg.norm(A @ xi - b) > 0.5
+    Z = CCG(np.array([[1.0], [2.0]]), np.zeros(2), A, b)
+    assert Z.depth()[0] == np.inf and Z.is_empty()
+    consistent = CCG(np.array([[1.0], [2.0]]), np.zeros(2), A, A @ np.array([0.5]))
+    assert consistent.depth()[0] == pytest.approx(0.5, abs=1e-7) and not consistent.is_empty()

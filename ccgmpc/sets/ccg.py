@@ -461,10 +461,15 @@ class CCG:
         """min over ξ of the largest block norm subject to A ξ = b, and the minimiser.
 
         The set is non-empty iff the minimum is ≤ 1 (docs/design.md, "CCG sets"); G ξ* + c
-        is a "central" point of Z whenever the minimum is < 1.
+        is a "central" point of Z whenever the minimum is < 1.  An inconsistent A ξ = b
+        (b̂ outside the range of Â, the rank test of :meth:`reduce`) gives ``inf`` without a
+        conic solve, which may not detect it (Clarabel stops at its iteration limit).
         """
         if self.is_unconstrained:
             return 0.0, np.zeros(self.n_generators)
+        zero_tol = 1e-12 * max(1.0, float(np.abs(self.A).max(initial=0.0)))
+        if _row_space(self.A, self.b, 1e-12, zero_tol)[2]:
+            return float("inf"), np.zeros(self.n_generators)
         return _conic.min_block_norm(self.A, self.b, self.cones)
 
     def is_empty(self, tol: float = 1e-7) -> bool:
@@ -549,8 +554,19 @@ def _row_basis(
     singular vectors U_r of the scaled Â, plus one row 0ᵀξ = 1 when b̂ is not in
     the range of Â (the set is empty).
     """
+    A_new, b_new, inconsistent = _row_space(A, b, tol, zero_tol)
+    if inconsistent:
+        A_new = np.vstack([A_new, np.zeros((1, A.shape[1]))])
+        b_new = np.append(b_new, 1.0)
+    return A_new, b_new
+
+
+def _row_space(
+    A: np.ndarray, b: np.ndarray, tol: float, zero_tol: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(rows of :func:`_row_basis` without its 0ᵀξ = 1 row, whether A ξ = b has no solution)."""
     if A.shape[0] == 0:
-        return A, b
+        return A, b, False
     norms = np.linalg.norm(A, axis=1)
     zero = norms <= zero_tol
     inconsistent = bool(np.any(np.abs(b[zero]) > max(zero_tol, 1e-12)))
@@ -561,15 +577,11 @@ def _row_basis(
     else:
         U, rank = np.zeros((0, 0)), 0
     if rank == A.shape[0]:
-        return A, b
+        return A, b, False
     Ur = U[:, :rank]
     residual = b_hat - Ur @ (Ur.T @ b_hat)
     inconsistent |= bool(np.linalg.norm(residual) > 1e-9 * max(1.0, np.linalg.norm(b_hat)))
-    A_new, b_new = Ur.T @ A_hat, Ur.T @ b_hat
-    if inconsistent:
-        A_new = np.vstack([A_new, np.zeros((1, A.shape[1]))])
-        b_new = np.append(b_new, 1.0)
-    return A_new, b_new
+    return Ur.T @ A_hat, Ur.T @ b_hat, inconsistent
 
 
 def _triangle_bound(Z: CCG, center: np.ndarray) -> float:
