@@ -259,6 +259,26 @@ def test_no_certified_tolerance_means_no_handover() -> None:
     assert HandoverCertificate(F, 1e-6, A, B, K).accepts(np.zeros(2), np.zeros(2))
 
 
+def test_without_a_certified_tolerance_no_stage_runs() -> None:
+    """No τ_c (its limit −∞): the decision is "no" at once, for a state at the centre of X_0,
+    without the exact stage (a solver that fails if called), which could not be accepted
+    anyway; with a τ_c the same state is accepted."""
+    from ccgmpc.data.design import Handover
+    from ccgmpc.runtime.handover_decision import HandoverDecision
+
+    class Refuses:
+        def solve(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+            raise AssertionError("the exact stage ran")
+
+    F = CCG.box([1.0, 1.0])
+    A, B, K = np.eye(2), np.eye(2), 0.5 * np.eye(2)
+    hull = dict(box_lo=-np.ones(2), box_hi=np.ones(2), inner_map=None)
+    none = HandoverDecision(F, Handover(True, "", tol=1e-20, **hull), (A, B, K))
+    assert not none.contains(np.zeros(2), Refuses())  # type: ignore[arg-type]
+    some = HandoverDecision(F, Handover(True, "", tol=1e-6, **hull), (A, B, K))
+    assert some.contains(np.zeros(2), MembershipSolver(F))
+
+
 def test_the_box_stage_decides_the_states_next_to_the_terminal_set(ctrl: Controller) -> None:
     """Regression: near the terminal set (problem 1's region, where every tick first asks
     whether x ∈ X_0) about a third of the states once went to the exact conic test, ~0.15 ms

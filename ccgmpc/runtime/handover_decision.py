@@ -14,6 +14,7 @@ certified depth bound (rounding included) is ≤ 1 + ``tol``, τ_c of
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,7 +81,10 @@ class HandoverDecision:
         )  # fmt: skip
 
     def contains(self, x: np.ndarray, exact: MembershipSolver) -> bool:
-        """x ∈ X_0, decided in the stages of the module docstring."""
+        """x ∈ X_0, decided in the stages of the module docstring; always False, at once,
+        when no tolerance τ_c is certified (limit −∞: no stage could be accepted)."""
+        if self._certificate.limit == -math.inf:
+            return False
         if (x < self._box_lo).any() or (x > self._box_hi).any():
             return False
         inner = self._inner_map
