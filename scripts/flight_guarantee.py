@@ -72,8 +72,6 @@ ROOT = Path(__file__).resolve().parents[1]
 WINDS = ("none", "const:3,0,0", "sine:2,0.5")
 VARIANTS = ("before", "after")
 UNCERTIFIED_BUDGET = (1.5, 0.05)
-HOVER_CLEARANCE = 0.5
-"""Least height (m) above the ground of every position the hover flights' region allows."""
 
 
 def default_specs() -> list[Path]:
@@ -201,39 +199,12 @@ def _build_name(cache: str) -> str:
     return read_artifacts(cache).name
 
 
-def hover_altitude(controller: object) -> float:
-    """h = max(2 m, z_max + HOVER_CLEARANCE), z_max the largest downward position offset (NED
-    +z) of the sets S_0 … S_J and the terminal set (module docstring)."""
-    from ccgmpc.sim.calibration import HOVER_ALTITUDE
-
-    c = controller
-    down = np.eye(c.n_x)[[c.groups.get("position", (0, 1, 2))[2]]]  # type: ignore[attr-defined]
-    sets = [*c.sequence, c.terminal]  # type: ignore[attr-defined]
-    z_max = max(float(region.support(down)[0]) for region in sets)
-    return max(HOVER_ALTITUDE, z_max + HOVER_CLEARANCE)
-
-
-def hover_text(offset: np.ndarray, altitude: float, max_ticks: int) -> str:
-    """A NED mission from r + ``offset`` (position, m) to the hover r = (0, 0, −altitude)."""
-    from ccgmpc.sim.calibration import HOVER_FENCE
-
-    r = np.array([0.0, 0.0, -altitude])
-    start = ", ".join(f"{v:.6g}" for v in r + np.asarray(offset, dtype=float)[:3])
-    lo, hi = r - HOVER_FENCE, np.append(r[:2] + HOVER_FENCE, 0.0)  # NED: z ≤ 0 above ground
-    return (
-        "frame: ned\n"
-        f"geofence: {{min: [{', '.join(map(str, lo))}], max: [{', '.join(map(str, hi))}]}}\n"
-        f"start: [{start}]\n"
-        f"waypoints:\n  - {{position: [{', '.join(map(str, r))}]}}\n"
-        f"max_ticks: {max_ticks}\n"
-    )
-
-
 def hover_jobs(cache: str, seeds: list[int], hovers: int, max_ticks: int) -> list[tuple]:
     """(name, mission text, seed) of ``hovers`` hover flights per seed (module docstring): the
     offsets of :func:`ccgmpc.sim.calibration.calibration_tasks`, drawn in S_J with
     ``default_rng(seed)``, around the hover point of :func:`hover_altitude`."""
     from ccgmpc.runtime import Controller
+    from ccgmpc.sim.calibration import hover_altitude, hover_mission_text
     from ccgmpc.sim.linear import start_state
 
     controller = Controller.load(cache, time_budget=float("inf"))
@@ -245,7 +216,7 @@ def hover_jobs(cache: str, seeds: list[int], hovers: int, max_ticks: int) -> lis
         rng = np.random.default_rng(seed)
         for i in range(hovers):
             offset = start_state(controller, "interior", rng)
-            flights.append((f"hover{i}", hover_text(offset, altitude, max_ticks), seed))
+            flights.append((f"hover{i}", hover_mission_text(offset, max_ticks, altitude), seed))
     return flights
 
 

@@ -167,29 +167,35 @@ def test_crazyflie_inner_loop_follows_a_jerk_pulse_without_tumbling():
 
 
 def test_hover_starts_of_the_guarantee_report_lie_above_the_ground(built):
-    """The report's hover flights on the Crazyflie build: every start of S_J around the hover
-    point is above the ground (500 samples of S_J), the drawn starts are the calibration's
-    offsets, and the same offsets about the calibration's 2 m hover lie below the ground."""
-    from ccgmpc.sim.calibration import calibration_tasks
+    """The hover flights of the report and of ``calibrate --residual`` on the Crazyflie build:
+    every start of S_J around the hover point is above the ground (500 samples of S_J), both
+    draw the same starts about the same point, and the same offsets about a 2 m hover lie
+    below the ground (the geofence refuses them)."""
+    from ccgmpc.sim.calibration import (
+        HOVER_CLEARANCE,
+        calibration_tasks,
+        hover_altitude,
+        hover_mission_text,
+    )
 
     script = _flight_guarantee_script()
     path = str(built("crazyflie-flight", "robust"))
     controller = Controller.load(path, time_budget=float("inf"))
-    altitude = script.hover_altitude(controller)
+    altitude = hover_altitude(controller)
     samples = controller.sequence[controller.sequence_length].sample(500, np.random.default_rng(1))
-    assert (samples[:, 2] - altitude).max() <= -script.HOVER_CLEARANCE
+    assert (samples[:, 2] - altitude).max() <= -HOVER_CLEARANCE
     hovers = script.hover_jobs(path, [0, 1], 2, 300)
-    old = calibration_tasks(path, [], ["none"], [0, 1], 2, (1.5, 0.05), (900, 300, 100, 50))
-    old_starts = np.array([yaml.safe_load(t[2])["start"] for t in old], dtype=float)
-    assert (old_starts[:, 2] > 0).any()  # NED: z > 0 is below the ground
-    with pytest.raises(MissionError, match="outside the geofence"):
-        for task in old:
-            parse_mission(task[2], "old")
+    tasks = calibration_tasks(path, [], ["none"], [0, 1], 2, (1.5, 0.05), (900, 300, 100, 50))
+    assert [t[2] for t in tasks] == [text for _, text, _ in hovers]
     starts = np.array([parse_mission(text, name).start for name, text, _ in hovers])
     goals = np.array([parse_mission(text, name).path_ned()[-1] for name, text, _ in hovers])
     assert (starts[:, 2] < 0).all()
     np.testing.assert_allclose(goals, np.tile([0.0, 0.0, -altitude], (len(goals), 1)))
-    np.testing.assert_allclose(starts - goals, old_starts - [0.0, 0.0, -2.0], atol=1e-4)
+    low = [hover_mission_text(offset, 300, 2.0) for offset in starts - goals]
+    assert any(yaml.safe_load(text)["start"][2] > 0 for text in low)  # NED: below the ground
+    with pytest.raises(MissionError, match="outside the geofence"):
+        for text in low:
+            parse_mission(text, "low")
 
 
 def test_crazyflie_hover_from_its_region_holds_the_guarantee_with_the_inner_loop(built):

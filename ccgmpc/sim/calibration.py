@@ -42,6 +42,8 @@ from ccgmpc.sim import mismatch
 
 HOVER_ALTITUDE = 2.0
 HOVER_FENCE = 20.0
+HOVER_CLEARANCE = 0.5
+"""m: how far above the ground the lowest start of a hover flight is (:func:`hover_altitude`)."""
 """Half-width (m) of the geofence box of a hover flight, around its setpoint."""
 
 
@@ -148,10 +150,24 @@ def _max_step(y: np.ndarray) -> float:
     return float(np.abs(np.diff(y, axis=0)).max(initial=0.0))
 
 
-def hover_mission_text(offset: npt.ArrayLike, max_ticks: int) -> str:
-    """A NED mission from setpoint + ``offset`` (position, m) to a hover HOVER_ALTITUDE up."""
+def hover_altitude(controller: object) -> float:
+    """h = max(HOVER_ALTITUDE, z_max + HOVER_CLEARANCE), z_max the largest downward position
+    offset (NED +z) of the sets S_0 … S_J and the terminal set: every start a hover flight
+    can draw from the region of attraction, and every position the robust sequence lets it
+    take towards the hover point, is then HOVER_CLEARANCE above the ground."""
+    c = controller
+    down = np.eye(c.n_x)[[c.groups.get("position", (0, 1, 2))[2]]]  # type: ignore[attr-defined]
+    sets = [*c.sequence, c.terminal]  # type: ignore[attr-defined]
+    z_max = max(float(region.support(down)[0]) for region in sets)
+    return max(HOVER_ALTITUDE, z_max + HOVER_CLEARANCE)
+
+
+def hover_mission_text(
+    offset: npt.ArrayLike, max_ticks: int, altitude: float = HOVER_ALTITUDE
+) -> str:
+    """A NED mission from r + ``offset`` (position, m) to the hover r = (0, 0, −altitude)."""
     p = np.asarray(offset, dtype=float)[:3]
-    r = np.array([0.0, 0.0, -HOVER_ALTITUDE])
+    r = np.array([0.0, 0.0, -altitude])
     start = ", ".join(f"{v:.6g}" for v in r + p)
     lo, hi = r - HOVER_FENCE, np.append(r[:2] + HOVER_FENCE, 0.0)  # NED: z ≤ 0 above ground
     return (
@@ -176,7 +192,8 @@ def calibration_tasks(
 ) -> list[tuple[object, ...]]:
     """The flights of a calibration, each (cache, label, mission text, wind, seed, budget,
     ticks, vehicle, inner): every mission file and ``hovers`` hover flights per seed (starts
-    drawn from S_J with ``default_rng(seed)``), for every wind and seed, on rotorpy's
+    drawn from S_J with ``default_rng(seed)``, about the hover point of
+    :func:`hover_altitude`), for every wind and seed, on rotorpy's
     ``vehicle`` with the inner loop on or off.  ``ticks`` = (max ticks of a mission, of a
     hover, hold ticks after the goal, pre-flight hover ticks)."""
     from pathlib import Path
@@ -185,13 +202,14 @@ def calibration_tasks(
     from ccgmpc.sim.linear import start_state
 
     controller = Controller.load(cache, time_budget=float("inf"))
+    altitude = hover_altitude(controller) if hovers else HOVER_ALTITUDE
     flights: list[tuple[str, str, int]] = []
     for seed in seeds:
         rng = np.random.default_rng(seed)
         flights += [(Path(m).stem, Path(m).read_text(encoding="utf-8"), seed) for m in missions]
         for i in range(hovers):
             offset = start_state(controller, "interior", rng)
-            flights.append((f"hover{i}", hover_mission_text(offset, ticks[1]), seed))
+            flights.append((f"hover{i}", hover_mission_text(offset, ticks[1], altitude), seed))
     return [
         (cache, f"{name} {wind} {seed}", text, wind, seed, budget, ticks, vehicle, inner)
         for name, text, seed in flights for wind in winds
