@@ -18,6 +18,7 @@ FRAMES: tuple[Frame, ...] = ("ned", "enu")
 _ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 _FLU_FRD = np.diag([1.0, -1.0, -1.0])
 
+
 def enu_to_ned(vec: npt.ArrayLike) -> np.ndarray:
     """World vector(s) ENU → NED: (e, n, u) ↦ (n, e, −u); rows for an (k, 3) array."""
     return np.asarray(vec, dtype=float) @ _ENU_NED.T
