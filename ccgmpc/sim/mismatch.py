@@ -212,7 +212,7 @@ def certificate(
     D: CCG,
     groups: Mapping[str, Sequence[int]] | None = None,
     budget: tuple[float, float] | None = None,
-    certified: tuple[float, float] | None = None,
+    certified: tuple[float, ...] | None = None,
 ) -> dict:
     """The per-flight certificate report (module docstring): ``max_abs`` of the realised
     d_k, and for the residual d_e,k of :func:`residual` the :class:`MismatchReport` entries

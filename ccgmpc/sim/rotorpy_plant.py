@@ -215,10 +215,10 @@ class RotorpyPlant:
         return self._estimates[max(0, len(self._estimates) - 1 - self.delay)]
 
     def flight_report(
-        self, controller: Any, log: Any, certified: tuple[float, float] | None = None
+        self, controller: Any, log: Any, certified: tuple[float, ...] | None = None
     ) -> tuple[dict, Flight]:
         """(:func:`summarize` of the flight a mission loop flew, the flight) for ``ccgmpc fly``;
-        ``certified`` the estimate budget (W, δ) the build certifies (None: none)."""
+        ``certified`` the estimate budget (W, δ[, λ]) the build certifies (None: none)."""
         estimates = None if log.estimator is None else log.estimates
         moving = log.reference_states is not None
         references = log.reference_states if moving else log.references
@@ -407,7 +407,7 @@ def summarize(
     vehicle: object,
     velocity_max: npt.ArrayLike | None = None,
     budget: tuple[float, float] | None = None,
-    certified: tuple[float, float] | None = None,
+    certified: tuple[float, ...] | None = None,
 ) -> dict:
     """The per-run figures: the certificate report of :func:`ccgmpc.sim.mismatch.certificate`
     (the residual mismatch against D, the estimates against ``budget`` (W, δ) and the build's
