@@ -4,7 +4,7 @@ Usage::
 
     python scripts/bench_step.py cache/phantom4pro-<hash>.h5 [--samples 300] [--seed 0]
         [--backend clarabel|ipm|generated|qoco|osqp|auto] [--json docs/bench/bench_step.json]
-        [--no-cvxpy] [--index J [--pull 1e-7 1e-9] [--trajectory TICKS]]
+        [--no-cvxpy] [--index J [--pull 1e-7 1e-9] [--trajectory TICKS] [--components]]
 
 States: for every problem index, boundary points (support points pulled in by
 1e-6, as in :func:`ccgmpc.sim.linear.start_state`) and interior samples of the
@@ -24,6 +24,14 @@ cruise tick of problem m: the governor keeps the first choice at m) on the linea
 x⁺ = A x + B u + d with the ``worst`` disturbance (the vertex of D deepest in S_{m−1}),
 until the controller leaves the MPC mode; every state the loop visits is then timed as
 above (kinds "trajectory, start" and "trajectory, later ticks").
+With ``--components`` as well: the tick split into its parts on each edge state whose step
+is polished without a refine, each part timed alone in this process (min over
+``COMPONENT_REPEATS`` calls): the solver call, the polish of its answer, the input
+projector (u(0) read out and pulled into U), the successor certificate on the solution's
+own generator vector, and the step itself; "the rest" is the step minus those four (the
+Python around them: state check, pre-screen, b(x), the ladder, the StepResult and its
+predicted trajectory).  The parts run one after another in the step but alone here, with
+warm caches, so they sum to a little less than the step.
 On every MPC state the script times, all in this process:
 
 * ``step``: the controller as loaded (compact form, ``--backend``, the polish on
@@ -75,7 +83,8 @@ from rich.table import Table
 from ccgmpc.data.conic import ConicProblem, clarabel_cones, clarabel_settings
 from ccgmpc.plant.disturbance import DisturbanceLaw
 from ccgmpc.runtime import Controller
-from ccgmpc.runtime.backends import PRECISE_CLARABEL
+from ccgmpc.runtime.backends import PRECISE_CLARABEL, guarded_solve
+from ccgmpc.runtime.judge import polished
 from ccgmpc.runtime.polish import Polisher
 from ccgmpc.sim.linear import start_state
 
@@ -195,12 +204,16 @@ def run(
     index: int | None = None,
     trajectory: int | None = None,
     pulls: tuple[float, ...] = EDGE_PULLS,
+    components: bool = False,
 ) -> dict[str, Any]:
     """Every timing and accuracy figure of the benchmark, as a JSON-ready dict; with
     ``index`` on the edge of S_index only (:func:`edge_states`), with ``trajectory`` as
-    well on closed loops from there (:func:`trajectory_states`)."""
+    well on closed loops from there (:func:`trajectory_states`), with ``components`` the
+    split of those ticks (:func:`tick_components`)."""
     if trajectory is not None and index is None:
         raise ValueError("--trajectory needs --index")
+    if components and index is None:
+        raise ValueError("--components needs --index")
     c = Controller.load(path, solver=backend)  # type: ignore[arg-type]
     plain = Controller.load(path, solver=backend, polish=False)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
@@ -234,6 +247,7 @@ def run(
     finally:
         gc.enable()
 
+    parts = tick_components(c, states, results, mpc) if components else None
     reference = reference_inputs(originals, states, results, mpc)
     du = {name: [] for name in methods}
     for name in methods:
@@ -314,6 +328,8 @@ def run(
         ),
     }
     report["targets"] = targets(report)
+    if parts is not None:
+        report["components_ms"] = parts
     return report
 
 
@@ -373,6 +389,68 @@ def timed_methods(
     if dpp:
         methods["cvxpy"] = cvxpy_dpp
     return methods
+
+
+COMPONENT_REPEATS = 7
+"""Calls per part and state in ``--components``; the fastest counts."""
+
+
+def tick_components(
+    c: Controller,
+    states: list[tuple[str, int, np.ndarray]],
+    results: dict[int, Any],
+    mpc: list[int],
+) -> dict[str, Any]:
+    """The split of the tick on the MPC states polished without a refine (module docstring):
+    per part the p50 over those states of its fastest of ``COMPONENT_REPEATS`` calls (ms),
+    with the number of states and the load average."""
+    ws = c._workspace()
+    names = ("step", "solver call", "polish", "input projector", "successor certificate")
+    parts: dict[str, list[float]] = {name: [] for name in (*names, "the rest")}
+
+    def fastest(f: Any, *args: Any) -> float:
+        best = np.inf
+        for _ in range(COMPONENT_REPEATS):
+            t0 = time.perf_counter()
+            f(*args)
+            best = min(best, time.perf_counter() - t0)
+        return best
+
+    def project(problem: ConicProblem, z: np.ndarray) -> np.ndarray:
+        return c._project(problem.first_input(z))
+
+    gc.disable()
+    try:
+        for i in mpc:
+            _, k, x = states[i]
+            idx = results[i].index
+            polisher = c.polisher(idx)
+            backend, problem = ws.backends[idx], c.problems[idx]
+            b = np.array(ws.rhs(idx, x))
+            status, _, z, _ = guarded_solve(backend, b)
+            zp = polished(polisher, backend, b, z) if status.usable else None
+            hint = c.generator_hint(idx)
+            if zp is None or hint is None or not results[i].polished:
+                continue
+            cert = ws.successors[idx]
+            u, xi = project(problem, zp), zp[hint]
+            timed = {
+                "step": fastest(c.step, x, k),
+                "solver call": fastest(guarded_solve, backend, b),
+                "polish": fastest(polished, polisher, backend, b, z),
+                "input projector": fastest(project, problem, zp),
+                "successor certificate": fastest(cert.successor_miss, x, u, xi),
+            }
+            for name in names:
+                parts[name].append(timed[name])
+            parts["the rest"].append(timed["step"] - sum(timed[n] for n in names[1:]))
+    finally:
+        gc.enable()
+    return {
+        "states": len(parts["step"]),
+        "load_average": os.getloadavg()[0],
+        "p50_ms": {name: 1e3 * float(np.median(v)) if v else None for name, v in parts.items()},
+    }
 
 
 def reference_inputs(
@@ -484,6 +562,17 @@ def render(report: dict[str, Any], console: Console) -> None:
         met = {True: "yes", False: "NO", None: "n/a"}[row["met"]]
         goals.add_row(name, shown, row["target"], met)
     console.print(goals)
+    parts = report.get("components_ms")
+    if parts:
+        split = Table(
+            title=f"the tick's parts, p50 over {parts['states']} states (ms, load "
+            f"{parts['load_average']:.2f})"
+        )
+        split.add_column("part")
+        split.add_column("p50", justify="right")
+        for name, v in parts["p50_ms"].items():
+            split.add_row(name, "n/a" if v is None else f"{v:.3f}")
+        console.print(split)
 
 
 def main() -> None:
@@ -520,6 +609,11 @@ def main() -> None:
         metavar="TICKS",
         help="with --index: closed loops of up to TICKS ticks from the edge states",
     )
+    parser.add_argument(
+        "--components",
+        action="store_true",
+        help="with --index: time the tick's parts alone (solver, polish, projector, ...)",
+    )
     args = parser.parse_args()
     try:
         report = run(
@@ -531,6 +625,7 @@ def main() -> None:
             args.index,
             args.trajectory,
             tuple(args.pull),
+            args.components,
         )
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None

@@ -62,3 +62,32 @@ def test_edge_states_at_the_governors_margin(bench: ModuleType, cache_file: Path
         assert k == 0 and 0.99 < c.sequence[J].membership_depth(x) < 1.0 - 1e-5
     with pytest.raises(ValueError, match="--pull takes numbers in"):
         bench.edge_states(c, J, 6, np.random.default_rng(1), (0.0,))
+
+
+def test_components_split_the_edge_tick(bench: ModuleType, cache_file: Path) -> None:
+    """``--index J --components``: the parts are timed on the edge states that the step
+    polishes without a refine, which the test counts itself by polishing each state's first
+    solve; each part is a positive time and the step, which runs the solve and more, takes
+    longer than the solver call alone.  Without ``--index`` it is refused."""
+    c = Controller.load(cache_file)
+    J = c.sequence_length
+    report = bench.run(cache_file, 8, 0, "auto", False, J, None, components=True)
+    parts = report["components_ms"]
+    ws = c._workspace()
+    rng = np.random.default_rng(0)
+    bench.sample_states(c, 8, rng)  # the draws run() makes before the edge states
+    first_polished = 0
+    for _, k, x in bench.edge_states(c, J, 8, rng):
+        res = c.step(x, k)
+        b = np.array(ws.rhs(J, x))
+        _, _, z, _ = ws.backends[J].solve(b)
+        found = bench.polished(c.polisher(J), ws.backends[J], b, z)
+        first_polished += res.polished and found is not None
+    assert parts["states"] == first_polished > 0
+    p50 = parts["p50_ms"]
+    names = ("step", "solver call", "polish", "input projector", "successor certificate")
+    assert set(p50) == {*names, "the rest"}
+    assert all(p50[name] > 0 for name in names)
+    assert p50["step"] > p50["solver call"]
+    with pytest.raises(ValueError, match="--components needs --index"):
+        bench.run(cache_file, 4, 0, "auto", False, None, None, components=True)

@@ -205,3 +205,25 @@ def test_successor_miss_needs_the_dynamics() -> None:
             np.array([np.nan, 0.0]), np.zeros(1)
         )
     )
+
+
+def test_successor_miss_is_infinite_for_a_non_finite_entry_anywhere() -> None:
+    """‖x‖∞ and ‖u‖∞ of the rounding allowance are taken over Python floats, where a NaN
+    makes max() depend on its position; whatever they come out as, a NaN or ±∞ in any entry
+    of x or u must give an infinite bound (it reaches y = A x + B u through every column of
+    a full-rank A and a B without zero columns)."""
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((3, 3)) + 3 * np.eye(3)
+    B = rng.standard_normal((3, 2))
+    cert = SuccessorCertificate(CCG.box([1.0, 1.0, 1.0]), (A, B))
+    x, u = np.array([0.1, -0.2, 0.05]), np.array([0.01, -0.02])
+    assert cert.successor_miss(x, u) < math.inf
+    for bad in (np.nan, np.inf, -np.inf):
+        for i in range(3):
+            xb = x.copy()
+            xb[i] = bad
+            assert math.isinf(cert.successor_miss(xb, u)), (bad, "x", i)
+        for i in range(2):
+            ub = u.copy()
+            ub[i] = bad
+            assert math.isinf(cert.successor_miss(x, ub)), (bad, "u", i)

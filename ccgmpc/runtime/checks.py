@@ -203,7 +203,7 @@ class InputProjector:
 
     def gauge(self, u: np.ndarray) -> float:
         """ρ̂(u), the computed gauge g(M(u − c)) (exact form of U only; class docstring)."""
-        return self._gauge(self._Ginv @ (u if self._centred else u - self._center))
+        return self._gauge(_dot(self._Ginv, u if self._centred else u - self._center))
 
     def _bound(self, u: np.ndarray, rho: float | None = None, size: float | None = None) -> float:
         """The certified upper bound on the exact gauge ρ(u) of the class docstring (``rho``
@@ -381,6 +381,11 @@ def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndar
     if np.abs(Ur @ b_r - b).max(initial=0.0) > 1e-9 * (1.0 + np.abs(b).max(initial=0.0)):
         return None
     return A_r, b_r
+
+
+_dot = np.dot
+"""Matrix-vector products of the tick's certificates: the same BLAS gemv as ``M @ v`` (so
+the same result, bit for bit) with less of numpy's dispatch around it."""
 
 
 def _up(value: float, operations: int) -> float:
@@ -705,7 +710,7 @@ class SuccessorCertificate:
         For μ ≤ μ_safe the rounding of the convex combination is bounded a priori;
         above it g(ξ*) is recomputed."""
         if self._p:
-            xi = self._null @ xi + self._shift
+            xi = _dot(self._null, xi) + self._shift
         mu = self._gauge(xi)
         if mu <= self._target:
             return xi
@@ -719,7 +724,7 @@ class SuccessorCertificate:
 
     def _bound(self, xi: np.ndarray, y: np.ndarray) -> tuple[float, float]:
         """Step 3 and the bound for ξ* = ``xi``: (‖y − G ξ* − c‖∞ + rounding, ‖G‖∞ δ)."""
-        w = self._stack @ xi
+        w = _dot(self._stack, xi)
         w += self._offset
         image = w[self._p :]
         image -= y
@@ -778,9 +783,11 @@ class SuccessorCertificate:
             raise ValueError("the certificate was built without the dynamics (A, B)")
         A_dyn, B_dyn = self._dynamics
         gamma, a_norm, b_norm = self._y_round
-        y = A_dyn @ x + B_dyn @ u
-        x_norm = float(np.abs(x).max(initial=0.0))
-        u_norm = float(np.abs(u).max(initial=0.0))
+        y = _dot(A_dyn, x) + _dot(B_dyn, u)
+        # ‖x‖∞, ‖u‖∞ over Python floats (exact, as numpy's; a NaN entry, which would make
+        # them order-dependent, makes y and so the returned bound ∞ whatever they are)
+        x_norm = max(map(abs, x.tolist()), default=0.0)
+        u_norm = max(map(abs, u.tolist()), default=0.0)
         rounding = gamma * _up(a_norm * x_norm + b_norm * u_norm, 3) + 2.0**-1000
         total = _up(self.miss(y, candidate) + rounding, 1)
         return total if total < math.inf else math.inf

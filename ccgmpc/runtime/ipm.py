@@ -214,6 +214,7 @@ class DenseIPM:
             early_tol, split,
         )  # fmt: skip
         self._data = data
+        self._problem_address = ctypes.addressof(self._problem)
         self._tol = float(tol)
         self._stage = 2
         """Stages of :meth:`refine` done since the last solve (2: none left)."""
@@ -240,7 +241,7 @@ class DenseIPM:
 
     @property
     def _address(self) -> int:
-        return ctypes.addressof(self._problem)
+        return self._problem_address
 
     @property
     def unknowns(self) -> int:
@@ -293,8 +294,9 @@ class DenseIPM:
 
     def _run(self, tol: float, resume: bool) -> tuple[SolveStatus, str, np.ndarray, int]:
         addresses = self._buffers.addresses
-        code = int(self._lib.ccg_ipm_solve(self._address, *addresses, tol, int(resume)))
-        status, words = _STATUS.get(code, (SolveStatus.NOT_SOLVED, f"unknown status {code}"))
+        code = int(self._lib.ccg_ipm_solve(self._problem_address, *addresses, tol, int(resume)))
+        found = _STATUS.get(code)
+        status, words = found or (SolveStatus.NOT_SOLVED, f"unknown status {code}")
         if status.usable and not np.isfinite(self._z).all():
             status, words = SolveStatus.NUMERICAL_ERROR, "non-finite solution"
         return status, words, self._z.copy(), int(self._info[0])

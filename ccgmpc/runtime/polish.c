@@ -122,18 +122,17 @@ size_t ccg_polish_iwork(const ccg_polish_problem *p) {
     return ints;
 }
 
-/* a'b with four partial sums (no loop-carried dependency on one accumulator). */
-static inline double dot(const double *a, const double *b, int n) {
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+/* a'b with four partial sums: lane k of one vector sums the terms i = k mod 4 in order (the
+ * tail goes to lane 0), then (s0 + s1) + (s2 + s3) -- the sums of four scalar accumulators
+ * (as before issue 21), in one vector instruction per four terms. */
+INLINE double dot(const double *a, const double *b, int n) {
+    v4d acc = splat(0.0);
     int i = 0;
-    for (; i + 4 <= n; i += 4) {
-        s0 += a[i] * b[i];
-        s1 += a[i + 1] * b[i + 1];
-        s2 += a[i + 2] * b[i + 2];
-        s3 += a[i + 3] * b[i + 3];
-    }
-    for (; i < n; ++i) s0 += a[i] * b[i];
-    return (s0 + s1) + (s2 + s3);
+    for (; i + 4 <= n; i += 4) acc = madd(acc, load4(a + i), load4(b + i));
+    double s[4];
+    store4(s, acc);
+    for (; i < n; ++i) s[0] += a[i] * b[i];
+    return (s[0] + s[1]) + (s[2] + s[3]);
 }
 
 /* out = M v + add for M in CSR with `rows` rows (add may be NULL). */

@@ -399,7 +399,7 @@ class _CompiledPolish:
             t.primal, t.dual, t.complementarity, t.stationarity, REG_MULTIPLIER,
         )  # fmt: skip
         self._lib = lib
-        address = ctypes.addressof(self._problem)
+        self._address = address = ctypes.addressof(self._problem)
         self._sizes = int(lib.ccg_polish_dwork(address)), int(lib.ccg_polish_iwork(address))
         self._n, self._m = n, m
         self._local = threading.local()
@@ -428,7 +428,7 @@ class _CompiledPolish:
         z0[:] = z
         y0[:] = y
         bb[:] = b
-        code = self._lib.ccg_polish(ctypes.addressof(self._problem), *buffers.addresses)
+        code = self._lib.ccg_polish(self._address, *buffers.addresses)
         if code < 0:
             why = "a singular system or a diverging Newton iteration"
             return PolishResult(z, np.zeros(b.size), None, False, f"polish failed: {why}")

@@ -32,15 +32,16 @@ def as_state(x: npt.ArrayLike, n_x: int) -> np.ndarray:
             raise ValueError("the state x has an entry too large for a float") from None
     else:
         arr = np.asarray(x)
-        if not np.issubdtype(arr.dtype, np.floating):
+        if arr.dtype.kind != "f":  # np.issubdtype(arr.dtype, np.floating), without its cost
             raise ValueError(
                 f"the state x must be a real floating-point array, got dtype {arr.dtype}"
             )
         xv = arr.astype(float, copy=False)
     if xv.shape != (n_x,):
         raise ValueError(f"the state x must have shape ({n_x},), got {xv.shape}")
-    bad = np.flatnonzero(~np.isfinite(xv))
-    if bad.size:
+    finite = np.isfinite(xv)
+    if not finite.all():
+        bad = np.flatnonzero(~finite)
         raise ValueError(f"the state x has non-finite entries at indices {bad.tolist()}")
     return xv
 

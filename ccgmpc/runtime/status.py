@@ -45,12 +45,12 @@ class SolveStatus(Enum):
     @property
     def usable(self) -> bool:
         """True when the solver claims a solution."""
-        return self in _USABLE
+        return self._value_ in _USABLE_VALUES
 
     @property
     def is_verdict(self) -> bool:
         """True for a certificate that the problem has no solution (no retry helps)."""
-        return self in _VERDICTS
+        return self._value_ in _VERDICT_VALUES
 
     def __bool__(self) -> bool:
         """:attr:`usable`, so that ``ok, words, z, its = backend.solve(b)`` reads ok."""
@@ -59,3 +59,7 @@ class SolveStatus(Enum):
 
 _USABLE = frozenset({SolveStatus.SOLVED, SolveStatus.REDUCED_ACCURACY})
 _VERDICTS = frozenset({SolveStatus.INFEASIBLE_CERTIFIED, SolveStatus.UNBOUNDED_CERTIFIED})
+# The members' values (distinct strings): membership tests on them hash in C, while
+# ``member in _USABLE`` calls Enum.__hash__ in Python (a microsecond per tick test).
+_USABLE_VALUES = frozenset(s.value for s in _USABLE)
+_VERDICT_VALUES = frozenset(s.value for s in _VERDICTS)
