@@ -14,9 +14,8 @@
 # disturbance.box: (0.003 m, 0.06 m/s, 0.25 m/s²) per tick.  The observer's error of a
 # one-tick-late estimate of the gust lands on position and velocity, its step of up to δ
 # on acceleration.  The largest residual measured on the bundled missions in sine:2,0.5
-# was 0.0026 m and 0.054 m/s (inside), 0.42 m/s² (outside, on a few ticks at the
-# square's corners: the tick's thrust and rate lag plus a step of â); commands in
-# docs/simulator.md.
+# was 0.0027 m and 0.058 m/s (inside), 0.31 m/s² (outside, on 2 and 3 ticks: the tick's
+# thrust and rate lag plus a full step of â); commands in docs/simulator.md.
 #
 # controller.Q weights the acceleration error as much as position and velocity (100,
 # was 10), and terminal_terms = 60 (the smallest k of the certified terminal set Ω_k
