@@ -232,6 +232,7 @@ class ReferenceGovernor(CertifiedIndex):
         self._last_advance = 0.0
         self._lines: dict[int, LineProblem] = {}
         self._terminal = MembershipSolver(controller.terminal)
+        self._terminal_hull = controller.handover.box_lo, controller.handover.box_hi
         self._reached = 0
         self.s = 0.0
 
@@ -316,11 +317,20 @@ class ReferenceGovernor(CertifiedIndex):
             if corner > self._reached:
                 w = path.points[corner]
                 near = float(np.linalg.norm(x[:3] - w)) <= self.acceptance_radius
-                if not near and self._terminal.depth(x - self.setpoint(w)) > ACCEPT_DEPTH:
+                if not near and not self._in_terminal(x - self.setpoint(w)):
                     return float(path.cumulative[corner])
                 self._reached = corner
             corner += 1
         return float("inf")
+
+    def _in_terminal(self, e: np.ndarray) -> bool:
+        """e ∈ F with depth ≤ ACCEPT_DEPTH: outside F's interval hull (the build's exact
+        support values, stored with the handover) it is not, without the conic program
+        (a point of depth ≤ 1 − 10⁻⁶ lies inside the hull by 10⁻⁶ of its half-widths)."""
+        lo, hi = self._terminal_hull
+        if (e < lo).any() or (e > hi).any():
+            return False
+        return self._terminal.depth(e) <= ACCEPT_DEPTH
 
     def _furthest_on_segment(
         self, x: np.ndarray, i: int, lo: float, hi: float
