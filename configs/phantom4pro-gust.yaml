@@ -18,10 +18,10 @@
 # thrust and rate lag plus a full step of â); commands in docs/simulator.md.
 #
 # controller.Q weights the acceleration error as much as position and velocity (100,
-# was 10), and terminal_terms = 60 (the smallest k of the certified terminal set Ω_k
-# that fits; the default search stops at 40): with the flight config's Q, or k ≤ 40, F ⊆ X
-# fails by 0.6-1 % of the thrust ball at this D.  The terminal set then carries 549
-# generators; max_generators caps the tightened sets as in the flight config.
+# was 10), and terminal_terms = 60 (k of the certified terminal set Ω_k; the default
+# search stops at 40): with the flight config's Q, or with k = 40, F ⊆ X fails by
+# 0.6-1 % of the thrust ball at this D.  The terminal set then carries 549 generators;
+# max_generators caps the tightened sets as in the flight config.
 #
 # The price: the region of attraction is smaller, and the governor advances more
 # slowly: the square takes 145 s on the linear model (the flight config: 87 s).
