@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 from test_compile import hand_design, small_spec_text
 from typer.testing import CliRunner
@@ -136,3 +137,34 @@ def test_cli_refuses_bad_input(tmp_path: Path, designs: list[str]) -> None:
         assert result.exit_code == 2, (args, result.output)
         lines = result.output.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: "), (args, result.output)
+
+
+def test_info_reports_the_handover_tolerance_the_runtime_certifies(cache_file: Path) -> None:
+    """``ccgmpc info`` prints τ_c when the runtime will hand over, and says the MPC keeps
+    every tick when no τ_c can be certified; both sides against the runtime's own decision
+    at the terminal set's centre."""
+    from dataclasses import replace
+
+    from ccgmpc.cli.design import build_facts
+    from ccgmpc.cli.render import handover_line
+    from ccgmpc.runtime import Controller
+    from ccgmpc.runtime.checks import MembershipSolver
+    from ccgmpc.runtime.handover_decision import HandoverDecision
+
+    runner = CliRunner()
+    data = json.loads(runner.invoke(app, ["info", str(cache_file), "--json"]).output)
+    tau = data["handover"]["tolerance"]
+    limit = Controller.load(cache_file).handover_constants().limit
+    assert tau is not None and 0 < tau < 1e-3
+    assert abs((1.0 + tau) - limit) <= 2 * np.finfo(float).eps
+    assert f"τ_c = {tau:.3g}" in handover_line(data["handover"])
+
+    a = read_artifacts(cache_file)
+    F, closed_loop = a.design.terminal, (a.A, a.B, a.K)
+    exact = MembershipSolver(F)
+    assert HandoverDecision(F, a.design.handover, closed_loop).contains(F.c, exact)
+    none = replace(a.design.handover, tol=-1.0)
+    facts = build_facts(replace(a, design=replace(a.design, handover=none)))
+    assert facts["handover"]["tolerance"] is None
+    assert "the MPC keeps every tick" in handover_line(facts["handover"])
+    assert not HandoverDecision(F, none, closed_loop).contains(F.c, exact)

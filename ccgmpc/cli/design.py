@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import typer
 
 from ccgmpc.cli.app import SpecPath, app, fail, load_model
 from ccgmpc.cli.render import matrix_table, print_summary, sets_table
+
+if TYPE_CHECKING:
+    from ccgmpc.data.artifacts import Artifacts
 
 
 @app.command()
@@ -80,7 +84,6 @@ def build(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
-    from ccgmpc.data.reader import summary
     from ccgmpc.design.designer import NoRobustDesign
     from ccgmpc.design.spec import SpecError
     from ccgmpc.offline.pipeline import BuildError
@@ -103,7 +106,7 @@ def build(
         console.print(f"cache hit: {report.path} (spec, mode, code fingerprint and checksum match)")
     elif report.rebuilt_because:
         console.print(f"rebuilt ({report.rebuilt_because})", markup=False, highlight=False)
-    print_summary(console, summary(report.artifacts))
+    print_summary(console, build_facts(report.artifacts))
     if report.codegen:
         console.print(report.codegen, markup=False, highlight=False)
     typer.echo(str(report.path))
@@ -132,6 +135,22 @@ def cache_file(file: Path) -> Path:
     return cached_build(file) if file.suffix in (".yaml", ".yml") else file
 
 
+def build_facts(artifacts: Artifacts) -> dict[str, Any]:
+    """The cache file's summary, with the handover tolerance τ_c the runtime will certify
+    (``handover.tolerance``; None when the handover is off or no τ_c can be certified: then
+    every tick is an MPC tick).  docs/runtime.md, "The handover certificate"."""
+    from ccgmpc.data.reader import summary
+    from ccgmpc.runtime.handover import lqr_tolerance
+
+    facts = summary(artifacts)
+    a, d = artifacts, artifacts.design
+    tau = math.nan
+    if d.handover.lqr_allowed:
+        tau = lqr_tolerance(d.terminal, float(d.handover.tol), a.A, a.B, a.K)
+    facts["handover"]["tolerance"] = tau if math.isfinite(tau) else None
+    return facts
+
+
 @app.command()
 def info(
     file: Annotated[Path, typer.Argument(help="A cache file written by `ccgmpc build`.")],
@@ -143,7 +162,7 @@ def info(
     from rich.console import Console
 
     from ccgmpc.data.artifacts import CacheError
-    from ccgmpc.data.reader import read_artifacts, summary
+    from ccgmpc.data.reader import read_artifacts
     from ccgmpc.runtime.policy import choose_backend
     from ccgmpc.runtime.polish import compiled_library
 
@@ -154,7 +173,7 @@ def info(
     library, why = compiled_library()
     polish = "compiled (C)" if library is not None else f"numpy ({why})"
     facts = {
-        **summary(artifacts),
+        **build_facts(artifacts),
         "backend": choose_backend("auto", artifacts.problems, cache_file=file).note,
         "polish": f"on by default, {polish}",
     }

@@ -149,6 +149,21 @@ def campaign_table(campaign: Campaign) -> object:
     return table
 
 
+def handover_line(handover: dict[str, Any]) -> str:
+    """One line on the LQR handover: off, on with its certified tolerance τ_c, or allowed by
+    the certificate with no τ_c the runtime can certify (every tick then an MPC tick)."""
+    if not handover["lqr_allowed"]:
+        return f"LQR handover: disabled ({handover['reason']})"
+    tau = handover["tolerance"]
+    if tau is None:
+        return (
+            f"LQR handover: allowed ({handover['reason']}), but no handover tolerance τ_c "
+            "can be certified at this terminal set (its invariance margin is below the LQR "
+            "step's rounding): the MPC keeps every tick"
+        )
+    return f"LQR handover: allowed ({handover['reason']}), certified tolerance τ_c = {tau:.3g}"
+
+
 def print_summary(console: Console, facts: dict[str, Any]) -> None:
     """Render :func:`ccgmpc.data.reader.summary`: model, sets, certificate, problems, times."""
     from rich.table import Table
@@ -168,12 +183,7 @@ def print_summary(console: Console, facts: dict[str, Any]) -> None:
     console.print(sets)
     for line in facts["certificate"]:
         console.print(line, markup=False, highlight=False, soft_wrap=True)
-    handover = facts["handover"]
-    console.print(
-        f"LQR handover: {'allowed' if handover['lqr_allowed'] else 'disabled'} "
-        f"({handover['reason']})",
-        markup=False,
-    )
+    console.print(handover_line(facts["handover"]), markup=False)
     problems = Table(title="compiled problems (Clarabel form)")
     for column in ("index", "variables", "rows", "cones", "of which SOC"):
         problems.add_column(column, justify="right")
