@@ -3,8 +3,9 @@
  *
  * The mathematics, the names and the active-set rules are those of the Python
  * module docstring (ccgmpc/runtime/polish.py); this file is the same algorithm
- * without the interpreter: dense row-major data, one LU solve per Newton step,
- * no allocation (the caller passes the workspace), no global state, so one
+ * without the interpreter: dense row-major data, one factorisation per Newton step (block
+ * Cholesky with a Schur complement where the w block is clearly positive definite, else LU
+ * with partial pivoting; BLOCK_PIVOT), no allocation (the caller passes the workspace), no global state, so one
  * problem description may be used from several threads with one workspace each.
  *
  * Problem in Clarabel form:  min 1/2 z'Pz + q'z  s.t.  A z + s = b,  s in K,
@@ -65,6 +66,13 @@ enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
 /* Factorisations one polish may spend over all its active-set rounds: a converging polish
  * needs one to three; past this it is not converging and gives up. */
 #define MAX_FACTORS 8
+/* The block factorisation of the Newton matrix (block_factor) is used only while every
+ * pivot of its two Cholesky factors exceeds this fraction of its diagonal entry.  The w
+ * block is singular up to reg on states whose active set leaves generator variables free;
+ * there the Schur complement C Hs^{-1} C' carries errors of order 1/reg, the pivots show it
+ * (down to 1e-9 of their diagonal entries), and the LU factorisation of the whole matrix,
+ * assembled again, runs instead. */
+#define BLOCK_PIVOT 1e-6
 
 int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
 
@@ -76,12 +84,17 @@ size_t ccg_polish_layout(size_t *out, size_t cap) {
     return ccg_layout(report, sizeof report / sizeof *report, out, cap);
 }
 
+/* n rounded up to a multiple of 8 (the stride of the packed rows, whole 4 x 8 tiles). */
+static int pad8(int n) { return (n + 7) & ~7; }
+
 static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_soc; }
 
 typedef struct {
-    double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *Ck, *w, *c, *g0, *weight;
+    double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *w, *c, *g0, *weight;
+    double *Ap; /* the bound rows of AN, packed and zero-padded to pad8(n_w) */
     int *piv, *lin, *brows, *bseg, *active, *cone, *bcone;
     int nl, nb, nk, factors;
+    int blocked; /* the last factorisation is block_factor's (else lu_factor's) */
 } work_t;
 
 /* Points w's arrays into d and iw and returns the doubles (ints: *ints) they take; with
@@ -94,7 +107,8 @@ static size_t carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w, 
     struct { double **at; size_t n; } dparts[] = {
         {&w->K, S * S}, {&w->F, S}, {&w->step, S}, {&w->ylin, S}, {&w->alpha, S}, {&w->w, S},
         {&w->g0, S}, {&w->zp, n}, {&w->z, n}, {&w->grad, n}, {&w->tmp, n}, {&w->s, m},
-        {&w->sk, m}, {&w->ybase, m}, {&w->c, m}, {&w->weight, m}, {&w->Ck, k * (size_t)p->n_w},
+        {&w->sk, m}, {&w->ybase, m}, {&w->c, m}, {&w->weight, m},
+        {&w->Ap, m * (size_t)pad8(p->n_w)},
     };
     struct { int **at; size_t n; } iparts[] = {
         {&w->piv, S}, {&w->lin, m}, {&w->brows, m}, {&w->bseg, m}, {&w->active, m},
@@ -198,11 +212,29 @@ HOT static int lu_factor(double *K, int S, int *piv) {
         }
         const double *pr = K + (size_t)c * S;
         double inv = 1.0 / pr[c];
-        for (int r = c + 1; r < S; ++r) {
+        /* the rows below, two at a time: each pivot-row vector loaded once for both */
+        int r = c + 1;
+        for (; r + 2 <= S; r += 2) {
+            double *r0 = K + (size_t)r * S, *r1 = r0 + S;
+            double f0 = r0[c] * inv, f1 = r1[c] * inv;
+            r0[c] = f0;
+            r1[c] = f1;
+            v4d m0 = splat(-f0), m1 = splat(-f1);
+            int j = c + 1;
+            for (; j + 4 <= S; j += 4) {
+                v4d x = load4(pr + j);
+                store4(r0 + j, madd(load4(r0 + j), m0, x));
+                store4(r1 + j, madd(load4(r1 + j), m1, x));
+            }
+            for (; j < S; ++j) {
+                r0[j] -= f0 * pr[j];
+                r1[j] -= f1 * pr[j];
+            }
+        }
+        for (; r < S; ++r) {
             double *row = K + (size_t)r * S;
             double f = row[c] * inv;
             row[c] = f;
-            if (f == 0.0) continue;
             for (int j = c + 1; j < S; ++j) row[j] -= f * pr[j];
         }
     }
@@ -230,6 +262,210 @@ static double update(const ccg_polish_problem *p, work_t *W, double *w, double *
     return max_abs(W->step, nw + nl + nk);
 }
 
+/* In-place lower Cholesky factor of the n x n block at M (row stride ld); -1 unless every
+ * pivot exceeds BLOCK_PIVOT times its diagonal entry.  Column j of L is computed four rows
+ * at a time (each row's dot product with row j in one vector of four partial sums, as dot()
+ * sums it). */
+INLINE int cholesky(double *M, int n, int ld) {
+    for (int j = 0; j < n; ++j) {
+        double *rj = M + (size_t)j * ld;
+        double djj = rj[j] - dot(rj, rj, j);
+        if (!(djj > BLOCK_PIVOT * rj[j])) return -1;
+        double ljj = sqrt(djj);
+        rj[j] = ljj;
+        int i = j + 1, j4 = j & ~3;
+        for (; i + 4 <= n; i += 4) {
+            double *r0 = M + (size_t)i * ld, *r1 = r0 + ld, *r2 = r1 + ld, *r3 = r2 + ld;
+            v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
+            for (int k = 0; k < j4; k += 4) {
+                v4d x = load4(rj + k);
+                s0 = madd(s0, load4(r0 + k), x);
+                s1 = madd(s1, load4(r1 + k), x);
+                s2 = madd(s2, load4(r2 + k), x);
+                s3 = madd(s3, load4(r3 + k), x);
+            }
+            double t[4][4];
+            store4(t[0], s0);
+            store4(t[1], s1);
+            store4(t[2], s2);
+            store4(t[3], s3);
+            for (int k = j4; k < j; ++k) {
+                t[0][0] += r0[k] * rj[k];
+                t[1][0] += r1[k] * rj[k];
+                t[2][0] += r2[k] * rj[k];
+                t[3][0] += r3[k] * rj[k];
+            }
+            r0[j] = (r0[j] - ((t[0][0] + t[0][1]) + (t[0][2] + t[0][3]))) / ljj;
+            r1[j] = (r1[j] - ((t[1][0] + t[1][1]) + (t[1][2] + t[1][3]))) / ljj;
+            r2[j] = (r2[j] - ((t[2][0] + t[2][1]) + (t[2][2] + t[2][3]))) / ljj;
+            r3[j] = (r3[j] - ((t[3][0] + t[3][1]) + (t[3][2] + t[3][3]))) / ljj;
+        }
+        for (; i < n; ++i) {
+            double *ri = M + (size_t)i * ld;
+            ri[j] = (ri[j] - dot(ri, rj, j)) / ljj;
+        }
+    }
+    return 0;
+}
+
+/* x = L^{-1} x for the lower factor L at M (row stride ld). */
+INLINE void forward(const double *M, int n, int ld, double *x) {
+    for (int i = 0; i < n; ++i) x[i] = (x[i] - dot(M + (size_t)i * ld, x, i)) / M[(size_t)i * ld + i];
+}
+
+/* x = L^{-T} x for the lower factor L at M (row stride ld), by the rows of L. */
+INLINE void backward(const double *M, int n, int ld, double *x) {
+    for (int i = n - 1; i >= 0; --i) {
+        const double *li = M + (size_t)i * ld;
+        double xi = x[i] / li[i];
+        x[i] = xi;
+        for (int j = 0; j < i; ++j) x[j] -= li[j] * xi;
+    }
+}
+
+/* Block factorisation of K = [[Hs, B'], [-B, e I]] (assemble: Hs the w block, B the
+ * nc = S - nw multiplier rows) in place, when Hs is positive definite: Hs = L L', the rows
+ * of -B replaced by those of V' = (L^{-1} B')', the multiplier block by the Cholesky factor
+ * of the Schur complement B Hs^{-1} B' + e I = V'V + e I.  Returns -1 (K then spoilt) when
+ * Hs or the Schur complement is not positive definite to working precision. */
+HOT static int block_factor(double *K, int S, int nw) {
+    if (cholesky(K, nw, S) != 0) return -1;
+    int nc = S - nw;
+    for (int j = 0; j < nc; ++j) {
+        double *v = K + (size_t)(nw + j) * S;
+        for (int i = 0; i < nw; ++i) v[i] = -v[i];
+    }
+    /* V' = B L^{-T}: the forward solve of L on four rows of B at a time, sharing the loads
+     * of L's rows (each entry as forward() computes it) */
+    int j = 0;
+    for (; j + 4 <= nc; j += 4) {
+        double *v0 = K + (size_t)(nw + j) * S, *v1 = v0 + S, *v2 = v1 + S, *v3 = v2 + S;
+        for (int i = 0; i < nw; ++i) {
+            const double *li = K + (size_t)i * S;
+            int i4 = i & ~3;
+            v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
+            for (int k = 0; k < i4; k += 4) {
+                v4d x = load4(li + k);
+                s0 = madd(s0, load4(v0 + k), x);
+                s1 = madd(s1, load4(v1 + k), x);
+                s2 = madd(s2, load4(v2 + k), x);
+                s3 = madd(s3, load4(v3 + k), x);
+            }
+            double t[4][4];
+            store4(t[0], s0);
+            store4(t[1], s1);
+            store4(t[2], s2);
+            store4(t[3], s3);
+            for (int k = i4; k < i; ++k) {
+                t[0][0] += li[k] * v0[k];
+                t[1][0] += li[k] * v1[k];
+                t[2][0] += li[k] * v2[k];
+                t[3][0] += li[k] * v3[k];
+            }
+            v0[i] = (v0[i] - ((t[0][0] + t[0][1]) + (t[0][2] + t[0][3]))) / li[i];
+            v1[i] = (v1[i] - ((t[1][0] + t[1][1]) + (t[1][2] + t[1][3]))) / li[i];
+            v2[i] = (v2[i] - ((t[2][0] + t[2][1]) + (t[2][2] + t[2][3]))) / li[i];
+            v3[i] = (v3[i] - ((t[3][0] + t[3][1]) + (t[3][2] + t[3][3]))) / li[i];
+        }
+    }
+    for (; j < nc; ++j) forward(K, nw, S, K + (size_t)(nw + j) * S);
+    for (int j = 0; j < nc; ++j) {
+        double *rj = K + (size_t)(nw + j) * S;
+        for (int i = 0; i <= j; ++i) rj[nw + i] += dot(rj, K + (size_t)(nw + i) * S, nw);
+    }
+    return cholesky(K + (size_t)nw * S + nw, nc, S);
+}
+
+/* step <- K^{-1} step with the factors of block_factor: y1 = L^{-1} f,
+ * (V'V + e I) dy = g + V'y1, dw = L^{-T} (y1 - V dy); or of lu_factor. */
+HOT static void block_solve(const double *K, int S, int nw, double *x) {
+    int nc = S - nw;
+    forward(K, nw, S, x);
+    for (int j = 0; j < nc; ++j) x[nw + j] += dot(K + (size_t)(nw + j) * S, x, nw);
+    forward(K + (size_t)nw * S + nw, nc, S, x + nw);
+    backward(K + (size_t)nw * S + nw, nc, S, x + nw);
+    for (int j = 0; j < nc; ++j) {
+        const double *v = K + (size_t)(nw + j) * S;
+        double dj = x[nw + j];
+        for (int i = 0; i < nw; ++i) x[i] -= v[i] * dj;
+    }
+    backward(K, nw, S, x);
+}
+
+/* The Newton matrix K (S x S, row-major) of the active set at the current iterate:
+ * [[N'PN - sum_t alpha J_tt AN_t'AN_t + reg I, C'], [-C, reg_multiplier I]], C the rows of
+ * AN on the linear rows, then per bound cone sum_t (Js)_t AN_t.  With full = 0 only what
+ * block_factor reads: the lower triangles of the two diagonal blocks and -C. */
+HOT static void assemble(const ccg_polish_problem *p, work_t *W, int nl, int nk, int nb,
+                         const double *alpha, const double *sk, int full) {
+    const int nw = p->n_w, S = nw + nl + nk, ld = pad8(nw);
+    double *K = W->K;
+    /* the multiplier block is zero but for its diagonal; every other entry is written */
+    for (int i = nw; i < S; ++i) memset(K + (size_t)i * S + nw, 0, sizeof(double) * (size_t)(S - nw));
+    /* N'PN - sum over bound rows of alpha J_rr AN_r' AN_r */
+    for (int t = 0; t < nb; ++t) {
+        int r = W->brows[t];
+        W->weight[t] = -alpha[W->bseg[t]] * ((r == p->head[W->bcone[W->bseg[t]]]) ? 1.0 : -1.0);
+    }
+    /* the lower triangle in tiles of 4 rows x 8 columns over the packed bound rows (their
+     * zero padding to ld makes every tile whole: sums held in 8 vector accumulators),
+     * written where column <= row < n_w, then mirrored */
+    for (int i0 = 0; i0 < nw; i0 += 4) {
+        for (int j0 = 0; j0 <= i0 + 3 && j0 < nw; j0 += 8) {
+            v4d a00 = splat(0.0), a01 = a00, a10 = a00, a11 = a00;
+            v4d a20 = a00, a21 = a00, a30 = a00, a31 = a00;
+            for (int t = 0; t < nb; ++t) {
+                const double *an = W->Ap + (size_t)t * ld;
+                double wt = W->weight[t];
+                v4d x0 = load4(an + j0), x1 = load4(an + j0 + 4), f = splat(wt * an[i0]);
+                a00 = madd(a00, f, x0);
+                a01 = madd(a01, f, x1);
+                f = splat(wt * an[i0 + 1]);
+                a10 = madd(a10, f, x0);
+                a11 = madd(a11, f, x1);
+                f = splat(wt * an[i0 + 2]);
+                a20 = madd(a20, f, x0);
+                a21 = madd(a21, f, x1);
+                f = splat(wt * an[i0 + 3]);
+                a30 = madd(a30, f, x0);
+                a31 = madd(a31, f, x1);
+            }
+            double acc[4][8];
+            v4d sums[4][2] = {{a00, a01}, {a10, a11}, {a20, a21}, {a30, a31}};
+            memcpy(acc, sums, sizeof acc);
+            for (int ii = 0; ii < 4 && i0 + ii < nw; ++ii) {
+                int row = i0 + ii;
+                for (int q = 0; q < 8 && j0 + q <= row; ++q)
+                    K[(size_t)row * S + j0 + q] = p->NPN[(size_t)row * nw + j0 + q] + acc[ii][q];
+            }
+        }
+    }
+    for (int j = 0; j < nl; ++j) {
+        const double *an = p->AN + (size_t)W->lin[j] * nw;
+        double *row = K + (size_t)(nw + j) * S;
+        for (int i = 0; i < nw; ++i) row[i] = -an[i];
+    }
+    /* -C_k = -sum over the cone's bound rows of (Js)_t AN_t */
+    for (int c = 0; c < nk; ++c) memset(K + (size_t)(nw + nl + c) * S, 0, sizeof(double) * nw);
+    for (int t = 0; t < nb; ++t) {
+        const double *an = W->Ap + (size_t)t * ld;
+        double *row = K + (size_t)(nw + nl + W->bseg[t]) * S, f = -sk[t];
+        for (int i = 0; i < nw; ++i) row[i] += f * an[i];
+    }
+    for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += i < nw ? p->reg : p->reg_multiplier;
+    if (!full) return;
+    for (int i = 0; i < nw; ++i)
+        for (int j = i + 1; j < nw; ++j) K[(size_t)i * S + j] = K[(size_t)j * S + i];
+    for (int j = nw; j < S; ++j)
+        for (int i = 0; i < nw; ++i) K[(size_t)i * S + j] = -K[(size_t)j * S + i];
+}
+
+/* W->step <- K^{-1} W->step with the factorisation of the last assembly. */
+static void solve_step(work_t *W, int S, int nw) {
+    if (W->blocked) block_solve(W->K, S, nw, W->step);
+    else lu_apply(W->K, S, W->piv, W->step);
+}
+
 /* Newton on the active set (lin rows with multipliers ylin; bound cones with alpha). */
 HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
                   double *w, double *y) {
@@ -248,7 +484,13 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
             W->bcone[nk++] = k;
         }
     }
-    const int S = nw + nl + nk;
+    const int S = nw + nl + nk, ld = pad8(nw);
+    /* the bound rows of AN packed, each zero-padded to ld (the Newton matrix's tiles) */
+    for (int t = 0; t < nb; ++t) {
+        double *row = W->Ap + (size_t)t * ld;
+        memcpy(row, p->AN + (size_t)W->brows[t] * nw, sizeof(double) * nw);
+        memset(row + nw, 0, sizeof(double) * (size_t)(ld - nw));
+    }
     double *z = W->z, *sk = W->sk, *alpha = W->alpha, *ylin = W->ylin, *c = W->c;
     for (int j = 0; j < nl; ++j) ylin[j] = y0[W->lin[j]];
     for (int k = 0; k < nk; ++k) {
@@ -262,7 +504,7 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
         /* s = c - AN w on the bound rows; sk = J s (+ on heads, - on tails) */
         for (int t = 0; t < nb; ++t) {
             int r = W->brows[t];
-            double sr = c[r] - dot(p->AN + (size_t)r * nw, w, nw);
+            double sr = c[r] - dot(W->Ap + (size_t)t * ld, w, nw);
             sk[t] = (r == p->head[W->bcone[W->bseg[t]]]) ? sr : -sr;
             W->ybase[t] = sr;
         }
@@ -273,7 +515,7 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
             for (int i = 0; i < nw; ++i) F[i] += an[i] * ylin[j];
         }
         for (int t = 0; t < nb; ++t) {
-            const double *an = p->AN + (size_t)W->brows[t] * nw;
+            const double *an = W->Ap + (size_t)t * ld;
             double f = alpha[W->bseg[t]] * sk[t];
             for (int i = 0; i < nw; ++i) F[i] += an[i] * f;
         }
@@ -290,89 +532,22 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
         else if (res > DIVERGED * (first > p->residual_tol ? first : p->residual_tol)) return -1;
         for (int i = 0; i < S; ++i) W->step[i] = -F[i];
         if (factored && res <= 0.25 * last) {
-            lu_apply(W->K, S, W->piv, W->step);
+            solve_step(W, S, nw);
             last = res;
             if (update(p, W, w, ylin, alpha, nl, nk) <= p->step_tol) break;
             continue;
         }
         last = res;
 
-        double *K = W->K;
-        memset(K, 0, sizeof(double) * (size_t)S * S);
-        for (int i = 0; i < nw; ++i) memcpy(K + (size_t)i * S, p->NPN + (size_t)i * nw, sizeof(double) * nw);
-        /* N'PN - sum over bound rows of alpha J_rr AN_r' AN_r, one full row of K at a time */
-        for (int t = 0; t < nb; ++t) {
-            int r = W->brows[t];
-            W->weight[t] = -alpha[W->bseg[t]] * ((r == p->head[W->bcone[W->bseg[t]]]) ? 1.0 : -1.0);
+        if (++W->factors > MAX_FACTORS) return -1;
+        assemble(p, W, nl, nk, nb, alpha, sk, 0);
+        W->blocked = block_factor(W->K, S, nw) == 0;
+        if (!W->blocked) {
+            assemble(p, W, nl, nk, nb, alpha, sk, 1);
+            if (lu_factor(W->K, S, W->piv) != 0) return -1;
         }
-        /* the lower triangle in tiles of 4 rows x 8 columns (sums over the bound rows held in
-         * 32 accumulators), then mirrored */
-        for (int i0 = 0; i0 < nw; i0 += 4) {
-            int ni = nw - i0 < 4 ? nw - i0 : 4;
-            for (int j0 = 0; j0 < i0 + ni; j0 += 8) {
-                int nj = nw - j0 < 8 ? nw - j0 : 8;
-                double acc[4][8] = {{0.0}};
-                if (ni == 4 && nj == 8) {
-                    v4d a00 = splat(0.0), a01 = a00, a10 = a00, a11 = a00;
-                    v4d a20 = a00, a21 = a00, a30 = a00, a31 = a00;
-                    for (int t = 0; t < nb; ++t) {
-                        const double *an = p->AN + (size_t)W->brows[t] * nw;
-                        double wt = W->weight[t];
-                        v4d x0 = load4(an + j0), x1 = load4(an + j0 + 4), f = splat(wt * an[i0]);
-                        a00 = madd(a00, f, x0);
-                        a01 = madd(a01, f, x1);
-                        f = splat(wt * an[i0 + 1]);
-                        a10 = madd(a10, f, x0);
-                        a11 = madd(a11, f, x1);
-                        f = splat(wt * an[i0 + 2]);
-                        a20 = madd(a20, f, x0);
-                        a21 = madd(a21, f, x1);
-                        f = splat(wt * an[i0 + 3]);
-                        a30 = madd(a30, f, x0);
-                        a31 = madd(a31, f, x1);
-                    }
-                    v4d sums[4][2] = {{a00, a01}, {a10, a11}, {a20, a21}, {a30, a31}};
-                    memcpy(acc, sums, sizeof acc);
-                } else {
-                    for (int t = 0; t < nb; ++t) {
-                        const double *an = p->AN + (size_t)W->brows[t] * nw;
-                        double wt = W->weight[t];
-                        for (int ii = 0; ii < ni; ++ii) {
-                            double fi = wt * an[i0 + ii];
-                            for (int q = 0; q < nj; ++q) acc[ii][q] += fi * an[j0 + q];
-                        }
-                    }
-                }
-                for (int ii = 0; ii < ni; ++ii)
-                    for (int q = 0; q < nj && j0 + q <= i0 + ii; ++q)
-                        K[(size_t)(i0 + ii) * S + j0 + q] += acc[ii][q];
-            }
-        }
-        for (int i = 0; i < nw; ++i)
-            for (int j = i + 1; j < nw; ++j) K[(size_t)i * S + j] = K[(size_t)j * S + i];
-        for (int j = 0; j < nl; ++j) {
-            const double *an = p->AN + (size_t)W->lin[j] * nw;
-            for (int i = 0; i < nw; ++i) {
-                K[(size_t)i * S + nw + j] = an[i];
-                K[(size_t)(nw + j) * S + i] = -an[i];
-            }
-        }
-        for (int c = 0; c < nk; ++c)
-            for (int i = 0; i < nw; ++i) W->Ck[(size_t)c * nw + i] = 0.0;
-        for (int t = 0; t < nb; ++t) {
-            const double *an = p->AN + (size_t)W->brows[t] * nw;
-            double *ck = W->Ck + (size_t)W->bseg[t] * nw;
-            for (int i = 0; i < nw; ++i) ck[i] += sk[t] * an[i];
-        }
-        for (int c = 0; c < nk; ++c)
-            for (int i = 0; i < nw; ++i) {
-                K[(size_t)i * S + nw + nl + c] = W->Ck[(size_t)c * nw + i];
-                K[(size_t)(nw + nl + c) * S + i] = -W->Ck[(size_t)c * nw + i];
-            }
-        for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += i < nw ? p->reg : p->reg_multiplier;
-        if (++W->factors > MAX_FACTORS || lu_factor(K, S, W->piv) != 0) return -1;
         factored = 1;
-        lu_apply(K, S, W->piv, W->step);
+        solve_step(W, S, nw);
         double st = update(p, W, w, ylin, alpha, nl, nk);
         if (!(st == st)) return -1;
         if (st <= p->step_tol) break;
