@@ -391,23 +391,24 @@ INLINE void chol_solve(const double *L, int n, double *x) {
     }
 }
 
-/* The 4 x (4 vec) tile of Gs'Gs at rows r..r+3, columns c..c+4 vec-1 (vec = 1 or 2), over
- * the n_k rows of Gs (stride ld): written to M (plus H) where column <= row < n_w. */
-#define NORMAL_TILE(vec)                                                                     \
+/* The rows x (4 vec) tile of Gs'Gs at rows r..r+rows-1, columns c..c+4 vec-1 (rows = 1..4,
+ * vec = 1 or 2), over the n_k rows of Gs (stride ld): written to M (plus H) where
+ * column <= row.  Every entry is the same sum, in the same order, whatever tile holds it. */
+#define NORMAL_TILE(rows, vec)                                                               \
     do {                                                                                     \
-        v4d acc[4][vec];                                                                     \
-        for (int ii = 0; ii < 4; ++ii)                                                       \
+        v4d acc[rows][vec];                                                                  \
+        for (int ii = 0; ii < (rows); ++ii)                                                  \
             for (int jj = 0; jj < (vec); ++jj) acc[ii][jj] = splat(0.0);                      \
         for (int i = 0; i < nk; ++i) {                                                       \
             const double *g = R + (size_t)i * ld;                                            \
             v4d x[vec];                                                                      \
             for (int jj = 0; jj < (vec); ++jj) x[jj] = load4(g + c + 4 * jj);                \
-            for (int ii = 0; ii < 4; ++ii) {                                                 \
+            for (int ii = 0; ii < (rows); ++ii) {                                            \
                 v4d gr = splat(g[r + ii]);                                                   \
                 for (int jj = 0; jj < (vec); ++jj) acc[ii][jj] = madd(acc[ii][jj], gr, x[jj]); \
             }                                                                                \
         }                                                                                    \
-        for (int ii = 0; ii < 4 && r + ii < nw; ++ii)                                        \
+        for (int ii = 0; ii < (rows); ++ii)                                                  \
             for (int jj = 0; jj < (vec); ++jj) {                                             \
                 double lane[4];                                                              \
                 memcpy(lane, &acc[ii][jj], sizeof lane);                                     \
@@ -419,20 +420,32 @@ INLINE void chol_solve(const double *L, int n, double *x) {
             }                                                                                \
     } while (0)
 
-/* M = H + Gs'Gs + reg I (lower triangle) for Gs = W^{-1}G: tiles of 4 rows x 8 columns
- * (4 x 4 where 8 columns would pass the padded row), each a sum over the rows of Gs of
- * four broadcasts times two vectors, eight vector accumulators.  Columns past n_w (the
- * zero padding) are read and discarded. */
+/* The tiles of rows r..r+rows-1 (rows = 1..4) up to their last column r+rows-1: 8 columns
+ * wide, 4 where no more than 4 columns are left (or 8 would pass the padded row). */
+#define NORMAL_ROWS(rows)                                                                    \
+    for (int c = 0; c <= r + (rows) - 1; c += 8) {                                           \
+        if (r + (rows) - c <= 4 || c + 8 > ld)                                               \
+            NORMAL_TILE(rows, 1);                                                            \
+        else                                                                                 \
+            NORMAL_TILE(rows, 2);                                                            \
+    }
+
+/* M = H + Gs'Gs + reg I (lower triangle) for Gs = W^{-1}G: tiles of 4 rows x 8 columns,
+ * each a sum over the rows of Gs of four broadcasts times two vectors, eight vector
+ * accumulators; 4 columns wide at the diagonal where 4 reach it, and the last rows of n_w
+ * in a tile of their own height, so that no tile lies above the diagonal or below row
+ * n_w.  Columns past n_w (the zero padding) are read and discarded. */
 INLINE void normal_matrix(const ccg_ipm_problem *p, work_t *W) {
     int nw = p->n_w, nk = p->n_k, ld = pad4(p->n_w);
     const double *R = W->Gs;
-    for (int r = 0; r < nw; r += 4)
-        for (int c = 0; c <= r; c += 8) {
-            if (c + 8 <= ld)
-                NORMAL_TILE(2);
-            else
-                NORMAL_TILE(1);
-        }
+    int r = 0;
+    for (; r + 4 <= nw; r += 4) NORMAL_ROWS(4)
+    switch (nw - r) {
+    case 3: NORMAL_ROWS(3) break;
+    case 2: NORMAL_ROWS(2) break;
+    case 1: NORMAL_ROWS(1) break;
+    default: break;
+    }
     for (int a = 0; a < nw; ++a) W->M[(size_t)a * nw + a] += p->reg;
 }
 

@@ -70,8 +70,8 @@ enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
  * pivot of its two Cholesky factors exceeds this fraction of its diagonal entry.  The w
  * block is singular up to reg on states whose active set leaves generator variables free;
  * there the Schur complement C Hs^{-1} C' carries errors of order 1/reg, the pivots show it
- * (down to 1e-9 of their diagonal entries), and the LU factorisation of the whole matrix,
- * assembled again, runs instead. */
+ * (down to 1e-9 of their diagonal entries), and the LU factorisation of the whole matrix
+ * runs instead. */
 #define BLOCK_PIVOT 1e-6
 
 int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
@@ -91,7 +91,8 @@ static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_s
 
 typedef struct {
     double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *w, *c, *g0, *weight;
-    double *Ap; /* the bound rows of AN, packed and zero-padded to pad8(n_w) */
+    double *Ap;   /* the bound rows of AN, packed and zero-padded to pad8(n_w) */
+    double *keep; /* the lower triangle of the w block while block_factor tries it */
     int *piv, *lin, *brows, *bseg, *active, *cone, *bcone;
     int nl, nb, nk, factors;
     int blocked; /* the last factorisation is block_factor's (else lu_factor's) */
@@ -108,7 +109,7 @@ static size_t carve(const ccg_polish_problem *p, double *d, int *iw, work_t *w, 
         {&w->K, S * S}, {&w->F, S}, {&w->step, S}, {&w->ylin, S}, {&w->alpha, S}, {&w->w, S},
         {&w->g0, S}, {&w->zp, n}, {&w->z, n}, {&w->grad, n}, {&w->tmp, n}, {&w->s, m},
         {&w->sk, m}, {&w->ybase, m}, {&w->c, m}, {&w->weight, m},
-        {&w->Ap, m * (size_t)pad8(p->n_w)},
+        {&w->Ap, m * (size_t)pad8(p->n_w)}, {&w->keep, (size_t)p->n_w * (size_t)p->n_w},
     };
     struct { int **at; size_t n; } iparts[] = {
         {&w->piv, S}, {&w->lin, m}, {&w->brows, m}, {&w->bseg, m}, {&w->active, m},
@@ -326,10 +327,15 @@ INLINE void backward(const double *M, int n, int ld, double *x) {
 /* Block factorisation of K = [[Hs, B'], [-B, e I]] (assemble: Hs the w block, B the
  * nc = S - nw multiplier rows) in place, when Hs is positive definite: Hs = L L', the rows
  * of -B replaced by those of V' = (L^{-1} B')', the multiplier block by the Cholesky factor
- * of the Schur complement B Hs^{-1} B' + e I = V'V + e I.  Returns -1 (K then spoilt) when
- * Hs or the Schur complement is not positive definite to working precision. */
-HOT static int block_factor(double *K, int S, int nw) {
-    if (cholesky(K, nw, S) != 0) return -1;
+ * of the Schur complement B Hs^{-1} B' + e I = V'V + e I.  Returns -1 when a pivot of Hs is
+ * too small (BLOCK_PIVOT; K then as assembled: Hs's lower triangle is restored from its copy
+ * in keep), -2 when one of the Schur complement is (K then spoilt). */
+HOT static int block_factor(double *K, int S, int nw, double *keep) {
+    for (int i = 0; i < nw; ++i) memcpy(keep + (size_t)i * nw, K + (size_t)i * S, sizeof(double) * (i + 1));
+    if (cholesky(K, nw, S) != 0) {
+        for (int i = 0; i < nw; ++i) memcpy(K + (size_t)i * S, keep + (size_t)i * nw, sizeof(double) * (i + 1));
+        return -1;
+    }
     int nc = S - nw;
     for (int j = 0; j < nc; ++j) {
         double *v = K + (size_t)(nw + j) * S;
@@ -373,7 +379,7 @@ HOT static int block_factor(double *K, int S, int nw) {
         double *rj = K + (size_t)(nw + j) * S;
         for (int i = 0; i <= j; ++i) rj[nw + i] += dot(rj, K + (size_t)(nw + i) * S, nw);
     }
-    return cholesky(K + (size_t)nw * S + nw, nc, S);
+    return cholesky(K + (size_t)nw * S + nw, nc, S) == 0 ? 0 : -2;
 }
 
 /* step <- K^{-1} step with the factors of block_factor: y1 = L^{-1} f,
@@ -394,10 +400,10 @@ HOT static void block_solve(const double *K, int S, int nw, double *x) {
 
 /* The Newton matrix K (S x S, row-major) of the active set at the current iterate:
  * [[N'PN - sum_t alpha J_tt AN_t'AN_t + reg I, C'], [-C, reg_multiplier I]], C the rows of
- * AN on the linear rows, then per bound cone sum_t (Js)_t AN_t.  With full = 0 only what
- * block_factor reads: the lower triangles of the two diagonal blocks and -C. */
+ * AN on the linear rows, then per bound cone sum_t (Js)_t AN_t: only what block_factor
+ * reads, the lower triangles of the two diagonal blocks and -C (complete adds the rest). */
 HOT static void assemble(const ccg_polish_problem *p, work_t *W, int nl, int nk, int nb,
-                         const double *alpha, const double *sk, int full) {
+                         const double *alpha, const double *sk) {
     const int nw = p->n_w, S = nw + nl + nk, ld = pad8(nw);
     double *K = W->K;
     /* the multiplier block is zero but for its diagonal; every other entry is written */
@@ -409,7 +415,7 @@ HOT static void assemble(const ccg_polish_problem *p, work_t *W, int nl, int nk,
     }
     /* the lower triangle in tiles of 4 rows x 8 columns over the packed bound rows (their
      * zero padding to ld makes every tile whole: sums held in 8 vector accumulators),
-     * written where column <= row < n_w, then mirrored */
+     * written where column <= row < n_w */
     for (int i0 = 0; i0 < nw; i0 += 4) {
         for (int j0 = 0; j0 <= i0 + 3 && j0 < nw; j0 += 8) {
             v4d a00 = splat(0.0), a01 = a00, a10 = a00, a11 = a00;
@@ -453,7 +459,11 @@ HOT static void assemble(const ccg_polish_problem *p, work_t *W, int nl, int nk,
         for (int i = 0; i < nw; ++i) row[i] += f * an[i];
     }
     for (int i = 0; i < S; ++i) K[(size_t)i * S + i] += i < nw ? p->reg : p->reg_multiplier;
-    if (!full) return;
+}
+
+/* The rest of K for lu_factor: the upper triangle of the w block and C' from what assemble
+ * wrote. */
+static void complete(double *K, int S, int nw) {
     for (int i = 0; i < nw; ++i)
         for (int j = i + 1; j < nw; ++j) K[(size_t)i * S + j] = K[(size_t)j * S + i];
     for (int j = nw; j < S; ++j)
@@ -540,10 +550,12 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
         last = res;
 
         if (++W->factors > MAX_FACTORS) return -1;
-        assemble(p, W, nl, nk, nb, alpha, sk, 0);
-        W->blocked = block_factor(W->K, S, nw) == 0;
+        assemble(p, W, nl, nk, nb, alpha, sk);
+        int blocked = block_factor(W->K, S, nw, W->keep);
+        W->blocked = blocked == 0;
         if (!W->blocked) {
-            assemble(p, W, nl, nk, nb, alpha, sk, 1);
+            if (blocked == -2) assemble(p, W, nl, nk, nb, alpha, sk);
+            complete(W->K, S, nw);
             if (lu_factor(W->K, S, W->piv) != 0) return -1;
         }
         factored = 1;
