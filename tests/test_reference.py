@@ -65,8 +65,8 @@ def test_plan_is_an_exact_model_trajectory_at_rest_at_every_waypoint(plan) -> No
 def test_plan_meets_every_limit_and_stays_on_its_legs(plan) -> None:
     x, j = plan.states, plan.jerks
     assert np.linalg.norm(j, axis=1).max() <= LIMITS.jerk * (1 + 1e-9)
-    assert np.linalg.norm(x[:, 6:8], axis=1).max() <= 3.0 * (1 + 1e-9)
-    assert np.abs(x[:, 8]).max() <= 1.5 * (1 + 1e-9)
+    ellipsoid = np.linalg.norm(x[:, 6:9] / [3.0, 3.0, 1.5], axis=1)
+    assert ellipsoid.max() <= 1 + 1e-9
     assert np.linalg.norm(x[:, 3:5], axis=1).max() <= 5.0 * (1 + 1e-9)
     assert np.abs(x[:, 5]).max() <= 1.0 * (1 + 1e-9)
     assert np.linalg.norm(x[:, 3:6], axis=1).max() <= 4.5 * (1 + 1e-9)
@@ -95,8 +95,7 @@ def cvxpy_leg_scale(A, B, p0, p1, N: int) -> float:
             cp.norm(x[k, 3:5]) <= lam * 5.0,
             cp.abs(x[k, 5]) <= lam * 1.0,
             cp.norm(x[k, 3:6]) <= lam * 4.5,
-            cp.norm(x[k, 6:8]) <= lam * 3.0,
-            cp.abs(x[k, 8]) <= lam * 1.5,
+            cp.norm(cp.multiply(x[k, 6:9], [1 / 3.0, 1 / 3.0, 1 / 1.5])) <= lam,
         ]
     problem = cp.Problem(cp.Minimize(lam), cons)
     problem.solve(solver=cp.CLARABEL)
@@ -197,14 +196,30 @@ def test_tightened_sets_leave_room_for_the_reference_by_support_functions() -> N
     a_h, a_v = 0.5 + 0.478 * 5.0, 0.3 + 0.975 * 1.0
     assert BUDGET.acceleration_radii(DRAG) == pytest.approx((a_h, a_v))
     rho, g = 18.0 / 1.375, 9.8
-    # the true thrust ball holds e_a + ā for every ā on the boundary of Ā (dense sweep) and
-    # every e_a in 𝔸_e (the farthest point of a ball is its radius away along the offset)
-    angles = np.linspace(0, 2 * np.pi, 721)
-    for z in (-a_v, a_v):
-        abar = np.column_stack([a_h * np.cos(angles), a_h * np.sin(angles), np.full(721, z)])
-        offset = sets.acceleration_center + abar - [0.0, 0.0, g]
-        assert np.linalg.norm(offset, axis=1).max() + sets.acceleration_radius <= rho
+    # the true thrust ball holds e_a + ā for every ā on the boundary of the ellipsoid Ā
+    # (dense sweep) and every e_a in 𝔸_e (a ball's farthest point is its radius away)
+    abar = ellipsoid_surface(a_h, a_v)
+    offset = sets.acceleration_center + abar - [0.0, 0.0, g]
+    farthest = np.linalg.norm(offset, axis=1).max()
+    assert farthest + sets.acceleration_radius <= rho
     assert sets.acceleration_radius > np.linalg.norm(sets.acceleration_center)  # hover inside
+    # and the cylinder's corner (full horizontal and vertical at once) is outside Ā: that
+    # room is what the ellipsoid frees (the sweep stops short of the thrust ball by < 3 %)
+    corner = sets.acceleration_center + np.array([a_h, 0.0, -a_v - g])
+    assert np.linalg.norm(corner) + sets.acceleration_radius > rho
+    assert farthest + sets.acceleration_radius >= 0.97 * rho
+
+
+def ellipsoid_surface(a_h: float, a_v: float, n: int = 181) -> np.ndarray:
+    """Points (·, 3) on ‖(ā_xy/a_h, ā_z/a_v)‖ = 1 on an n × n grid of longitude and latitude."""
+    lon, lat = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(-np.pi / 2, np.pi / 2, n))
+    return np.column_stack(
+        [
+            (a_h * np.cos(lat) * np.cos(lon)).ravel(),
+            (a_h * np.cos(lat) * np.sin(lon)).ravel(),
+            (a_v * np.sin(lat)).ravel(),
+        ]
+    )
 
 
 def test_reference_claims_hold_for_their_budget_and_fail_for_a_larger_one() -> None:
@@ -223,24 +238,41 @@ def test_reference_claims_hold_for_their_budget_and_fail_for_a_larger_one() -> N
     )
 
 
-def test_thrust_claim_margin_matches_the_closed_form_distance_with_an_estimate() -> None:
-    """With an estimate W the worst translate is a 45° polygon vertex against a corner of
-    box(W); the margin is 1 − (‖o + t − c‖ + r)/ρ at that translate, computed here apart."""
+def test_thrust_claim_margin_brackets_the_ellipsoid_distance_with_an_estimate() -> None:
+    """With an estimate W the claim's worst translate over the polytope Ā_Π ⊕ (−𝕎) lies at
+    or beyond the farthest point of the true ellipsoid Ā ⊕ (−𝕎) (sampled densely, with
+    every corner of box(W)), and within the polytope's overshoot of it: the margin is
+    sound and at most 3 % of ρ conservative."""
     W = 0.5
     model, sets = tightened_model(BUDGET, estimate=W)
     claim = {c.name: c for c in reference_claims(model, BUDGET)}["reference.thrust"]
     a_h, a_v = BUDGET.acceleration_radii(DRAG)
     rho, g = 18.0 / 1.375, 9.8
-    vertex = a_h / np.cos(np.pi / 16) / np.sqrt(2)
+    abar = ellipsoid_surface(a_h, a_v)
+    corners = W * np.array(list(product((-1, 1), repeat=3)))
     worst = max(
-        np.linalg.norm(
-            sets.acceleration_center + np.array([sx * vertex - wx, sy * vertex - wy, -a_v - wz - g])
-        )
-        for sx, sy in product((-1, 1), repeat=2)
-        for wx, wy, wz in W * np.array(list(product((-1, 1), repeat=3)))
+        np.linalg.norm(sets.acceleration_center + abar - w - [0.0, 0.0, g], axis=1).max()
+        for w in corners
     )
+    sampled = 1 - (worst + sets.acceleration_radius) / rho
     assert claim.passed
-    assert claim.margin == pytest.approx(1 - (worst + sets.acceleration_radius) / rho, abs=1e-12)
+    assert sampled - 0.03 <= claim.margin <= sampled
+
+
+def test_reference_polytope_holds_the_ellipsoid_by_support_functions() -> None:
+    """h_Π(l) ≥ h_Ā(l) = √(a_h² ‖l_xy‖² + a_v² l_z²) (the ellipsoid's closed-form support
+    function) in 2000 random directions, and within the two polygons' overshoot."""
+    from ccgmpc.design.reference import reference_vertices
+
+    a_h, a_v = 3.4, 1.2
+    V = reference_vertices(a_h, a_v)
+    rng = np.random.default_rng(3)
+    L = rng.normal(size=(2000, 3))
+    L /= np.linalg.norm(L, axis=1, keepdims=True)
+    h_true = np.sqrt(a_h**2 * (L[:, 0] ** 2 + L[:, 1] ** 2) + a_v**2 * L[:, 2] ** 2)
+    h_poly = (L @ V.T).max(axis=1)
+    assert np.all(h_poly >= h_true * (1 - 1e-12))
+    assert np.all(h_poly <= h_true / (np.cos(np.pi / 16) * np.cos(np.pi / 32)) * (1 + 1e-12))
 
 
 @pytest.mark.parametrize(
@@ -248,7 +280,7 @@ def test_thrust_claim_margin_matches_the_closed_form_distance_with_an_estimate()
     [
         (ReferenceBudget((10.0, 1.0), (0.5, 0.3), 4.0), "leaves no velocity"),
         (ReferenceBudget((5.0, 1.0), (0.5, 0.3), 14.0), "leaves no input"),
-        (ReferenceBudget((5.0, 3.0), (0.5, 0.3), 4.0), "cannot hold hover"),
+        (ReferenceBudget((5.0, 3.5), (0.5, 0.3), 4.0), "cannot hold hover"),
     ],
 )
 def test_tightening_refuses_a_budget_the_vehicle_cannot_carry(budget, match) -> None:
@@ -262,7 +294,7 @@ def test_tightening_refuses_a_budget_the_vehicle_cannot_carry(budget, match) -> 
     [
         ({"speed": [5, 1], "acceleration": [0.5, 0.3], "jerk": 14}, 3, r"^reference\.jerk: 14"),
         ({"speed": [10, 1], "acceleration": [0.5, 0.3], "jerk": 4}, 3, r"^reference\.speed: "),
-        ({"speed": [5, 1], "acceleration": [5, 1], "jerk": 4}, 3, r"^reference: the thrust"),
+        ({"speed": [5, 1], "acceleration": [6, 1], "jerk": 4}, 3, r"^reference: the thrust"),
         ({"speed": [5, 1], "acceleration": [0.5, 0.3], "jerk": 4}, 2, r"^reference: needs"),
         ({"speed": [5], "acceleration": [0.5, 0.3], "jerk": 4}, 3, r"^reference\.speed"),
     ],

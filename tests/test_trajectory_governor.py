@@ -101,7 +101,8 @@ def test_true_state_and_input_stay_in_the_vehicle_sets_at_full_speed(flown) -> N
 
 def test_tightened_velocity_and_thrust_by_support_functions(flown, built) -> None:
     """h_{X_v}(±e_i) + V_i ≤ v_max,i and the farthest point of X_a ⊕ Ā from (0, 0, g) within
-    Tmax/m, the farthest distance of a ball read off its support function."""
+    Tmax/m, the farthest distance of a ball read off its support function and that of the
+    ellipsoid Ā in closed form; the cylinder the budget used to mean would not fit."""
     controller, *_ = flown
     limits = read_artifacts(built("phantom4pro-cruise", "robust")).reference
     box = np.array([limits.speed[0], limits.speed[0], limits.speed[1]])
@@ -115,7 +116,20 @@ def test_tightened_velocity_and_thrust_by_support_functions(flown, built) -> Non
     up[8], down[8] = -1.0, 1.0
     radius = (support(controller.X, down) + support(controller.X, up)) / 2
     centre_z = (support(controller.X, down) - support(controller.X, up)) / 2
-    assert radius + np.hypot(a_h, 9.8 - centre_z + a_v) <= THRUST_RADIUS
+    assert radius + ellipsoid_farthest(a_h, a_v, centre_z - 9.8) <= THRUST_RADIUS
+    assert radius + np.hypot(a_h, 9.8 - centre_z + a_v) > THRUST_RADIUS
+
+
+def ellipsoid_farthest(a_h: float, a_v: float, d: float) -> float:
+    """max ‖(ā_xy, d + ā_z)‖ over the ellipsoid ‖(ā_xy/a_h, ā_z/a_v)‖ ≤ 1, in closed form: on
+    its boundary ā = (a_h cos t, a_v sin t) the square is the quadratic
+    (a_v² − a_h²) σ² + 2 d a_v σ + a_h² + d² in σ = sin t ∈ [−1, 1], whose maximum is at an
+    end or, when it is concave, at σ* = d a_v / (a_h² − a_v²) if that lies inside."""
+    f = lambda x: (a_v**2 - a_h**2) * x**2 + 2 * d * a_v * x + a_h**2 + d**2  # noqa: E731
+    candidates = [-1.0, 1.0]
+    if a_h > a_v and abs(d * a_v / (a_h**2 - a_v**2)) <= 1:
+        candidates.append(d * a_v / (a_h**2 - a_v**2))
+    return float(np.sqrt(max(f(x) for x in candidates)))
 
 
 def test_governor_refuses_a_start_outside_every_set(flown) -> None:

@@ -256,7 +256,8 @@ def reference_line(plan: ReferencePlan, limits: ReferenceLimits, Ts: float) -> s
     (v_h, v_v), (a_h, a_v) = limits.speed, limits.acceleration
     return (
         f"reference: planned through the waypoints in {plan.ticks} ticks ({plan.ticks * Ts:.1f} "
-        f"s), |v_xy| ≤ {v_h:g}, |v_z| ≤ {v_v:g} m/s, |a_xy| ≤ {a_h:.3g}, |a_z| ≤ {a_v:.3g} m/s², "
+        f"s), |v_xy| ≤ {v_h:g}, |v_z| ≤ {v_v:g} m/s, ‖(a_xy/{a_h:.3g}, a_z/{a_v:.3g})‖ ≤ 1 "
+        "(m/s²), "
         f"|j| ≤ {limits.jerk:g} m/s³; its jerk is the feed-forward"
     )
 

@@ -39,9 +39,10 @@ class Estimate:
 
 @dataclass(frozen=True)
 class ReferenceLimits:
-    """The limits a moving reference x̄, j̄ keeps: ``speed`` (V_h, V_v) m/s and
-    ``acceleration`` (a_h, a_v) m/s² of the model state ā (drag compensation included),
-    each a bound on the horizontal norm and on the vertical magnitude, and ``jerk``
+    """The limits a moving reference x̄, j̄ keeps: ``speed`` (V_h, V_v) m/s, bounds on the
+    horizontal norm and the vertical magnitude of v̄, ``acceleration`` (a_h, a_v) m/s², the
+    semi-axes of the ellipsoid ‖(ā_x/a_h, ā_y/a_h, ā_z/a_v)‖ ≤ 1 that holds the model
+    state ā (drag compensation included), and ``jerk``
     r_j = max ‖j̄‖₂ (m/s³); ``max_speed`` bounds ‖v̄‖₂ (None: no bound beyond V_h, V_v).
 
     A build with a ``reference`` stores them; its X and U are those of the error
@@ -76,11 +77,11 @@ class ReferenceLimits:
         """The largest relative excess of the limits over the rows of ``states`` (·, 9) and
         ``jerks`` (·, 3); ≤ 0 when every limit holds."""
         v, a = states[:, 3:6], states[:, 6:9]
+        a_h, a_v = self.acceleration
         ratios = [
             np.linalg.norm(v[:, :2], axis=1) / self.speed[0],
             np.abs(v[:, 2]) / self.speed[1],
-            np.linalg.norm(a[:, :2], axis=1) / self.acceleration[0],
-            np.abs(a[:, 2]) / self.acceleration[1],
+            np.linalg.norm(a / np.array([a_h, a_h, a_v]), axis=1),
             np.linalg.norm(jerks, axis=1) / self.jerk,
         ]
         if self.max_speed is not None:

@@ -5,13 +5,16 @@ u = j̄ + u_e (docs/flight.md, "A reference with velocity").  The reference's bu
 (:class:`ReferenceBudget`) bounds what x̄ and j̄ use,
 
     ‖(v̄_x, v̄_y)‖ ≤ V_h,  |v̄_z| ≤ V_v,
-    ā ∈ Ā = {‖(ā_x, ā_y)‖ ≤ a_h, |ā_z| ≤ a_v},   a_h = A_h + max(K_x, K_y) V_h,
-                                                 a_v = A_v + K_z V_v,
+    ā ∈ Ā = {‖(ā_x/a_h, ā_y/a_h, ā_z/a_v)‖ ≤ 1},   a_h = A_h + max(K_x, K_y) V_h,
+                                                  a_v = A_v + K_z V_v,
     ‖j̄‖₂ ≤ r_j,
 
 ā being the model's acceleration state, which holds the drag-compensating part
-K_d v̄ on top of the path acceleration (A_h, A_v bound the latter).  The error
-then has to live in
+K_d v̄ on top of the path acceleration (A_h, A_v bound the latter).  Ā is an
+ellipsoid of revolution, not the cylinder {‖ā_xy‖ ≤ a_h} × [−a_v, a_v]: a climb at
+the vertical limit uses all of a_v, but then its horizontal acceleration is small,
+and the cylinder's corner (both at once), which no leg needs, is what bounded the
+thrust left for the error.  The error then has to live in
 
     U_e = U ⊖ B(r_j) = B(r_U − r_j)                      (a ball minus a ball),
     V_e = V ⊖ box(V_h, V_h, V_v)                          (box minus box, exact),
@@ -19,27 +22,27 @@ then has to live in
 
 so that u ∈ U, v ∈ V and the true acceleration e_a + ā − â ∈ 𝔸 for every reference
 and estimate within their budgets: the tightenings of the estimate and of the
-reference add.  The disc {‖ā_xy‖ ≤ a_h} lies in the regular polygon Π of
-:data:`POLYGON` vertices circumscribing it, one vertex at 45° (:func:`polygon`),
-so Ā ⊆ Π × [−a_v, a_v] =: Ā_Π, a polytope.  𝔸_e is the ball B(o, r), o = (0, 0, s):
-with 𝔸 = B((0, 0, g), ρ),
+reference add.
 
-    B(o, r) ⊕ Ā_Π ⊕ (−𝕎) ⊆ 𝔸  ⟺  r ≤ ρ − max_{ā ∈ Ā_Π, w ∈ 𝕎} ‖o + ā − w − (0, 0, g)‖
-                                = ρ − √(h² + (G − s)²),
-    h = a_h / cos(π/POLYGON) + √2 W,  G = g + a_v + W
+**The polytope Ā_Π ⊇ Ā** (:func:`reference_vertices`).  Let Σ be the regular polygon
+of :data:`PROFILE` vertices circumscribing the unit disc with an edge tangent at its
+top and bottom, and Π the regular polygon of :data:`POLYGON` vertices circumscribing
+the unit disc, one vertex at 45° (:func:`polygon`).  Ā_Π is the hull of the points
+(|h| a_h q, z a_v) for the vertices (h, z) of Σ and q of Π.  It holds Ā: for
+ā ∈ Ā write (‖ā_xy‖/a_h, ā_z/a_v) = Σ_i λ_i (h_i, z_i), a convex combination of Σ's
+vertices, and u = ā_xy/‖ā_xy‖; then ā = Σ_i λ_i (h_i a_h u, z_i a_v) and each
+h_i a_h u lies in the disc of radius |h_i| a_h, inside |h_i| a_h Π.
 
-(the horizontal maximum is the 45° vertex of Π with the opposite corner of 𝕎,
-collinear; the vertical one is a_v + W + g − s for s ≤ g; both are reached at
-once).  The build takes the s that maximises the horizontal room at hover
-r(s)² − s²: with u = G − s the stationarity condition G D = ρ u, D = √(h² + u²),
-gives
+𝔸_e is the ball B(o, r), o = (0, 0, s): with 𝔸 = B((0, 0, g), ρ),
 
-    s = G − G h / √(ρ² − G²),   clipped to [0, g],
+    B(o, r) ⊕ Ā_Π ⊕ (−𝕎) ⊆ 𝔸  ⟺  r ≤ ρ − f(s),  f(s) = max_{t} ‖t + o − (0, 0, g)‖
 
-the estimate-only centre of :func:`~ccgmpc.design.model.acceleration_set` when
-a_h = a_v = 0 (there h = √2 W).  It needs ρ > G and r(s) > s (hover e = 0 inside
-𝔸_e); otherwise no budget of this size fits the vehicle's thrust.  Every radius
-keeps :data:`ROUNDING_ROOM` relative room for the sound containment checks below.
+over the vertex sums t of Ā_Π ⊕ (−𝕎) (a convex function's maximum over a polytope is
+at a vertex).  The build takes the s ∈ [0, g] that maximises the horizontal room at
+hover r(s)² − s² (a bounded scalar search; any s is sound, the claim below checks the
+result).  It needs r(s) > s (hover e = 0 inside 𝔸_e); otherwise no budget of this size
+fits the vehicle's thrust.  Every radius keeps :data:`ROUNDING_ROOM` relative room for
+the sound containment checks below.
 
 Claims (:func:`reference_claims`), each decided against the untightened sets:
 
@@ -47,10 +50,10 @@ Claims (:func:`reference_claims`), each decided against the untightened sets:
                         of the radii: exact)
 ``reference.velocity``  V_e ⊕ box(V_h, V_h, V_v) ⊆ V  (exact support functions)
 ``reference.thrust``    X_a ⊕ Ā_Π ⊕ (−𝕎) ⊆ 𝔸: the max of the convex ‖· − c‖ over the
-                        polytope Ā_Π ⊕ (−𝕎) is attained at a vertex, a sum of vertices of
-                        Π, of [−a_v, a_v] and of 𝕎, so the claim is X_a + t ⊆ 𝔸 for
-                        those POLYGON·2·2³ translates t; X_a and 𝔸 are balls, so each containment is
-                        the exact distance ‖o + t − c‖ + r ≤ ρ.
+                        polytope Ā_Π ⊕ (−𝕎) is attained at a vertex, a vertex of Ā_Π plus
+                        one of 𝕎, so the claim is X_a + t ⊆ 𝔸 for those translates t;
+                        X_a and 𝔸 are balls, so each containment is the exact distance
+                        ‖o + t − c‖ + r ≤ ρ.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ from itertools import product
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from ccgmpc.data.certificate import Claim
 from ccgmpc.data.design import ReferenceLimits
@@ -73,7 +77,9 @@ if TYPE_CHECKING:
 ROUNDING_ROOM = 1e-9
 """Relative room every tightened radius and half-width leaves for the sound checks."""
 POLYGON = 16
-"""Vertices of the regular polygon circumscribing the disc of ā_xy (one at 45°)."""
+"""Vertices of the regular polygon Π circumscribing the disc of ā_xy (one at 45°)."""
+PROFILE = 32
+"""Vertices of the polygon Σ circumscribing Ā's (horizontal, vertical) profile."""
 
 FIXES = {
     "reference.input": "lower reference.jerk below the input radius T̃Ω/m",
@@ -163,18 +169,45 @@ def _acceleration_ball(
 ) -> tuple[float, float]:
     """(s, r) of 𝔸_e = B((0, 0, s), r) (module docstring)."""
     rho, g = vehicle.acceleration_radius(), vehicle.g
-    h, G = radii[0] / np.cos(np.pi / POLYGON) + np.sqrt(2) * W, g + radii[1] + W
-    s = 0.0
-    if rho > G:
-        s = float(np.clip(G - G * h / np.sqrt(rho**2 - G**2), 0.0, g))
-    radius = (rho - float(np.hypot(h, G - s))) * (1 - ROUNDING_ROOM)
-    if not radius > s:
+    shifts = translates(radii, W) - np.array([0.0, 0.0, g])
+
+    def radius(s: float) -> float:
+        return rho - float(np.linalg.norm(shifts + np.array([0.0, 0.0, s]), axis=1).max())
+
+    found = minimize_scalar(lambda s: s * s - radius(s) ** 2, bounds=(0.0, g), method="bounded")
+    s = float(found.x)
+    r = radius(s) * (1 - ROUNDING_ROOM)
+    if not r > s:
         raise ValueError(
             f"reference: the thrust ball (Tmax/m = {rho:.4g} m/s²) cannot hold hover under the "
             f"reference's acceleration (a_h, a_v) = ({radii[0]:.3g}, {radii[1]:.3g}) m/s² and "
             f"the estimate bound W = {W:g}; lower reference.speed or reference.acceleration"
         )
-    return s, radius
+    return s, r
+
+
+def reference_vertices(a_h: float, a_v: float) -> np.ndarray:
+    """The vertices (·, 3) of the polytope Ā_Π ⊇ Ā of the module docstring: Σ's vertices
+    (h, z) at the angles π/2 + (2k + 1)π/PROFILE, circumradius 1/cos(π/PROFILE) (an edge
+    tangent at the top and the bottom), each a ring |h| a_h Π at height z a_v."""
+    angles = np.pi / 2 + (2 * np.arange(PROFILE) + 1) * np.pi / PROFILE
+    profile = np.column_stack([np.cos(angles), np.sin(angles)]) / np.cos(np.pi / PROFILE)
+    rings = [
+        np.column_stack([polygon(abs(h) * a_h), np.full(POLYGON, z * a_v)])
+        for h, z in profile
+        if h > 0
+    ]
+    return np.vstack(rings)
+
+
+def translates(radii: tuple[float, float], W: float) -> np.ndarray:
+    """The vertex sums t of Ā_Π ⊕ (−𝕎): each vertex of Ā_Π (:func:`reference_vertices`)
+    minus each corner of box(W) (the corners only when W > 0)."""
+    vertices = reference_vertices(*radii)
+    if not W:
+        return vertices
+    corners = W * np.array(list(product((-1.0, 1.0), repeat=3)))
+    return (vertices[:, None, :] - corners[None, :, :]).reshape(-1, 3)
 
 
 def _translates_margin(X_a: CCG, shifts: np.ndarray, Z: CCG) -> float:
@@ -217,14 +250,7 @@ def reference_claims(model: Model, budget: ReferenceBudget) -> list[Claim]:
     )
     a_h, a_v = budget.acceleration_radii(model.drag)
     W = 0.0 if model.estimate is None else model.estimate.bound
-    shifts = np.array(
-        [
-            np.array([*p, z]) - w
-            for p in polygon(a_h)
-            for z in (-a_v, a_v)
-            for w in W * np.array(list(product((-1.0, 1.0), repeat=3)))
-        ]
-    )
+    shifts = translates((a_h, a_v), W)
     X_a = model.X.project(acc).reduce()
     thrust_margin = _translates_margin(X_a, shifts, acceleration_set(vehicle, 3))
     return [
@@ -242,7 +268,8 @@ def reference_claims(model: Model, budget: ReferenceBudget) -> list[Claim]:
         ),
         Claim.from_margin(
             "reference.thrust",
-            f"e_a + ā − â ∈ 𝔸 for e ∈ X, ā ∈ Ā (a_h = {a_h:.4g}, a_v = {a_v:.4g}) and "
+            f"e_a + ā − â ∈ 𝔸 for e ∈ X, ‖(ā_xy/a_h, ā_z/a_v)‖ ≤ 1 (a_h = {a_h:.4g}, "
+            f"a_v = {a_v:.4g}) and "
             f"|â|∞ ≤ W = {W:g}",
             f"vertex enumeration of {len(shifts)} translates, exact ball-in-ball distances",
             thrust_margin,
@@ -251,9 +278,10 @@ def reference_claims(model: Model, budget: ReferenceBudget) -> list[Claim]:
 
 
 def true_state_offsets(model: Model) -> CCG | None:
-    """{x − e} on the acceleration rows that reach the thrust: ā − â for ā ∈ Ā (the disc of
-    radius a_h times [−a_v, a_v]) and |â|∞ ≤ W, as a set on the whole state (p and v do
-    not enter the thrust); None with neither a reference nor an estimate."""
+    """{x − e} on the acceleration rows that reach the thrust: ā − â for ā ∈ Ā (the
+    ellipsoid ‖(ā_xy/a_h, ā_z/a_v)‖ ≤ 1, exactly) and |â|∞ ≤ W, as a set on the whole
+    state (p and v do not enter the thrust); None with neither a reference nor an
+    estimate."""
     W = 0.0 if model.estimate is None else model.estimate.bound
     if model.reference is None and not W:
         return None
@@ -263,9 +291,7 @@ def true_state_offsets(model: Model) -> CCG | None:
     offsets = CCG.box(np.full(len(acc), W)) if W else CCG.point(np.zeros(len(acc)))
     if model.reference is not None:
         a_h, a_v = model.reference.acceleration_radii(model.drag)
-        eye = np.eye(3)
-        offsets = offsets + CCG.ball(a_h, 2).affine_map(eye[:, :2])
-        offsets = offsets + CCG.box([a_v]).affine_map(eye[:, 2:])
+        offsets = offsets + CCG.ball(1.0, 3).affine_map(np.diag([a_h, a_h, a_v]))
     return offsets.affine_map(E)
 
 

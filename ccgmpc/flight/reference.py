@@ -8,7 +8,7 @@ vehicle gets u = j̄_k + u_e, so e⁺ = A e + B u_e + d exactly (docs/flight.md)
 **Limits** (:class:`~ccgmpc.data.design.ReferenceLimits`, the budget the build
 tightened X and U by):
 
-    ‖(v̄_x, v̄_y)‖ ≤ V_h,  |v̄_z| ≤ V_v,  ‖(ā_x, ā_y)‖ ≤ a_h,  |ā_z| ≤ a_v,  ‖j̄‖₂ ≤ r_j,
+    ‖(v̄_x, v̄_y)‖ ≤ V_h,  |v̄_z| ≤ V_v,  ‖(ā_x/a_h, ā_y/a_h, ā_z/a_v)‖ ≤ 1,  ‖j̄‖₂ ≤ r_j,
 
 and, with a mission speed, ‖v̄‖₂ ≤ V_mission.  ā is the model's
 acceleration state, so the bound holds what the reference uses including the
@@ -224,8 +224,8 @@ class LegProblem:
 
     def _program(self, N: int) -> tuple[sp.csc_matrix, np.ndarray, list]:
         """Variables z = (j̄_0 … j̄_{N−1}, x̄_1 … x̄_N); rows and cones in Clarabel's form
-        A z + s = b: the equalities (dynamics, end, line), |v̄_z|, |ā_z|, then the SOCs
-        (jerk, horizontal velocity and acceleration, speed)."""
+        A z + s = b: the equalities (dynamics, end, line), |v̄_z|, then the SOCs (jerk,
+        horizontal velocity, the acceleration ellipsoid, speed)."""
         A, B, lim = self.A, self.B, self._shrunk
         x0 = np.r_[self.start, np.zeros(6)]
         eye9 = np.eye(9)
@@ -244,13 +244,15 @@ class LegProblem:
             [A @ x0, np.zeros(9 * (N - 1)), np.r_[self.end, np.zeros(6)],
              np.tile(self._orth @ self.start, N - 1)]
         )  # fmt: skip
-        vertical = np.vstack([eye9[5], -eye9[5], eye9[8], -eye9[8]])
-        vertical_rhs = np.tile([lim.speed[1]] * 2 + [lim.acceleration[1]] * 2, N - 1)
+        vertical = np.vstack([eye9[5], -eye9[5]])
+        vertical_rhs = np.tile([lim.speed[1]] * 2, N - 1)
         jerk_block = sp.csc_matrix(np.vstack([np.zeros((1, 3)), -np.eye(3)]))
         jerk = sp.hstack([sp.kron(sp.eye(N), jerk_block), sp.csc_matrix((4 * N, 9 * N))])
+        a_h, a_v = lim.acceleration
+        scaled = -np.diag([1 / a_h, 1 / a_h, 1 / a_v]) @ eye9[6:9]
         blocks = [
             (states(np.vstack([np.zeros(9), -eye9[3:5]])), [lim.speed[0], 0.0, 0.0], 3),
-            (states(np.vstack([np.zeros(9), -eye9[6:8]])), [lim.acceleration[0], 0.0, 0.0], 3),
+            (states(np.vstack([np.zeros(9), scaled])), [1.0, 0.0, 0.0, 0.0], 4),
         ]
         if lim.max_speed is not None:
             speed = np.vstack([np.zeros(9), -eye9[3:6]])
@@ -262,7 +264,7 @@ class LegProblem:
         )  # fmt: skip
         cones = [
             clarabel.ZeroConeT(eq.shape[0]),
-            clarabel.NonnegativeConeT(4 * (N - 1)),
+            clarabel.NonnegativeConeT(2 * (N - 1)),
             *[clarabel.SecondOrderConeT(4)] * N,
         ]
         for _, _, size in blocks:
