@@ -87,7 +87,10 @@ size_t ccg_polish_layout(size_t *out, size_t cap) {
 /* n rounded up to a multiple of 8 (the stride of the packed rows, whole 4 x 8 tiles). */
 static int pad8(int n) { return (n + 7) & ~7; }
 
-static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m + p->n_soc; }
+/* The largest Newton matrix: n_w + nl + nk with nl the linear rows (active non-negative
+ * rows, every row of a cone at its apex) and nk the cones on their boundary; a cone is at
+ * most one of the two and has at least one row, so nl + nk <= n_nn + sum of dim = m - n_eq. */
+static int size_cap(const ccg_polish_problem *p) { return p->n_w + p->m - p->n_eq; }
 
 typedef struct {
     double *K, *F, *step, *zp, *z, *grad, *tmp, *s, *sk, *ylin, *ybase, *alpha, *w, *c, *g0, *weight;
