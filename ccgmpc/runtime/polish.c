@@ -66,6 +66,12 @@ enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
 /* Factorisations one polish may spend over all its active-set rounds: a converging polish
  * needs one to three; past this it is not converging and gives up. */
 #define MAX_FACTORS 8
+/* A Newton step reuses the last factorisation (a chord step) while the residual falls by
+ * this factor per step, else the matrix is factored again.  At 0.25 the chord steps of the
+ * edge states of S_12 often ran out of steps (NEWTON_STEPS) at a residual the KKT check
+ * refused, and the tick continued the interior-point iteration to polish again; at 0.1 the
+ * first polish certifies more of them (docs/performance.md, "The polish's factorisation"). */
+#define CHORD_RATE 0.1
 /* The block factorisation of the Newton matrix (block_factor) is used only while every
  * pivot of its two Cholesky factors exceeds this fraction of its diagonal entry.  The w
  * block is singular up to reg on states whose active set leaves generator variables free;
@@ -544,7 +550,7 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
         if (it == 0) first = res;
         else if (res > DIVERGED * (first > p->residual_tol ? first : p->residual_tol)) return -1;
         for (int i = 0; i < S; ++i) W->step[i] = -F[i];
-        if (factored && res <= 0.25 * last) {
+        if (factored && res <= CHORD_RATE * last) {
             solve_step(W, S, nw);
             last = res;
             if (update(p, W, w, ylin, alpha, nl, nk) <= p->step_tol) break;

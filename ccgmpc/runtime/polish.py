@@ -26,7 +26,7 @@ P − Σ α_K A_Kᵀ J A_K.  The equality duals are y_E = −(A_Eᵀ)⁺ (P z + 
 afterwards.  Everything that does not depend on the active set (A N, Nᵀ P N,
 A_E⁺, (A_Eᵀ)⁺) is factored once per problem; a tick solves small dense systems
 of a few dozen unknowns (numpy: LAPACK at every step; C: a factorisation, then chord
-steps while the residual falls 4× per step, refactored otherwise, giving up after eight
+steps while the residual falls 10× per step, refactored otherwise, giving up after eight
 factorisations or when the residual grows 10⁶-fold; the factorisation is block Cholesky
 with the Schur complement of the multiplier block where every pivot shows the w block
 clearly positive definite, LU with partial pivoting elsewhere).  After each round,
