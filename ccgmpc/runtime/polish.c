@@ -77,7 +77,8 @@ enum { CONE_OFF = 0, CONE_APEX = 1, CONE_BOUND = 2 };
  * block is singular up to reg on states whose active set leaves generator variables free;
  * there the Schur complement C Hs^{-1} C' carries errors of order 1/reg, the pivots show it
  * (down to 1e-9 of their diagonal entries), and the LU factorisation of the whole matrix
- * runs instead. */
+ * runs instead, for the rest of that polish (the later matrices, nearer the solution, are
+ * refused too as a rule). */
 #define BLOCK_PIVOT 1e-6
 
 int ccg_polish_abi(void) { return CCG_POLISH_ABI; }
@@ -105,6 +106,7 @@ typedef struct {
     int *piv, *lin, *brows, *bseg, *active, *cone, *bcone;
     int nl, nb, nk, factors;
     int blocked; /* the last factorisation is block_factor's (else lu_factor's) */
+    int lu_only; /* block_factor refused once in this polish: lu_factor from then on */
 } work_t;
 
 /* Points w's arrays into d and iw and returns the doubles (ints: *ints) they take; with
@@ -560,8 +562,9 @@ HOT static int newton(const ccg_polish_problem *p, work_t *W, const double *y0,
 
         if (++W->factors > MAX_FACTORS) return -1;
         assemble(p, W, nl, nk, nb, alpha, sk);
-        int blocked = block_factor(W->K, S, nw, W->keep);
+        int blocked = W->lu_only ? -1 : block_factor(W->K, S, nw, W->keep);
         W->blocked = blocked == 0;
+        W->lu_only = !W->blocked;
         if (!W->blocked) {
             if (blocked == -2) assemble(p, W, nl, nk, nb, alpha, sk);
             complete(W->K, S, nw);
@@ -631,6 +634,7 @@ int ccg_polish(const ccg_polish_problem *p, double *dwork, int *iwork, const dou
     work_t W;
     carve(p, dwork, iwork, &W, NULL);
     W.factors = 0;
+    W.lu_only = 0;
     double *w = W.w, *s = W.s;
     for (int i = 0; i < p->n; ++i) {
         double acc = 0.0;
