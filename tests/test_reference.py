@@ -210,6 +210,18 @@ def test_tightened_sets_leave_room_for_the_reference_by_support_functions() -> N
     assert farthest + sets.acceleration_radius >= 0.97 * rho
 
 
+@pytest.mark.parametrize("climb", [2.9, 3.0])
+def test_tightening_near_the_hover_edge_keeps_hover_and_the_thrust_ball(climb) -> None:
+    """A vertical budget that leaves less than 0.3 m/s² of climb still gets a ball that
+    holds hover and fits, checked by a sweep of the ellipsoid against the thrust ball."""
+    budget = ReferenceBudget((5.0, climb), (0.5, 0.3), 4.0)
+    _, sets = tightened_model(budget)
+    a_h, a_v = budget.acceleration_radii(DRAG)
+    offset = sets.acceleration_center + ellipsoid_surface(a_h, a_v) - [0.0, 0.0, 9.8]
+    assert np.linalg.norm(offset, axis=1).max() + sets.acceleration_radius <= 18.0 / 1.375
+    assert 0 < sets.acceleration_radius - sets.acceleration_center[2] < 0.3
+
+
 def ellipsoid_surface(a_h: float, a_v: float, n: int = 181) -> np.ndarray:
     """Points (·, 3) on ‖(ā_xy/a_h, ā_z/a_v)‖ = 1 on an n × n grid of longitude and latitude."""
     lon, lat = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(-np.pi / 2, np.pi / 2, n))

@@ -174,7 +174,10 @@ def _acceleration_ball(
     def radius(s: float) -> float:
         return rho - float(np.linalg.norm(shifts + np.array([0.0, 0.0, s]), axis=1).max())
 
-    found = minimize_scalar(lambda s: s * s - radius(s) ** 2, bounds=(0.0, g), method="bounded")
+    def lost_room(s: float) -> float:
+        return s * s - max(radius(s), 0.0) ** 2
+
+    found = minimize_scalar(lost_room, bounds=(0.0, g), method="bounded")
     s = float(found.x)
     r = radius(s) * (1 - ROUNDING_ROOM)
     if not r > s:
