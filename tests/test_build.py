@@ -142,7 +142,7 @@ def test_cli_refuses_bad_input(tmp_path: Path, designs: list[str]) -> None:
 def test_info_reports_the_handover_tolerance_the_runtime_certifies(cache_file: Path) -> None:
     """``ccgmpc info`` prints τ_c when the runtime will hand over, and says the MPC keeps
     every tick when no τ_c can be certified; both sides against the runtime's own decision
-    at the terminal set's centre."""
+    at the terminal set's centre, whose MPC tick then says why."""
     from dataclasses import replace
 
     from ccgmpc.cli.design import build_facts
@@ -168,3 +168,8 @@ def test_info_reports_the_handover_tolerance_the_runtime_certifies(cache_file: P
     assert facts["handover"]["tolerance"] is None
     assert "the MPC keeps every tick" in handover_line(facts["handover"])
     assert not HandoverDecision(F, none, closed_loop).contains(F.c, exact)
+    inside = Controller.load(cache_file).step(F.c)
+    assert inside.mode == "lqr"
+    kept = Controller.from_artifacts(replace(a, design=replace(a.design, handover=none)))
+    res = kept.step(F.c)
+    assert res.mode == "mpc" and "no LQR handover tolerance τ_c" in res.reason

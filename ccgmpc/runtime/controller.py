@@ -196,11 +196,7 @@ class Controller:
         self._handover_decision = HandoverDecision(
             self.terminal, self.handover, (self.A, self.B, self.K)
         )
-        self._mpc_reason = (
-            "x outside the LQR handover set"
-            if self.handover.lqr_allowed
-            else f"MPC keeps control, the LQR handover is off: {self.handover.reason}"
-        )
+        self._mpc_reason = _mpc_reason(self.handover, self._handover_decision.tol)
         self._tick = 0
         self._tick_lock = threading.Lock()
         self._local = threading.local()
@@ -475,6 +471,19 @@ class Controller:
             f"n_x={self.n_x}, n_u={self.n_u}, N={self.N}, n_horizons={self.n_horizons}, "
             f"problems={self.indices[0]}..{self.indices[-1]})"
         )
+
+
+def _mpc_reason(handover: Handover, tol: float) -> str:
+    """Why a tick is an MPC tick: x outside the handover set, or no handover at all (off by
+    the certificate, or no tolerance τ_c certifiable at this terminal set)."""
+    if not handover.lqr_allowed:
+        return f"MPC keeps control, the LQR handover is off: {handover.reason}"
+    if not tol >= 0:
+        return (
+            "MPC keeps control: no LQR handover tolerance τ_c can be certified at this "
+            "terminal set (its invariance margin is below the LQR step's rounding)"
+        )
+    return "x outside the LQR handover set"
 
 
 def _tick_value(k: object) -> int:
