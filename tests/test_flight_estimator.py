@@ -111,3 +111,79 @@ def test_bad_config_is_one_value_error(kwargs, match):
 def test_bad_initial_estimate_is_one_value_error():
     with pytest.raises(ValueError, match="initial estimate"):
         _estimator(initial=np.array([1.0, 2.0]))
+
+
+def _interval_step_by_hand(step: float, d_a: float, centre: float, half: float) -> float:
+    """The step of one component kept within [−δ, δ] and, where it can be, with the
+    residual d_a + step within [centre − half, centre + half]: Python floats, min/max."""
+    lo, hi = centre - half - d_a, centre + half - d_a
+    inside = min(max(step, lo), hi)
+    return inside
+
+
+def test_the_step_keeps_the_acceleration_residual_in_the_box():
+    """Against an independent per-component computation: with D's acceleration box
+    (c_a, h_a), the step is the filter's step clipped onto the part of D that the tick's
+    own lag d_a left, then to ±δ; |â| ≤ W, |Δâ| ≤ δ always, and d_a + Δâ ∈ D whenever
+    |d_a − c_a| ≤ h_a."""
+    rng = np.random.default_rng(11)
+    A, E_w = _discrete((0.45, 0.45, 0.2))
+    centre, half = np.array([0.0, 0.01, -0.02]), np.array([0.25, 0.25, 0.2])
+    for gain in (0.3, 1.0):
+        cfg = EstimatorConfig(1.5, 0.2, gain)
+        est = AccelerationEstimator(cfg, A, ACC, residual_box=(centre, half))
+        free = AccelerationEstimator(cfg, A, ACC)
+        clipped = 0
+        for _ in range(600):
+            a, last = est.value.copy(), est._last
+            d = E_w @ rng.normal(scale=0.6, size=3)
+            d[6:9] = rng.uniform(-0.35, 0.35, size=3)
+            free.value, free._last = a.copy(), None if last is None else last.copy()
+            unclipped = free.update(d) - a
+            y = free.measurement(d)
+            target = y if last is None or gain < 1 else 2 * y - last
+            new = est.update(d)
+            step = new - a
+            for i in range(3):
+                base = min(max(gain * (float(target[i]) - float(a[i])), -0.2), 0.2)
+                want = min(
+                    max(_interval_step_by_hand(base, d[6 + i], centre[i], half[i]), -0.2), 0.2
+                )
+                want = min(max(float(a[i]) + want, -1.5), 1.5) - float(a[i])
+                assert abs(step[i] - want) <= 1e-15, (gain, i)
+                if abs(d[6 + i] - centre[i]) <= half[i]:
+                    assert abs(d[6 + i] + step[i] - centre[i]) <= half[i] + 1e-15
+                if abs(d[6 + i] + unclipped[i] - centre[i]) <= half[i]:
+                    assert step[i] == unclipped[i]  # a step already in D is left alone
+                else:
+                    clipped += 1
+            assert (np.abs(new) <= 1.5).all() and (np.abs(step) <= 0.2).all()
+        assert clipped > 50, clipped
+
+
+def test_gain_one_follows_a_ramp_without_the_one_tick_lag():
+    """λ = 1 targets y_k + (y_k − y_{k−1}): on a ramp w_k = w_0 + k r slower than δ the
+    estimate â_{k+1} equals w_{k+1} (the tick it is used on) from the second update on,
+    while a low-pass of gain λ < 1 keeps z_k = y_k."""
+    _, E_w = _discrete()
+    r = np.array([0.03, -0.05, 0.01])
+    est = _estimator(rate=0.2, gain=1.0)
+    assert est.config.trend == 1.0 and _estimator(gain=0.3).config.trend == 0.0
+    for k in range(25):  # |w| stays below W = 1.5
+        value = est.update(E_w @ (0.1 + k * r))
+        expected = 0.1 + k * r if k == 0 else 0.1 + (k + 1) * r
+        assert np.abs(value - expected).max() < 1e-9, k
+    est.reset()  # forgets y_{k−1}: the first update after it targets y_k alone
+    assert np.abs(est.update(E_w @ np.full(3, 0.05)) - 0.05).max() < 1e-12
+
+
+def test_trend_zero_is_the_filter_alone_and_a_bad_trend_is_refused():
+    """``trend=0`` (the plain filter of ``EstimateTrack(plain=True)``) follows y_k itself on
+    the ramp, one tick behind; a trend outside [0, 1] is one ValueError."""
+    A, E_w = _discrete()
+    r = np.array([0.03, -0.05, 0.01])
+    est = AccelerationEstimator(EstimatorConfig(1.5, 0.2, 1.0), A, ACC, trend=0.0)
+    for k in range(20):
+        assert np.abs(est.update(E_w @ (0.1 + k * r)) - (0.1 + k * r)).max() < 1e-9, k
+    with pytest.raises(ValueError, match="trend"):
+        AccelerationEstimator(EstimatorConfig(), A, ACC, trend=1.5)

@@ -18,7 +18,13 @@ thrust and rate lag, which w does not cause),
 **The filter.**  A first-order low-pass with gain λ ∈ (0, 1], its step limited to
 δ per component and its value to the box of half-width W:
 
-    â_{k+1} = Π_δ(â_k, Π_W(â_k + clip(λ (y_k − â_k), −δ, δ))),
+    â_{k+1} = Π_δ(â_k, Π_W(â_k + clip(λ (z_k − â_k), −δ, δ))),
+
+with the target z_k = y_k for λ < 1.  With λ = 1 the estimate is meant to follow a
+changing w (a gust), and â_{k+1} is used over tick k + 1 while y_k measured tick k:
+the target is then the measurement extrapolated one tick, z_k = y_k + (y_k − y_{k−1})
+(z_k = y_k on the first update after a reset), which removes the one-tick lag a ramp
+in w would otherwise leave (``EstimatorConfig.trend``).
 
 Π_W the clip to [−W, W] and Π_δ(â_k, ·) the step shortened, one ulp at a time,
 until the computed |â_{k+1} − â_k| is ≤ δ.  Clipping onto an interval that holds
@@ -26,9 +32,26 @@ until the computed |â_{k+1} − â_k| is ≤ δ.  Clipping onto an interval tha
 
     ‖â_k‖∞ ≤ W    and    ‖â_{k+1} − â_k‖∞ ≤ δ        for every k and every input.
 
+**The step and the tick's own lag** (``residual_box``).  The error the controller
+regulates sees, on its acceleration rows, d_a,k + (â_{k+1} − â_k): the tick's own
+thrust and rate lag d_a,k (the a rows of d_k, known when â_{k+1} is chosen) plus the
+estimate's step.  When the design's D is an axis-aligned box, centre c_a and
+half-widths h_a on those rows, the step is also clipped, before Π_W and Π_δ, onto
+the interval I = [c_a − h_a − d_a,k, c_a + h_a − d_a,k] that keeps their sum in D:
+
+    s = clip(clip(clip(λ (z_k − â_k), −δ, δ), I), −δ, δ).
+
+A step already in I is left alone (the filter above, unchanged); one outside it is
+shortened to I's nearer end, so the estimate never adds a full δ to a tick whose lag
+already used part of D_a.  The outer clip keeps |s| ≤ δ whatever d_a,k is, and Π_W
+and Π_δ only shorten s towards 0, so both bounds above hold as before; when
+|d_a,k − c_a| ≤ h_a, I holds 0 and every shortening stays in I, so the acceleration
+rows of the residual lie in D (up to the rounding of â_k + s − â_k).  It costs lag on
+those ticks only: â follows the measurement by up to |d_a,k| less.
+
 On a constant y_k = c with ‖c‖∞ < W each component steps by ±δ while
 λ|c_i − â_i| > δ and then decays geometrically, â_i − c_i ← (1 − λ)(â_i − c_i),
-so â → c.
+so â → c (z_k = c then for every λ).
 
 **Use.**  The flight loop regulates e = x − x̄ with x̄ = [r; 0; −â] (hover at r
 against the acceleration â), so a constant w leaves no steady offset; the error
@@ -40,6 +63,7 @@ Build-free: numpy only.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -68,6 +92,13 @@ class EstimatorConfig:
         if not (np.isfinite(self.gain) and 0 < self.gain <= 1):
             raise ValueError(f"estimator gain must be in (0, 1], got {self.gain!r}")
 
+    @property
+    def trend(self) -> float:
+        """β, the weight of the measurement's last change in the target z_k = y_k +
+        β (y_k − y_{k−1}): 1 for the gain λ = 1 that follows a gust, 0 for a low-pass
+        (module docstring).  Not part of the certificate, as the gain is not."""
+        return 1.0 if self.gain == 1 else 0.0
+
 
 def effect_matrix(A: npt.ArrayLike, acceleration: tuple[int, ...]) -> np.ndarray:
     """E = (A − I) S: the one-tick effect of a constant external acceleration (module docstring)."""
@@ -81,6 +112,10 @@ class AccelerationEstimator:
 
     ``value`` is â_k, the estimate to use at the current tick; :meth:`update` takes
     the realised mismatch of the tick just flown and moves it to â_{k+1}.
+    ``residual_box`` (c_a, h_a), the centre and half-widths of an axis-aligned box D on
+    the acceleration rows, also keeps the step within the part of D the tick's own lag
+    left (module docstring); None: the filter alone.  ``trend`` β of the target z_k
+    (None: ``config.trend``).
     """
 
     def __init__(
@@ -89,13 +124,21 @@ class AccelerationEstimator:
         A: npt.ArrayLike,
         acceleration: tuple[int, ...],
         initial: npt.ArrayLike | None = None,
+        residual_box: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+        trend: float | None = None,
     ) -> None:
         self.config = config
+        self.trend = config.trend if trend is None else float(trend)
+        if not (np.isfinite(self.trend) and 0 <= self.trend <= 1):
+            raise ValueError(f"estimator trend must be in [0, 1], got {trend!r}")
         E = effect_matrix(A, acceleration)
+        self._acc = list(acceleration)
         self._pv = [i for i in range(E.shape[0]) if i not in set(acceleration)]
         self._solve = np.linalg.pinv(E[self._pv])
         self._n = len(acceleration)
+        self._box = None if residual_box is None else _box(residual_box, self._n)
         self.value = np.zeros(self._n)
+        self._last: np.ndarray | None = None
         self.reset(initial)
 
     def reset(self, initial: npt.ArrayLike | None = None) -> None:
@@ -105,6 +148,7 @@ class AccelerationEstimator:
             raise ValueError(f"initial estimate must be {self._n} finite numbers, got {initial!r}")
         W = self.config.bound
         self.value = np.clip(a0, -W, W)
+        self._last = None
 
     def measurement(self, d: npt.ArrayLike) -> np.ndarray:
         """y = E_pv⁺ d_pv, the acceleration the position and velocity rows of d show."""
@@ -119,9 +163,45 @@ class AccelerationEstimator:
         if not np.isfinite(y).all():
             return self.value.copy()
         cfg, a = self.config, self.value
-        step = np.clip(cfg.gain * (y - a), -cfg.rate, cfg.rate)
+        target = y if self._last is None or not self.trend else y + self.trend * (y - self._last)
+        self._last = y
+        step = np.clip(cfg.gain * (target - a), -cfg.rate, cfg.rate)
+        if self._box is not None:
+            step = np.clip(self.residual_interval_step(d, step), -cfg.rate, cfg.rate)
         self.value = bounded_step(a, np.clip(a + step, -cfg.bound, cfg.bound), cfg.rate)
         return self.value.copy()
+
+    def residual_interval_step(self, d: npt.ArrayLike, step: np.ndarray) -> np.ndarray:
+        """``step`` clipped onto I = [c_a − h_a − d_a, c_a + h_a − d_a] (module docstring),
+        component by component; a component whose d_a is not finite keeps its step."""
+        assert self._box is not None
+        centre, half = self._box
+        d_a = np.asarray(d, dtype=float)[self._acc]
+        lo, hi = centre - half - d_a, centre + half - d_a
+        ok = np.isfinite(d_a)
+        return np.where(ok, np.clip(step, np.where(ok, lo, 0.0), np.where(ok, hi, 0.0)), step)
+
+
+def axis_aligned_box(D: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """(centre c, half-widths h) of a set D that is an axis-aligned box, else None: an
+    unconstrained zonotope (a CCG with ∞-norm cones only) whose generator matrix has at most
+    one non-zero per row and per column, so d ∈ D ⇔ |d_i − c_i| ≤ h_i for every i."""
+    if not D.is_unconstrained or any(kind != "linf" for kind, _ in D.cones):
+        return None
+    G = np.asarray(D.G, dtype=float)
+    nonzero = G != 0.0
+    if (nonzero.sum(axis=0) > 1).any() or (nonzero.sum(axis=1) > 1).any():
+        return None
+    return np.asarray(D.c, dtype=float).copy(), np.abs(G).sum(axis=1)
+
+
+def _box(box: tuple[npt.ArrayLike, npt.ArrayLike], n: int) -> tuple[np.ndarray, np.ndarray]:
+    centre, half = (np.asarray(v, dtype=float).reshape(-1) for v in box)
+    if centre.shape != (n,) or half.shape != (n,):
+        raise ValueError(f"residual box must be {n} centres and {n} half-widths, got {box!r}")
+    if not (np.isfinite(centre).all() and np.isfinite(half).all() and (half >= 0).all()):
+        raise ValueError(f"residual box must be finite with half-widths ≥ 0, got {box!r}")
+    return centre, half
 
 
 def bounded_step(previous: np.ndarray, candidate: np.ndarray, rate: float) -> np.ndarray:

@@ -15,7 +15,9 @@ external acceleration (else â_k = 0):
 4. the plant advances one Ts under :class:`Command` (u, CTBR, x̄ and the set
    e⁺ must lie in);
 5. the estimator takes the realised mismatch x_{k+1} − A x_k − B u_k of the
-   estimates and moves â to â_{k+1} (‖â‖∞ ≤ W, ‖Δâ‖∞ ≤ δ).
+   estimates and moves â to â_{k+1} (‖â‖∞ ≤ W, ‖Δâ‖∞ ≤ δ; for a box D its step also
+   keeps the acceleration rows of the residual in D where the tick's lag lets it:
+   :func:`residual_box`).
 
 The error then obeys e⁺ = A e + B u + (d_k − E â_k) + S(â_{k+1} − â_k), S the
 acceleration rows: the design's D has to cover the residual d_k − E â_k, and
@@ -42,7 +44,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig
+from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig, axis_aligned_box
 from ccgmpc.flight.governor import ReferenceGovernor, ReferencePath
 from ccgmpc.flight.mission import Mission
 from ccgmpc.flight.vehicle import command_from_jerk
@@ -290,21 +292,26 @@ _EMPTY_TICK = FlightTick(
 class EstimateTrack:
     """The external-acceleration estimate of a flight and the equilibrium shift it makes:
     ``offset`` = x̄ − [r; 0; 0] = −â on the acceleration rows (zero without an estimator),
-    ``history`` the −â of every tick so far (the :class:`FlightLog`'s ``estimates``)."""
+    ``history`` the −â of every tick so far (the :class:`FlightLog`'s ``estimates``).
+    ``plain``: the filter alone, without the one-tick lead of gain 1 and the step limit of a
+    box D (the estimator as it was before them, for comparison)."""
 
     def __init__(
         self,
         controller: Controller,
         estimator: EstimatorConfig | None,
         initial: npt.ArrayLike | None,
+        plain: bool = False,
     ) -> None:
         self._A, self._B = controller.A, controller.B
         self._acc = controller.groups.get("acceleration", (6, 7, 8))
-        self._observer = (
-            None
-            if estimator is None
-            else AccelerationEstimator(estimator, controller.A, self._acc, initial)
-        )
+        self._observer: AccelerationEstimator | None = None
+        if estimator is not None:
+            box = None if plain else residual_box(controller, self._acc)
+            trend = 0.0 if plain else None
+            self._observer = AccelerationEstimator(
+                estimator, controller.A, self._acc, initial, box, trend
+            )
         self.offset = estimate_offset(self._observer, controller.n_x, self._acc)
         self.history = [-self.offset[list(self._acc)]]
 
@@ -375,13 +382,15 @@ def fly(
     x0: npt.ArrayLike | None = None,
     estimator: EstimatorConfig | None = None,
     initial_estimate: npt.ArrayLike | None = None,
+    plain_estimate: bool = False,
 ) -> FlightLog:
     """Fly ``mission`` on ``plant`` (the tick of the module docstring).
 
     Starts hovering at the mission start against ``initial_estimate`` (or at
     ``x0``), stops ``hold_ticks`` after the goal (final waypoint, e ∈ F) or after
     ``max_ticks`` (default the mission's).  ``estimator`` runs the external-
-    acceleration estimate (None: â = 0, x̄ = [r; 0; 0]).  A fallback tick (the
+    acceleration estimate (None: â = 0, x̄ = [r; 0; 0]; ``plain_estimate``: its filter alone,
+    :class:`EstimateTrack`).  A fallback tick (the
     certificate lost, e.g. by a plant outside the model) is recorded and the
     flight goes on; the governor holds r until x − x̄ is back in S_J.  ValueError
     if the start is outside the region of attraction.
@@ -391,7 +400,7 @@ def fly(
     governor = ReferenceGovernor(
         c, path, mission.max_speed, mission.acceptance_radius, mission.max_acceleration
     )
-    track = EstimateTrack(c, estimator, initial_estimate)
+    track = EstimateTrack(c, estimator, initial_estimate, plain_estimate)
     checks = TickChecks(c, vehicle, mission)
     hover = governor.setpoint(path.at(0.0)) + track.offset
     start = hover if x0 is None else np.asarray(x0, dtype=float)
@@ -446,6 +455,7 @@ def preflight_estimate(
     plant: Plant,
     estimator: EstimatorConfig,
     ticks: int,
+    plain_estimate: bool = False,
 ) -> np.ndarray:
     """â after hovering ``ticks`` ticks at the mission's start with the estimate running from
     â = 0: its initialisation before take-off, for :func:`fly`'s ``initial_estimate`` (which
@@ -456,9 +466,24 @@ def preflight_estimate(
     first = mission.waypoints[0].model_copy(update={"position": list(start)})
     hover = mission.model_copy(update={"start": None, "waypoints": [first], "max_speed": None})
     log = fly(
-        controller, vehicle, hover, plant, max_ticks=ticks, hold_ticks=ticks, estimator=estimator
-    )
+        controller, vehicle, hover, plant, max_ticks=ticks, hold_ticks=ticks, estimator=estimator,
+        plain_estimate=plain_estimate,
+    )  # fmt: skip
     return log.estimates[-1].copy()
+
+
+def residual_box(
+    controller: Controller, acceleration: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(c_a, h_a) of the design's D on the acceleration rows when D is an axis-aligned box
+    (:func:`~ccgmpc.flight.estimator.axis_aligned_box`), for the estimator's step (None
+    otherwise)."""
+    box = axis_aligned_box(controller.D)
+    if box is None:
+        return None
+    centre, half = box
+    rows = list(acceleration)
+    return centre[rows], half[rows]
 
 
 def estimate_offset(

@@ -44,6 +44,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from ccgmpc.flight.estimator import axis_aligned_box
 from ccgmpc.sets import CCG
 
 ROUNDING_TOL = 1e-9
@@ -67,14 +68,9 @@ def realised(
 
 
 def box_of(D: CCG) -> tuple[np.ndarray, np.ndarray] | None:
-    """(centre c, half-widths h) if D is an axis-aligned box (module docstring), else None."""
-    if not D.is_unconstrained or any(kind != "linf" for kind, _ in D.cones):
-        return None
-    G = np.asarray(D.G, dtype=float)
-    nonzero = G != 0.0
-    if (nonzero.sum(axis=0) > 1).any() or (nonzero.sum(axis=1) > 1).any():
-        return None
-    return np.asarray(D.c, dtype=float).copy(), np.abs(G).sum(axis=1)
+    """(centre c, half-widths h) if D is an axis-aligned box (module docstring), else None:
+    :func:`ccgmpc.flight.estimator.axis_aligned_box`, the test the estimator's step uses."""
+    return axis_aligned_box(D)
 
 
 def outside(d: npt.ArrayLike, D: CCG, tol: float = ROUNDING_TOL) -> np.ndarray:
