@@ -4,18 +4,22 @@
 #
 # What changes against the flight config, and why:
 #
-# disturbance.estimate: gain 1 (the last tick's measurement, was 0.3) and rate δ = 0.2
-# m/s² per tick (was 0.05).  A 2 m/s gust at 0.5 Hz moves the drag it causes by up to
-# about 0.3 m/s² per tick; the flight config's estimate, held to 0.05 per tick and
-# low-passed, lags it, and the residual leaves D on almost every tick (velocity up to
-# 2.4× D).  The gain is not part of the certificate (every gain keeps |â|∞ ≤ W and
+# disturbance.estimate: gain 1 and rate δ = 0.2 m/s² per tick (was 0.3 and 0.05).  A
+# 2 m/s gust at 0.5 Hz moves the drag it causes by up to about 0.3 m/s² per tick; the
+# flight config's estimate, held to 0.05 per tick and low-passed, lags it, and the
+# residual leaves D on almost every tick (velocity up to 2.4× D).  With gain 1 the
+# estimate follows the last tick's measurement extrapolated one tick, y_k + (y_k − y_{k−1})
+# (ccgmpc/flight/estimator.py): without that one-tick lead the velocity residual reached
+# 0.058 of 0.06.  The gain is not part of the certificate (every gain keeps |â|∞ ≤ W and
 # |Δâ|∞ ≤ δ); δ is, through box(δ) ⊆ D_a.
 #
-# disturbance.box: (0.003 m, 0.06 m/s, 0.25 m/s²) per tick.  The observer's error of a
-# one-tick-late estimate of the gust lands on position and velocity, its step of up to δ
-# on acceleration.  The largest residual measured on the bundled missions in sine:2,0.5
-# was 0.0027 m and 0.058 m/s (inside), 0.31 m/s² (outside, on 2 and 3 ticks: the tick's
-# thrust and rate lag plus a full step of â); commands in docs/simulator.md.
+# disturbance.box: (0.003 m, 0.06 m/s, 0.25 m/s²) per tick.  The estimate's error lands on
+# position and velocity, its step of up to δ on acceleration next to the tick's own thrust
+# and rate lag d_a; the estimator shortens a step that would take d_a + Δâ out of D_a
+# (the ticks that left D before were such ticks: a full step δ at a corner, the tick
+# after a jump of the jerk).  The guarantee flights of docs/simulator.md ("Gusts": both
+# missions and hover starts, 3 seeds, still air, const:3,0,0 and sine:2,0.5) measure the
+# residual against this D; figures and commands there.
 #
 # controller.Q weights the acceleration error as much as position and velocity (100,
 # was 10), and terminal_terms = 60 (k of the certified terminal set Ω_k; the default

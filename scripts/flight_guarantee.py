@@ -8,7 +8,9 @@ rotorpy's ``--vehicle`` (the Phantom by default), and records, from
 mismatch) and of the residual d − Eâ + SΔâ, ``outside_D_fraction`` (residual ∉ D, exact box
 test), the estimate's |â| > W and |Δâ| > δ fractions, X/U violations of the true state and
 fallback ticks, whether the goal was reached and held (‖p − goal‖ ≤ 0.1 m and ‖v‖ ≤ 0.1 m/s to
-the end of the run), the final distance to the goal, and whether the guarantee held.
+the end of the run), the final distance to the goal and the largest distance and speed over the
+last ``END_TICKS`` = 20 states, the acceleration rows' worst tick split into the tick's own lag
+and the estimate's step (:func:`acceleration_split`), and whether the guarantee held.
 
 **Hover flights.**  Each starts at r + p, p the position part of a point of the region of
 attraction S_J drawn with ``default_rng(seed)`` (the draws of
@@ -72,6 +74,9 @@ ROOT = Path(__file__).resolve().parents[1]
 WINDS = ("none", "const:3,0,0", "sine:2,0.5")
 VARIANTS = ("before", "after")
 UNCERTIFIED_BUDGET = (1.5, 0.05)
+END_TICKS = 20
+"""The end of a flight whose largest distance to the goal and speed a row records: its last
+20 states (2 s at Ts = 0.1 s, one period of the sine:2,0.5 gust)."""
 
 
 def default_specs() -> list[Path]:
@@ -81,9 +86,9 @@ def default_specs() -> list[Path]:
     return specs + ([flight] if flight.exists() else [])
 
 
-def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dict:
+def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str, bool]) -> dict:
     """One flight: (cache file, mission name, mission text, wind, seed, variant, max ticks, hold,
-    preflight, rotorpy vehicle)."""
+    preflight, rotorpy vehicle, the estimate's filter alone)."""
     from ccgmpc.cli.fly import certified_estimate
     from ccgmpc.data.reader import read_artifacts
     from ccgmpc.flight.estimator import EstimatorConfig
@@ -93,7 +98,7 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dic
     from ccgmpc.plant.vehicle import Vehicle
     from ccgmpc.runtime import Controller
 
-    cache, name, text, wind, seed, variant, max_ticks, hold, preflight, airframe = job
+    cache, name, text, wind, seed, variant, max_ticks, hold, preflight, airframe, plain = job
     artifacts = read_artifacts(cache)
     controller = Controller.from_artifacts(artifacts, time_budget=float("inf"))
     vehicle = Vehicle.from_artifacts(artifacts)
@@ -106,13 +111,13 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dic
     plant = make_plant("rotorpy", context)
     start = time.perf_counter()
     initial = (
-        preflight_estimate(controller, vehicle, mission, plant, estimator, preflight)
+        preflight_estimate(controller, vehicle, mission, plant, estimator, preflight, plain)
         if estimator is not None
         else None
     )
     log = fly(
         controller, vehicle, mission, plant, plant_name="rotorpy", max_ticks=max_ticks,
-        hold_ticks=hold, estimator=estimator, initial_estimate=initial,
+        hold_ticks=hold, estimator=estimator, initial_estimate=initial, plain_estimate=plain,
     )  # fmt: skip
     report, flight = plant.flight_report(controller, log, certified)  # type: ignore[attr-defined]
     goal = flight.setpoints[-1]
@@ -130,6 +135,7 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dic
         "max_ticks": max_ticks,
         "hold": hold,
         "preflight": preflight if estimator is not None else 0,
+        "plain_estimate": plain,
         "max_abs_d": mm["max_abs"],
         "max_abs_residual": mm["residual_max_abs"],
         "outside_D_fraction": mm["outside_D_fraction"],
@@ -143,9 +149,66 @@ def fly_one(job: tuple[str, str, str, str, int, str, int, int, int, str]) -> dic
         "goal_held_from": report["time_to_goal"],
         "goal": [float(v) for v in goal],
         "final_distance": float(np.linalg.norm(flight.states[-1, :3] - goal)),
+        "end_max_distance": float(
+            np.linalg.norm(flight.states[-END_TICKS:, :3] - goal, axis=1).max()
+        ),
+        "end_max_speed": float(np.linalg.norm(flight.states[-END_TICKS:, 3:6], axis=1).max()),
         "max_rate": report["limits"]["max_rate"],
         "max_thrust": report["limits"]["max_thrust"],
+        "acceleration_rows": acceleration_split(controller, flight),
         "wall_seconds": time.perf_counter() - start,
+    }
+
+
+def acceleration_split(controller: object, flight: object) -> dict | None:
+    """The acceleration rows of the residual, d_a,k + (â_{k+1} − â_k): at the tick and axis
+    where |d_e,a − c_a| is largest, the residual, its split into the tick's own lag d_a,k
+    and the estimate's step, the jerk change |u_k − u_{k−1}|∞ and the tick's peak rotor
+    thrust, commanded thrust and roll/pitch rates; and ``at_edge`` the ticks whose residual
+    lies on the boundary of D's acceleration box (within 1e-12, where the estimator
+    shortened its step: ccgmpc.flight.estimator); ``outside`` the first 20 (tick, axis)
+    outside it, each split the same way, with the jerk change of that tick and of the one
+    before on that axis.  None without an estimate or a box D."""
+    from ccgmpc.sim.mismatch import box_of, realised, residual
+
+    box = box_of(controller.D)  # type: ignore[attr-defined]
+    if flight.estimates is None or box is None or not len(flight.inputs):  # type: ignore[attr-defined]
+        return None
+    acc = list(controller.groups.get("acceleration", (6, 7, 8)))  # type: ignore[attr-defined]
+    A, B = controller.A, controller.B  # type: ignore[attr-defined]
+    d = realised(flight.states, flight.inputs, A, B)  # type: ignore[attr-defined]
+    d_e = residual(d, flight.estimates, A, acc)  # type: ignore[attr-defined]
+    centre, half = box[0][acc], box[1][acc]
+    depth = np.abs(d_e[:, acc] - centre) - half
+    k, i = (int(v) for v in np.unravel_index(np.argmax(depth), depth.shape))
+    u = np.asarray(flight.inputs)  # type: ignore[attr-defined]
+    tel = flight.telemetry  # type: ignore[attr-defined]
+    return {
+        "tick": k,
+        "axis": "xyz"[i],
+        "residual": float(d_e[k, acc[i]]),
+        "half_width": float(half[i]),
+        "lag": float(d[k, acc[i]]),
+        "step": float(flight.estimates[k + 1, i] - flight.estimates[k, i]),  # type: ignore[attr-defined]
+        "jerk_change": float(np.abs(u[k] - u[k - 1]).max()) if k else None,
+        "thrust": float(tel.thrust[k]),
+        "thrust_cmd": float(tel.thrust_cmd[k]),
+        "rates": float(tel.rates[k]),
+        "rates_cmd": float(tel.rates_cmd[k]),
+        "max_abs_lag": float(np.abs(d[:, acc]).max()),
+        "at_edge": int((depth >= -1e-12).any(axis=1).sum()),
+        "outside": [
+            {
+                "tick": int(t),
+                "axis": "xyz"[j],
+                "residual": float(d_e[t, acc[j]]),
+                "lag": float(d[t, acc[j]]),
+                "step": float(flight.estimates[t + 1, j] - flight.estimates[t, j]),  # type: ignore[attr-defined]
+                "jerk_change": float(u[t, j] - u[t - 1, j]) if t else None,
+                "jerk_change_before": float(u[t - 1, j] - u[t - 2, j]) if t > 1 else None,
+            }
+            for t, j in zip(*np.nonzero(depth > 1e-9), strict=True)
+        ][:20],
     }
 
 
@@ -223,6 +286,7 @@ def hover_jobs(cache: str, seeds: list[int], hovers: int, max_ticks: int) -> lis
 def flight_jobs(
     cache: str, missions: list[Path], winds: list[str], seeds: list[int], hovers: int,
     variants: list[str], ticks: tuple[int, int, int, int], vehicle: str = "phantom",
+    plain: bool = False,
 ) -> list[tuple]:  # fmt: skip
     """The jobs of one build on rotorpy's ``vehicle``: every mission file and ``hovers`` hover
     flights per seed (named hover0, hover1, …; :func:`hover_jobs`), for every wind, seed and
@@ -236,7 +300,7 @@ def flight_jobs(
         for wind in winds:
             for variant in variants:
                 job = (cache, name, text, wind, seed, variant, max_ticks, ticks[2], ticks[3])
-                jobs.append((*job, vehicle))
+                jobs.append((*job, vehicle, plain))
     return jobs
 
 
@@ -270,6 +334,12 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument(
+        "--plain-estimate",
+        action="store_true",
+        help="fly the estimate's filter alone: no one-tick lead for gain 1, no step limit of a "
+        "box D (the estimator before issue 20's fix, for comparison; use its own --out)",
+    )
+    parser.add_argument(
         "--merge", action="store_true", help="keep the other flights already in --out"
     )
     parser.add_argument(
@@ -283,7 +353,10 @@ def main() -> None:
     missions = args.missions or sorted((ROOT / "configs" / "missions").glob("*.yaml"))
     caches = {spec: str(build(spec, "robust", ROOT / "cache").path) for spec in specs}
     ticks = (args.max_ticks, args.hover_ticks, args.hold, args.preflight)
-    options = (args.winds, args.seeds, args.hovers, args.variants, ticks, args.vehicle)
+    options = (
+        args.winds, args.seeds, args.hovers, args.variants, ticks, args.vehicle,
+        args.plain_estimate,
+    )  # fmt: skip
     jobs = [job for spec in specs for job in flight_jobs(caches[spec], missions, *options)]
     keys = [_job_key(job) for job in jobs]
     if len(set(keys)) != len(keys):

@@ -204,8 +204,13 @@ def test_crazyflie_hover_from_its_region_holds_the_guarantee_with_the_inner_loop
     script = _flight_guarantee_script()
     path = str(built("crazyflie-flight", "robust"))
     name, text, seed = script.hover_jobs(path, [0], 1, 300)[0]
-    row = script.fly_one((path, name, text, "none", seed, "after", 15, 0, 3, "crazyflie"))
+    job = (path, name, text, "none", seed, "after", 15, 0, 3, "crazyflie", False)
+    row = script.fly_one(job)
     assert row["ticks"] == 15 and row["fallback"] == 0
     assert row["violations_X"] == row["violations_U"] == 0
     assert row["outside_D_fraction"] == 0.0 and row["guarantee_held"]
     assert row["max_rate"] < 1.0
+    split = row["acceleration_rows"]  # the lag plus the step is the residual's worst a row
+    assert split["outside"] == [] and split["half_width"] > 0
+    assert abs(split["lag"] + split["step"] - split["residual"]) < 1e-12
+    assert abs(split["residual"]) <= row["max_abs_residual"]["acceleration"] + 1e-12
