@@ -165,10 +165,12 @@ def acceleration_split(controller: object, flight: object) -> dict | None:
     where |d_e,a − c_a| is largest, the residual, its split into the tick's own lag d_a,k
     and the estimate's step, the jerk change |u_k − u_{k−1}|∞ and the tick's peak rotor
     thrust, commanded thrust and roll/pitch rates; and ``at_edge`` the ticks whose residual
-    lies on the boundary of D's acceleration box (within 1e-12, where the estimator
-    shortened its step: ccgmpc.flight.estimator); ``outside`` the first 20 (tick, axis)
+    lies within the estimator's room ρ h_a of the boundary of D's acceleration box, where
+    it shortened its step (ccgmpc.flight.estimator.EDGE_ROOM); ``outside`` the first 20
+    (tick, axis)
     outside it, each split the same way, with the jerk change of that tick and of the one
     before on that axis.  None without an estimate or a box D."""
+    from ccgmpc.flight.estimator import EDGE_ROOM
     from ccgmpc.sim.mismatch import box_of, realised, residual
 
     box = box_of(controller.D)  # type: ignore[attr-defined]
@@ -196,7 +198,7 @@ def acceleration_split(controller: object, flight: object) -> dict | None:
         "rates": float(tel.rates[k]),
         "rates_cmd": float(tel.rates_cmd[k]),
         "max_abs_lag": float(np.abs(d[:, acc]).max()),
-        "at_edge": int((depth >= -1e-12).any(axis=1).sum()),
+        "at_edge": int((depth >= -2 * EDGE_ROOM * half).any(axis=1).sum()),
         "outside": [
             {
                 "tick": int(t),

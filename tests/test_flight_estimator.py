@@ -124,8 +124,9 @@ def _interval_step_by_hand(step: float, d_a: float, centre: float, half: float) 
 def test_the_step_keeps_the_acceleration_residual_in_the_box():
     """Against an independent per-component computation: with D's acceleration box
     (c_a, h_a), the step is the filter's step clipped onto the part of D that the tick's
-    own lag d_a left, then to ±δ; |â| ≤ W, |Δâ| ≤ δ always, and d_a + Δâ ∈ D whenever
-    |d_a − c_a| ≤ h_a."""
+    own lag d_a left (less a relative room of 1e-9), then to ±δ; |â| ≤ W, |Δâ| ≤ δ always,
+    and d_a + Δâ ∈ D, as computed and with no tolerance, whenever |d_a − c_a| fits inside
+    that room."""
     rng = np.random.default_rng(11)
     A, E_w = _discrete((0.45, 0.45, 0.2))
     centre, half = np.array([0.0, 0.01, -0.02]), np.array([0.25, 0.25, 0.2])
@@ -146,15 +147,14 @@ def test_the_step_keeps_the_acceleration_residual_in_the_box():
             step = new - a
             for i in range(3):
                 base = min(max(gain * (float(target[i]) - float(a[i])), -0.2), 0.2)
-                want = min(
-                    max(_interval_step_by_hand(base, d[6 + i], centre[i], half[i]), -0.2), 0.2
-                )
+                inner = half[i] * (1 - 1e-9)
+                want = min(max(_interval_step_by_hand(base, d[6 + i], centre[i], inner), -0.2), 0.2)
                 want = min(max(float(a[i]) + want, -1.5), 1.5) - float(a[i])
                 assert abs(step[i] - want) <= 1e-15, (gain, i)
-                if abs(d[6 + i] - centre[i]) <= half[i]:
-                    assert abs(d[6 + i] + step[i] - centre[i]) <= half[i] + 1e-15
-                if abs(d[6 + i] + unclipped[i] - centre[i]) <= half[i]:
-                    assert step[i] == unclipped[i]  # a step already in D is left alone
+                if abs(d[6 + i] - centre[i]) <= inner:
+                    assert abs(d[6 + i] + step[i] - centre[i]) <= half[i]  # in D, no tolerance
+                if abs(d[6 + i] + unclipped[i] - centre[i]) <= inner:
+                    assert step[i] == unclipped[i]  # a step already inside is left alone
                 else:
                     clipped += 1
             assert (np.abs(new) <= 1.5).all() and (np.abs(step) <= 0.2).all()

@@ -37,7 +37,8 @@ regulates sees, on its acceleration rows, d_a,k + (â_{k+1} − â_k): the tick'
 thrust and rate lag d_a,k (the a rows of d_k, known when â_{k+1} is chosen) plus the
 estimate's step.  When the design's D is an axis-aligned box, centre c_a and
 half-widths h_a on those rows, the step is also clipped, before Π_W and Π_δ, onto
-the interval I = [c_a − h_a − d_a,k, c_a + h_a − d_a,k] that keeps their sum in D:
+the interval I = [c_a − h'_a − d_a,k, c_a + h'_a − d_a,k], h'_a = (1 − ρ) h_a with the
+room ρ = :data:`EDGE_ROOM`, that keeps their sum in D:
 
     s = clip(clip(clip(λ (z_k − â_k), −δ, δ), I), −δ, δ).
 
@@ -45,9 +46,12 @@ A step already in I is left alone (the filter above, unchanged); one outside it 
 shortened to I's nearer end, so the estimate never adds a full δ to a tick whose lag
 already used part of D_a.  The outer clip keeps |s| ≤ δ whatever d_a,k is, and Π_W
 and Π_δ only shorten s towards 0, so both bounds above hold as before; when
-|d_a,k − c_a| ≤ h_a, I holds 0 and every shortening stays in I, so the acceleration
-rows of the residual lie in D (up to the rounding of â_k + s − â_k).  It costs lag on
-those ticks only: â follows the measurement by up to |d_a,k| less.
+|d_a,k − c_a| ≤ h'_a, I holds 0 and every shortening stays in I, so d_a,k + s lies in
+D with ρ h_a to spare.  That room covers the rounding: the step the residual sees is
+fl(â_{k+1} − â_k), within a few ulps of W + δ of s (about 10⁻¹⁵ m/s²), far below
+ρ h_a (2.5·10⁻¹⁰ m/s² for h_a = 0.25), so the acceleration rows of the residual lie in
+D itself, not only within a rounding tolerance of it.  It costs lag on those ticks
+only: â follows the measurement by up to |d_a,k| less.
 
 On a constant y_k = c with ‖c‖∞ < W each component steps by ±δ while
 λ|c_i − â_i| > δ and then decays geometrically, â_i − c_i ← (1 − λ)(â_i − c_i),
@@ -68,6 +72,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+EDGE_ROOM = 1e-9
+"""ρ: the relative room the step leaves inside D's acceleration box (module docstring)."""
 DEFAULT_BOUND = 1.5
 """W (m/s²): the largest external acceleration estimated, per component."""
 DEFAULT_RATE = 0.05
@@ -172,10 +178,11 @@ class AccelerationEstimator:
         return self.value.copy()
 
     def residual_interval_step(self, d: npt.ArrayLike, step: np.ndarray) -> np.ndarray:
-        """``step`` clipped onto I = [c_a − h_a − d_a, c_a + h_a − d_a] (module docstring),
+        """``step`` clipped onto I = [c_a − h'_a − d_a, c_a + h'_a − d_a] (module docstring),
         component by component; a component whose d_a is not finite keeps its step."""
         assert self._box is not None
         centre, half = self._box
+        half = half * (1.0 - EDGE_ROOM)
         d_a = np.asarray(d, dtype=float)[self._acc]
         lo, hi = centre - half - d_a, centre + half - d_a
         ok = np.isfinite(d_a)
