@@ -274,6 +274,34 @@ static double update(const ccg_polish_problem *p, work_t *W, double *w, double *
     return max_abs(W->step, nw + nl + nk);
 }
 
+/* t[q] = r_q · x over [0, m) for four rows r_q sharing the loads of x: four-lane FMA sums
+ * over [0, m & ~3), the rest added to lane 0, the lanes reduced as (l0 + l1) + (l2 + l3)
+ * (the kernel of cholesky() and block_factor()). */
+INLINE void dots4(const double *x, const double *r0, const double *r1, const double *r2,
+                  const double *r3, int m, double t[4]) {
+    int m4 = m & ~3;
+    v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
+    for (int k = 0; k < m4; k += 4) {
+        v4d xk = load4(x + k);
+        s0 = madd(s0, load4(r0 + k), xk);
+        s1 = madd(s1, load4(r1 + k), xk);
+        s2 = madd(s2, load4(r2 + k), xk);
+        s3 = madd(s3, load4(r3 + k), xk);
+    }
+    double l[4][4];
+    store4(l[0], s0);
+    store4(l[1], s1);
+    store4(l[2], s2);
+    store4(l[3], s3);
+    for (int k = m4; k < m; ++k) {
+        l[0][0] += r0[k] * x[k];
+        l[1][0] += r1[k] * x[k];
+        l[2][0] += r2[k] * x[k];
+        l[3][0] += r3[k] * x[k];
+    }
+    for (int q = 0; q < 4; ++q) t[q] = (l[q][0] + l[q][1]) + (l[q][2] + l[q][3]);
+}
+
 /* In-place lower Cholesky factor of the n x n block at M (row stride ld); -1 unless every
  * pivot exceeds BLOCK_PIVOT times its diagonal entry.  Column j of L is computed four rows
  * at a time (each row's dot product with row j in one vector of four partial sums, as dot()
@@ -285,32 +313,15 @@ INLINE int cholesky(double *M, int n, int ld) {
         if (!(djj > BLOCK_PIVOT * rj[j])) return -1;
         double ljj = sqrt(djj);
         rj[j] = ljj;
-        int i = j + 1, j4 = j & ~3;
+        int i = j + 1;
         for (; i + 4 <= n; i += 4) {
             double *r0 = M + (size_t)i * ld, *r1 = r0 + ld, *r2 = r1 + ld, *r3 = r2 + ld;
-            v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
-            for (int k = 0; k < j4; k += 4) {
-                v4d x = load4(rj + k);
-                s0 = madd(s0, load4(r0 + k), x);
-                s1 = madd(s1, load4(r1 + k), x);
-                s2 = madd(s2, load4(r2 + k), x);
-                s3 = madd(s3, load4(r3 + k), x);
-            }
-            double t[4][4];
-            store4(t[0], s0);
-            store4(t[1], s1);
-            store4(t[2], s2);
-            store4(t[3], s3);
-            for (int k = j4; k < j; ++k) {
-                t[0][0] += r0[k] * rj[k];
-                t[1][0] += r1[k] * rj[k];
-                t[2][0] += r2[k] * rj[k];
-                t[3][0] += r3[k] * rj[k];
-            }
-            r0[j] = (r0[j] - ((t[0][0] + t[0][1]) + (t[0][2] + t[0][3]))) / ljj;
-            r1[j] = (r1[j] - ((t[1][0] + t[1][1]) + (t[1][2] + t[1][3]))) / ljj;
-            r2[j] = (r2[j] - ((t[2][0] + t[2][1]) + (t[2][2] + t[2][3]))) / ljj;
-            r3[j] = (r3[j] - ((t[3][0] + t[3][1]) + (t[3][2] + t[3][3]))) / ljj;
+            double t[4];
+            dots4(rj, r0, r1, r2, r3, j, t);
+            r0[j] = (r0[j] - t[0]) / ljj;
+            r1[j] = (r1[j] - t[1]) / ljj;
+            r2[j] = (r2[j] - t[2]) / ljj;
+            r3[j] = (r3[j] - t[3]) / ljj;
         }
         for (; i < n; ++i) {
             double *ri = M + (size_t)i * ld;
@@ -359,30 +370,12 @@ HOT static int block_factor(double *K, int S, int nw, double *keep) {
         double *v0 = K + (size_t)(nw + j) * S, *v1 = v0 + S, *v2 = v1 + S, *v3 = v2 + S;
         for (int i = 0; i < nw; ++i) {
             const double *li = K + (size_t)i * S;
-            int i4 = i & ~3;
-            v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
-            for (int k = 0; k < i4; k += 4) {
-                v4d x = load4(li + k);
-                s0 = madd(s0, load4(v0 + k), x);
-                s1 = madd(s1, load4(v1 + k), x);
-                s2 = madd(s2, load4(v2 + k), x);
-                s3 = madd(s3, load4(v3 + k), x);
-            }
-            double t[4][4];
-            store4(t[0], s0);
-            store4(t[1], s1);
-            store4(t[2], s2);
-            store4(t[3], s3);
-            for (int k = i4; k < i; ++k) {
-                t[0][0] += li[k] * v0[k];
-                t[1][0] += li[k] * v1[k];
-                t[2][0] += li[k] * v2[k];
-                t[3][0] += li[k] * v3[k];
-            }
-            v0[i] = (v0[i] - ((t[0][0] + t[0][1]) + (t[0][2] + t[0][3]))) / li[i];
-            v1[i] = (v1[i] - ((t[1][0] + t[1][1]) + (t[1][2] + t[1][3]))) / li[i];
-            v2[i] = (v2[i] - ((t[2][0] + t[2][1]) + (t[2][2] + t[2][3]))) / li[i];
-            v3[i] = (v3[i] - ((t[3][0] + t[3][1]) + (t[3][2] + t[3][3]))) / li[i];
+            double t[4];
+            dots4(li, v0, v1, v2, v3, i, t);
+            v0[i] = (v0[i] - t[0]) / li[i];
+            v1[i] = (v1[i] - t[1]) / li[i];
+            v2[i] = (v2[i] - t[2]) / li[i];
+            v3[i] = (v3[i] - t[3]) / li[i];
         }
     }
     for (; j < nc; ++j) forward(K, nw, S, K + (size_t)(nw + j) * S);
