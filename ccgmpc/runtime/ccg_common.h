@@ -93,6 +93,24 @@ INLINE v4d load4(const double *x) {
         memcpy((x), &store4_v, sizeof store4_v);   \
     } while (0)
 
+/* s[q] = the four-lane FMA sums of r_q · x over [0, m4), m4 a multiple of 4, for four rows
+ * sharing the loads of x: the tile kernel of the Cholesky factorisations of ipm.c and
+ * polish.c, which reduce the lanes and add the tail each their own way. */
+INLINE void madd4_rows(const double *x, const double *r0, const double *r1, const double *r2,
+                       const double *r3, int m4, v4d s[4]) {
+    s[0] = splat(0.0);
+    s[1] = s[0];
+    s[2] = s[0];
+    s[3] = s[0];
+    for (int k = 0; k < m4; k += 4) {
+        v4d xk = load4(x + k);
+        s[0] = madd(s[0], load4(r0 + k), xk);
+        s[1] = madd(s[1], load4(r1 + k), xk);
+        s[2] = madd(s[2], load4(r2 + k), xk);
+        s[3] = madd(s[3], load4(r3 + k), xk);
+    }
+}
+
 /* A struct field of an X-macro field list. */
 #define CCG_DECLARE(type, name) type name;
 /* Its offset and size, for the layout report (CCG_STRUCT names the struct). */

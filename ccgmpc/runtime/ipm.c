@@ -348,15 +348,9 @@ INLINE int cholesky(double *M, int n) {
         int i = j + 1, j4 = j & ~3;
         for (; i + 4 <= n; i += 4) {
             double *r0 = M + (size_t)i * n, *r1 = r0 + n, *r2 = r1 + n, *r3 = r2 + n;
-            v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
-            for (int k = 0; k < j4; k += 4) {
-                v4d x = load4(rj + k);
-                s0 = madd(s0, load4(r0 + k), x);
-                s1 = madd(s1, load4(r1 + k), x);
-                s2 = madd(s2, load4(r2 + k), x);
-                s3 = madd(s3, load4(r3 + k), x);
-            }
-            double t0 = hsum(s0), t1 = hsum(s1), t2 = hsum(s2), t3 = hsum(s3);
+            v4d s[4];
+            madd4_rows(rj, r0, r1, r2, r3, j4, s);
+            double t0 = hsum(s[0]), t1 = hsum(s[1]), t2 = hsum(s[2]), t3 = hsum(s[3]);
             for (int k = j4; k < j; ++k) {
                 t0 += r0[k] * rj[k];
                 t1 += r1[k] * rj[k];

@@ -280,19 +280,10 @@ static double update(const ccg_polish_problem *p, work_t *W, double *w, double *
 INLINE void dots4(const double *x, const double *r0, const double *r1, const double *r2,
                   const double *r3, int m, double t[4]) {
     int m4 = m & ~3;
-    v4d s0 = splat(0.0), s1 = s0, s2 = s0, s3 = s0;
-    for (int k = 0; k < m4; k += 4) {
-        v4d xk = load4(x + k);
-        s0 = madd(s0, load4(r0 + k), xk);
-        s1 = madd(s1, load4(r1 + k), xk);
-        s2 = madd(s2, load4(r2 + k), xk);
-        s3 = madd(s3, load4(r3 + k), xk);
-    }
+    v4d s[4];
+    madd4_rows(x, r0, r1, r2, r3, m4, s);
     double l[4][4];
-    store4(l[0], s0);
-    store4(l[1], s1);
-    store4(l[2], s2);
-    store4(l[3], s3);
+    for (int q = 0; q < 4; ++q) store4(l[q], s[q]);
     for (int k = m4; k < m; ++k) {
         l[0][0] += r0[k] * x[k];
         l[1][0] += r1[k] * x[k];
