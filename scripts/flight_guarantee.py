@@ -171,9 +171,9 @@ def acceleration_split(controller: object, flight: object) -> dict | None:
     outside it, each split the same way, with the jerk change of that tick and of the one
     before on that axis.  None without an estimate or a box D."""
     from ccgmpc.flight.estimator import EDGE_ROOM
-    from ccgmpc.sim.mismatch import box_of, realised, residual
+    from ccgmpc.sim.mismatch import realised, residual
 
-    box = box_of(controller.D)  # type: ignore[attr-defined]
+    box = controller.D.as_box()  # type: ignore[attr-defined]
     if flight.estimates is None or box is None or not len(flight.inputs):  # type: ignore[attr-defined]
         return None
     acc = list(controller.groups.get("acceleration", (6, 7, 8)))  # type: ignore[attr-defined]

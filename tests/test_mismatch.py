@@ -39,7 +39,7 @@ def test_box_membership_is_exact_against_brute_force_count():
     d = rng.uniform(-0.35, 0.35, (500, 9))
     d[:250, :3] = 0.0
     expected = [bool((np.abs(r[3:]) > h[3:]).any() or (r[:3] != 0).any()) for r in d]
-    assert mismatch.box_of(D) is not None
+    assert D.as_box() is not None
     assert mismatch.outside(d, D).tolist() == expected
     # the conic test of a general CCG agrees away from the boundary
     conic = [not D.contains(r, 1e-9) for r in d[:40]]
@@ -74,7 +74,7 @@ def test_robust_design_handles_a_per_component_box(configs, tmp_path):
         build(spec, "robust", tmp_path / "cache").path, time_budget=float("inf")
     )
     h = np.concatenate([BOX["position"], BOX["velocity"], BOX["acceleration"]])
-    assert np.allclose(mismatch.box_of(controller.D)[1], h)
+    assert np.allclose(controller.D.as_box()[1], h)
     for seed in range(3):
         x0 = start_state(controller, "boundary", seed)
         traj = simulate(controller, x0, 30, "vertex", seed)

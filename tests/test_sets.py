@@ -739,3 +739,16 @@ def test_inconsistent_equalities_are_empty_without_a_solver() -> None:
     assert Z.depth()[0] == np.inf and Z.is_empty()
     consistent = CCG(np.array([[1.0], [2.0]]), np.zeros(2), A, A @ np.array([0.5]))
     assert consistent.depth()[0] == pytest.approx(0.5, abs=1e-7) and not consistent.is_empty()
+
+
+def test_as_box_reads_a_box_and_refuses_other_forms() -> None:
+    """``as_box`` gives (c, h) of a box written as one, matching its interval hull from support
+    functions, and None for a ball, a rotated box and a constrained set."""
+    box = CCG.box([0.3, 0.0, 2.0], center=[1.0, -2.0, 0.5])
+    c, h = box.as_box()
+    lo, hi = box.interval_hull()
+    assert np.allclose(c - h, lo) and np.allclose(c + h, hi)
+    R = np.array([[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]])
+    assert CCG.box([1.0, 2.0]).affine_map(R).as_box() is None
+    assert CCG.ball(1.0, 2).as_box() is None
+    assert CCG.box([1.0, 1.0]).intersect(CCG.box([0.5, 2.0]), np.eye(2)).as_box() is None

@@ -67,7 +67,6 @@ Build-free: numpy only.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -187,19 +186,6 @@ class AccelerationEstimator:
         lo, hi = centre - half - d_a, centre + half - d_a
         ok = np.isfinite(d_a)
         return np.where(ok, np.clip(step, np.where(ok, lo, 0.0), np.where(ok, hi, 0.0)), step)
-
-
-def axis_aligned_box(D: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """(centre c, half-widths h) of a set D that is an axis-aligned box, else None: an
-    unconstrained zonotope (a CCG with ∞-norm cones only) whose generator matrix has at most
-    one non-zero per row and per column, so d ∈ D ⇔ |d_i − c_i| ≤ h_i for every i."""
-    if not D.is_unconstrained or any(kind != "linf" for kind, _ in D.cones):
-        return None
-    G = np.asarray(D.G, dtype=float)
-    nonzero = G != 0.0
-    if (nonzero.sum(axis=0) > 1).any() or (nonzero.sum(axis=1) > 1).any():
-        return None
-    return np.asarray(D.c, dtype=float).copy(), np.abs(G).sum(axis=1)
 
 
 def _box(box: tuple[npt.ArrayLike, npt.ArrayLike], n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig, axis_aligned_box
+from ccgmpc.flight.estimator import AccelerationEstimator, EstimatorConfig
 from ccgmpc.flight.governor import ReferenceGovernor, ReferencePath
 from ccgmpc.flight.mission import Mission
 from ccgmpc.flight.vehicle import command_from_jerk
@@ -476,9 +476,8 @@ def residual_box(
     controller: Controller, acceleration: tuple[int, ...]
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """(c_a, h_a) of the design's D on the acceleration rows when D is an axis-aligned box
-    (:func:`~ccgmpc.flight.estimator.axis_aligned_box`), for the estimator's step (None
-    otherwise)."""
-    box = axis_aligned_box(controller.D)
+    (:meth:`~ccgmpc.sets.CCG.as_box`), for the estimator's step (None otherwise)."""
+    box = controller.D.as_box()
     if box is None:
         return None
     centre, half = box

@@ -457,6 +457,17 @@ class CCG:
         h = np.asarray(self.support(np.vstack([E, -E])))
         return -h[self.dim :], h[: self.dim]
 
+    def as_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(c, h) when Z is written as an axis-aligned box, Z = {z : |z_i − c_i| ≤ h_i}: no
+        equality rows, ∞-norm cones only and at most one non-zero per row and per column
+        of G (the form :meth:`box` builds); None otherwise (Z may be a box in another form)."""
+        if not self.is_unconstrained or any(kind != "linf" for kind, _ in self.cones):
+            return None
+        nonzero = self.G != 0.0
+        if (nonzero.sum(axis=0) > 1).any() or (nonzero.sum(axis=1) > 1).any():
+            return None
+        return np.array(self.c, dtype=float), np.abs(self.G).sum(axis=1)
+
     def depth(self) -> tuple[float, np.ndarray]:
         """min over ξ of the largest block norm subject to A ξ = b, and the minimiser.
 

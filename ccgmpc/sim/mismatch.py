@@ -24,9 +24,9 @@ plus the estimate's own step.  The certificate covers the flight iff d_e,k ∈ D
 ‖â_k‖∞ ≤ W and ‖â_{k+1} − â_k‖∞ ≤ δ at every tick, for the W and δ the build
 certified (:func:`certificate`); without an estimate â ≡ 0 and d_e = d.
 
-Membership d ∈ D is decided exactly when D is an axis-aligned box, i.e. a
-zonotope whose generator matrix has at most one non-zero per row and per
-column (the quadrotor's D of eq. 4.11 and the per-component box): then
+Membership d ∈ D is decided exactly when D is an axis-aligned box
+(:meth:`CCG.as_box`), i.e. a zonotope whose generator matrix has at most one
+non-zero per row and per column (the quadrotor's D of eq. 4.11 and the per-component box): then
 d ∈ D ⇔ |d_i − c_i| ≤ h_i for every i, with h_i = 0 on the rows D does not
 disturb.  ``tol`` (absolute, default 1e-9) absorbs floating-point rounding of
 x_{k+1} − A x_k − B u_k only; it is far below any physical mismatch.  Any other D
@@ -44,7 +44,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from ccgmpc.flight.estimator import axis_aligned_box
 from ccgmpc.sets import CCG
 
 ROUNDING_TOL = 1e-9
@@ -67,16 +66,10 @@ def realised(
     return X[1:] - X[:-1] @ A_.T - U @ B_.T
 
 
-def box_of(D: CCG) -> tuple[np.ndarray, np.ndarray] | None:
-    """(centre c, half-widths h) if D is an axis-aligned box (module docstring), else None:
-    :func:`ccgmpc.flight.estimator.axis_aligned_box`, the test the estimator's step uses."""
-    return axis_aligned_box(D)
-
-
 def outside(d: npt.ArrayLike, D: CCG, tol: float = ROUNDING_TOL) -> np.ndarray:
     """Boolean per row of ``d``: d_k ∉ D (exact for a box D, up to the rounding margin ``tol``)."""
     rows = np.atleast_2d(np.asarray(d, dtype=float))
-    box = box_of(D)
+    box = D.as_box()
     if box is not None:
         c, h = box
         return (np.abs(rows - c) > h + tol).any(axis=1)
@@ -132,7 +125,7 @@ def measure(
     slices = component_slices(rows.shape[1], groups)
     max_norm = {q: float(np.abs(rows[:, list(idx)]).max(initial=0.0)) for q, idx in slices.items()}
     out = outside(rows, D, tol) if len(rows) else np.zeros(0, dtype=bool)
-    box = box_of(D)
+    box = D.as_box()
     acc_out: float | None = None
     widths: dict[str, list[float]] | None = None
     if box is not None:
